@@ -1,0 +1,60 @@
+"""Time VoxelMesh.from_mask and the hierarchy build on the phantom.
+
+Run: ``.venv/bin/python benchmarks/bench_mesh.py``. The baseline in the same process is a
+plain ``np.unique``-based node numbering, so the ratio is meaningful on a noisy machine.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import fem
+from fem.mesh import HEX_CORNERS
+
+
+def best_of(fn, repeat: int = 5) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def unique_numbering(mask: np.ndarray):
+    """Baseline: number the corner nodes by sorting all 8E corner ids."""
+    vox = np.argwhere(mask)
+    lat = np.array(mask.shape) + 1
+    c = vox[:, None, :] + HEX_CORNERS[None]
+    lin = (c[..., 0] * lat[1] + c[..., 1]) * lat[2] + c[..., 2]
+    ids, inverse = np.unique(lin, return_inverse=True)
+    return ids, inverse.reshape(-1, 8)
+
+
+def main() -> dict:
+    volume = fem.anconeus_phantom()
+    seg = fem.segment(volume)
+    h = seg.spacing
+    results = {
+        "voxels_1x": seg.n_voxels,
+        "from_mask_s": best_of(lambda: fem.VoxelMesh.from_mask(seg.mask, h)),
+        "np_unique_baseline_s": best_of(lambda: unique_numbering(seg.mask)),
+        "segment_s": best_of(lambda: fem.segment(volume), 3),
+        "hierarchy_s": best_of(lambda: fem.build_hierarchy(seg), 3),
+    }
+    results["from_mask_speedup_vs_unique"] = (results["np_unique_baseline_s"]
+                                              / results["from_mask_s"])
+    for k, v in results.items():
+        print(f"{k:32s} {v:.4g}")
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "mesh.json").write_text(json.dumps(results, indent=2))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,223 @@
+"""Volume readers and writers, by file extension.
+
+Units: NRRD, NIfTI and surface files are read in their own length unit (NIfTI's header unit,
+NRRD's ``space units``, else millimetres, the medical-imaging default) and converted to metres;
+``.vti`` spacing is taken as metres (that is what :func:`write_volume` writes); ``.npy`` and raw
+files carry no geometry, so ``spacing`` (metres) is an argument.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_path
+from .errors import VoxmodalError
+from .volume import Volume
+
+_UNIT_TO_METRE = {"m": 1.0, "meter": 1.0, "metre": 1.0, "mm": 1e-3, "millimeter": 1e-3,
+                  "micron": 1e-6, "um": 1e-6, "cm": 1e-2}
+SURFACE_EXTS = (".stl", ".obj", ".ply", ".vtp")
+
+
+def _suffix(path: Path) -> str:
+    name = path.name.lower()
+    return ".nii.gz" if name.endswith(".nii.gz") else path.suffix.lower()
+
+
+def _unit_scale(unit: str, source: str) -> float:
+    try:
+        return _UNIT_TO_METRE[unit.strip().lower()]
+    except KeyError:
+        raise VoxmodalError(f"{source}: unknown length unit {unit!r}") from None
+
+
+def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0),
+                shape: tuple[int, int, int] | None = None, dtype: str | None = None,
+                order: str = "C", surface_spacing: float | None = None,
+                length_unit: str = "mm") -> Volume:
+    """Read a volume: ``.npy``, ``.raw``, ``.nrrd``, ``.nii(.gz)``, ``.vti`` or a closed surface.
+
+    Parameters
+    ----------
+    spacing : float or 3 floats, metres
+        Voxel spacing for formats without geometry (``.npy``, ``.raw``); default 1 mm.
+    shape, dtype, order
+        Layout of a ``.raw`` file (the paper's "muscle raw file"); required for raw input.
+    surface_spacing : float, metres
+        Voxel size used to voxelize a surface (STL/OBJ/PLY/VTP); required for those.
+    length_unit
+        Unit of surface coordinates and of NRRD files without ``space units``.
+    """
+    p = Path(path)
+    src = str(p)
+    if not p.is_file():
+        raise VoxmodalError(f"{src}: no such file")
+    ext = _suffix(p)
+    default_spacing = 1e-3 if spacing is None else spacing
+    if ext == ".npy":
+        try:
+            data = np.load(p, allow_pickle=False)
+        except ValueError as exc:
+            raise VoxmodalError(f"{src}: not a plain numeric .npy array ({exc})") from None
+        return Volume(data, default_spacing, origin, source=src)
+    if ext == ".raw":
+        return _read_raw(p, shape, dtype, order, default_spacing, origin)
+    if ext in (".nrrd", ".nhdr"):
+        return _read_nrrd(p, length_unit)
+    if ext in (".nii", ".nii.gz"):
+        return _read_nifti(p)
+    if ext == ".vti":
+        return _read_vti(p)
+    if ext in SURFACE_EXTS:
+        if surface_spacing is None:
+            raise VoxmodalError(f"{src}: a surface needs surface_spacing (metres) to voxelize")
+        return voxelize_surface(p, surface_spacing, length_unit=length_unit)
+    raise VoxmodalError(f"{src}: unknown volume format {ext!r} (expected .npy, .raw, .nrrd, "
+                        f".nii, .nii.gz, .vti or a surface {', '.join(SURFACE_EXTS)})")
+
+
+def _read_raw(p: Path, shape, dtype, order, spacing, origin) -> Volume:
+    src = str(p)
+    if shape is None or dtype is None:
+        raise VoxmodalError(f"{src}: a raw file needs shape and dtype")
+    if len(shape) != 3 or min(shape) <= 0:
+        raise VoxmodalError(f"{src}: shape must be three positive integers, got {shape}")
+    dt = np.dtype(dtype)
+    expected = int(np.prod(shape)) * dt.itemsize
+    actual = p.stat().st_size
+    if actual != expected:
+        raise VoxmodalError(f"{src}: file has {actual} bytes but shape {tuple(shape)} × {dt} "
+                            f"needs {expected}")
+    data = np.fromfile(p, dtype=dt).reshape(shape, order=order)
+    return Volume(data, spacing, origin, source=src)
+
+
+def _read_nrrd(p: Path, length_unit: str) -> Volume:
+    import nrrd
+
+    src = str(p)
+    try:
+        data, header = nrrd.read(str(p))
+    except Exception as exc:  # pynrrd raises its own error types
+        raise VoxmodalError(f"{src}: cannot read NRRD ({exc})") from None
+    if data.ndim != 3:
+        raise VoxmodalError(f"{src}: expected 3-D data, got shape {data.shape}")
+    if "space directions" in header:
+        spacing = np.linalg.norm(np.asarray(header["space directions"], dtype=float), axis=1)
+    else:
+        spacing = np.asarray(header.get("spacings", (1.0, 1.0, 1.0)), dtype=float)
+    units = header.get("space units", [length_unit] * 3)
+    scale = _unit_scale(units[0], src)
+    origin = np.asarray(header.get("space origin", (0.0, 0.0, 0.0)), dtype=float)
+    return Volume(data, spacing * scale, origin * scale, source=src)
+
+
+def _read_nifti(p: Path) -> Volume:
+    import nibabel
+
+    src = str(p)
+    try:
+        img = nibabel.load(str(p))
+        data = np.asanyarray(img.dataobj)
+    except Exception as exc:  # nibabel raises several types
+        raise VoxmodalError(f"{src}: cannot read NIfTI ({exc})") from None
+    if data.ndim == 4 and data.shape[3] == 1:
+        data = data[..., 0]
+    unit = img.header.get_xyzt_units()[0]
+    scale = _unit_scale("mm" if unit in (None, "unknown") else unit, src)
+    spacing = np.asarray(img.header.get_zooms()[:3], dtype=float) * scale
+    origin = np.asarray(img.affine[:3, 3], dtype=float) * scale
+    return Volume(np.asarray(data), spacing, origin, source=src)
+
+
+def _read_vti(p: Path) -> Volume:
+    import pyvista as pv
+
+    src = str(p)
+    try:
+        img = pv.read(str(p))
+    except Exception as exc:  # VTK reader errors
+        raise VoxmodalError(f"{src}: cannot read VTK image data ({exc})") from None
+    if not isinstance(img, pv.ImageData) or img.active_scalars is None:
+        raise VoxmodalError(f"{src}: expected VTK ImageData with point scalars")
+    data = np.asarray(img.active_scalars).reshape(img.dimensions, order="F")
+    return Volume(data, img.spacing, img.origin, source=src)
+
+
+def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",
+                     pad: int = 2) -> Volume:
+    """Voxelize a closed surface mesh into a 0/1 ``uint8`` volume with ``spacing`` metres."""
+    import pyvista as pv
+
+    src = str(path)
+    try:
+        surf = pv.read(src)
+    except Exception as exc:  # VTK reader errors
+        raise VoxmodalError(f"{src}: cannot read surface ({exc})") from None
+    if not isinstance(surf, pv.PolyData):
+        surf = surf.extract_surface(algorithm="dataset_surface")
+    surf = surf.triangulate().clean()
+    if surf.n_cells == 0:
+        raise VoxmodalError(f"{src}: the surface has no faces")
+    if surf.n_open_edges:
+        raise VoxmodalError(f"{src}: the surface is not closed ({surf.n_open_edges} open edges)")
+    if not spacing > 0:
+        raise VoxmodalError(f"{src}: surface_spacing must be positive, got {spacing}")
+    surf.points = surf.points * _unit_scale(length_unit, src)
+    lo = np.asarray(surf.bounds[::2]) - pad * spacing
+    hi = np.asarray(surf.bounds[1::2]) + pad * spacing
+    dims = np.ceil((hi - lo) / spacing).astype(int) + 1
+    ref = pv.ImageData(dimensions=dims, spacing=(spacing,) * 3, origin=lo)
+    mask = surf.voxelize_binary_mask(reference_volume=ref)
+    data = np.asarray(mask.active_scalars, dtype=np.uint8).reshape(dims, order="F")
+    return Volume(data, (spacing,) * 3, tuple(lo), source=src)
+
+
+def write_volume(volume: Volume, path: str | os.PathLike) -> Path:
+    """Write ``volume`` as ``.npy``, ``.vti``, ``.nrrd`` or ``.nii(.gz)`` (atomically)."""
+    p = Path(path)
+    ext = _suffix(p)
+    writers = {".npy": _write_npy, ".vti": _write_vti, ".nrrd": _write_nrrd,
+               ".nii": _write_nifti, ".nii.gz": _write_nifti}
+    if ext not in writers:
+        raise VoxmodalError(f"{p}: cannot write format {ext!r} (use {', '.join(writers)})")
+    with atomic_path(p) as tmp:
+        writers[ext](volume, tmp)
+    return p
+
+
+def _write_npy(volume: Volume, path: Path) -> None:
+    with open(path, "wb") as fh:
+        np.save(fh, volume.data)
+
+
+def _write_vti(volume: Volume, path: Path) -> None:
+    import pyvista as pv
+
+    img = pv.ImageData(dimensions=volume.shape, spacing=volume.spacing, origin=volume.origin)
+    img.point_data["density"] = volume.data.ravel(order="F")
+    img.save(str(path))
+
+
+def _write_nrrd(volume: Volume, path: Path) -> None:
+    import nrrd
+
+    mm = 1e3
+    header = {"space dimension": 3, "space units": ["mm"] * 3,
+              "space directions": np.diag(np.asarray(volume.spacing) * mm),
+              "space origin": np.asarray(volume.origin) * mm}
+    nrrd.write(str(path), volume.data, header)
+
+
+def _write_nifti(volume: Volume, path: Path) -> None:
+    import nibabel
+
+    mm = 1e3
+    affine = np.diag([*(np.asarray(volume.spacing) * mm), 1.0])
+    affine[:3, 3] = np.asarray(volume.origin) * mm
+    img = nibabel.Nifti1Image(volume.data, affine)
+    img.header.set_xyzt_units("mm")
+    nibabel.save(img, str(path))

@@ -1,0 +1,1 @@
+"""voxmodal.modal — eigenmodes with SLEPc, modal superposition, direct-integration reference."""

@@ -1,0 +1,117 @@
+"""The ``voxmodal`` command line: one sub-command per stage of the pipeline."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import fem
+
+from .table import format_table
+
+
+def _version() -> str:
+    try:
+        return version("voxmodal")
+    except PackageNotFoundError:  # running from a checkout without install
+        from . import __version__
+
+        return __version__
+
+
+def add_volume_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("volume", nargs="?", help="volume file (default: the bundled anconeus phantom)")
+    p.add_argument("--spacing", type=float, nargs="+", help="voxel spacing in metres (.npy/.raw)")
+    p.add_argument("--shape", type=int, nargs=3, help="raw file shape")
+    p.add_argument("--dtype", help="raw file dtype, e.g. uint8")
+    p.add_argument("--surface-spacing", type=float, help="voxel size (m) to voxelize a surface")
+    p.add_argument("--sigma", type=float, default=1.0, help="Gaussian filter width in voxels")
+    p.add_argument("--threshold", type=float, default=0.5, help="segmentation threshold")
+    p.add_argument("--sizes", type=int, nargs="+", default=list(fem.hierarchy.DEFAULT_SIZES),
+                   help="voxel sizes of the levels (default 16 8 4 2 1)")
+    p.add_argument("--strict", action="store_true",
+                   help="refuse levels with voxels joined only by an edge or a vertex")
+
+
+def load_hierarchy(args: argparse.Namespace) -> fem.Hierarchy:
+    if args.volume is None:
+        volume = fem.anconeus_phantom()
+    else:
+        spacing = args.spacing[0] if args.spacing and len(args.spacing) == 1 else args.spacing
+        volume = fem.read_volume(args.volume, spacing=spacing, shape=args.shape,
+                                 dtype=args.dtype, surface_spacing=args.surface_spacing)
+    seg = fem.segment(volume, sigma=args.sigma, threshold=args.threshold)
+    if seg.dropped:
+        print(f"segmentation dropped {len(seg.dropped)} disconnected part(s): "
+              f"{list(seg.dropped)} voxels")
+    return fem.build_hierarchy(seg, tuple(args.sizes), strict=args.strict)
+
+
+def mesh_table(h: fem.Hierarchy) -> str:
+    rows = []
+    for s in h.sizes:
+        m = h[s]
+        fixed = len(h.region_nodes("origin", s)) if "origin" in h.regions else "-"
+        loaded = len(h.region_nodes("insertion", s)) if "insertion" in h.regions else "-"
+        rows.append([f"{s}x{s}x{s}", m.n_elements, m.n_nodes, fixed, loaded,
+                     len(h.checks[s].nonmanifold_nodes), f"{1e3 * h.build_seconds[s]:.1f}"])
+    return format_table(["voxel size", "voxels", "nodes", "fixed pts", "loaded pts",
+                         "edge/vertex joints", "build ms"], rows)
+
+
+def cmd_mesh(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    h = load_hierarchy(args)
+    print(mesh_table(h))
+    if args.out:
+        out = Path(args.out)
+        for s in h.sizes:
+            fem.write_vtu(h[s], out / f"mesh_{s}.vtu")
+        print(f"wrote {len(h.sizes)} levels to {out}/mesh_<size>.vtu")
+    print(f"total {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    args.volume = None
+    args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
+    args.sigma, args.threshold, args.strict = 1.0, 0.5, False
+    args.spacing = args.shape = args.dtype = args.surface_spacing = None
+    print("voxmodal demo: the bundled anconeus phantom\n")
+    return cmd_mesh(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="voxmodal", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"voxmodal {_version()}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("mesh", help="segment a volume and build its hierarchical voxel meshes")
+    add_volume_args(p)
+    p.add_argument("--out", help="directory for mesh_<size>.vtu files")
+    p.set_defaults(func=cmd_mesh)
+
+    p = sub.add_parser("demo", help="the main job on the bundled phantom")
+    p.add_argument("--out", default="out", help="output directory")
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except fem.VoxmodalError as exc:
+        print(f"voxmodal: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

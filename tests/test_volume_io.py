@@ -1,0 +1,102 @@
+import os
+
+import numpy as np
+import pytest
+
+import fem
+from fem import Volume, VoxmodalError, read_volume, write_volume
+
+
+@pytest.fixture
+def volume(rng):
+    data = rng.integers(0, 200, size=(5, 6, 7)).astype(np.int16)
+    return Volume(data, spacing=(0.5e-3, 0.6e-3, 0.7e-3), origin=(1e-3, -2e-3, 3e-3))
+
+
+@pytest.mark.parametrize("ext", [".vti", ".nrrd", ".nii", ".nii.gz"])
+def test_round_trip_keeps_data_and_geometry(tmp_path, volume, ext):
+    path = write_volume(volume, tmp_path / f"v{ext}")
+    back = read_volume(path)
+    np.testing.assert_array_equal(back.data, volume.data)
+    np.testing.assert_allclose(back.spacing, volume.spacing, rtol=1e-6)
+    np.testing.assert_allclose(back.origin, volume.origin, rtol=1e-6, atol=1e-12)
+
+
+def test_npy_round_trip_takes_spacing_argument(tmp_path, volume):
+    path = write_volume(volume, tmp_path / "v.npy")
+    back = read_volume(path, spacing=0.25e-3)
+    np.testing.assert_array_equal(back.data, volume.data)
+    assert back.spacing == (0.25e-3,) * 3
+
+
+def test_raw_reads_given_layout(tmp_path, volume):
+    path = tmp_path / "m.raw"
+    volume.data.astype(np.uint16).tofile(path)
+    back = read_volume(path, shape=volume.shape, dtype="uint16", spacing=(1e-3, 2e-3, 3e-3))
+    np.testing.assert_array_equal(back.data, volume.data)
+    assert back.spacing == (1e-3, 2e-3, 3e-3)
+
+
+def test_raw_size_mismatch_names_file_and_sizes(tmp_path):
+    path = tmp_path / "bad.raw"
+    np.zeros(100, np.uint8).tofile(path)
+    with pytest.raises(VoxmodalError, match=r"bad\.raw.*100 bytes.*needs 120"):
+        read_volume(path, shape=(4, 5, 6), dtype="uint8")
+
+
+def test_surface_is_voxelized_to_the_right_volume(tmp_path):
+    import pyvista as pv
+
+    radius = 5.0  # mm
+    pv.Sphere(radius=radius, theta_resolution=64, phi_resolution=64).save(tmp_path / "s.stl")
+    vol = read_volume(tmp_path / "s.stl", surface_spacing=0.25e-3)
+    measured = vol.data.astype(bool).sum() * np.prod(vol.spacing)
+    exact = 4 / 3 * np.pi * (radius * 1e-3) ** 3
+    assert measured == pytest.approx(exact, rel=0.03)
+
+
+def test_open_surface_is_refused(tmp_path):
+    import pyvista as pv
+
+    pv.Plane().save(tmp_path / "p.stl")
+    with pytest.raises(VoxmodalError, match="not closed"):
+        read_volume(tmp_path / "p.stl", surface_spacing=0.1)
+
+
+@pytest.mark.parametrize("data, match", [
+    (np.zeros((3, 3)), "3-D"),
+    (np.full((2, 2, 2), np.nan), "NaN"),
+    (np.array([[[np.inf]]]), "NaN or infinite"),
+])
+def test_bad_arrays(data, match):
+    with pytest.raises(VoxmodalError, match=match):
+        Volume(data)
+
+
+@pytest.mark.parametrize("spacing", [0.0, -1.0, (1.0, 0.0, 1.0)])
+def test_non_positive_spacing(spacing):
+    with pytest.raises(VoxmodalError, match="spacing must be positive"):
+        Volume(np.zeros((2, 2, 2)), spacing=spacing)
+
+
+def test_unknown_format_named(tmp_path):
+    path = tmp_path / "v.xyz"
+    path.write_text("hello")
+    with pytest.raises(VoxmodalError, match=r"v\.xyz.*unknown volume format '\.xyz'"):
+        read_volume(path)
+
+
+def test_non_3d_npy_file_is_refused_by_name(tmp_path):
+    np.save(tmp_path / "flat.npy", np.zeros((4, 4)))
+    with pytest.raises(VoxmodalError, match=r"flat\.npy.*3-D"):
+        read_volume(tmp_path / "flat.npy")
+
+
+def test_failed_write_leaves_nothing(tmp_path, volume, monkeypatch):
+    def boom(*_a, **_k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(fem.io, "_write_vti", boom)
+    with pytest.raises(RuntimeError):
+        write_volume(volume, tmp_path / "v.vti")
+    assert os.listdir(tmp_path) == []
