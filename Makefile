@@ -4,7 +4,8 @@
 VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.voxmodal-installed
-SYS_PKGS  := python3-petsc4py python3-slepc4py python3-venv libgl1 libxrender1 libosmesa6
+SYS_PKGS  := python3-petsc4py python3-slepc4py python3-venv libopenblas0-pthread \
+             libgl1 libxrender1 libosmesa6
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PETSC_DIR := /usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real
 SLEPC_DIR := /usr/lib/slepcdir/slepc3.18/x86_64-linux-gnu-real

@@ -1,0 +1,91 @@
+"""Conversions between scipy.sparse and PETSc (imported lazily; fem works without PETSc)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import VoxmodalError
+
+
+def petsc_modules():
+    """Return ``(PETSc, SLEPc or None)``, with a clear error when petsc4py is missing."""
+    try:
+        from petsc4py import PETSc
+    except ImportError as exc:
+        raise VoxmodalError("petsc4py is not installed: run `make test` / `make demo` to set "
+                            "up .venv, or see the README for conda-forge") from exc
+    try:
+        from slepc4py import SLEPc
+    except ImportError:
+        SLEPc = None
+    return PETSc, SLEPc
+
+
+def to_petsc(A: sp.spmatrix, block_size: int = 3, symmetric: bool = True, comm=None):
+    """A PETSc AIJ ``Mat`` with the same entries as ``A`` (CSR arrays passed straight in)."""
+    PETSc, _ = petsc_modules()
+    A = sp.csr_matrix(A)
+    A.sort_indices()
+    n, m = A.shape
+    bs = block_size if n % block_size == 0 and m % block_size == 0 else 1
+    it = PETSc.IntType
+    mat = PETSc.Mat().createAIJ(size=(n, m), bsize=bs, comm=comm or PETSc.COMM_SELF,
+                                csr=(A.indptr.astype(it), A.indices.astype(it), A.data))
+    if symmetric:
+        mat.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+    mat.assemble()
+    return mat
+
+
+def from_petsc(mat) -> sp.csr_matrix:
+    """The scipy CSR copy of a sequential PETSc AIJ matrix."""
+    indptr, indices, data = mat.getValuesCSR()
+    return sp.csr_matrix((data, indices, indptr), shape=mat.getSize())
+
+
+def cholesky_solver(A: sp.spmatrix, prefix: str = "static_", solver_types=None):
+    """A factored KSP (preonly + Cholesky) for SPD ``A``; returns ``(ksp, solver_type)``.
+
+    Tries CHOLMOD, then MUMPS, then PETSc's own Cholesky; ``-<prefix>pc_*`` options override.
+    """
+    PETSc, _ = petsc_modules()
+    mat = to_petsc(A)
+    last = None
+    for solver in solver_types or ("cholmod", "mumps", "petsc"):
+        ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(mat)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("cholesky")
+        pc.setFactorSolverType(solver)
+        ksp.setFromOptions()
+        try:
+            ksp.setUp()
+        except PETSc.Error as exc:
+            last = exc
+            ksp.destroy()
+            continue
+        return ksp, pc.getFactorSolverType()
+    mat.destroy()
+    raise VoxmodalError(f"sparse Cholesky failed with every solver ({last}); the matrix may be "
+                        "singular (a part not held by any fixed node?)")
+
+
+def solve_with(ksp, rhs: np.ndarray) -> np.ndarray:
+    """Solve with a set-up KSP for one or several right-hand sides (columns)."""
+    PETSc, _ = petsc_modules()
+    rhs = np.asarray(rhs, dtype=float)
+    cols = rhs.reshape(len(rhs), -1)
+    b, x = ksp.getOperators()[0].createVecs()
+    out = np.empty_like(cols)
+    for j in range(cols.shape[1]):
+        b.array[:] = cols[:, j]
+        ksp.solve(b, x)
+        if ksp.getConvergedReason() < 0:
+            raise VoxmodalError(f"linear solve failed (PETSc reason {ksp.getConvergedReason()})")
+        out[:, j] = x.array
+    b.destroy()
+    x.destroy()
+    return out.reshape(rhs.shape)

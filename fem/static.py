@@ -1,0 +1,100 @@
+"""The static solve K u = f (paper Eq. 2) with fixed DOFs eliminated."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .assemble import stiffness
+from .bc import BoundaryConditions
+from .errors import VoxmodalError
+from .material import Material
+from .mesh import VoxelMesh
+from .petsc import cholesky_solver, solve_with
+from .post import principal_strain_max, voxel_strains
+
+#: Above this strain the linear (infinitesimal-strain) theory of the paper is not trustworthy.
+STRAIN_WARNING = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class StaticResult:
+    """Displacements (N, 3) with the solve's residual, strain and timing report."""
+
+    displacement: np.ndarray
+    residual: float
+    max_strain: float
+    max_displacement: float
+    solver: str
+    seconds: dict[str, float]
+
+
+def unheld_components(mesh: VoxelMesh, bc: BoundaryConditions) -> list[tuple[int, int]]:
+    """(component id, node count) of connected parts of ``mesh`` with no fixed DOF."""
+    n = mesh.n_nodes
+    rows = np.repeat(mesh.elements[:, 0], 8)
+    graph = sp.csr_matrix((np.ones(rows.size), (rows, mesh.elements.ravel())), shape=(n, n))
+    n_comp, label = connected_components(graph, directed=False)
+    held = np.zeros(n_comp, bool)
+    held[label[bc.fixed.any(axis=1)]] = True
+    sizes = np.bincount(label, minlength=n_comp)
+    return [(c, int(sizes[c])) for c in range(n_comp) if not held[c]]
+
+
+def reduce_system(K: sp.spmatrix, bc: BoundaryConditions):
+    """Free-DOF system ``(K_ff, f_f)`` with prescribed values moved to the right-hand side."""
+    free, fixed = bc.free_dofs, bc.fixed_dofs
+    K = sp.csr_matrix(K)
+    Kff = K[free][:, free]
+    f = bc.forces.ravel()[free]
+    if fixed.size and np.any(bc.values):
+        f = f - K[free][:, fixed] @ bc.values.ravel()[fixed]
+    return Kff, f
+
+
+def solve_static(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
+                 K: sp.spmatrix | None = None) -> StaticResult:
+    """Solve K u = f with the fixed DOFs of ``bc`` eliminated; sparse Cholesky via PETSc.
+
+    Refuses a system with a part that no fixed node holds (it would be singular), warns when the
+    largest principal strain exceeds 5%.
+    """
+    if bc.n_nodes != mesh.n_nodes:
+        raise VoxmodalError(f"boundary conditions are for {bc.n_nodes} nodes, mesh has "
+                            f"{mesh.n_nodes}")
+    loose = unheld_components(mesh, bc)
+    if loose:
+        desc = ", ".join(f"part {c} ({size} nodes)" for c, size in loose)
+        raise VoxmodalError(f"singular system: no fixed node holds {desc}; fix at least one "
+                            "node of every part")
+    seconds = {}
+    t0 = time.perf_counter()
+    if K is None:
+        K = stiffness(mesh, material)
+    seconds["assemble"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    Kff, f = reduce_system(K, bc)
+    ksp, solver = cholesky_solver(Kff)
+    seconds["factor"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    u_free = solve_with(ksp, f)
+    seconds["solve"] = time.perf_counter() - t0
+    ksp.getOperators()[0].destroy()
+    ksp.destroy()
+    norm_f = np.linalg.norm(f)
+    residual = float(np.linalg.norm(Kff @ u_free - f) / (norm_f if norm_f > 0 else 1.0))
+    u = bc.values.ravel().copy()
+    u[bc.free_dofs] = u_free
+    u = u.reshape(-1, 3)
+    max_strain = float(principal_strain_max(voxel_strains(mesh, u)).max())
+    if max_strain > STRAIN_WARNING:
+        warnings.warn(f"max strain {max_strain:.1%} exceeds {STRAIN_WARNING:.0%}: the linear "
+                      "(infinitesimal-strain) model is outside its validity; treat the "
+                      "deformation as qualitative", stacklevel=2)
+    return StaticResult(u, residual, max_strain, float(np.linalg.norm(u, axis=1).max()),
+                        solver, seconds)
