@@ -118,3 +118,23 @@ def select_nodes(mesh: VoxelMesh, region: Region | None = None, *, plane_axis: i
     else:
         raise VoxmodalError("select_nodes needs a region or plane_axis and at")
     return np.flatnonzero(hit)
+
+
+def line_of_action(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray) -> np.ndarray:
+    """Unit vector from the loaded nodes' centroid towards the fixed nodes' centroid."""
+    d = mesh.nodes[fixed].mean(axis=0) - mesh.nodes[loaded].mean(axis=0)
+    return d / np.linalg.norm(d)
+
+
+def attachment_conditions(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray,
+                          force: float, direction=None,
+                          weighting: str = "even") -> BoundaryConditions:
+    """Fix ``fixed`` nodes and pull the ``loaded`` nodes with a total ``force`` (N).
+
+    The default direction is the muscle's line of action (insertion towards origin), as a
+    contracting muscle pulls its insertion.
+    """
+    d = line_of_action(mesh, fixed, loaded) if direction is None else np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    return (BoundaryConditions.empty(mesh).fix(fixed)
+            .add_force(loaded, total=force * d, mesh=mesh, weighting=weighting))

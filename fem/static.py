@@ -57,6 +57,68 @@ def reduce_system(K: sp.spmatrix, bc: BoundaryConditions):
     return Kff, f
 
 
+class StaticSolver:
+    """K factored once with the fixed DOFs of ``bc`` eliminated; solve for many load cases.
+
+    Refuses a system with a part that no fixed node holds (it would be singular).
+    """
+
+    def __init__(self, mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
+                 K: sp.spmatrix | None = None):
+        if bc.n_nodes != mesh.n_nodes:
+            raise VoxmodalError(f"boundary conditions are for {bc.n_nodes} nodes, mesh has "
+                                f"{mesh.n_nodes}")
+        loose = unheld_components(mesh, bc)
+        if loose:
+            desc = ", ".join(f"part {c} ({size} nodes)" for c, size in loose)
+            raise VoxmodalError(f"singular system: no fixed node holds {desc}; fix at least "
+                                "one node of every part")
+        self.mesh, self.material, self.bc = mesh, material, bc
+        self.seconds: dict[str, float] = {}
+        t0 = time.perf_counter()
+        self.K = stiffness(mesh, material) if K is None else sp.csr_matrix(K)
+        self.seconds["assemble"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self.Kff, _ = reduce_system(self.K, bc)
+        self.ksp, self.solver = cholesky_solver(self.Kff)
+        self.seconds["factor"] = time.perf_counter() - t0
+
+    def solve(self, bc: BoundaryConditions | None = None) -> StaticResult:
+        """Solve for the forces and prescribed values of ``bc`` (same fixed DOFs)."""
+        bc = self.bc if bc is None else bc
+        if not np.array_equal(bc.fixed, self.bc.fixed):
+            raise VoxmodalError("load case fixes other DOFs than the factored system")
+        t0 = time.perf_counter()
+        _, f = reduce_system(self.K, bc)
+        u_free = solve_with(self.ksp, f)
+        seconds = {**self.seconds, "solve": time.perf_counter() - t0}
+        norm_f = np.linalg.norm(f)
+        residual = float(np.linalg.norm(self.Kff @ u_free - f) / (norm_f if norm_f > 0 else 1))
+        u = bc.values.ravel().copy()
+        u[bc.free_dofs] = u_free
+        u = u.reshape(-1, 3)
+        max_strain = float(principal_strain_max(voxel_strains(self.mesh, u)).max())
+        if max_strain > STRAIN_WARNING:
+            warnings.warn(f"max strain {max_strain:.1%} exceeds {STRAIN_WARNING:.0%}: the "
+                          "linear (infinitesimal-strain) model is outside its validity; treat "
+                          "the deformation as qualitative", stacklevel=2)
+        return StaticResult(u, residual, max_strain, float(np.linalg.norm(u, axis=1).max()),
+                            self.solver, seconds)
+
+    def close(self) -> None:
+        """Free the PETSc factorization."""
+        if self.ksp is not None:
+            self.ksp.getOperators()[0].destroy()
+            self.ksp.destroy()
+            self.ksp = None
+
+    def __enter__(self) -> StaticSolver:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def solve_static(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                  K: sp.spmatrix | None = None) -> StaticResult:
     """Solve K u = f with the fixed DOFs of ``bc`` eliminated; sparse Cholesky via PETSc.
@@ -64,37 +126,5 @@ def solve_static(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     Refuses a system with a part that no fixed node holds (it would be singular), warns when the
     largest principal strain exceeds 5%.
     """
-    if bc.n_nodes != mesh.n_nodes:
-        raise VoxmodalError(f"boundary conditions are for {bc.n_nodes} nodes, mesh has "
-                            f"{mesh.n_nodes}")
-    loose = unheld_components(mesh, bc)
-    if loose:
-        desc = ", ".join(f"part {c} ({size} nodes)" for c, size in loose)
-        raise VoxmodalError(f"singular system: no fixed node holds {desc}; fix at least one "
-                            "node of every part")
-    seconds = {}
-    t0 = time.perf_counter()
-    if K is None:
-        K = stiffness(mesh, material)
-    seconds["assemble"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    Kff, f = reduce_system(K, bc)
-    ksp, solver = cholesky_solver(Kff)
-    seconds["factor"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    u_free = solve_with(ksp, f)
-    seconds["solve"] = time.perf_counter() - t0
-    ksp.getOperators()[0].destroy()
-    ksp.destroy()
-    norm_f = np.linalg.norm(f)
-    residual = float(np.linalg.norm(Kff @ u_free - f) / (norm_f if norm_f > 0 else 1.0))
-    u = bc.values.ravel().copy()
-    u[bc.free_dofs] = u_free
-    u = u.reshape(-1, 3)
-    max_strain = float(principal_strain_max(voxel_strains(mesh, u)).max())
-    if max_strain > STRAIN_WARNING:
-        warnings.warn(f"max strain {max_strain:.1%} exceeds {STRAIN_WARNING:.0%}: the linear "
-                      "(infinitesimal-strain) model is outside its validity; treat the "
-                      "deformation as qualitative", stacklevel=2)
-    return StaticResult(u, residual, max_strain, float(np.linalg.norm(u, axis=1).max()),
-                        solver, seconds)
+    with StaticSolver(mesh, material, bc, K) as solver:
+        return solver.solve()

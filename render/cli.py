@@ -37,6 +37,12 @@ def add_volume_args(p: argparse.ArgumentParser) -> None:
                    help="refuse levels with voxels joined only by an edge or a vertex")
 
 
+def add_material_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--E", type=float, default=fem.material.MUSCLE_E, help="Young's modulus, Pa")
+    p.add_argument("--nu", type=float, default=fem.material.MUSCLE_NU, help="Poisson ratio")
+    p.add_argument("--rho", type=float, default=fem.material.MUSCLE_RHO, help="density, kg/m3")
+
+
 def load_hierarchy(args: argparse.Namespace) -> fem.Hierarchy:
     if args.volume is None:
         volume = fem.anconeus_phantom()
@@ -76,6 +82,45 @@ def cmd_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
+def static_rows(h: fem.Hierarchy, sizes, forces, material: fem.Material, direction=None):
+    """Solve the attachment load case at each LOD and force; one table row per solve."""
+    import warnings
+
+    rows, nonlinear = [], False
+    for s in sizes:
+        mesh = h[s]
+        fixed, loaded = h.region_nodes("origin", s), h.region_nodes("insertion", s)
+        base = fem.attachment_conditions(mesh, fixed, loaded, 1.0, direction)
+        with fem.StaticSolver(mesh, material, base) as solver:
+            for force in forces:
+                bc = fem.attachment_conditions(mesh, fixed, loaded, force, direction)
+                with warnings.catch_warnings(record=True):
+                    warnings.simplefilter("always")
+                    r = solver.solve(bc)
+                nonlinear |= r.max_strain > fem.static.STRAIN_WARNING
+                t = r.seconds
+                rows.append([f"{s}x", mesh.n_dofs, f"{force:g}", f"{1e3 * r.max_displacement:.4g}",
+                             f"{r.max_strain:.3g}", f"{r.residual:.1e}", r.solver,
+                             f"{t['assemble']:.2f}", f"{t['factor']:.2f}", f"{t['solve']:.3f}"])
+    return rows, nonlinear
+
+
+def cmd_static(args: argparse.Namespace) -> int:
+    h = load_hierarchy(args)
+    if not {"origin", "insertion"} <= set(h.regions):
+        raise fem.VoxmodalError("static needs 'origin' and 'insertion' regions (the phantom has "
+                                "them; for other volumes use a scene file)")
+    material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
+    rows, nonlinear = static_rows(h, args.lods, args.forces, material, args.direction)
+    print(format_table(["LOD", "DOF", "force N", "max |u| mm", "max strain", "residual",
+                        "solver", "assemble s", "factor s", "solve s"], rows))
+    if nonlinear:
+        print(f"note: strains above {fem.static.STRAIN_WARNING:.0%} — the paper's linear, "
+              "infinitesimal-strain theory does not hold at these loads for this material; "
+              "the displacements are those of the linear model, not of real tissue.")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     args.volume = None
     args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
@@ -95,6 +140,17 @@ def build_parser() -> argparse.ArgumentParser:
     add_volume_args(p)
     p.add_argument("--out", help="directory for mesh_<size>.vtu files")
     p.set_defaults(func=cmd_mesh)
+
+    p = sub.add_parser("static", help="static solve: origin fixed, force at the insertion")
+    add_volume_args(p)
+    p.add_argument("--lods", type=int, nargs="+", default=[16, 8, 4, 2],
+                   help="voxel sizes to solve (default 16 8 4 2)")
+    p.add_argument("--forces", type=float, nargs="+", default=[250.0, 500.0, 750.0, 1000.0],
+                   help="total forces in N (default: the paper's 250 500 750 1000)")
+    p.add_argument("--direction", type=float, nargs=3,
+                   help="force direction (default: the line of action, insertion to origin)")
+    add_material_args(p)
+    p.set_defaults(func=cmd_static)
 
     p = sub.add_parser("demo", help="the main job on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")

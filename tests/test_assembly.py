@@ -85,3 +85,17 @@ def test_petsc_round_trip(blob):
     assert mat.getBlockSize() == 3 and mat.isSymmetric(tol=1e-12)
     assert abs(from_petsc(mat) - K).max() == 0.0
     mat.destroy()
+
+
+def test_assembly_matches_scikit_fem(blob):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from skfem_reference import skfem_stiffness
+
+    mat = Material(E=3e5, nu=0.3)
+    lam, mu = mat.lame()
+    K_ref = skfem_stiffness(blob, float(lam), float(mu))
+    K = stiffness(blob, mat)
+    assert abs(K - K_ref).max() < 1e-10 * abs(K).max()

@@ -1,0 +1,56 @@
+"""Verification of eigenpairs: residuals, M-orthonormality, Rayleigh–Ritz clean-up."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+from scipy.sparse.linalg import norm as sparse_norm
+
+from fem import VoxmodalError
+
+#: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖ (the discretization's λ scale)
+RIGID_TOL = 1e-8
+
+
+def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
+    """Best eigenpairs of (K, M) in span(X): sorted λ and M-orthonormal vectors.
+
+    Makes near-degenerate pairs (e.g. two equal bending frequencies) exactly M-orthogonal.
+    """
+    KX, MX = K @ X, M @ X
+    H = X.T @ KX
+    G = X.T @ MX
+    lam, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return lam, X @ Y
+
+
+def residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, X: np.ndarray,
+              rigid: np.ndarray) -> np.ndarray:
+    """Relative residual per mode (see :class:`modal.ModalBasis`)."""
+    KX, MX = K @ X, M @ X
+    r = np.linalg.norm(KX - MX * lam, axis=0)
+    norm_k = sparse_norm(K, 1)
+    scale = np.where(rigid, norm_k * np.linalg.norm(X, axis=0),
+                     np.abs(lam) * np.linalg.norm(MX, axis=0))
+    return r / scale
+
+
+def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
+    scale = sparse_norm(K, 1) / sparse_norm(M, 1)
+    return np.abs(lam) <= RIGID_TOL * scale
+
+
+def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    """Check every pair; return (residuals, rigid mask) or raise naming the failing modes."""
+    rigid = rigid_mask(K, M, lam)
+    res = residuals(K, M, lam, X, rigid)
+    bad = np.flatnonzero(~(res <= tol))
+    if bad.size:
+        raise VoxmodalError(f"{bad.size} eigenpair(s) fail the residual check (tol {tol:g}): "
+                            f"modes {bad[:10].tolist()} with residuals {res[bad[:10]].tolist()}")
+    gram = X.T @ (M @ X)
+    ortho = np.abs(gram - np.eye(len(lam))).max() if len(lam) else 0.0
+    if ortho > ortho_tol:
+        raise VoxmodalError(f"modes are not M-orthonormal: max |ΦᵀMΦ − I| = {ortho:.2e}")
+    return res, rigid
