@@ -9,8 +9,8 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 
-#: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖ (the discretization's λ scale)
-RIGID_TOL = 1e-8
+#: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖, the round-off level of the λ scale
+RIGID_TOL = 1e-11
 
 
 def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):

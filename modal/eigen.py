@@ -23,6 +23,7 @@ from fem import VoxmodalError
 from fem.petsc import petsc_modules, to_petsc
 
 from .basis import ModalBasis
+from .block import block_krylov_modes
 from .cache import cache_key, load, save
 from .checks import rayleigh_ritz, verify
 
@@ -45,7 +46,9 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     K, M : sparse stiffness and mass (full DOF size)
     fixed_dofs : DOFs held at zero (eliminated)
     backend : ``"slepc"`` or ``"scipy"`` (``eigsh`` shift-invert, the baseline)
-    method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky) or ``"lobpcg"`` (+ GAMG)
+    method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky), ``"lobpcg"`` (+ GAMG), or
+        ``"block"``: block shift-invert Krylov on PETSc's factor (:mod:`modal.block`), best
+        warm-started from a coarser level's modes
     tol : solver convergence tolerance; every pair must then pass ``check_tol``
     options : extra PETSc options without prefix, e.g. ``{"eps_ncv": 80}`` → ``-modal_eps_ncv``
     initial_space : (n_dofs, j) vectors to start from (e.g. coarse modes prolonged)
@@ -91,7 +94,9 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     want = n_modes if n_modes is not None else 12
     while True:
         want = min(want, len(free) - 1)
-        if backend == "slepc":
+        if backend == "slepc" and method == "block":
+            lam, X, meta = block_krylov_modes(Kff, Mff, want, X0, shift, check_tol)
+        elif backend == "slepc":
             lam, X, meta = _slepc(Kff, Mff, want, tol, shift, method, options, X0, coordinates,
                                   fixed)
         elif backend == "scipy":

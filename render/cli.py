@@ -121,6 +121,69 @@ def cmd_static(args: argparse.Namespace) -> int:
     return 0
 
 
+def split_petsc_options(argv: list[str]) -> tuple[list[str], dict]:
+    """Take ``-modal_*`` PETSc/SLEPc options (and their values) out of ``argv``.
+
+    >>> split_petsc_options(["modes", "-modal_eps_ncv", "80", "--lod", "2"])
+    (['modes', '--lod', '2'], {'eps_ncv': '80'})
+    """
+    rest, opts, i = [], {}, 0
+    while i < len(argv):
+        token = argv[i]
+        if token.startswith("-modal_"):
+            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("-")
+            opts[token[len("-modal_"):]] = argv[i + 1] if has_value else ""
+            i += 2 if has_value else 1
+        else:
+            rest.append(token)
+            i += 1
+    return rest, opts
+
+
+def solve_modes(h: fem.Hierarchy, size: int, material: fem.Material, args, options: dict):
+    import modal
+
+    mesh = h[size]
+    K, M = fem.assemble(mesh, material)
+    fixed = (fem.BoundaryConditions.empty(mesh).fix(h.region_nodes("origin", size)).fixed_dofs
+             if "origin" in h.regions and not args.free else None)
+    return mesh, modal.eigenmodes(K, M, args.n_modes, max_freq_hz=args.max_freq,
+                                  fixed_dofs=fixed, backend=args.backend, method=args.method,
+                                  options=options, coordinates=mesh.nodes,
+                                  cache_dir=None if args.no_cache else args.cache_dir)
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    import resource
+
+    options = args.petsc
+    if args.n_modes is None and args.max_freq is None:
+        args.n_modes = 20
+    h = load_hierarchy(args)
+    material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
+    mesh, basis = solve_modes(h, args.lod, material, args, options)
+    rows = [[i + 1, f"{f:.5g}", f"{w:.5g}", f"{r:.1e}", "rigid" if i < basis.n_rigid else ""]
+            for i, (f, w, r) in enumerate(zip(basis.freq_hz, basis.omega, basis.residuals))]
+    print(format_table(["mode", "freq Hz", "omega rad/s", "residual", ""], rows))
+    meta = basis.meta
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    print(f"LOD {args.lod}x: {meta['n_free_dofs']} free DOF; {meta['backend']} "
+          f"{meta.get('eps_type', meta['method'])}/{meta.get('st_type', '')}/"
+          f"{meta.get('factor', '')}; converged {meta.get('n_converged')} in "
+          f"{meta.get('iterations', '-')} iterations; {meta['total_seconds']:.2f} s; "
+          f"cache {meta.get('cache', 'off')}; peak memory {peak:.2f} GB")
+    if args.out:
+        from modal.cache import save
+
+        out = Path(args.out)
+        save(basis, out / f"modes_{args.lod}.npz", key="voxmodal modes output")
+        vectors = {f"mode_{i + 1:03d}": basis.vectors[:, i].reshape(-1, 3)
+                   for i in range(basis.n_modes)}
+        fem.write_vtu(mesh, out / f"modes_{args.lod}.vtu", point_data=vectors)
+        print(f"wrote {out}/modes_{args.lod}.npz and .vtu ({basis.n_modes} mode shapes)")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     args.volume = None
     args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
@@ -152,6 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
     add_material_args(p)
     p.set_defaults(func=cmd_static)
 
+    p = sub.add_parser("modes", help="lowest eigenmodes of one LOD (SLEPc)",
+                       epilog="Any further -modal_eps_* / -modal_st_* option goes to SLEPc.")
+    add_volume_args(p)
+    p.add_argument("--lod", type=int, default=4, help="voxel size of the level (default 4)")
+    band = p.add_mutually_exclusive_group()
+    band.add_argument("--n-modes", type=int, help="number of modes (default 20)")
+    band.add_argument("--max-freq", type=float, help="all modes below this frequency, Hz")
+    p.add_argument("--backend", choices=["slepc", "scipy"], default="slepc")
+    p.add_argument("--method", choices=["krylovschur", "lobpcg"], default="krylovschur")
+    p.add_argument("--free", action="store_true", help="no fixed nodes (free-free body)")
+    p.add_argument("--cache-dir", default=".voxmodal-cache", help="mode cache directory")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--out", help="directory for modes_<lod>.npz and modes_<lod>.vtu")
+    add_material_args(p)
+    p.set_defaults(func=cmd_modes, accepts_petsc=True)
+
     p = sub.add_parser("demo", help="the main job on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=cmd_demo)
@@ -159,7 +238,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    rest, petsc = split_petsc_options(sys.argv[1:] if argv is None else list(argv))
+    args = parser.parse_args(rest)
+    if petsc and not getattr(args, "accepts_petsc", False):
+        parser.error(f"PETSc options {sorted(petsc)} are only for `voxmodal modes`")
+    args.petsc = petsc
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -146,3 +146,25 @@ def test_cache_hit_is_identical_and_tampering_is_caught(small_beam, tmp_path, ca
 def _stored_checksum(path):
     with np.load(path) as data:
         return str(data["checksum"])
+
+
+def test_block_solver_warm_started_from_the_coarse_level():
+    from fem import build_hierarchy
+
+    h = build_hierarchy(np.ones((12, 4, 4), bool), sizes=(2, 1), spacing=0.0025)
+    fine, coarse = h[1], h[2]
+    mat = Material(E=1e6, nu=0.3, rho=1000.0)
+    K, M = assemble(fine, mat)
+    Kc, Mc = assemble(coarse, mat)
+    x0 = fine.nodes[:, 0].min()
+    fixed = BoundaryConditions.empty(fine).fix(select_nodes(fine, plane_axis=0, at=x0))
+    fixed_c = BoundaryConditions.empty(coarse).fix(select_nodes(coarse, plane_axis=0, at=x0))
+    cb = modal.eigenmodes(Kc, Mc, 8, fixed_dofs=fixed_c.fixed_dofs)
+    X0 = modal.prolong_modes(h, cb, 2, 1, fixed.fixed_dofs)
+    warm = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs, method="block",
+                            initial_space=X0)
+    ref = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs)
+    cold = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs, method="block")
+    np.testing.assert_allclose(warm.omega, ref.omega, rtol=1e-9)
+    np.testing.assert_allclose(cold.omega, ref.omega, rtol=1e-9)
+    assert warm.meta["restarts"] < cold.meta["restarts"]
