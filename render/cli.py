@@ -184,6 +184,61 @@ def cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+def phantom_problem(h: fem.Hierarchy, size: int, material: fem.Material):
+    """Mesh, K, M, fixed DOFs, loaded nodes and the unit line-of-action load pattern."""
+    if not {"origin", "insertion"} <= set(h.regions):
+        raise fem.VoxmodalError("this needs 'origin' and 'insertion' regions (the phantom has "
+                                "them; for other volumes use a scene file)")
+    mesh = h[size]
+    fixed, loaded = h.region_nodes("origin", size), h.region_nodes("insertion", size)
+    bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0)
+    K, M = fem.assemble(mesh, material)
+    return mesh, K, M, bc.fixed_dofs, loaded, bc.forces.ravel()
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    import json
+    import time as _time
+
+    import modal
+    from modal.compare import compare, converged_reference
+
+    h = load_hierarchy(args)
+    material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
+    mesh, K, M, fixed, loaded, pattern = phantom_problem(h, args.lod, material)
+    excitation = modal.Excitation(pattern, (modal.Step(args.force),))
+    t0 = _time.perf_counter()
+    basis = modal.eigenmodes(K, M, max(args.modes), fixed_dofs=fixed,
+                             cache_dir=None if args.no_cache else args.cache_dir)
+    modes_s = _time.perf_counter() - t0
+    print(f"LOD {args.lod}x, {mesh.n_dofs} DOF: {basis.n_modes} modes in {modes_s:.1f} s "
+          f"(cache {basis.meta.get('cache')}), up to {basis.freq_hz[-1]:.1f} Hz")
+    ref, change, ref_s, ref_dt = converged_reference(K, M, fixed, excitation, args.duration,
+                                                     args.dt, args.alpha, args.beta)
+    print(f"reference: Newmark dt = {ref_dt:.3g} s, halving changes it by {change:.2e}, "
+          f"{ref_s:.2f} s")
+    rows = compare(K, M, fixed, basis, excitation, ref, ref_s, loaded, args.modes, args.alpha,
+                   args.beta)
+    print(format_table(["modes", "static corr.", "rel. L2 error", "max err loaded (rel.)",
+                        "time s", "speed-up"],
+                       [[r.n_modes, "yes" if r.static_correction else "no",
+                         f"{r.relative_l2_error:.2e}", f"{r.max_error_loaded:.2e}",
+                         f"{r.seconds:.4f}", f"{r.speedup:.0f}x"] for r in rows]))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        record = {"lod": args.lod, "dofs": mesh.n_dofs, "modes_seconds": modes_s,
+                  "reference": {"method": "newmark", "dt": ref_dt, "halving_change": change,
+                                "seconds": ref_s},
+                  "rows": [r.__dict__ for r in rows]}
+        (out / "compare.json").write_text(json.dumps(record, indent=2))
+        from .plots import plot_error_vs_time
+
+        plot_error_vs_time(rows, ref_s, out / "compare.png")
+        print(f"wrote {out}/compare.json and compare.png")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     args.volume = None
     args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
@@ -230,6 +285,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for modes_<lod>.npz and modes_<lod>.vtu")
     add_material_args(p)
     p.set_defaults(func=cmd_modes, accepts_petsc=True)
+
+    p = sub.add_parser("compare", help="modal superposition against direct integration")
+    add_volume_args(p)
+    p.add_argument("--lod", type=int, default=4, help="voxel size simulated (default 4)")
+    p.add_argument("--force", type=float, default=1.0, help="sudden force at the insertion, N")
+    p.add_argument("--duration", type=float, default=0.5, help="simulated time, s")
+    p.add_argument("--dt", type=float, default=2e-3, help="output step and first reference step")
+    p.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 50, 100])
+    p.add_argument("--alpha", type=float, default=1.0, help="Rayleigh mass coefficient, 1/s")
+    p.add_argument("--beta", type=float, default=1e-4, help="Rayleigh stiffness coefficient, s")
+    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--out", help="directory for compare.json and compare.png")
+    add_material_args(p)
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("demo", help="the main job on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")
