@@ -60,20 +60,27 @@ def static_capture(K: sp.spmatrix, basis: ModalBasis, patterns: np.ndarray,
 class ModalModel:
     """A modal basis, damping and (optional) static correction, ready to simulate.
 
-    ``nodes`` restricts reconstruction to those nodes (e.g. the rendered surface).
+    Reconstruction covers all nodes, or only ``nodes`` (e.g. the rendered surface), or the
+    rows of ``output``: a sparse (n_out, n_nodes) interpolation onto another mesh (a finer
+    level's surface, say, from :func:`fem.prolongation_matrix`). Output vectors are formed once.
     """
 
     def __init__(self, basis: ModalBasis, excitation: Excitation, alpha: float = 0.0,
                  beta: float = 0.0, K: sp.spmatrix | None = None, fixed_dofs=None,
-                 static_correction: bool = False, nodes=None, dtype=np.float64):
+                 static_correction: bool = False, nodes=None, dtype=np.float64,
+                 output: sp.spmatrix | None = None):
         self.basis = basis
         self.excitation = excitation
         self.c = modal_damping(basis.omega, alpha, beta)
         self.modal_patterns = basis.vectors.T @ excitation.patterns    # (k, p)
         self.nodes = None if nodes is None else np.asarray(nodes, dtype=np.int64)
-        dofs = (slice(None) if self.nodes is None
-                else (3 * self.nodes[:, None] + np.arange(3)).ravel())
-        self.Phi = np.ascontiguousarray(basis.vectors[dofs], dtype=dtype)
+        if output is None and self.nodes is not None:
+            n_nodes = basis.vectors.shape[0] // 3
+            output = sp.csr_matrix((np.ones(len(self.nodes)), (np.arange(len(self.nodes)),
+                                                                self.nodes)),
+                                   shape=(len(self.nodes), n_nodes))
+        self._out = None if output is None else sp.kron(output, sp.identity(3), format="csr")
+        self.Phi = np.ascontiguousarray(self._to_output(basis.vectors), dtype=dtype)
         self.correction = None
         self.capture = None
         if static_correction:
@@ -81,8 +88,11 @@ class ModalModel:
                 raise VoxmodalError("static correction needs K and the fixed DOFs")
             R = static_correction_vectors(K, basis, excitation.patterns, fixed_dofs)
             self.capture = static_capture(K, basis, excitation.patterns, R)
-            self.correction = np.ascontiguousarray(R[dofs], dtype=dtype)
+            self.correction = np.ascontiguousarray(self._to_output(R), dtype=dtype)
         self.dtype = dtype
+
+    def _to_output(self, vectors: np.ndarray) -> np.ndarray:
+        return vectors if self._out is None else self._out @ vectors
 
     def modal_forces(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         amps = self.excitation.amplitudes(times)

@@ -9,6 +9,8 @@ import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+import numpy as np
+
 import fem
 
 from .table import format_table
@@ -239,6 +241,120 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    from . import scene
+    from .resample import resample_deformed
+    from .study import attachments, auto_scale, static_series
+    from .surface import Surface
+
+    h = load_hierarchy(args)
+    out = Path(args.out)
+    material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
+    written = []
+    if "wireframe" in args.what:
+        scene.wireframe_lods([h[s] for s in h.sizes], out / "lods_wireframe.png", view=args.view)
+        written.append("lods_wireframe.png")
+    series = None
+    if {"static", "volume"} & set(args.what):
+        series = static_series(h, [0.0, *args.forces], material, args.simulate, args.show)
+        shown = h[args.show]
+        scale = args.scale or auto_scale(series.displacements, shown)
+        print(f"static: simulated at {args.simulate}x, shown at {args.show}x "
+              f"({series.extrapolated_nodes} shown nodes extrapolated); display scale ×{scale:.3g}")
+    if "static" in args.what:
+        shown = h[args.show]
+        surface = Surface.of(shown)
+        if args.quantity == "von_mises" and args.show != args.simulate:
+            raise fem.VoxmodalError("von Mises colouring needs --show equal to --simulate "
+                                    "(stresses live on the simulated bricks)")
+        scalars = [fem.displacement_magnitude(u) for u in series.displacements]
+        name = "|u| (m)"
+        if args.quantity == "von_mises":
+            scalars = [_nodal(shown, fem.von_mises(shown, material, u))
+                       for u in series.displacements]
+            name = "von Mises (Pa)"
+        fixed, loaded = attachments(h, args.show)
+        titles = [f"{f:g} N" for f in series.forces]
+        scene.deformed_panels(surface, series.displacements, titles, scalars, fixed, loaded,
+                              out / "static_forces.png", view=args.view, scale=scale,
+                              scalar_name=name)
+        written.append("static_forces.png")
+    if "volume" in args.what:
+        if args.show != 1:
+            raise fem.VoxmodalError("volume rendering resamples the 1x density: use --show 1")
+        seg = fem.segment(fem.anconeus_phantom() if args.volume is None else _volume(args))
+        image, origin, secs = resample_deformed(seg.density, h[1],
+                                                scale * series.displacements[-1])
+        print(f"volume: resampled {image.size:,} voxels in {secs:.2f} s")
+        scene.volume_render(image, origin, h[1].h, out / "volume.png", view=args.view)
+        written.append("volume.png")
+    if "modes" in args.what:
+        import modal
+
+        mesh = h[args.simulate]
+        fixed, _ = attachments(h, args.simulate)
+        K, M = fem.assemble(mesh, material)
+        bc = fem.BoundaryConditions.empty(mesh).fix(fixed)
+        basis = modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs, cache_dir=args.cache_dir)
+        from .study import map_to
+
+        shown = h[args.show]
+        vectors = np.stack([map_to(h, basis.vectors[:, i].reshape(-1, 3), args.simulate,
+                                   args.show)[0].ravel() for i in range(basis.n_modes)], axis=1)
+        scene.mode_grid(Surface.of(shown), vectors, basis.freq_hz, out / "modes.png",
+                        view=args.view)
+        written.append("modes.png")
+    print("wrote " + ", ".join(f"{out}/{w}" for w in written))
+    return 0
+
+
+def _nodal(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
+    """Average of the adjacent voxels' values at each node."""
+    total = np.bincount(mesh.elements.ravel(), np.repeat(per_voxel, 8), mesh.n_nodes)
+    count = np.bincount(mesh.elements.ravel(), minlength=mesh.n_nodes)
+    return total / count
+
+
+def _volume(args):
+    spacing = args.spacing[0] if args.spacing and len(args.spacing) == 1 else args.spacing
+    return fem.read_volume(args.volume, spacing=spacing, shape=args.shape, dtype=args.dtype,
+                           surface_spacing=args.surface_spacing)
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    import modal
+
+    from .backend import has_display
+    from .playback import play_interactive, play_offscreen, playback_model
+
+    h = load_hierarchy(args)
+    material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
+    mesh, K, M, fixed, loaded, pattern = phantom_problem(h, args.simulate, material)
+    basis = modal.eigenmodes(K, M, args.n_modes, fixed_dofs=fixed,
+                             cache_dir=None if args.no_cache else args.cache_dir)
+    history = modal.Sinusoid(args.force / 2, args.freq, offset=args.force / 2, phase=-np.pi / 2)
+    excitation = modal.Excitation(pattern, (history,))
+    model, surface = playback_model(h, args.simulate, args.show, basis, excitation, args.alpha,
+                                    args.beta)
+    scale = args.scale or 1.0
+    if args.interactive:
+        if not has_display():
+            raise fem.VoxmodalError("--interactive needs a display; without one, play writes "
+                                    "a movie (--out)")
+        play_interactive(model, surface, args.dt, scale, 2 * args.force)
+        return 0
+    times = args.dt * np.arange(args.frames)
+    out = Path(args.out)
+    stats = play_offscreen(model, surface, times, out / f"play.{args.format}", scale,
+                           view=args.view)
+    print(f"simulated at {args.simulate}x with {stats.n_modes} modes, shown at {args.show}x "
+          f"({stats.surface_points} surface points, float32)")
+    print(f"simulation + reconstruction: {stats.batch_fps:,.0f} frames/s batched, "
+          f"{stats.stream_fps:,.0f} frames/s streamed; rendering: {stats.render_fps:.1f} "
+          f"frames/s; wrote {out}/play.{args.format} ({stats.frames} frames)")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     args.volume = None
     args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
@@ -300,6 +416,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="directory for compare.json and compare.png")
     add_material_args(p)
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("render", help="pictures: LOD wireframes, static forces, volume, modes")
+    add_volume_args(p)
+    p.add_argument("--what", nargs="+", default=["wireframe", "static", "modes"],
+                   choices=["wireframe", "static", "volume", "modes"])
+    p.add_argument("--simulate", type=int, default=4, help="LOD simulated (default 4)")
+    p.add_argument("--show", type=int, default=2, help="LOD shown (default 2)")
+    p.add_argument("--forces", type=float, nargs="+", default=[250.0, 500.0, 750.0, 1000.0])
+    p.add_argument("--quantity", choices=["displacement", "von_mises"], default="displacement")
+    p.add_argument("--view", choices=["xy", "xz", "yz", "iso"], default="iso")
+    p.add_argument("--scale", type=float, help="display scale of displacements (default auto)")
+    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    p.add_argument("--out", default="out", help="output directory")
+    add_material_args(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("play", help="real-time playback from reduced modes")
+    add_volume_args(p)
+    p.add_argument("--simulate", type=int, default=4, help="LOD simulated (default 4)")
+    p.add_argument("--show", type=int, default=2, help="LOD shown (default 2)")
+    p.add_argument("--n-modes", type=int, default=20)
+    p.add_argument("--force", type=float, default=0.05, help="peak force at the insertion, N")
+    p.add_argument("--freq", type=float, default=2.0, help="load frequency, Hz")
+    p.add_argument("--dt", type=float, default=1 / 30, help="frame step, s")
+    p.add_argument("--frames", type=int, default=90)
+    p.add_argument("--alpha", type=float, default=1.0)
+    p.add_argument("--beta", type=float, default=1e-4)
+    p.add_argument("--scale", type=float, help="display scale of displacements (default 1)")
+    p.add_argument("--view", choices=["xy", "xz", "yz", "iso"], default="iso")
+    p.add_argument("--format", choices=["gif", "mp4"], default="gif")
+    p.add_argument("--interactive", action="store_true", help="a window with a force slider")
+    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--out", default="out")
+    add_material_args(p)
+    p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("demo", help="the main job on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")

@@ -51,8 +51,8 @@ def add_deformed_surface(plotter, surface: Surface, displacement=None, scalars=N
     actor = plotter.add_mesh(poly, scalars=scalar_name if data else None, color=None if data
                              else color, cmap=cmap, clim=clim, smooth_shading=False,
                              show_scalar_bar=show_scalar_bar and bool(data))
-    if show_outline:
-        plotter.add_mesh(surface.polydata(), style="wireframe", color="grey", opacity=0.25)
+    if show_outline:  # the undeformed body, as a faint ghost
+        plotter.add_mesh(surface.polydata(), color="lightgrey", opacity=0.25)
     return actor, poly
 
 
@@ -111,9 +111,11 @@ def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], title
                              scalar_name, scale, clim, show_outline=True,
                              show_scalar_bar=i == len(displacements) - 1)
         if fixed is not None:
-            add_points(plotter, surface.mesh, fixed, FIXED_COLOR, u * scale, 6)
+            add_points(plotter, surface.mesh, _on_surface(surface, fixed), FIXED_COLOR,
+                       u * scale, 4)
         if loaded is not None:
-            add_points(plotter, surface.mesh, loaded, LOADED_COLOR, u * scale, 6)
+            add_points(plotter, surface.mesh, _on_surface(surface, loaded), LOADED_COLOR,
+                       u * scale, 4)
         plotter.add_text(titles[i], font_size=8, color="black")
         frame_camera(plotter, bounds, view)
     img = screenshot(plotter, path)
@@ -122,18 +124,19 @@ def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], title
 
 
 def volume_render(image: np.ndarray, origin, spacing, path=None, window_size=(800, 600),
-                  view="xy", iso: float | None = 0.5, opacity="sigmoid") -> np.ndarray:
+                  view="xy", iso: float | None = 0.5,
+                  opacity=(0.0, 0.02, 0.06, 0.12, 0.2)) -> np.ndarray:
     """Ray-cast the resampled density and (optionally) overlay a smoothed isosurface."""
     pv = pyvista()
     grid = pv.ImageData(dimensions=image.shape, spacing=tuple(spacing), origin=tuple(origin))
     grid.point_data["density"] = np.asarray(image, np.float32).ravel(order="F")
     plotter = make_plotter(window_size=window_size)
-    plotter.add_volume(grid, scalars="density", cmap="bone", opacity=opacity, clim=(0, 1),
-                       show_scalar_bar=False)
+    plotter.add_volume(grid, scalars="density", cmap="magma", opacity=list(opacity),
+                       clim=(0, 1), show_scalar_bar=False)
     if iso is not None:
         surf = grid.contour([iso], scalars="density").smooth(n_iter=30)
         if surf.n_points:
-            plotter.add_mesh(surf, color="indianred", opacity=0.35)
+            plotter.add_mesh(surf, color="indianred", opacity=0.2)
     frame_camera(plotter, grid.bounds, view)
     img = screenshot(plotter, path)
     plotter.close()
@@ -171,11 +174,12 @@ def mode_grid(surface: Surface, vectors: np.ndarray, freqs_hz: np.ndarray, path=
 
 
 def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale: float = 1.0,
-            fps: int = 20, window_size=(640, 480), view="xy", clim=None) -> list[np.ndarray]:
+            fps: int = 20, window_size=(640, 480), view="xy", clim=None,
+            capture: bool = True) -> list[np.ndarray]:
     """Write a GIF or MP4 (by extension) of surface displacement ``frames`` (T, n_points, 3).
 
     The camera is framed once on every frame's extent, so the muscle does not jump.
-    Returns the rendered images.
+    Returns the rendered images (when ``capture``).
     """
     from fem.atomic import atomic_path
 
@@ -197,9 +201,14 @@ def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale
             poly.points = surface.points(f, scale)
             poly.point_data["|u| (m)"] = m
             plotter.write_frame()
-            images.append(plotter.screenshot(None, return_img=True))
+            if capture:
+                images.append(plotter.screenshot(None, return_img=True))
         plotter.close()
     return images
+
+
+def _on_surface(surface: Surface, nodes) -> np.ndarray:
+    return np.intersect1d(np.asarray(nodes), surface.nodes)
 
 
 def _bounds(points: np.ndarray):
