@@ -16,7 +16,7 @@ from .io import read_volume, voxelize_surface, write_volume
 from .locate import locate
 from .material import MUSCLE, Material
 from .mesh import HEX_CORNERS, VoxelMesh
-from .phantom import anconeus_phantom
+from .phantom import anconeus_phantom, inclusion_phantom
 from .post import displacement_magnitude, principal_strain_max, von_mises, voxel_strains
 from .regions import Box, HalfSpace, Region, Sphere
 from .segment import Segmentation, largest_component, segment
@@ -28,7 +28,7 @@ from .vtu import write_vtu
 __all__ = [
     "Box", "BoundaryConditions", "HEX_CORNERS", "HalfSpace", "Hierarchy", "MUSCLE", "Material",
     "MeshCheck", "Region", "Segmentation", "Sphere", "StaticResult", "StaticSolver", "Volume",
-    "VoxelMesh", "VoxmodalError", "anconeus_phantom", "area_weights", "assemble",
+    "VoxelMesh", "VoxmodalError", "anconeus_phantom", "inclusion_phantom", "area_weights", "assemble",
     "attachment_conditions", "block_mean", "boundary_faces", "build_hierarchy", "check_mask",
     "displacement_magnitude", "element_stiffness", "lame_matrices", "largest_component",
     "line_of_action", "locate", "lumped_mass_vector", "principal_strain_max",

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .regions import Box
+from .regions import Box, Sphere
 from .volume import Volume
 
 SHAPE = (140, 220, 71)
@@ -72,3 +72,27 @@ def anconeus_phantom(**params) -> Volume:
     }
     return Volume(anconeus_density(**params), (h, h, h), (0.0, 0.0, 0.0), regions,
                   source="anconeus_phantom")
+
+
+def inclusion_phantom(shape=(48, 40, 32), spacing: float = 1.0e-3) -> Volume:
+    """A non-muscle example: an ellipsoidal organ-like body with a stiff spherical inclusion.
+
+    Regions: ``base`` (the bottom 3 mm, held), ``top`` (the top 3 mm, loaded) and
+    ``inclusion`` (a sphere of radius 6 mm off-centre: e.g. a tumour, ten times stiffer).
+    """
+    ni, nj, nk = shape
+    i, j, k = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in shape), indexing="ij")
+    c = np.array(shape, dtype=np.float32) / 2
+    r = np.array([0.42 * ni, 0.42 * nj, 0.45 * nk], dtype=np.float32)
+    d = np.sqrt(((i - c[0]) / r[0]) ** 2 + ((j - c[1]) / r[1]) ** 2 + ((k - c[2]) / r[2]) ** 2)
+    density = (0.5 * (1.0 - np.tanh((d - 1.0) * 8.0))).astype(np.float32)
+    h = spacing
+    big = 1.0
+    bottom = (c[2] - r[2]) * h
+    top = (c[2] + r[2]) * h
+    regions = {
+        "base": Box((-big, -big, -big), (big, big, bottom + 3e-3)),
+        "top": Box((-big, -big, top - 3e-3), (big, big, big)),
+        "inclusion": Sphere(tuple(float(x) for x in (c + [4.0, 3.0, 2.0]) * h), 6e-3),
+    }
+    return Volume(density, (h, h, h), (0.0, 0.0, 0.0), regions, source="inclusion_phantom")

@@ -355,6 +355,20 @@ def cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from .pipeline import Scene
+
+    path = Path(args.scene) if args.scene else DEFAULT_SCENE
+    scene = Scene.from_toml(path)
+    print(f"scene {path} ({scene.spec['name']})")
+    results = scene.run(cache_dir=args.cache_dir, use_cache=not args.no_cache, out_dir=args.out)
+    print(f"wrote {len(results.outputs)} files to {args.out or scene.spec['output']['dir']}")
+    return 0
+
+
+DEFAULT_SCENE = Path(__file__).parent / "scenes" / "default.toml"
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     args.volume = None
     args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
@@ -452,6 +466,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out")
     add_material_args(p)
     p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("run", help="run a scene file (default: the bundled default scene)")
+    p.add_argument("scene", nargs="?", help="scene .toml (default: render/scenes/default.toml)")
+    p.add_argument("--out", help="output directory (default: the scene's output.dir)")
+    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("demo", help="the main job on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")
