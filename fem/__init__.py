@@ -28,8 +28,9 @@ from .vtu import write_vtu
 __all__ = [
     "Box", "BoundaryConditions", "HEX_CORNERS", "HalfSpace", "Hierarchy", "MUSCLE", "Material",
     "MeshCheck", "Region", "Segmentation", "Sphere", "StaticResult", "StaticSolver", "Volume",
-    "VoxelMesh", "VoxmodalError", "anconeus_phantom", "inclusion_phantom", "area_weights", "assemble",
+    "VoxelMesh", "VoxmodalError", "anconeus_phantom", "area_weights", "assemble",
     "attachment_conditions", "block_mean", "boundary_faces", "build_hierarchy", "check_mask",
+    "inclusion_phantom",
     "displacement_magnitude", "element_stiffness", "lame_matrices", "largest_component",
     "line_of_action", "locate", "lumped_mass_vector", "principal_strain_max",
     "prolongation_matrix", "rayleigh_damping", "read_volume", "segment", "select_nodes",

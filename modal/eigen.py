@@ -168,15 +168,21 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed):
     if X0 is not None:
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
     opts = PETSc.Options()
-    for key, value in (options or {}).items():
-        opts.setValue(PREFIX + key.lstrip("-"), value)
-    eps.setOptionsPrefix(PREFIX)
-    eps.setFromOptions()
-    eps.solve()
+    keys = [PREFIX + key.lstrip("-") for key in (options or {})]
+    for key, value in zip(keys, (options or {}).values()):
+        opts.setValue(key, value)
+    try:
+        eps.setOptionsPrefix(PREFIX)
+        eps.setFromOptions()
+        eps.solve()
+    finally:
+        for key in keys:  # options are global in PETSc: never let one leak into later solves
+            opts.delValue(key)
     nconv = eps.getConverged()
     its = eps.getIterationNumber()
     if nconv < k:
-        eps.destroy()
+        for obj in (eps, A, B):
+            obj.destroy()
         raise VoxmodalError(f"SLEPc converged {nconv} of {k} requested modes in {its} "
                             "iterations; loosen tol or raise -modal_eps_max_it / -modal_eps_ncv")
     vr, _ = A.createVecs()
@@ -195,8 +201,6 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed):
             "options": {PREFIX + k: v for k, v in (options or {}).items()}}
     for obj in (vr, eps, A, B):
         obj.destroy()
-    for key in options or {}:
-        opts.delValue(PREFIX + key.lstrip("-"))
     return lam[order], X[:, order], meta
 
 

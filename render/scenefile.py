@@ -62,7 +62,7 @@ SCHEMA: dict = {
     "analysis": {
         "static": (dict, None, None),       # {forces = [...]}
         "modes": (dict, None, None),        # {n = 20} or {max_freq_hz = 100}
-        "dynamics": (dict, None, None),     # {duration, dt, alpha, beta, n_modes, static_correction}
+        "dynamics": (dict, None, None),     # {duration, dt, alpha, beta, n_modes, ...}
         "reference": (dict, None, None),    # {method = "newmark" | "paper" | "central"}
         "compare": (dict, None, None),      # {modes = [5, 10, 20]}
         "playback": (dict, None, None),     # {frames = 90}
