@@ -22,8 +22,6 @@ the 600-column space costs more than the block solves save at this size, and its
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
@@ -33,8 +31,9 @@ from fem.petsc import cholesky_solver, petsc_modules
 
 from .checks import residuals, rigid_mask
 
-DEPTH = int(os.environ.get("VOXD", 3))
-EXTRA = float(os.environ.get("VOXE", 0.2))
+DEPTH = 10     # block Krylov depth per restart: 2× LOD, 50 warm modes converge in 1 restart
+EXTRA = 0.2    # extra block columns, as a fraction of the wanted modes
+MEMORY_LIMIT_GB = 6.0
 
 
 class BlockSolver:
@@ -93,6 +92,10 @@ def block_krylov_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | 
         raise VoxmodalError("the block solver needs a diagonal (lumped) mass matrix")
     root = np.sqrt(m)
     b = k + (extra if extra is not None else max(8, int(EXTRA * k)))
+    need_gb = 4 * n * b * depth * 8 / 1024**3  # Krylov basis, its image, and their copies
+    if need_gb > MEMORY_LIMIT_GB:
+        raise VoxmodalError(f"block solver would need about {need_gb:.1f} GB for a {n}-DOF "
+                            f"space of {b}×{depth} vectors; use method='krylovschur'")
     rng = np.random.default_rng(seed)
     start = rng.standard_normal((n, b))
     if X0 is not None:

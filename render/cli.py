@@ -370,12 +370,9 @@ DEFAULT_SCENE = Path(__file__).parent / "scenes" / "default.toml"
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    args.volume = None
-    args.sizes = list(fem.hierarchy.DEFAULT_SIZES)
-    args.sigma, args.threshold, args.strict = 1.0, 0.5, False
-    args.spacing = args.shape = args.dtype = args.surface_spacing = None
-    print("voxmodal demo: the bundled anconeus phantom\n")
-    return cmd_mesh(args)
+    """The main job: the default scene on the bundled phantom (same as `voxmodal run`)."""
+    args.scene = None
+    return cmd_run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -474,8 +471,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="recompute every stage")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("demo", help="the main job on the bundled phantom")
+    p = sub.add_parser("demo", help="the main job: the default scene on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")
+    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
     p.set_defaults(func=cmd_demo)
     return parser
 
