@@ -41,11 +41,30 @@ def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
     return np.abs(lam) <= RIGID_TOL * scale
 
 
-def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
-    """Check every pair; return (residuals, rigid mask) or raise naming the failing modes."""
+def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
+    """The residual that round-off alone leaves, per mode: 64 ε ‖|K||φ|‖ on the same scale.
+
+    The lowest modes of a fine, soft mesh have λ many orders below ‖K‖/‖M‖; forming Kφ then
+    loses more digits than the relative residual can show, so no solver can go below this.
+    """
+    absK = abs(sp.csr_matrix(K))
+    floor = 64 * np.finfo(float).eps * np.linalg.norm(absK @ np.abs(X), axis=0)
+    MX = M @ X
+    scale = np.where(rigid, sparse_norm(K, 1) * np.linalg.norm(X, axis=0),
+                     np.abs(lam) * np.linalg.norm(MX, axis=0))
+    return floor / scale
+
+
+def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10):
+    """Check every pair; return (residuals, rigid mask, floors) or raise naming the failures.
+
+    A pair passes when its residual is below ``tol`` or, where round-off makes ``tol``
+    unreachable, below its :func:`roundoff_floor`.
+    """
     rigid = rigid_mask(K, M, lam)
     res = residuals(K, M, lam, X, rigid)
-    bad = np.flatnonzero(~(res <= tol))
+    floor = roundoff_floor(K, M, lam, X, rigid)
+    bad = np.flatnonzero(~(res <= np.maximum(tol, floor)))
     if bad.size:
         raise VoxmodalError(f"{bad.size} eigenpair(s) fail the residual check (tol {tol:g}): "
                             f"modes {bad[:10].tolist()} with residuals {res[bad[:10]].tolist()}")
@@ -53,4 +72,4 @@ def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10) -> tuple[np.ndarr
     ortho = np.abs(gram - np.eye(len(lam))).max() if len(lam) else 0.0
     if ortho > ortho_tol:
         raise VoxmodalError(f"modes are not M-orthonormal: max |ΦᵀMΦ − I| = {ortho:.2e}")
-    return res, rigid
+    return res, rigid, floor

@@ -110,14 +110,16 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     lam, X = rayleigh_ritz(Kff, Mff, X)
     keep = slice(0, n_modes) if lam_max is None else lam <= lam_max
     lam, X = lam[keep], X[:, keep]
-    res, rigid = verify(Kff, Mff, lam, X, check_tol)
+    res, rigid, floor = verify(Kff, Mff, lam, X, check_tol)
     vectors = np.zeros((n, len(lam)))
     vectors[free] = X
     omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam, 0.0)))
     meta.update(backend=backend, method=method, tol=tol, check_tol=check_tol, shift=shift,
                 n_requested=n_modes, max_freq_hz=max_freq_hz, n_free_dofs=int(len(free)),
                 solve_seconds=solve_s, total_seconds=time.perf_counter() - t0,
-                warm_start=initial_space is not None)
+                warm_start=initial_space is not None,
+                residual_floor_max=float(floor.max()) if len(floor) else 0.0,
+                n_at_roundoff_floor=int(np.sum(res > check_tol)))
     return ModalBasis(omega, vectors, res, int(rigid.sum()), meta)
 
 

@@ -173,3 +173,18 @@ def test_block_solver_warm_started_from_the_coarse_level():
     _, _, cold = block_krylov_modes(Kf, Mf, 6, None, 0.0, 1e-8, depth=2)
     _, _, hot = block_krylov_modes(Kf, Mf, 6, X0[free], 0.0, 1e-8, depth=2)
     assert hot["restarts"] < cold["restarts"]
+
+
+def test_residual_floor_accepts_only_roundoff_level_excess(small_beam):
+    from modal.checks import roundoff_floor, verify
+
+    _, K, M, fixed = small_beam
+    basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+    Kf, Mf, X = K[free][:, free], M[free][:, free], basis.vectors[free]
+    floor = roundoff_floor(Kf, Mf, basis.eigenvalues, X, np.zeros(4, bool))
+    assert np.all(floor < 1e-9)  # a small mesh: the floor lies far below the tolerance
+    bad = X.copy()
+    bad[:, 0] += 1e-6 * np.random.default_rng(0).standard_normal(len(free))
+    with pytest.raises(VoxmodalError, match=r"fail the residual check.*modes \[0\]"):
+        verify(Kf, Mf, basis.eigenvalues, bad, 1e-8, ortho_tol=1.0)

@@ -1,0 +1,86 @@
+"""Every benchmark of the project, then the report plots (``make bench``).
+
+Writes ``benchmarks/results/*.json`` and ``scaling.png`` (time against DOF per stage, log-log,
+with fitted exponents), ``memory.png`` (peak memory against DOF) and ``compare.png`` (error
+against run time). Timings are from this machine (2 cores, shared): read them as ratios
+between runs made side by side in one process, not as absolute numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+RESULTS = HERE / "results"
+SCRIPTS = ["bench_mesh.py", "bench_assembly.py", "bench_eigen.py", "bench_dynamics.py",
+           "bench_playback.py"]
+
+
+def fit_exponent(x, y) -> float:
+    import numpy as np
+
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def plots() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    asm = json.loads((RESULTS / "assembly.json").read_text())
+    eig = [r for r in json.loads((RESULTS / "eigen.json").read_text()) if "seconds" in r]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), dpi=120)
+    series = {"assembly (K, M)": [(r["dofs"], r["assemble_s"]) for r in asm],
+              "scikit-fem assembly": [(r["dofs"], r["skfem_s"]) for r in asm if "skfem_s" in r],
+              "Cholesky factor (static)": [(r["dofs"], r["factor_s"]) for r in asm
+                                           if "factor_s" in r and r["dofs"] > 2000],
+              "static solve": [(r["dofs"], r["solve_s"]) for r in asm
+                               if "solve_s" in r and r["dofs"] > 2000]}
+    for name in sorted({r["solver"] for r in eig}):
+        series[f"50 modes: {name}"] = [(r["dofs"], r["seconds"]) for r in eig
+                                       if r["solver"] == name]
+    for name, pts in series.items():
+        pts = sorted(p for p in pts if p[1] > 0)
+        if len(pts) < 2:
+            continue
+        x, y = zip(*pts)
+        ax.loglog(x, y, marker="o", label=f"{name} (∝ n^{fit_exponent(x[-2:], y[-2:]):.2f})")
+    ax.set_xlabel("degrees of freedom")
+    ax.set_ylabel("seconds")
+    ax.set_title("Cost against problem size (exponent fitted on the two largest)")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "scaling.png")
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    for name in sorted({r["solver"] for r in eig}):
+        pts = sorted((r["dofs"], r["peak_rss_gb"]) for r in eig if r["solver"] == name)
+        x, y = zip(*pts)
+        ax.loglog(x, y, marker="o", label=name)
+    ax.set_xlabel("degrees of freedom")
+    ax.set_ylabel("peak memory of the process (GB)")
+    ax.set_title("Eigen-solve memory, 50 modes")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(RESULTS / "memory.png")
+    plt.close(fig)
+
+
+def main() -> None:
+    for script in SCRIPTS:
+        print(f"== {script}", flush=True)
+        subprocess.run([sys.executable, str(HERE / script)], check=True)
+    plots()
+    print(f"wrote {RESULTS}/*.json, scaling.png, memory.png, compare.png")
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--plots"]:
+        plots()
+    else:
+        main()
