@@ -4,14 +4,14 @@
 VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.voxmodal-installed
-SYS_PKGS  := python3-petsc4py python3-slepc4py python3-venv libopenblas0-pthread \
+SYS_PKGS  := python3-petsc4py python3-slepc4py python3-venv libopenblas0-pthread openmpi-bin \
              libgl1 libxrender1 libosmesa6
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PETSC_DIR := /usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real
 SLEPC_DIR := /usr/lib/slepcdir/slepc3.18/x86_64-linux-gnu-real
 OUT       ?= out
 
-.PHONY: demo test test-slow lint bench setup clean
+.PHONY: demo test test-slow lint bench figures setup clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,13 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# The README's pictures.
+FIG := benchmarks/results/figures
+figures: $(STAMP)
+	$(VENV)/bin/voxmodal render --what wireframe --view xy --out $(FIG)
+	$(VENV)/bin/voxmodal render --what static modes --simulate 4 --show 2 --out $(FIG)
+	$(VENV)/bin/voxmodal render --what volume --simulate 2 --show 1 --out $(FIG)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

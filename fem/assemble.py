@@ -56,7 +56,8 @@ def _row_pointers(neighbour):
 
 @numba.njit(cache=True, parallel=True)
 def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, position, indptr):
-    # Each node gathers the blocks of its own rows: no two threads write the same entry.
+    # Row i of the tables is the i-th node of the assembled range; each node gathers the
+    # blocks of its own rows, so no two threads write the same entry.
     n = neighbour.shape[0]
     indices = np.empty(indptr[3 * n], dtype=np.int32)
     data = np.zeros(indptr[3 * n])
@@ -83,18 +84,25 @@ def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, posi
     return indices, data
 
 
-def stiffness(mesh: VoxelMesh, material: Material) -> sp.csr_matrix:
-    """Global stiffness K (3N × 3N CSR, DOF ``3*node + axis``), symmetric to round-off."""
+def stiffness(mesh: VoxelMesh, material: Material,
+              node_range: tuple[int, int] | None = None) -> sp.csr_matrix:
+    """Global stiffness K (3N × 3N CSR, DOF ``3*node + axis``), symmetric to round-off.
+
+    With ``node_range = (n0, n1)`` only the rows of nodes n0..n1-1 are assembled (a
+    (3(n1-n0) × 3N) block with global columns): what one MPI rank owns.
+    """
     lam, mu = material.lame(mesh.n_elements)
     A, B = lame_matrices(mesh.h)
     elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
     neighbour, corner_element = _node_tables(elements, mesh.n_nodes, _SLOT)
+    n0, n1 = (0, mesh.n_nodes) if node_range is None else node_range
+    neighbour = np.ascontiguousarray(neighbour[n0:n1])
+    corner_element = np.ascontiguousarray(corner_element[n0:n1])
     position, indptr = _row_pointers(neighbour)
     indices, data = _fill_rows(elements, np.ascontiguousarray(lam, dtype=float),
                                np.ascontiguousarray(mu, dtype=float), A, B, _SLOT, neighbour,
                                corner_element, position, indptr)
-    n = mesh.n_dofs
-    return sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    return sp.csr_matrix((data, indices, indptr), shape=(3 * (n1 - n0), mesh.n_dofs))
 
 
 def lumped_mass_vector(mesh: VoxelMesh, material: Material) -> np.ndarray:

@@ -163,13 +163,27 @@ def cmd_modes(args: argparse.Namespace) -> int:
         args.n_modes = 20
     h = load_hierarchy(args)
     material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
-    mesh, basis = solve_modes(h, args.lod, material, args, options)
+    from fem.petsc import petsc_modules
+
+    comm = petsc_modules()[0].COMM_WORLD
+    if comm.getSize() > 1:  # under mpirun: distributed assembly and eigen-solve
+        from modal.parallel import distributed_eigenmodes
+
+        mesh = h[args.lod]
+        fixed = fem.BoundaryConditions.empty(mesh).fix(h.region_nodes("origin", args.lod))
+        basis = distributed_eigenmodes(mesh, material, fixed.fixed_dofs, args.n_modes or 20,
+                                       options=options)
+        if comm.getRank() != 0:
+            return 0
+    else:
+        mesh, basis = solve_modes(h, args.lod, material, args, options)
     rows = [[i + 1, f"{f:.5g}", f"{w:.5g}", f"{r:.1e}", "rigid" if i < basis.n_rigid else ""]
             for i, (f, w, r) in enumerate(zip(basis.freq_hz, basis.omega, basis.residuals))]
     print(format_table(["mode", "freq Hz", "omega rad/s", "residual", ""], rows))
     meta = basis.meta
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
-    print(f"LOD {args.lod}x: {meta['n_free_dofs']} free DOF; {meta['backend']} "
+    ranks = f" on {meta['ranks']} MPI ranks" if "ranks" in meta else ""
+    print(f"LOD {args.lod}x: {meta['n_free_dofs']} free DOF{ranks}; {meta['backend']} "
           f"{meta.get('eps_type', meta['method'])}/{meta.get('st_type', '')}/"
           f"{meta.get('factor', '')}; converged {meta.get('n_converged')} in "
           f"{meta.get('iterations', '-')} iterations; {meta['total_seconds']:.2f} s; "
