@@ -108,6 +108,22 @@ def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_
                     {"method": method, "dt": dt, "seconds": seconds})
 
 
+class _Trace:
+    """Frames and energies of a direct integration, one entry per output step."""
+
+    def __init__(self, system: DirectSystem):
+        self.system, self.frames, self.kinetic, self.strain = system, [], [], []
+
+    def add(self, x: np.ndarray, v: np.ndarray) -> None:
+        kin, strain = self.system.energies(x, v)
+        self.frames.append(x.copy())
+        self.kinetic.append(kin)
+        self.strain.append(strain)
+
+    def result(self):
+        return self.frames, np.array(self.kinetic), np.array(self.strain)
+
+
 def _factored(system, diagonal_add: np.ndarray, k_scale: float):
     A = (k_scale * system.K + sp.diags(diagonal_add)).tocsr()
     ksp, _ = cholesky_solver(A, prefix="direct_")
@@ -127,10 +143,8 @@ def _newmark(system, P, amps, dt, x, v, beta=0.25, gamma=0.5):
     ksp = _factored(system, (a0 + a1 * system.alpha) * m, 1.0 + a1 * system.beta)
     f = amps @ P.T
     acc = (f[0] - system.damping_times(v) - K @ x) / m
-    frames, kin, strain = [x.copy()], [], []
-    e = system.energies(x, v)
-    kin.append(e[0])
-    strain.append(e[1])
+    trace = _Trace(system)
+    trace.add(x, v)
     try:
         for n in range(len(amps) - 1):
             # predictors, then solve for the new displacement
@@ -142,13 +156,10 @@ def _newmark(system, P, amps, dt, x, v, beta=0.25, gamma=0.5):
             acc = a0 * (x_new - xp)
             v = vp + gamma * dt * acc
             x = x_new
-            frames.append(x.copy())
-            e = system.energies(x, v)
-            kin.append(e[0])
-            strain.append(e[1])
+            trace.add(x, v)
     finally:
         _close(ksp)
-    return frames, np.array(kin), np.array(strain)
+    return trace.result()
 
 
 def _paper(system, P, amps, dt, x, v):
@@ -157,10 +168,8 @@ def _paper(system, P, amps, dt, x, v):
     ksp = _factored(system, m / dt**2 + system.alpha * m / (2 * dt), 1.0 + system.beta / (2 * dt))
     f = amps @ P.T
     u = v.copy()  # u_t = (x_t − x_{t−Δt})/Δt, started from the initial velocity
-    frames, kin, strain = [x.copy()], [], []
-    e = system.energies(x, v)
-    kin.append(e[0])
-    strain.append(e[1])
+    trace = _Trace(system)
+    trace.add(x, v)
     try:
         for n in range(len(amps) - 1):
             rhs = (m * x / dt**2 + system.damping_times(x) / (2 * dt) + m * u / dt
@@ -168,13 +177,10 @@ def _paper(system, P, amps, dt, x, v):
             x_new = solve_with(ksp, rhs)
             u = (x_new - x) / dt
             x = x_new
-            frames.append(x.copy())
-            e = system.energies(x, u)
-            kin.append(e[0])
-            strain.append(e[1])
+            trace.add(x, u)
     finally:
         _close(ksp)
-    return frames, np.array(kin), np.array(strain)
+    return trace.result()
 
 
 def _central(system, P, excitation, times, dt, sub, x, v):
@@ -182,10 +188,8 @@ def _central(system, P, excitation, times, dt, sub, x, v):
     h = dt / sub
     alpha, beta = system.alpha, system.beta
     # M ẍ + αM ẋ (centred, implicit but diagonal) + βK ẋ (lagged half step) + K x = f
-    frames, kin, strain = [x.copy()], [], []
-    e = system.energies(x, v)
-    kin.append(e[0])
-    strain.append(e[1])
+    trace = _Trace(system)
+    trace.add(x, v)
     f = excitation.amplitudes(np.array([0.0])) @ P.T
     acc = (f[0] - system.damping_times(v) - K @ x) / m
     x_prev = x - h * v + 0.5 * h**2 * acc
@@ -199,9 +203,5 @@ def _central(system, P, excitation, times, dt, sub, x, v):
             x_new = rhs / (m / h**2 + alpha * m / (2 * h))
             x_prev, x = x, x_new
             t += h
-        vel = (x - x_prev) / h
-        frames.append(x.copy())
-        e = system.energies(x, vel)
-        kin.append(e[0])
-        strain.append(e[1])
-    return frames, np.array(kin), np.array(strain)
+        trace.add(x, (x - x_prev) / h)
+    return trace.result()

@@ -169,17 +169,7 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed):
         raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur' or 'lobpcg')")
     if X0 is not None:
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
-    opts = PETSc.Options()
-    keys = [PREFIX + key.lstrip("-") for key in (options or {})]
-    for key, value in zip(keys, (options or {}).values()):
-        opts.setValue(key, value)
-    try:
-        eps.setOptionsPrefix(PREFIX)
-        eps.setFromOptions()
-        eps.solve()
-    finally:
-        for key in keys:  # options are global in PETSc: never let one leak into later solves
-            opts.delValue(key)
+    solve_with_options(eps, options)
     nconv = eps.getConverged()
     its = eps.getIterationNumber()
     if nconv < k:
@@ -227,6 +217,23 @@ def _cholesky_type(PETSc) -> str:
             pc.destroy()
             one.destroy()
     return "petsc"
+
+
+def solve_with_options(eps, options: dict | None) -> None:
+    """``eps.solve()`` after ``setFromOptions()`` under the ``-modal_`` prefix, with the extra
+    ``options`` set only for this solve (PETSc options are global: none may leak)."""
+    PETSc, _ = petsc_modules()
+    opts = PETSc.Options()
+    keys = [PREFIX + key.lstrip("-") for key in (options or {})]
+    for key, value in zip(keys, (options or {}).values()):
+        opts.setValue(key, value)
+    try:
+        eps.setOptionsPrefix(PREFIX)
+        eps.setFromOptions()
+        eps.solve()
+    finally:
+        for key in keys:
+            opts.delValue(key)
 
 
 def _factor_name(st) -> str:

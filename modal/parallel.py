@@ -24,8 +24,7 @@ from fem.petsc import petsc_modules
 
 from .basis import ModalBasis
 from .checks import RIGID_TOL
-
-PREFIX = "modal_"
+from .eigen import solve_with_options
 
 
 def world():
@@ -128,17 +127,7 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
     ksp.setType("preonly")
     ksp.getPC().setType("cholesky")
     ksp.getPC().setFactorSolverType("mumps")
-    opts = PETSc.Options()
-    keys = [PREFIX + k for k in (options or {})]
-    for key, value in zip(keys, (options or {}).values()):
-        opts.setValue(key, value)
-    try:
-        eps.setOptionsPrefix(PREFIX)
-        eps.setFromOptions()
-        eps.solve()
-    finally:
-        for key in keys:
-            opts.delValue(key)
+    solve_with_options(eps, options)
     nconv, its = eps.getConverged(), eps.getIterationNumber()
     if nconv < n_modes:
         raise VoxmodalError(f"SLEPc converged {nconv} of {n_modes} requested modes")

@@ -39,6 +39,11 @@ def add_volume_args(p: argparse.ArgumentParser) -> None:
                    help="refuse levels with voxels joined only by an edge or a vertex")
 
 
+def add_cache_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache-dir", default=".voxmodal-cache", help="cache directory")
+    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+
+
 def add_material_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--E", type=float, default=fem.material.MUSCLE_E, help="Young's modulus, Pa")
     p.add_argument("--nu", type=float, default=fem.material.MUSCLE_NU, help="Poisson ratio")
@@ -309,7 +314,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         fixed, _ = attachments(h, args.simulate)
         K, M = fem.assemble(mesh, material)
         bc = fem.BoundaryConditions.empty(mesh).fix(fixed)
-        basis = modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs, cache_dir=args.cache_dir)
+        basis = modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs,
+                                 cache_dir=None if args.no_cache else args.cache_dir)
         from .study import map_to
 
         shown = h[args.show]
@@ -421,8 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["slepc", "scipy"], default="slepc")
     p.add_argument("--method", choices=["krylovschur", "lobpcg"], default="krylovschur")
     p.add_argument("--free", action="store_true", help="no fixed nodes (free-free body)")
-    p.add_argument("--cache-dir", default=".voxmodal-cache", help="mode cache directory")
-    p.add_argument("--no-cache", action="store_true")
+    add_cache_args(p)
     p.add_argument("--out", help="directory for modes_<lod>.npz and modes_<lod>.vtu")
     add_material_args(p)
     p.set_defaults(func=cmd_modes, accepts_petsc=True)
@@ -436,8 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--modes", type=int, nargs="+", default=[5, 10, 20, 50, 100])
     p.add_argument("--alpha", type=float, default=1.0, help="Rayleigh mass coefficient, 1/s")
     p.add_argument("--beta", type=float, default=1e-4, help="Rayleigh stiffness coefficient, s")
-    p.add_argument("--cache-dir", default=".voxmodal-cache")
-    p.add_argument("--no-cache", action="store_true")
+    add_cache_args(p)
     p.add_argument("--out", help="directory for compare.json and compare.png")
     add_material_args(p)
     p.set_defaults(func=cmd_compare)
@@ -452,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quantity", choices=["displacement", "von_mises"], default="displacement")
     p.add_argument("--view", choices=["xy", "xz", "yz", "iso"], default="iso")
     p.add_argument("--scale", type=float, help="display scale of displacements (default auto)")
-    p.add_argument("--cache-dir", default=".voxmodal-cache")
+    add_cache_args(p)
     p.add_argument("--out", default="out", help="output directory")
     add_material_args(p)
     p.set_defaults(func=cmd_render)
@@ -472,8 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", choices=["xy", "xz", "yz", "iso"], default="iso")
     p.add_argument("--format", choices=["gif", "mp4"], default="gif")
     p.add_argument("--interactive", action="store_true", help="a window with a force slider")
-    p.add_argument("--cache-dir", default=".voxmodal-cache")
-    p.add_argument("--no-cache", action="store_true")
+    add_cache_args(p)
     p.add_argument("--out", default="out")
     add_material_args(p)
     p.set_defaults(func=cmd_play)
@@ -481,14 +484,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a scene file (default: the bundled default scene)")
     p.add_argument("scene", nargs="?", help="scene .toml (default: render/scenes/default.toml)")
     p.add_argument("--out", help="output directory (default: the scene's output.dir)")
-    p.add_argument("--cache-dir", default=".voxmodal-cache")
-    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+    add_cache_args(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("demo", help="the main job: the default scene on the bundled phantom")
     p.add_argument("--out", default="out", help="output directory")
-    p.add_argument("--cache-dir", default=".voxmodal-cache")
-    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+    add_cache_args(p)
     p.set_defaults(func=cmd_demo)
     return parser
 
