@@ -73,11 +73,12 @@ class DirectSystem:
 
 def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_steps: int,
                      method: str = "newmark", x0=None, v0=None, omega_max: float | None = None,
-                     subcycle: bool = False) -> Response:
+                     subcycle: bool = False, progress=None) -> Response:
     """Integrate from t = 0 for ``n_steps`` steps of ``dt``; returns every step.
 
     For ``central``, ``omega_max`` (e.g. :func:`omega_max_bound`) is required: a step above
-    2/ω_max is refused, or split into equal substeps when ``subcycle`` is set.
+    2/ω_max is refused, or split into equal substeps when ``subcycle`` is set. ``progress``,
+    if given, is called with 1 after every step (e.g. a progress bar's ``update``).
     """
     times = dt * np.arange(n_steps + 1)
     P = excitation.patterns[system.free]
@@ -85,10 +86,11 @@ def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_
     x = np.zeros(len(system.free)) if x0 is None else np.asarray(x0, float)[system.free]
     v = np.zeros_like(x) if v0 is None else np.asarray(v0, float)[system.free]
     t0 = time.perf_counter()
+    trace = _Trace(system, progress)
     if method == "newmark":
-        frames, kin, strain = _newmark(system, P, amps, dt, x, v)
+        frames, kin, strain = _newmark(system, P, amps, dt, x, v, trace)
     elif method == "paper":
-        frames, kin, strain = _paper(system, P, amps, dt, x, v)
+        frames, kin, strain = _paper(system, P, amps, dt, x, v, trace)
     elif method == "central":
         if omega_max is None:
             raise VoxmodalError("central difference needs omega_max (see omega_max_bound)")
@@ -99,7 +101,7 @@ def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_
                 raise VoxmodalError(f"central difference is unstable for dt = {dt:.4g} s: the "
                                     f"critical step is 2/ω_max = {critical:.4g} s")
             sub = int(np.ceil(dt / critical))
-        frames, kin, strain = _central(system, P, excitation, times, dt, sub, x, v)
+        frames, kin, strain = _central(system, P, excitation, times, dt, sub, x, v, trace)
     else:
         raise VoxmodalError(f"unknown direct method {method!r} (newmark, paper, central)")
     seconds = time.perf_counter() - t0
@@ -111,10 +113,13 @@ def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_
 class _Trace:
     """Frames and energies of a direct integration, one entry per output step."""
 
-    def __init__(self, system: DirectSystem):
+    def __init__(self, system: DirectSystem, progress=None):
         self.system, self.frames, self.kinetic, self.strain = system, [], [], []
+        self.progress = progress
 
     def add(self, x: np.ndarray, v: np.ndarray) -> None:
+        if self.progress is not None and self.frames:
+            self.progress(1)
         kin, strain = self.system.energies(x, v)
         self.frames.append(x.copy())
         self.kinetic.append(kin)
@@ -135,7 +140,7 @@ def _close(ksp) -> None:
     ksp.destroy()
 
 
-def _newmark(system, P, amps, dt, x, v, beta=0.25, gamma=0.5):
+def _newmark(system, P, amps, dt, x, v, trace, beta=0.25, gamma=0.5):
     m, K = system.m, system.K
     a0 = 1.0 / (beta * dt**2)
     a1 = gamma / (beta * dt)
@@ -143,7 +148,6 @@ def _newmark(system, P, amps, dt, x, v, beta=0.25, gamma=0.5):
     ksp = _factored(system, (a0 + a1 * system.alpha) * m, 1.0 + a1 * system.beta)
     f = amps @ P.T
     acc = (f[0] - system.damping_times(v) - K @ x) / m
-    trace = _Trace(system)
     trace.add(x, v)
     try:
         for n in range(len(amps) - 1):
@@ -162,13 +166,12 @@ def _newmark(system, P, amps, dt, x, v, beta=0.25, gamma=0.5):
     return trace.result()
 
 
-def _paper(system, P, amps, dt, x, v):
+def _paper(system, P, amps, dt, x, v, trace):
     m = system.m
     # K* = K + M/dt² + C/(2dt), C = αM + βK
     ksp = _factored(system, m / dt**2 + system.alpha * m / (2 * dt), 1.0 + system.beta / (2 * dt))
     f = amps @ P.T
     u = v.copy()  # u_t = (x_t − x_{t−Δt})/Δt, started from the initial velocity
-    trace = _Trace(system)
     trace.add(x, v)
     try:
         for n in range(len(amps) - 1):
@@ -183,12 +186,11 @@ def _paper(system, P, amps, dt, x, v):
     return trace.result()
 
 
-def _central(system, P, excitation, times, dt, sub, x, v):
+def _central(system, P, excitation, times, dt, sub, x, v, trace):
     m, K = system.m, system.K
     h = dt / sub
     alpha, beta = system.alpha, system.beta
     # M ẍ + αM ẋ (centred, implicit but diagonal) + βK ẋ (lagged half step) + K x = f
-    trace = _Trace(system)
     trace.add(x, v)
     f = excitation.amplitudes(np.array([0.0])) @ P.T
     acc = (f[0] - system.damping_times(v) - K @ x) / m

@@ -38,7 +38,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
                check_tol: float = CHECK_TOL, shift: float | None = None,
                options: dict | None = None, initial_space: np.ndarray | None = None,
                coordinates: np.ndarray | None = None,
-               cache_dir: str | os.PathLike | None = None) -> ModalBasis:
+               cache_dir: str | os.PathLike | None = None, progress=None) -> ModalBasis:
     """The ``n_modes`` lowest modes, or all modes below ``max_freq_hz``.
 
     Parameters
@@ -53,6 +53,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     options : extra PETSc options without prefix, e.g. ``{"eps_ncv": 80}`` → ``-modal_eps_ncv``
     initial_space : (n_dofs, j) vectors to start from (e.g. coarse modes prolonged)
     coordinates : (n_nodes, 3) node positions, for the GAMG rigid-body near-null space
+    progress : called with the number of converged pairs as SLEPc iterates (a monitor)
     cache_dir : directory of cached bases; a hit (same matrices, constraints, request and
         settings) is loaded instead of solved, and ``meta["cache"]`` says which happened
 
@@ -73,7 +74,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
         basis = eigenmodes(K, M, n_modes, fixed_dofs=fixed_dofs, max_freq_hz=max_freq_hz,
                            backend=backend, method=method, tol=tol, check_tol=check_tol,
                            shift=shift, options=options, initial_space=initial_space,
-                           coordinates=coordinates)
+                           coordinates=coordinates, progress=progress)
         basis.meta["cache"] = "miss"
         save(basis, path, key)
         return basis
@@ -98,7 +99,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
             lam, X, meta = block_krylov_modes(Kff, Mff, want, X0, shift, check_tol)
         elif backend == "slepc":
             lam, X, meta = _slepc(Kff, Mff, want, tol, shift, method, options, X0, coordinates,
-                                  fixed)
+                                  fixed, progress)
         elif backend == "scipy":
             lam, X, meta = _scipy(Kff, Mff, want, tol, shift, X0)
         else:
@@ -132,7 +133,7 @@ def _scipy(Kff, Mff, k, tol, shift, X0):
     return lam[order], X[:, order], {"n_converged": int(k)}
 
 
-def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed):
+def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, progress=None):
     PETSc, SLEPc = petsc_modules()
     if SLEPc is None:
         raise VoxmodalError("slepc4py is not installed: SLEPc is voxmodal's eigen-solver (use "
@@ -169,6 +170,8 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed):
         raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur' or 'lobpcg')")
     if X0 is not None:
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
+    if progress is not None:
+        eps.setMonitor(lambda _eps, _its, nconv, *_: progress(min(nconv, k)))
     solve_with_options(eps, options)
     nconv = eps.getConverged()
     its = eps.getIterationNumber()

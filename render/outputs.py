@@ -65,7 +65,11 @@ def pictures(runner) -> list[Path]:
         frames = np.stack([_mapped(runner, u, show)[surface.nodes] for u in dyn["displacement"]])
         scale = auto_scale(list(frames), h[show], 0.1)
         files.append(out / f"movie.{spec['output']['movie']}")
-        scene.animate(surface, frames, files[-1], scale=scale, view=view, capture=False)
+        from .runner import _bar
+
+        with _bar("movie frames", len(frames)) as bar:
+            scene.animate(surface, frames, files[-1], scale=scale, view=view, capture=False,
+                          progress=bar.update)
     return files
 
 

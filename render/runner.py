@@ -151,9 +151,11 @@ class Runner:
             K, M = self.get("matrices")
             kwargs = ({"max_freq_hz": a["max_freq_hz"]} if a and a["max_freq_hz"]
                       else {"n_modes": _n_modes(self.spec)})
-            basis = modal.eigenmodes(K, M, fixed_dofs=bc.fixed_dofs, backend=solver["backend"],
-                                     method=solver["method"], options=solver["options"],
-                                     coordinates=mesh.nodes, **kwargs)
+            with _bar("eigenpairs converged", kwargs.get("n_modes")) as bar:
+                basis = modal.eigenmodes(K, M, fixed_dofs=bc.fixed_dofs,
+                                         backend=solver["backend"], method=solver["method"],
+                                         options=solver["options"], coordinates=mesh.nodes,
+                                         progress=lambda n: bar.update(n - bar.n), **kwargs)
             return basis, (f"{basis.n_modes} modes up to {basis.freq_hz[-1]:.1f} Hz, max "
                            f"residual {basis.residuals.max():.1e}")
 
@@ -203,10 +205,12 @@ class Runner:
             dt_out = float(times[1] - times[0])
             sub = 1 if ref["dt"] is None else max(1, int(round(dt_out / ref["dt"])))
             system = modal.DirectSystem(K, M, bc.fixed_dofs, d["alpha"], d["beta"])
-            res = modal.integrate_direct(system, self.excitation(), dt_out / sub,
-                                         (len(times) - 1) * sub, ref["method"],
-                                         omega_max=modal.omega_max_bound(mesh, material),
-                                         subcycle=True)
+            steps = (len(times) - 1) * sub
+            with _bar(f"{ref['method']} time steps", steps) as bar:
+                res = modal.integrate_direct(system, self.excitation(), dt_out / sub, steps,
+                                             ref["method"], subcycle=True,
+                                             omega_max=modal.omega_max_bound(mesh, material),
+                                             progress=bar.update)
             return ({"times": times, "displacement": res.displacement[::sub],
                      "seconds": np.array(res.meta["seconds"])},
                     f"{ref['method']}, dt = {dt_out / sub:.3g} s, {res.meta['seconds']:.2f} s")
@@ -260,6 +264,13 @@ class Runner:
         self.results.outputs += reports(self)
         self.echo(summary_table(self.results))
         return self.results
+
+
+def _bar(desc: str, total):
+    """A tqdm progress bar on stderr (silent when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=f"          {desc}", leave=False, disable=None)
 
 
 def summary_table(results: Results) -> str:

@@ -175,7 +175,7 @@ def mode_grid(surface: Surface, vectors: np.ndarray, freqs_hz: np.ndarray, path=
 
 def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale: float = 1.0,
             fps: int = 20, window_size=(640, 480), view="xy", clim=None,
-            capture: bool = True) -> list[np.ndarray]:
+            capture: bool = True, progress=None) -> list[np.ndarray]:
     """Write a GIF or MP4 (by extension) of surface displacement ``frames`` (T, n_points, 3).
 
     The camera is framed once on every frame's extent, so the muscle does not jump.
@@ -201,6 +201,8 @@ def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale
             poly.points = surface.points(f, scale)
             poly.point_data["|u| (m)"] = m
             plotter.write_frame()
+            if progress is not None:
+                progress(1)
             if capture:
                 images.append(plotter.screenshot(None, return_img=True))
         plotter.close()

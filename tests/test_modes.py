@@ -188,3 +188,15 @@ def test_residual_floor_accepts_only_roundoff_level_excess(small_beam):
     bad[:, 0] += 1e-6 * np.random.default_rng(0).standard_normal(len(free))
     with pytest.raises(VoxmodalError, match=r"fail the residual check.*modes \[0\]"):
         verify(Kf, Mf, basis.eigenvalues, bad, 1e-8, ortho_tol=1.0)
+
+
+def test_sliver_and_near_incompressible_modes_are_checked():
+    # a one-voxel-thick plate: every pair still passes the residual check
+    mesh = VoxelMesh.from_mask(np.ones((8, 6, 1), bool), spacing=1e-3)
+    with pytest.warns(UserWarning, match="lock"):
+        mat = Material(E=1e5, nu=0.499, rho=1000.0)
+    K, M = assemble(mesh, mat)
+    fixed = BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
+    basis = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs)
+    ref = dense_reference(K, M, fixed.fixed_dofs)
+    np.testing.assert_allclose(basis.eigenvalues, ref[:6], rtol=1e-9)

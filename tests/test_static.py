@@ -109,3 +109,37 @@ def test_even_and_area_weights_sum_to_the_total():
     # area weights on 3×3 faces (4×4 nodes): corners 1/36, edge nodes 2/36, inner nodes 4/36
     w = bc.forces[top, 2] / 9.0
     np.testing.assert_allclose(np.sort(w), np.sort([1] * 4 + [2] * 8 + [4] * 4) / 36)
+
+
+def test_stiff_inclusion_ratio_ten_thousand_is_exact_in_series():
+    # a bar of two materials in series (E ratio 1e4): tip displacement σ(L1/E1 + L2/E2)
+    h = 1e-3
+    mesh = VoxelMesh.from_mask(np.ones((8, 2, 2), bool), spacing=h)
+    E = np.where(mesh.element_centers()[:, 0] < 4 * h, 1e4, 1e8)
+    sigma, area = 10.0, 4 * h * h
+    bc = (BoundaryConditions.empty(mesh)
+          .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
+          .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
+          .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
+          .add_force(select_nodes(mesh, plane_axis=0, at=8 * h), total=(sigma * area, 0, 0),
+                     mesh=mesh, weighting="area"))
+    res = solve_static(mesh, Material(E=E, nu=0.0), bc)
+    tip = res.displacement[select_nodes(mesh, plane_axis=0, at=8 * h), 0]
+    np.testing.assert_allclose(tip, sigma * (4 * h / 1e4 + 4 * h / 1e8), rtol=1e-9)
+    assert res.residual < 1e-9
+
+
+def test_one_voxel_thick_sliver_in_tension_is_exact():
+    h = 0.5e-3
+    mesh = VoxelMesh.from_mask(np.ones((10, 6, 1), bool), spacing=h)
+    E, nu, sigma = 5e4, 0.3, 100.0
+    area = 6 * h * h
+    bc = (BoundaryConditions.empty(mesh)
+          .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
+          .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
+          .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
+          .add_force(select_nodes(mesh, plane_axis=0, at=10 * h), total=(sigma * area, 0, 0),
+                     mesh=mesh, weighting="area"))
+    u = solve_static(mesh, Material(E=E, nu=nu), bc).displacement
+    np.testing.assert_allclose(u[:, 0], sigma * mesh.nodes[:, 0] / E, atol=1e-12)
+    np.testing.assert_allclose(u[:, 2], -nu * sigma * mesh.nodes[:, 2] / E, atol=1e-12)
