@@ -50,14 +50,17 @@ def add_material_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rho", type=float, default=fem.material.MUSCLE_RHO, help="density, kg/m3")
 
 
-def load_hierarchy(args: argparse.Namespace) -> fem.Hierarchy:
+def load_volume(args: argparse.Namespace) -> fem.Volume:
+    """The volume named on the command line, or the bundled phantom."""
     if args.volume is None:
-        volume = fem.anconeus_phantom()
-    else:
-        spacing = args.spacing[0] if args.spacing and len(args.spacing) == 1 else args.spacing
-        volume = fem.read_volume(args.volume, spacing=spacing, shape=args.shape,
-                                 dtype=args.dtype, surface_spacing=args.surface_spacing)
-    seg = fem.segment(volume, sigma=args.sigma, threshold=args.threshold)
+        return fem.anconeus_phantom()
+    spacing = args.spacing[0] if args.spacing and len(args.spacing) == 1 else args.spacing
+    return fem.read_volume(args.volume, spacing=spacing, shape=args.shape, dtype=args.dtype,
+                           surface_spacing=args.surface_spacing)
+
+
+def load_hierarchy(args: argparse.Namespace) -> fem.Hierarchy:
+    seg = fem.segment(load_volume(args), sigma=args.sigma, threshold=args.threshold)
     if seg.dropped:
         print(f"segmentation dropped {len(seg.dropped)} disconnected part(s): "
               f"{list(seg.dropped)} voxels")
@@ -301,7 +304,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if "volume" in args.what:
         if args.show != 1:
             raise fem.VoxmodalError("volume rendering resamples the 1x density: use --show 1")
-        seg = fem.segment(fem.anconeus_phantom() if args.volume is None else _volume(args))
+        seg = fem.segment(load_volume(args), sigma=args.sigma, threshold=args.threshold)
         image, origin, secs = resample_deformed(seg.density, h[1],
                                                 scale * series.displacements[-1])
         print(f"volume: resampled {image.size:,} voxels in {secs:.2f} s")
@@ -333,12 +336,6 @@ def _nodal(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
     total = np.bincount(mesh.elements.ravel(), np.repeat(per_voxel, 8), mesh.n_nodes)
     count = np.bincount(mesh.elements.ravel(), minlength=mesh.n_nodes)
     return total / count
-
-
-def _volume(args):
-    spacing = args.spacing[0] if args.spacing and len(args.spacing) == 1 else args.spacing
-    return fem.read_volume(args.volume, spacing=spacing, shape=args.shape, dtype=args.dtype,
-                           surface_spacing=args.surface_spacing)
 
 
 def cmd_play(args: argparse.Namespace) -> int:

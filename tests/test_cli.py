@@ -29,3 +29,24 @@ def test_mesh_bad_file_is_one_clear_error(tmp_path, capsys):
     assert main(["mesh", str(bad), "--shape", "2", "2", "2", "--dtype", "uint16"]) == 2
     err = capsys.readouterr().err
     assert "x.raw" in err and "10 bytes" in err and "Traceback" not in err
+
+
+def test_static_is_linear_in_the_force_and_notes_the_strain(capsys):
+    assert main(["static", "--sizes", "16", "--lods", "16", "--forces", "250", "500"]) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.startswith("16x")]
+    (u1, u2) = (float(r[3]) for r in rows)
+    assert abs(u2 / u1 - 2.0) < 1e-3
+    assert "linear" in out  # the note about strains beyond the linear theory
+
+
+def test_modes_table_with_petsc_options(tmp_path, capsys):
+    args = ["modes", "--sizes", "16", "--lod", "16", "--n-modes", "4", "--no-cache",
+            "--out", str(tmp_path), "-modal_eps_ncv", "12"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
+    freqs = [float(r[1]) for r in rows[:4]]
+    assert freqs == sorted(freqs) and all(float(r[3]) < 1e-8 for r in rows[:4])
+    grid = pv.read(tmp_path / "modes_16.vtu")
+    assert {"mode_001", "mode_004"} <= set(grid.point_data.keys())
