@@ -13,6 +13,7 @@ import os
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -20,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
 
-def worker(lod: int, n_modes: int) -> None:
+def worker(lod: int, n_modes: int, out_dir: str) -> None:
     import fem
     from modal.parallel import distributed_eigenmodes, world
 
@@ -30,12 +31,13 @@ def worker(lod: int, n_modes: int) -> None:
     t0 = time.perf_counter()
     basis = distributed_eigenmodes(mesh, fem.Material(), fixed, n_modes)
     total = time.perf_counter() - t0
-    print(json.dumps({"rank": world().getRank(), "ranks": world().getSize(),
-                      "assemble_s": basis.meta["assemble_seconds"], "eigen_total_s": total,
-                      "iterations": basis.meta["iterations"],
-                      "max_residual": float(basis.residuals.max()),
-                      "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}),
-          flush=True)
+    rank = world().getRank()
+    record = {"rank": rank, "ranks": world().getSize(),
+              "assemble_s": basis.meta["assemble_seconds"], "eigen_total_s": total,
+              "iterations": basis.meta["iterations"],
+              "max_residual": float(basis.residuals.max()),
+              "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}
+    (Path(out_dir) / f"rank{rank}.json").write_text(json.dumps(record))  # one file per rank
 
 
 def main(argv=None):
@@ -48,11 +50,12 @@ def main(argv=None):
            "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
     rows = []
     for n in args.ranks:
-        out = subprocess.run(["mpirun", "-n", str(n), sys.executable, __file__, "--worker",
-                              str(args.lod), str(args.modes)], capture_output=True, text=True,
-                             env=env, timeout=3600)
-        ranks = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
-        if not ranks:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = subprocess.run(["mpirun", "-n", str(n), sys.executable, __file__, "--worker",
+                                  str(args.lod), str(args.modes), tmp], capture_output=True,
+                                 text=True, env=env, timeout=3600)
+            ranks = [json.loads(p.read_text()) for p in Path(tmp).glob("rank*.json")]
+        if len(ranks) != n:
             raise SystemExit(out.stderr[-2000:])
         row = {"ranks": n, "lod": args.lod,
                "assemble_s": max(r["assemble_s"] for r in ranks),
@@ -70,6 +73,6 @@ def main(argv=None):
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--worker"]:
-        worker(int(sys.argv[2]), int(sys.argv[3]))
+        worker(int(sys.argv[2]), int(sys.argv[3]), sys.argv[4])
     else:
         main()
