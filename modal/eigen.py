@@ -46,7 +46,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     K, M : sparse stiffness and mass (full DOF size)
     fixed_dofs : DOFs held at zero (eliminated)
     backend : ``"slepc"`` or ``"scipy"`` (``eigsh`` shift-invert, the baseline)
-    method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky), ``"lobpcg"`` (+ GAMG), or
+    method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky), ``"sinvert-gamg"``
+        (shift-invert with CG + GAMG inner solves: no factor), ``"lobpcg"`` (+ GAMG), or
         ``"block"``: block shift-invert Krylov on PETSc's factor (:mod:`modal.block`), best
         warm-started from a coarser level's modes
     tol : solver convergence tolerance; every pair must then pass ``check_tol``
@@ -159,6 +160,18 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
         ksp.setType(PETSc.KSP.Type.PREONLY)
         pc.setType(PETSc.PC.Type.CHOLESKY)
         pc.setFactorSolverType(_cholesky_type(PETSc))
+    elif method == "sinvert-gamg":
+        # shift-invert with an iterative inner solve: no factor to store, for levels whose
+        # Cholesky factor does not fit; CG to a tight tolerance so the outer Krylov stays exact
+        eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
+        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
+        eps.setTarget(shift)
+        st.setType(SLEPc.ST.Type.SINVERT)
+        st.setShift(shift)
+        ksp.setType(PETSc.KSP.Type.CG)
+        ksp.setTolerances(rtol=min(1e-3 * tol, 1e-11), max_it=5000)
+        pc.setType(PETSc.PC.Type.GAMG)
+        _set_near_nullspace(PETSc, A, coordinates, fixed)
     elif method == "lobpcg":
         eps.setType(SLEPc.EPS.Type.LOBPCG)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.SMALLEST_REAL)
@@ -167,7 +180,8 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
         pc.setType(PETSc.PC.Type.GAMG)
         _set_near_nullspace(PETSc, A, coordinates, fixed)
     else:
-        raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur' or 'lobpcg')")
+        raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur', "
+                            "'sinvert-gamg', 'lobpcg' or 'block')")
     if X0 is not None:
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
     if progress is not None:

@@ -200,3 +200,19 @@ def test_sliver_and_near_incompressible_modes_are_checked():
     basis = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs)
     ref = dense_reference(K, M, fixed.fixed_dofs)
     np.testing.assert_allclose(basis.eigenvalues, ref[:6], rtol=1e-9)
+
+
+def test_shift_invert_with_gamg_inner_solves_agrees(small_beam):
+    mesh, K, M, fixed = small_beam
+    ks = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    it = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method="sinvert-gamg",
+                          coordinates=mesh.nodes)
+    assert it.meta["pc_type"] == "gamg" and it.meta["factor"] in ("none", "None")
+    np.testing.assert_allclose(it.omega, ks.omega, rtol=1e-9)
+
+
+def test_inexact_inner_solves_are_caught_by_the_residual_check(small_beam):
+    mesh, K, M, fixed = small_beam
+    with pytest.raises(VoxmodalError, match="fail the residual check"):
+        modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method="sinvert-gamg",
+                         coordinates=mesh.nodes, options={"st_ksp_rtol": "1e-3"})
