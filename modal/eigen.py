@@ -255,10 +255,9 @@ def solve_with_options(eps, options: dict | None) -> None:
 
 def _factor_name(st) -> str:
     pc = st.getKSP().getPC()
-    try:
-        return str(pc.getFactorSolverType())
-    except Exception:  # no factorization in this PC
-        return "none"
+    if pc.getType() not in ("cholesky", "lu"):
+        return "none"  # an iterative inner solve
+    return str(pc.getFactorSolverType())
 
 
 def _vec(PETSc, A, x):

@@ -207,7 +207,7 @@ def test_shift_invert_with_gamg_inner_solves_agrees(small_beam):
     ks = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
     it = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method="sinvert-gamg",
                           coordinates=mesh.nodes)
-    assert it.meta["pc_type"] == "gamg" and it.meta["factor"] in ("none", "None")
+    assert it.meta["pc_type"] == "gamg" and it.meta["factor"] == "none"
     np.testing.assert_allclose(it.omega, ks.omega, rtol=1e-9)
 
 
