@@ -1,5 +1,6 @@
 import re
 
+import numpy as np
 import pyvista as pv
 
 from render.cli import main
@@ -50,3 +51,32 @@ def test_modes_table_with_petsc_options(tmp_path, capsys):
     assert freqs == sorted(freqs) and all(float(r[3]) < 1e-8 for r in rows[:4])
     grid = pv.read(tmp_path / "modes_16.vtu")
     assert {"mode_001", "mode_004"} <= set(grid.point_data.keys())
+
+
+def test_compare_writes_errors_that_fall_with_more_modes(tmp_path, capsys):
+    import json
+
+    args = ["compare", "--sizes", "8", "--lod", "8", "--duration", "0.1", "--dt", "0.002",
+            "--modes", "2", "10", "--no-cache", "--force", "0.01", "--out", str(tmp_path)]
+    assert main(args) == 0
+    rec = json.loads((tmp_path / "compare.json").read_text())
+    err = {(r["n_modes"], r["static_correction"]): r["relative_l2_error"] for r in rec["rows"]}
+    assert err[(10, True)] < err[(2, False)]
+    assert rec["reference"]["halving_change"] < 1e-3
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+
+
+def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):
+    import imageio.v2 as imageio
+
+    assert main(["render", "--sizes", "16", "8", "--what", "wireframe", "static", "modes",
+                 "--simulate", "16", "--show", "8", "--no-cache", "--out", str(tmp_path)]) == 0
+    for name in ("lods_wireframe.png", "static_forces.png", "modes.png"):
+        img = imageio.imread(tmp_path / name)
+        assert img.std() > 5  # not a blank frame
+    assert main(["play", "--sizes", "16", "8", "--simulate", "16", "--show", "8", "--frames",
+                 "6", "--n-modes", "4", "--no-cache", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "frames/s batched" in out
+    frames = imageio.mimread(tmp_path / "play.gif")
+    assert len(frames) == 6 and np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0
