@@ -18,6 +18,13 @@ from .table import format_table
 
 class Runner:
     def __init__(self, scene: Scene, cache: StageCache, out_dir, echo):
+        from fem.petsc import petsc_modules
+
+        comm = petsc_modules()[0].COMM_WORLD
+        # Under mpirun the static and modal solves are distributed; rank 0 does the rest.
+        self.parallel, self.rank = comm.getSize() > 1, comm.getRank()
+        if self.rank != 0:
+            echo = _silent
         self.scene, self.spec, self.cache, self.echo = scene, scene.spec, cache, echo
         self.out = Path(out_dir or self.spec["output"]["dir"])
         self.results = Results(self.spec)
@@ -46,11 +53,14 @@ class Runner:
         return self.memo[name]
 
     def cached(self, name: str, compute, to_arrays, from_arrays):
+        # Under MPI every rank reads the same file, so all agree on a hit (and on the
+        # collective solve after a miss); only rank 0 holds full results and writes.
         arrays = self.cache.load(self.keys[name])
         if arrays is not None:
             return from_arrays(arrays), "cached", f"from {self.keys[name]}"
         value, detail = compute()
-        self.cache.save(self.keys[name], to_arrays(value))
+        if self.rank == 0:
+            self.cache.save(self.keys[name], to_arrays(value))
         return value, "ran", detail
 
     # -- stages -----------------------------------------------------------------------------
@@ -122,6 +132,8 @@ class Runner:
                                                                  1000.0]})["forces"]
 
         def compute():
+            if self.parallel:
+                return self._static_distributed(forces)
             mesh, fixed, loaded, bc, material = self.problem()
             K, _ = self.get("matrices")
             out, strains, residuals = [], [], []
@@ -140,6 +152,28 @@ class Runner:
 
         return self.cached("static", compute, lambda v: v, dict)
 
+    def _static_distributed(self, forces):
+        from modal.parallel import distributed_static
+
+        mesh, _, _, bc, material = self.problem()
+        out, residuals = [], []
+        for f in forces:
+            u, res = distributed_static(mesh, material, fem.BoundaryConditions(
+                bc.fixed, bc.values, f * bc.forces))
+            out.append(u)
+            residuals.append(res)
+        strains = [float(fem.principal_strain_max(fem.voxel_strains(mesh, u)).max())
+                   if u is not None else 0.0 for u in out]
+        value = {"forces": np.array(forces, float), "residual": np.array(residuals),
+                 "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
+                 "max_strain": np.array(strains)}
+        return value, f"{len(forces)} load cases on {self.rank_count()} ranks"
+
+    def rank_count(self) -> int:
+        from fem.petsc import petsc_modules
+
+        return petsc_modules()[0].COMM_WORLD.getSize()
+
     def _modes(self):
         from .pipeline import _n_modes
 
@@ -147,7 +181,15 @@ class Runner:
         solver = self.spec["solver"]
 
         def compute():
-            mesh, _, _, bc, _ = self.problem()
+            mesh, _, _, bc, material = self.problem()
+            if self.parallel:
+                from modal.parallel import distributed_eigenmodes
+
+                if a and a["max_freq_hz"]:
+                    raise fem.VoxmodalError("under MPI, ask for analysis.modes.n (a count)")
+                basis = distributed_eigenmodes(mesh, material, bc.fixed_dofs, _n_modes(self.spec),
+                                               options=solver["options"])
+                return basis, f"{basis.n_modes} modes on {basis.meta['ranks']} ranks"
             K, M = self.get("matrices")
             kwargs = ({"max_freq_hz": a["max_freq_hz"]} if a and a["max_freq_hz"]
                       else {"n_modes": _n_modes(self.spec)})
@@ -248,6 +290,11 @@ class Runner:
     # -- driver -----------------------------------------------------------------------------
     def run(self) -> Results:
         need = self.scene.needed_stages()
+        if self.rank != 0:  # helper ranks take part in the distributed solves only
+            for name in ("static", "modes"):
+                if name in need:
+                    self.get(name)
+            return self.results
         order = ["static", "modes", "dynamics", "reference", "compare", "pictures"]
         for name in order:
             if name in need:
@@ -256,8 +303,11 @@ class Runner:
                 self._record(name, "skipped", _why_not(name))
         for name in ("volume", "segmentation", "hierarchy", "matrices"):
             if name not in self.memo:
-                self._record(name, "skipped", "every stage that needs it was cached"
-                             if name in need else "no output needs it")
+                why = ("no output needs it" if name not in need else
+                       "each rank assembled its own rows in the distributed solves"
+                       if self.parallel and name == "matrices" else
+                       "every stage that needs it was cached")
+                self._record(name, "skipped", why)
         self.results.values["hierarchy"] = self.memo.get("hierarchy")
         from .outputs import reports
 
@@ -271,6 +321,10 @@ def _bar(desc: str, total):
     from tqdm import tqdm
 
     return tqdm(total=total, desc=f"          {desc}", leave=False, disable=None)
+
+
+def _silent(*_args) -> None:
+    pass
 
 
 def summary_table(results: Results) -> str:

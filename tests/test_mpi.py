@@ -57,3 +57,26 @@ def test_distributed_results_equal_serial(ranks):
     # the gathered mode is the serial one up to sign
     phi, ref = np.asarray(got["vectors"]), basis.vectors[:, 0]
     assert abs(abs(phi @ (M @ ref)) - 1.0) < 1e-8
+
+
+@pytest.mark.skipif(shutil.which("mpirun") is None, reason="no mpirun")
+def test_scene_under_mpi_matches_serial(tmp_path):
+    from render.pipeline import Scene
+
+    scene = tmp_path / "s.toml"
+    scene.write_text('[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n'
+                     '[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 6 }\n'
+                     '[output]\nnpz = false\n')
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+           "OMPI_MCA_rmaps_base_oversubscribe": "1"}
+    out = subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "render.cli", "run",
+                          str(scene), "--out", str(tmp_path / "mpi"), "--no-cache"],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    par = json.loads((tmp_path / "mpi" / "summary.json").read_text())
+    ser = Scene.from_toml(scene).run(cache_dir=None, out_dir=tmp_path / "serial",
+                                     echo=lambda *_: None)
+    np.testing.assert_allclose(par["modes"]["freq_hz"], ser.modes.freq_hz, rtol=1e-9)
+    np.testing.assert_allclose(par["static"]["max_displacement_m"],
+                               [np.linalg.norm(ser.static["displacement"][0], axis=1).max()],
+                               rtol=1e-8)
