@@ -73,6 +73,32 @@ def cholesky_solver(A: sp.spmatrix, prefix: str = "static_", solver_types=None):
                         "singular (a part not held by any fixed node?)")
 
 
+def cg_gamg_solver(A: sp.spmatrix, coordinates: np.ndarray | None = None,
+                   prefix: str = "static_", rtol: float = 1e-10):
+    """An iterative KSP for SPD ``A``: CG preconditioned by GAMG, with the rigid-body modes of
+    ``coordinates`` (one row per node, all 3 DOFs of each free) as near-null space.
+
+    For systems whose Cholesky factor does not fit in memory. Returns ``(ksp, "cg+gamg")``.
+    """
+    PETSc, _ = petsc_modules()
+    mat = to_petsc(A)
+    if coordinates is not None and A.shape[0] == 3 * len(coordinates):
+        coords = PETSc.Vec().createWithArray(np.ascontiguousarray(coordinates, float).ravel(),
+                                             bsize=3, comm=PETSc.COMM_SELF)
+        mat.setNearNullSpace(PETSc.NullSpace().createRigidBody(coords))
+        coords.destroy()
+    ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(mat)
+    ksp.setType("cg")
+    ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)  # rtol on the true residual
+    ksp.getPC().setType("gamg")
+    ksp.setTolerances(rtol=rtol, max_it=10000)
+    ksp.setFromOptions()
+    ksp.setUp()
+    return ksp, "cg+gamg"
+
+
 def solve_with(ksp, rhs: np.ndarray) -> np.ndarray:
     """Solve with a set-up KSP for one or several right-hand sides (columns)."""
     PETSc, _ = petsc_modules()

@@ -15,7 +15,7 @@ from .bc import BoundaryConditions
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
-from .petsc import cholesky_solver, solve_with
+from .petsc import cg_gamg_solver, cholesky_solver, solve_with
 from .post import principal_strain_max, voxel_strains
 
 #: Above this strain the linear (infinitesimal-strain) theory of the paper is not trustworthy.
@@ -64,7 +64,7 @@ class StaticSolver:
     """
 
     def __init__(self, mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
-                 K: sp.spmatrix | None = None):
+                 K: sp.spmatrix | None = None, method: str = "cholesky"):
         if bc.n_nodes != mesh.n_nodes:
             raise VoxmodalError(f"boundary conditions are for {bc.n_nodes} nodes, mesh has "
                                 f"{mesh.n_nodes}")
@@ -80,7 +80,15 @@ class StaticSolver:
         self.seconds["assemble"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self.Kff, _ = reduce_system(self.K, bc)
-        self.ksp, self.solver = cholesky_solver(self.Kff)
+        if method == "cholesky":
+            self.ksp, self.solver = cholesky_solver(self.Kff)
+        elif method == "cg-gamg":
+            held = bc.fixed.any(axis=1)
+            whole = np.all(bc.fixed[held], axis=1).all()  # whole nodes fixed: 3-DOF blocks
+            coords = mesh.nodes[~held] if whole else None
+            self.ksp, self.solver = cg_gamg_solver(self.Kff, coords)
+        else:
+            raise VoxmodalError(f"unknown static method {method!r} (cholesky or cg-gamg)")
         self.seconds["factor"] = time.perf_counter() - t0
 
     def solve(self, bc: BoundaryConditions | None = None) -> StaticResult:
@@ -120,11 +128,12 @@ class StaticSolver:
 
 
 def solve_static(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
-                 K: sp.spmatrix | None = None) -> StaticResult:
-    """Solve K u = f with the fixed DOFs of ``bc`` eliminated; sparse Cholesky via PETSc.
+                 K: sp.spmatrix | None = None, method: str = "cholesky") -> StaticResult:
+    """Solve K u = f with the fixed DOFs of ``bc`` eliminated (sparse Cholesky via PETSc).
 
     Refuses a system with a part that no fixed node holds (it would be singular), warns when the
-    largest principal strain exceeds 5%.
+    largest principal strain exceeds 5%. ``method="cg-gamg"`` solves iteratively instead (CG
+    with GAMG and the rigid-body near-null space), for meshes whose factor does not fit.
     """
-    with StaticSolver(mesh, material, bc, K) as solver:
+    with StaticSolver(mesh, material, bc, K, method) as solver:
         return solver.solve()

@@ -143,3 +143,15 @@ def test_one_voxel_thick_sliver_in_tension_is_exact():
     u = solve_static(mesh, Material(E=E, nu=nu), bc).displacement
     np.testing.assert_allclose(u[:, 0], sigma * mesh.nodes[:, 0] / E, atol=1e-12)
     np.testing.assert_allclose(u[:, 2], -nu * sigma * mesh.nodes[:, 2] / E, atol=1e-12)
+
+
+def test_iterative_static_solve_matches_cholesky():
+    mesh = VoxelMesh.from_mask(np.ones((16, 4, 3), bool), spacing=1e-3)
+    bc = (BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
+          .add_force(select_nodes(mesh, plane_axis=0, at=16e-3), total=(0, 0, -1e-3)))
+    mat = Material(E=1e5, nu=0.3)
+    direct = solve_static(mesh, mat, bc)
+    iterative = solve_static(mesh, mat, bc, method="cg-gamg")
+    assert iterative.solver == "cg+gamg" and iterative.residual < 1e-9
+    np.testing.assert_allclose(iterative.displacement, direct.displacement, rtol=0,
+                               atol=1e-8 * np.abs(direct.displacement).max())
