@@ -16,7 +16,7 @@ from pathlib import Path
 HERE = Path(__file__).parent
 RESULTS = HERE / "results"
 SCRIPTS = ["bench_mesh.py", "bench_assembly.py", "bench_eigen.py", "bench_dynamics.py",
-           "bench_playback.py", "bench_mpi.py", "bench_mapping.py"]
+           "bench_playback.py", "bench_mpi.py", "bench_mapping.py", "bench_large.py"]
 
 
 def fit_exponent(x, y) -> float:
