@@ -151,23 +151,19 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
     st = eps.getST()
     ksp = st.getKSP()
     pc = ksp.getPC()
-    if method == "krylovschur":
+    if method in ("krylovschur", "sinvert-gamg"):  # Krylov–Schur, shift-and-invert about σ
         eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
         eps.setTarget(shift)
         st.setType(SLEPc.ST.Type.SINVERT)
         st.setShift(shift)
+    if method == "krylovschur":
         ksp.setType(PETSc.KSP.Type.PREONLY)
         pc.setType(PETSc.PC.Type.CHOLESKY)
         pc.setFactorSolverType(_cholesky_type(PETSc))
     elif method == "sinvert-gamg":
-        # shift-invert with an iterative inner solve: no factor to store, for levels whose
-        # Cholesky factor does not fit; CG to a tight tolerance so the outer Krylov stays exact
-        eps.setType(SLEPc.EPS.Type.KRYLOVSCHUR)
-        eps.setWhichEigenpairs(SLEPc.EPS.Which.TARGET_MAGNITUDE)
-        eps.setTarget(shift)
-        st.setType(SLEPc.ST.Type.SINVERT)
-        st.setShift(shift)
+        # an iterative inner solve: no factor to store, for levels whose Cholesky factor does
+        # not fit; CG to a tight tolerance so the outer Krylov iteration stays exact
         ksp.setType(PETSc.KSP.Type.CG)
         ksp.setTolerances(rtol=min(1e-3 * tol, 1e-11), max_it=5000)
         pc.setType(PETSc.PC.Type.GAMG)

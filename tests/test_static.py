@@ -14,18 +14,23 @@ from fem import (
 )
 
 
+def uniaxial(mesh, length: float, total: float) -> BoundaryConditions:
+    """Sliding supports on the three coordinate planes, a traction ``total`` on x = length."""
+    return (BoundaryConditions.empty(mesh)
+            .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
+            .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
+            .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
+            .add_force(select_nodes(mesh, plane_axis=0, at=length), total=(total, 0, 0),
+                       mesh=mesh, weighting="area"))
+
+
 def test_uniaxial_bar_is_exact():
     h = (0.5e-3, 0.3e-3, 0.4e-3)
     mesh = VoxelMesh.from_mask(np.ones((6, 2, 3), bool), spacing=h)
     E, nu, sigma = 2e5, 0.3, 1e3
     L = 6 * h[0]
     area = 2 * h[1] * 3 * h[2]
-    bc = (BoundaryConditions.empty(mesh)
-          .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
-          .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
-          .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
-          .add_force(select_nodes(mesh, plane_axis=0, at=L), total=(sigma * area, 0, 0),
-                     mesh=mesh, weighting="area"))
+    bc = uniaxial(mesh, L, sigma * area)
     mat = Material(E=E, nu=nu)
     res = solve_static(mesh, mat, bc)
     x = mesh.nodes
@@ -117,12 +122,7 @@ def test_stiff_inclusion_ratio_ten_thousand_is_exact_in_series():
     mesh = VoxelMesh.from_mask(np.ones((8, 2, 2), bool), spacing=h)
     E = np.where(mesh.element_centers()[:, 0] < 4 * h, 1e4, 1e8)
     sigma, area = 10.0, 4 * h * h
-    bc = (BoundaryConditions.empty(mesh)
-          .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
-          .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
-          .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
-          .add_force(select_nodes(mesh, plane_axis=0, at=8 * h), total=(sigma * area, 0, 0),
-                     mesh=mesh, weighting="area"))
+    bc = uniaxial(mesh, 8 * h, sigma * area)
     res = solve_static(mesh, Material(E=E, nu=0.0), bc)
     tip = res.displacement[select_nodes(mesh, plane_axis=0, at=8 * h), 0]
     np.testing.assert_allclose(tip, sigma * (4 * h / 1e4 + 4 * h / 1e8), rtol=1e-9)
@@ -134,12 +134,7 @@ def test_one_voxel_thick_sliver_in_tension_is_exact():
     mesh = VoxelMesh.from_mask(np.ones((10, 6, 1), bool), spacing=h)
     E, nu, sigma = 5e4, 0.3, 100.0
     area = 6 * h * h
-    bc = (BoundaryConditions.empty(mesh)
-          .fix(select_nodes(mesh, plane_axis=0, at=0.0), components=(0,))
-          .fix(select_nodes(mesh, plane_axis=1, at=0.0), components=(1,))
-          .fix(select_nodes(mesh, plane_axis=2, at=0.0), components=(2,))
-          .add_force(select_nodes(mesh, plane_axis=0, at=10 * h), total=(sigma * area, 0, 0),
-                     mesh=mesh, weighting="area"))
+    bc = uniaxial(mesh, 10 * h, sigma * area)
     u = solve_static(mesh, Material(E=E, nu=nu), bc).displacement
     np.testing.assert_allclose(u[:, 0], sigma * mesh.nodes[:, 0] / E, atol=1e-12)
     np.testing.assert_allclose(u[:, 2], -nu * sigma * mesh.nodes[:, 2] / E, atol=1e-12)
