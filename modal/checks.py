@@ -25,15 +25,17 @@ def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
     return lam, X @ Y
 
 
+def _scale(K, lam, X, MX, rigid) -> np.ndarray:
+    """Per-mode normalization: |λ|‖Mφ‖, or ‖K‖‖φ‖ for rigid-body modes (λ ≈ 0)."""
+    return np.where(rigid, sparse_norm(K, 1) * np.linalg.norm(X, axis=0),
+                    np.abs(lam) * np.linalg.norm(MX, axis=0))
+
+
 def residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, X: np.ndarray,
               rigid: np.ndarray) -> np.ndarray:
     """Relative residual per mode (see :class:`modal.ModalBasis`)."""
-    KX, MX = K @ X, M @ X
-    r = np.linalg.norm(KX - MX * lam, axis=0)
-    norm_k = sparse_norm(K, 1)
-    scale = np.where(rigid, norm_k * np.linalg.norm(X, axis=0),
-                     np.abs(lam) * np.linalg.norm(MX, axis=0))
-    return r / scale
+    MX = M @ X
+    return np.linalg.norm(K @ X - MX * lam, axis=0) / _scale(K, lam, X, MX, rigid)
 
 
 def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
@@ -47,12 +49,12 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
     The lowest modes of a fine, soft mesh have λ many orders below ‖K‖/‖M‖; forming Kφ then
     loses more digits than the relative residual can show, so no solver can go below this.
     """
+    return _floor(K, X) / _scale(K, lam, X, M @ X, rigid)
+
+
+def _floor(K, X) -> np.ndarray:
     absK = abs(sp.csr_matrix(K))
-    floor = 64 * np.finfo(float).eps * np.linalg.norm(absK @ np.abs(X), axis=0)
-    MX = M @ X
-    scale = np.where(rigid, sparse_norm(K, 1) * np.linalg.norm(X, axis=0),
-                     np.abs(lam) * np.linalg.norm(MX, axis=0))
-    return floor / scale
+    return 64 * np.finfo(float).eps * np.linalg.norm(absK @ np.abs(X), axis=0)
 
 
 def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10):
@@ -62,13 +64,15 @@ def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10):
     unreachable, below its :func:`roundoff_floor`.
     """
     rigid = rigid_mask(K, M, lam)
-    res = residuals(K, M, lam, X, rigid)
-    floor = roundoff_floor(K, M, lam, X, rigid)
+    MX = M @ X  # formed once for the residuals, their floors and the Gram matrix
+    scale = _scale(K, lam, X, MX, rigid)
+    res = np.linalg.norm(K @ X - MX * lam, axis=0) / scale
+    floor = _floor(K, X) / scale
     bad = np.flatnonzero(~(res <= np.maximum(tol, floor)))
     if bad.size:
         raise VoxmodalError(f"{bad.size} eigenpair(s) fail the residual check (tol {tol:g}): "
                             f"modes {bad[:10].tolist()} with residuals {res[bad[:10]].tolist()}")
-    gram = X.T @ (M @ X)
+    gram = X.T @ MX
     ortho = np.abs(gram - np.eye(len(lam))).max() if len(lam) else 0.0
     if ortho > ortho_tol:
         raise VoxmodalError(f"modes are not M-orthonormal: max |ΦᵀMΦ − I| = {ortho:.2e}")
