@@ -94,32 +94,22 @@ def cmd_mesh(args: argparse.Namespace) -> int:
 
 def static_rows(h: fem.Hierarchy, sizes, forces, material: fem.Material, direction=None):
     """Solve the attachment load case at each LOD and force; one table row per solve."""
-    import warnings
+    from .study import static_series
 
     rows, nonlinear = [], False
     for s in sizes:
-        mesh = h[s]
-        fixed, loaded = h.region_nodes("origin", s), h.region_nodes("insertion", s)
-        base = fem.attachment_conditions(mesh, fixed, loaded, 1.0, direction)
-        with fem.StaticSolver(mesh, material, base) as solver:
-            for force in forces:
-                bc = fem.attachment_conditions(mesh, fixed, loaded, force, direction)
-                with warnings.catch_warnings(record=True):
-                    warnings.simplefilter("always")
-                    r = solver.solve(bc)
-                nonlinear |= r.max_strain > fem.static.STRAIN_WARNING
-                t = r.seconds
-                rows.append([f"{s}x", mesh.n_dofs, f"{force:g}", f"{1e3 * r.max_displacement:.4g}",
-                             f"{r.max_strain:.3g}", f"{r.residual:.1e}", r.solver,
-                             f"{t['assemble']:.2f}", f"{t['factor']:.2f}", f"{t['solve']:.3f}"])
+        series = static_series(h, forces, material, s, s, direction)
+        for force, r in zip(forces, series.results):
+            nonlinear |= r.max_strain > fem.static.STRAIN_WARNING
+            t = r.seconds
+            rows.append([f"{s}x", h[s].n_dofs, f"{force:g}", f"{1e3 * r.max_displacement:.4g}",
+                         f"{r.max_strain:.3g}", f"{r.residual:.1e}", r.solver,
+                         f"{t['assemble']:.2f}", f"{t['factor']:.2f}", f"{t['solve']:.3f}"])
     return rows, nonlinear
 
 
 def cmd_static(args: argparse.Namespace) -> int:
     h = load_hierarchy(args)
-    if not {"origin", "insertion"} <= set(h.regions):
-        raise fem.VoxmodalError("static needs 'origin' and 'insertion' regions (the phantom has "
-                                "them; for other volumes use a scene file)")
     material = fem.Material(E=args.E, nu=args.nu, rho=args.rho)
     rows, nonlinear = static_rows(h, args.lods, args.forces, material, args.direction)
     print(format_table(["LOD", "DOF", "force N", "max |u| mm", "max strain", "residual",
@@ -210,11 +200,10 @@ def cmd_modes(args: argparse.Namespace) -> int:
 
 def phantom_problem(h: fem.Hierarchy, size: int, material: fem.Material):
     """Mesh, K, M, fixed DOFs, loaded nodes and the unit line-of-action load pattern."""
-    if not {"origin", "insertion"} <= set(h.regions):
-        raise fem.VoxmodalError("this needs 'origin' and 'insertion' regions (the phantom has "
-                                "them; for other volumes use a scene file)")
+    from .study import attachments
+
     mesh = h[size]
-    fixed, loaded = h.region_nodes("origin", size), h.region_nodes("insertion", size)
+    fixed, loaded = attachments(h, size)
     bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0)
     K, M = fem.assemble(mesh, material)
     return mesh, K, M, bc.fixed_dofs, loaded, bc.forces.ravel()

@@ -19,9 +19,8 @@ class StaticSeries:
     simulated: int
     shown: int
     displacements: list[np.ndarray]        # on the shown level's nodes
-    max_strain: list[float]
+    results: list[fem.StaticResult]        # the solves on the simulated level
     extrapolated_nodes: int                # shown nodes outside every simulated brick
-    seconds: dict[str, float]
 
 
 def attachments(h: fem.Hierarchy, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -44,18 +43,17 @@ def static_series(h: fem.Hierarchy, forces, material: fem.Material, simulated: i
     mesh = h[simulated]
     fixed, loaded = attachments(h, simulated)
     base = fem.attachment_conditions(mesh, fixed, loaded, 1.0, direction)
-    out, strains, outside = [], [], 0
+    out, results, outside = [], [], 0
     with fem.StaticSolver(mesh, material, base) as solver:
         for force in forces:
             bc = fem.attachment_conditions(mesh, fixed, loaded, force, direction)
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
+                warnings.simplefilter("ignore", UserWarning)  # callers report the strain
                 res = solver.solve(bc)
             u, outside = map_to(h, res.displacement, simulated, shown)
             out.append(u)
-            strains.append(res.max_strain)
-        seconds = dict(solver.seconds)
-    return StaticSeries(tuple(forces), simulated, shown, out, strains, outside, seconds)
+            results.append(res)
+    return StaticSeries(tuple(forces), simulated, shown, out, results, outside)
 
 
 def auto_scale(displacements, mesh: fem.VoxelMesh, fraction: float = 0.15) -> float:
