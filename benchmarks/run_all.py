@@ -49,25 +49,28 @@ def plots() -> None:
             continue
         x, y = zip(*pts)
         ax.loglog(x, y, marker="o", label=f"{name} (∝ n^{fit_exponent(x[-2:], y[-2:]):.2f})")
-    ax.set_xlabel("degrees of freedom")
-    ax.set_ylabel("seconds")
-    ax.set_title("Cost against problem size (exponent fitted on the two largest)")
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "scaling.png")
-    plt.close(fig)
+    finish(fig, ax, "seconds", "Cost against problem size (exponent fitted on the two largest)",
+           6, "scaling.png")
 
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     for name in sorted({r["solver"] for r in eig}):
         pts = sorted((r["dofs"], r["peak_rss_gb"]) for r in eig if r["solver"] == name)
         x, y = zip(*pts)
         ax.loglog(x, y, marker="o", label=name)
+    finish(fig, ax, "peak memory of the process (GB)", "Eigen-solve memory, 50 modes", 7,
+           "memory.png")
+
+
+def finish(fig, ax, ylabel: str, title: str, legend_size: int, name: str) -> None:
+    """Label a log-log plot against DOF count and write it to results/."""
+    import matplotlib.pyplot as plt
+
     ax.set_xlabel("degrees of freedom")
-    ax.set_ylabel("peak memory of the process (GB)")
-    ax.set_title("Eigen-solve memory, 50 modes")
-    ax.legend(fontsize=7)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=legend_size)
     fig.tight_layout()
-    fig.savefig(RESULTS / "memory.png")
+    fig.savefig(RESULTS / name)
     plt.close(fig)
 
 

@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from .checks import MeshCheck, check_mask
 from .errors import VoxmodalError
+from .locate import locate
 from .mesh import HEX_CORNERS, VoxelMesh
 from .regions import Region
 from .segment import Segmentation, largest_component, segment
@@ -165,8 +166,6 @@ def prolongation_matrix(hierarchy: Hierarchy, coarse: int, fine: int) -> tuple[s
     coarse brick that contains it. Fine nodes in no coarse brick use the nearest brick's shape
     functions, extrapolated; their count is returned with the (N_fine, N_coarse) matrix.
     """
-    from .locate import locate
-
     cmesh, fmesh = hierarchy[coarse], hierarchy[fine]
     element, xi, outside = locate(cmesh, fmesh.nodes)
     weights = trilinear(xi)

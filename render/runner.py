@@ -22,7 +22,8 @@ class Runner:
 
         comm = petsc_modules()[0].COMM_WORLD
         # Under mpirun the static and modal solves are distributed; rank 0 does the rest.
-        self.parallel, self.rank = comm.getSize() > 1, comm.getRank()
+        self.size, self.rank = comm.getSize(), comm.getRank()
+        self.parallel = self.size > 1
         if self.rank != 0:
             echo = _silent
         self.scene, self.spec, self.cache, self.echo = scene, scene.spec, cache, echo
@@ -167,12 +168,7 @@ class Runner:
         value = {"forces": np.array(forces, float), "residual": np.array(residuals),
                  "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
                  "max_strain": np.array(strains)}
-        return value, f"{len(forces)} load cases on {self.rank_count()} ranks"
-
-    def rank_count(self) -> int:
-        from fem.petsc import petsc_modules
-
-        return petsc_modules()[0].COMM_WORLD.getSize()
+        return value, f"{len(forces)} load cases on {self.size} ranks"
 
     def _modes(self):
         from .pipeline import _n_modes
