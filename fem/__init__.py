@@ -20,6 +20,7 @@ from .phantom import anconeus_phantom, inclusion_phantom
 from .post import displacement_magnitude, principal_strain_max, von_mises, voxel_strains
 from .regions import Box, HalfSpace, Region, Sphere
 from .segment import Segmentation, largest_component, segment
+from .sparse import submatrix
 from .static import StaticResult, StaticSolver, solve_static
 from .surface import boundary_faces
 from .volume import Volume
@@ -34,6 +35,6 @@ __all__ = [
     "displacement_magnitude", "element_stiffness", "lame_matrices", "largest_component",
     "line_of_action", "locate", "lumped_mass_vector", "principal_strain_max",
     "prolongation_matrix", "rayleigh_damping", "read_volume", "segment", "select_nodes",
-    "solve_static", "stiffness", "strain_matrix", "trilinear", "voxel_strains",
+    "solve_static", "stiffness", "submatrix", "strain_matrix", "trilinear", "voxel_strains",
     "voxelize_surface", "von_mises", "write_volume", "write_vtu",
 ]

@@ -17,6 +17,7 @@ from .material import Material
 from .mesh import VoxelMesh
 from .petsc import cg_gamg_solver, cholesky_solver, solve_with
 from .post import principal_strain_max, voxel_strains
+from .sparse import submatrix
 
 #: Above this strain the linear (infinitesimal-strain) theory of the paper is not trustworthy.
 STRAIN_WARNING = 0.05
@@ -50,7 +51,7 @@ def reduce_system(K: sp.spmatrix, bc: BoundaryConditions):
     """Free-DOF system ``(K_ff, f_f)`` with prescribed values moved to the right-hand side."""
     free, fixed = bc.free_dofs, bc.fixed_dofs
     K = sp.csr_matrix(K)
-    Kff = K[free][:, free]
+    Kff = submatrix(K, free)
     f = bc.forces.ravel()[free]
     if fixed.size and np.any(bc.values):
         f = f - K[free][:, fixed] @ bc.values.ravel()[fixed]

@@ -4,14 +4,17 @@ SLEPc defaults, set in code before ``setFromOptions()`` so that any ``-modal_eps
 ``-modal_st_*`` option overrides them: generalized Hermitian problem, Krylov–Schur,
 shift-and-invert about a target just below zero (so K − σM is nonsingular even for a free body,
 whose rigid-body modes then come out with ω ≈ 0), sparse Cholesky by CHOLMOD (else MUMPS).
-Fixed DOFs are eliminated, not penalized. ``method="lobpcg"`` selects LOBPCG preconditioned by
-GAMG with the rigid-body near-null space, for levels whose factor would not fit in memory.
+Fixed DOFs are eliminated, not penalized. ``method="block"`` runs block shift-invert Lanczos
+on the same factor (:mod:`modal.block`): the same modes, about 2× faster at the 1× level.
+``method="lobpcg"`` selects LOBPCG preconditioned by GAMG with the rigid-body near-null space,
+for levels whose factor would not fit in memory.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -21,9 +24,10 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 from fem.petsc import petsc_modules, to_petsc
+from fem.sparse import submatrix
 
 from .basis import ModalBasis
-from .block import block_krylov_modes
+from .block import block_lanczos_modes
 from .cache import cache_key, load, save
 from .checks import rayleigh_ritz, verify
 
@@ -48,8 +52,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     backend : ``"slepc"`` or ``"scipy"`` (``eigsh`` shift-invert, the baseline)
     method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky), ``"sinvert-gamg"``
         (shift-invert with CG + GAMG inner solves: no factor), ``"lobpcg"`` (+ GAMG), or
-        ``"block"``: block shift-invert Krylov on PETSc's factor (:mod:`modal.block`), best
-        warm-started from a coarser level's modes
+        ``"block"``: block shift-invert Lanczos on the same PETSc factor (:mod:`modal.block`),
+        solving for 16 right-hand sides at a time: the fastest path at fine levels
     tol : solver convergence tolerance; every pair must then pass ``check_tol``
     options : extra PETSc options without prefix, e.g. ``{"eps_ncv": 80}`` → ``-modal_eps_ncv``
     initial_space : (n_dofs, j) vectors to start from (e.g. coarse modes prolonged)
@@ -86,7 +90,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     free = np.flatnonzero(~fixed)
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
-    Kff, Mff = K[free][:, free], M[free][:, free]
+    Kff, Mff = submatrix(K, free), submatrix(M, free)
     if shift is None:
         # A tiny negative shift keeps K − σM positive definite for free bodies, too.
         shift = -1e-7 * sparse_norm(Kff, 1) / sparse_norm(Mff, 1) if fixed.sum() == 0 else 0.0
@@ -97,7 +101,9 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     while True:
         want = min(want, len(free) - 1)
         if backend == "slepc" and method == "block":
-            lam, X, meta = block_krylov_modes(Kff, Mff, want, X0, shift, check_tol)
+            with temporary_options(options):  # e.g. -modal_pc_factor_mat_solver_type mumps
+                lam, X, meta = block_lanczos_modes(Kff, Mff, want, X0, shift, tol,
+                                                   progress=progress)
         elif backend == "slepc":
             lam, X, meta = _slepc(Kff, Mff, want, tol, shift, method, options, X0, coordinates,
                                   fixed, progress)
@@ -232,21 +238,29 @@ def _cholesky_type(PETSc) -> str:
     return "petsc"
 
 
-def solve_with_options(eps, options: dict | None) -> None:
-    """``eps.solve()`` after ``setFromOptions()`` under the ``-modal_`` prefix, with the extra
-    ``options`` set only for this solve (PETSc options are global: none may leak)."""
+@contextmanager
+def temporary_options(options: dict | None):
+    """Set ``options`` (without the ``-modal_`` prefix) for one solve only: PETSc options are
+    global, and none may leak into the next solve."""
     PETSc, _ = petsc_modules()
     opts = PETSc.Options()
     keys = [PREFIX + key.lstrip("-") for key in (options or {})]
     for key, value in zip(keys, (options or {}).values()):
         opts.setValue(key, value)
     try:
-        eps.setOptionsPrefix(PREFIX)
-        eps.setFromOptions()
-        eps.solve()
+        yield
     finally:
         for key in keys:
             opts.delValue(key)
+
+
+def solve_with_options(eps, options: dict | None) -> None:
+    """``eps.solve()`` after ``setFromOptions()`` under the ``-modal_`` prefix, with the extra
+    ``options`` set for this solve only."""
+    with temporary_options(options):
+        eps.setOptionsPrefix(PREFIX)
+        eps.setFromOptions()
+        eps.solve()
 
 
 def _factor_name(st) -> str:

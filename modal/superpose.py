@@ -15,6 +15,7 @@ import scipy.sparse as sp
 
 from fem import VoxmodalError
 from fem.petsc import cholesky_solver, solve_with
+from fem.sparse import submatrix
 
 from .basis import ModalBasis
 from .loads import Excitation
@@ -35,7 +36,7 @@ def static_correction_vectors(K: sp.spmatrix, basis: ModalBasis, patterns: np.nd
     n = K.shape[0]
     free = np.setdiff1d(np.arange(n), np.asarray(fixed_dofs, dtype=np.int64))
     K = sp.csr_matrix(K)
-    ksp, _ = cholesky_solver(K[free][:, free], prefix="correction_")
+    ksp, _ = cholesky_solver(submatrix(K, free), prefix="correction_")
     try:
         full = np.zeros((n, patterns.shape[1]))
         full[free] = solve_with(ksp, patterns[free])

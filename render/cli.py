@@ -411,7 +411,11 @@ def build_parser() -> argparse.ArgumentParser:
     band.add_argument("--n-modes", type=int, help="number of modes (default 20)")
     band.add_argument("--max-freq", type=float, help="all modes below this frequency, Hz")
     p.add_argument("--backend", choices=["slepc", "scipy"], default="slepc")
-    p.add_argument("--method", choices=["krylovschur", "lobpcg"], default="krylovschur")
+    p.add_argument("--method", choices=["krylovschur", "block", "lobpcg", "sinvert-gamg"],
+                   default="krylovschur",
+                   help="SLEPc Krylov-Schur (default); block: block shift-invert Lanczos on "
+                        "the same factor, fastest at fine levels; lobpcg / sinvert-gamg: "
+                        "iterative, no factor")
     p.add_argument("--free", action="store_true", help="no fixed nodes (free-free body)")
     add_cache_args(p)
     p.add_argument("--out", help="directory for modes_<lod>.npz and modes_<lod>.vtu")

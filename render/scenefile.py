@@ -70,7 +70,7 @@ SCHEMA: dict = {
     "solver": {
         "options": (dict, None, {}),        # SLEPc/PETSc options without the -modal_ prefix
         "backend": (str, ["slepc", "scipy"], "slepc"),
-        "method": (str, ["krylovschur", "lobpcg", "block"], "krylovschur"),
+        "method": (str, ["krylovschur", "block", "lobpcg", "sinvert-gamg"], "krylovschur"),
     },
     "output": {
         "dir": (str, None, "out"),
