@@ -2,9 +2,10 @@
 
 Run: ``.venv/bin/python benchmarks/bench_eigen.py [--sizes 4 2 1] [--modes 50]``. Each solver
 runs in its own process (so its peak memory is its own), on the phantom with the origin fixed.
-Paths: SLEPc Krylov–Schur + shift-invert + CHOLMOD (the default) or MUMPS, SLEPc LOBPCG + GAMG,
-Krylov–Schur warm-started from the coarser level's modes (EPSSetInitialSpace), the block
-Krylov solver warm-started likewise, and scipy ``eigsh`` (shift-invert, the baseline).
+Paths: SLEPc Krylov–Schur + shift-invert + CHOLMOD (the default) or MUMPS, Krylov–Schur
+warm-started from the coarser level's modes (EPSSetInitialSpace), block shift-invert Lanczos on
+the same factor (cold, and with its first block seeded by the coarser level's modes), LOBPCG +
+GAMG (voxmodal's, and SLEPc's EPSLOBPCG), and scipy ``eigsh`` (shift-invert, the baseline).
 """
 
 from __future__ import annotations
@@ -18,16 +19,20 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import save  # noqa: E402
+from common import RESULTS, save  # noqa: E402
 
 SOLVERS = {
     "slepc-ks-cholmod": {},
     "slepc-ks-mumps": {"options": {"st_pc_factor_mat_solver_type": "mumps"}},
     "slepc-ks-warm": {"warm": True},
-    "block-warm": {"method": "block", "warm": True},
-    "slepc-lobpcg-gamg": {"method": "lobpcg", "tol": 1e-9, "options": {"eps_max_it": 400}},
+    "block-lanczos": {"method": "block"},
+    "block-lanczos-warm": {"method": "block", "warm": 16},
+    "lobpcg-gamg": {"method": "lobpcg", "tol": 1e-9},
+    "slepc-lobpcg-gamg": {"method": "slepc-lobpcg", "tol": 1e-9,
+                          "options": {"eps_max_it": 400}},
     "scipy-eigsh": {"backend": "scipy"},
 }
+BASELINE = "slepc-ks-cholmod"   # ratios against it and scipy, per size, from the same run
 
 
 def worker(size: int, n_modes: int, name: str) -> dict:
@@ -55,6 +60,8 @@ def worker(size: int, n_modes: int, name: str) -> dict:
         coarse = modal.eigenmodes(Kc, Mc, n_modes + 10, fixed_dofs=fixed_c)
         coarse_s = time.perf_counter() - t0
         X0 = modal.prolong_modes(h, coarse, 2 * size, size, fixed)
+        if warm is not True:
+            X0 = X0[:, :warm]  # seed one block of the block solver
     t0 = time.perf_counter()
     basis = modal.eigenmodes(K, M, n_modes, fixed_dofs=fixed, initial_space=X0,
                              coordinates=mesh.nodes, **cfg)
@@ -63,6 +70,8 @@ def worker(size: int, n_modes: int, name: str) -> dict:
             "seconds": seconds, "coarse_seconds": coarse_s,
             "iterations": basis.meta.get("iterations", basis.meta.get("restarts")),
             "max_residual": float(basis.residuals.max()),
+            "n_solves": basis.meta.get("n_solves"),
+            "phase_seconds": basis.meta.get("seconds"),
             "freq_hz_first_last": [float(basis.freq_hz[0]), float(basis.freq_hz[-1])],
             "omega_checksum": float(np.sum(basis.omega)),
             "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}
@@ -76,6 +85,8 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per solver run")
     p.add_argument("--skip", nargs="*", default=["1:scipy-eigsh"],
                    help="size:solver pairs not to run (scipy at 1x runs for tens of minutes)")
+    p.add_argument("--merge", action="store_true",
+                   help="replace only these (size, solver) rows in results/eigen.json")
     args = p.parse_args(argv)
     rows = []
     for size in args.sizes:
@@ -94,11 +105,19 @@ def main(argv=None) -> list[dict]:
             rows.append(row)
             print(json.dumps(row), flush=True)
     for size in args.sizes:
-        base = next((r for r in rows if r["size"] == size and r["solver"] == "scipy-eigsh"
-                     and "seconds" in r), None)
-        for r in rows:
-            if r["size"] == size and base and "seconds" in r:
-                r["speedup_vs_scipy"] = base["seconds"] / r["seconds"]
+        for base_name, key in (("scipy-eigsh", "speedup_vs_scipy"), (BASELINE, "speedup_vs_ks")):
+            base = next((r for r in rows if r["size"] == size and r["solver"] == base_name
+                         and "seconds" in r), None)
+            for r in rows:
+                if r["size"] == size and base and "seconds" in r:
+                    r[key] = base["seconds"] / r["seconds"]
+    if args.merge and (RESULTS / "eigen.json").exists():
+        new = {(r["size"], r["solver"]) for r in rows}
+        old = json.loads((RESULTS / "eigen.json").read_text())
+        rows = [r for r in old if (r["size"], r["solver"]) not in new
+                and r["solver"] in SOLVERS] + rows
+        rows.sort(key=lambda r: (-r["size"], list(SOLVERS).index(r["solver"])
+                                 if r["solver"] in SOLVERS else 99))
     save("eigen", rows)
     return rows
 

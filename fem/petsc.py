@@ -73,6 +73,20 @@ def cholesky_solver(A: sp.spmatrix, prefix: str = "static_", solver_types=None):
                         "singular (a part not held by any fixed node?)")
 
 
+def set_rigid_near_nullspace(mat, node_coordinates: np.ndarray | None) -> None:
+    """Give GAMG the six rigid-body modes of these nodes (one row per node, 3 DOFs each)."""
+    PETSc, _ = petsc_modules()
+    if node_coordinates is None or mat.getSize()[0] != 3 * len(node_coordinates):
+        return  # per-component constraints break the 3-DOF blocks: plain GAMG then
+    coords = PETSc.Vec().createWithArray(
+        np.ascontiguousarray(node_coordinates, float).ravel().copy(), bsize=3,
+        comm=PETSc.COMM_SELF)
+    if mat.getBlockSize() != 3:
+        mat.setBlockSize(3)
+    mat.setNearNullSpace(PETSc.NullSpace().createRigidBody(coords))
+    coords.destroy()
+
+
 def cg_gamg_solver(A: sp.spmatrix, coordinates: np.ndarray | None = None,
                    prefix: str = "static_", rtol: float = 1e-10):
     """An iterative KSP for SPD ``A``: CG preconditioned by GAMG, with the rigid-body modes of
@@ -82,11 +96,7 @@ def cg_gamg_solver(A: sp.spmatrix, coordinates: np.ndarray | None = None,
     """
     PETSc, _ = petsc_modules()
     mat = to_petsc(A)
-    if coordinates is not None and A.shape[0] == 3 * len(coordinates):
-        coords = PETSc.Vec().createWithArray(np.ascontiguousarray(coordinates, float).ravel(),
-                                             bsize=3, comm=PETSc.COMM_SELF)
-        mat.setNearNullSpace(PETSc.NullSpace().createRigidBody(coords))
-        coords.destroy()
+    set_rigid_near_nullspace(mat, coordinates)
     ksp = PETSc.KSP().create(PETSc.COMM_SELF)
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(mat)
@@ -97,6 +107,55 @@ def cg_gamg_solver(A: sp.spmatrix, coordinates: np.ndarray | None = None,
     ksp.setFromOptions()
     ksp.setUp()
     return ksp, "cg+gamg"
+
+
+class GamgPreconditioner:
+    """One GAMG V-cycle applied to blocks of columns (``PCMatApply``): ``pc(R) ≈ A⁻¹R``."""
+
+    #: defaults under the prefix, each overridable from the command line: 4 Chebyshev
+    #: smoothing steps per level (1× phantom sheet: LOBPCG at 4× needs 50 iterations for 20
+    #: modes with 4, 38 with 8 but 40% slower, none converged within 150 with PETSc's 2)
+    DEFAULTS = {"mg_levels_ksp_max_it": "4"}
+
+    def __init__(self, A: sp.spmatrix, node_coordinates: np.ndarray | None = None,
+                 prefix: str = "precond_"):
+        PETSc, _ = petsc_modules()
+        self.mat = to_petsc(A)
+        set_rigid_near_nullspace(self.mat, node_coordinates)
+        self.pc = PETSc.PC().create(PETSc.COMM_SELF)
+        self.pc.setOptionsPrefix(prefix)
+        self.pc.setOperators(self.mat)
+        self.pc.setType("gamg")
+        opts = PETSc.Options()
+        added = [prefix + k for k in self.DEFAULTS if not opts.hasName(prefix + k)]
+        for key in added:
+            opts.setValue(key, self.DEFAULTS[key[len(prefix):]])
+        try:  # the level smoothers read their options during set-up
+            self.pc.setFromOptions()
+            self.pc.setUp()
+        finally:
+            for key in added:
+                opts.delValue(key)
+        self.n_applied = 0
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        PETSc, _ = petsc_modules()
+        R = np.asfortranarray(R, dtype=float)
+        Y = np.empty_like(R, order="F")
+        shape = R.shape
+        x = PETSc.Mat().createDense(shape, array=R.ravel(order="F"), comm=PETSc.COMM_SELF)
+        y = PETSc.Mat().createDense(shape, array=Y.ravel(order="F"), comm=PETSc.COMM_SELF)
+        x.assemble()
+        y.assemble()
+        self.pc.matApply(x, y)
+        x.destroy()
+        y.destroy()
+        self.n_applied += shape[1]
+        return Y
+
+    def close(self) -> None:
+        self.pc.destroy()
+        self.mat.destroy()
 
 
 def solve_with(ksp, rhs: np.ndarray) -> np.ndarray:

@@ -23,13 +23,14 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
-from fem.petsc import petsc_modules, to_petsc
+from fem.petsc import GamgPreconditioner, petsc_modules, set_rigid_near_nullspace, to_petsc
 from fem.sparse import submatrix
 
 from .basis import ModalBasis
 from .block import block_lanczos_modes
 from .cache import cache_key, load, save
 from .checks import rayleigh_ritz, verify
+from .lobpcg import lobpcg_modes
 
 DEFAULT_TOL = 1e-10
 CHECK_TOL = 1e-8
@@ -100,7 +101,10 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     want = n_modes if n_modes is not None else 12
     while True:
         want = min(want, len(free) - 1)
-        if backend == "slepc" and method == "block":
+        if backend == "slepc" and method == "lobpcg":
+            lam, X, meta = _lobpcg(Kff, Mff, want, X0, shift, tol, options, coordinates, fixed,
+                                   progress)
+        elif backend == "slepc" and method == "block":
             with temporary_options(options):  # e.g. -modal_pc_factor_mat_solver_type mumps
                 lam, X, meta = block_lanczos_modes(Kff, Mff, want, X0, shift, tol,
                                                    progress=progress)
@@ -173,17 +177,17 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
         ksp.setType(PETSc.KSP.Type.CG)
         ksp.setTolerances(rtol=min(1e-3 * tol, 1e-11), max_it=5000)
         pc.setType(PETSc.PC.Type.GAMG)
-        _set_near_nullspace(PETSc, A, coordinates, fixed)
-    elif method == "lobpcg":
+        set_rigid_near_nullspace(A, _free_node_coordinates(coordinates, fixed))
+    elif method == "slepc-lobpcg":
         eps.setType(SLEPc.EPS.Type.LOBPCG)
         eps.setWhichEigenpairs(SLEPc.EPS.Which.SMALLEST_REAL)
         st.setType(SLEPc.ST.Type.PRECOND)
         ksp.setType(PETSc.KSP.Type.PREONLY)
         pc.setType(PETSc.PC.Type.GAMG)
-        _set_near_nullspace(PETSc, A, coordinates, fixed)
+        set_rigid_near_nullspace(A, _free_node_coordinates(coordinates, fixed))
     else:
-        raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur', "
-                            "'sinvert-gamg', 'lobpcg' or 'block')")
+        raise VoxmodalError(f"unknown eigen method {method!r} (use 'krylovschur', 'block', "
+                            "'lobpcg', 'sinvert-gamg' or 'slepc-lobpcg')")
     if X0 is not None:
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
     if progress is not None:
@@ -276,15 +280,27 @@ def _vec(PETSc, A, x):
     return v
 
 
-def _set_near_nullspace(PETSc, A, coordinates, fixed):
-    """Rigid-body modes as GAMG's near-null space (when whole nodes are fixed or free)."""
+def _free_node_coordinates(coordinates, fixed) -> np.ndarray | None:
+    """Positions of the free nodes, for GAMG's rigid-body near-null space; None when some
+    node is only partly fixed (the 3-DOF blocks then break) or no coordinates are given."""
     if coordinates is None:
-        return
+        return None
     node_fixed = fixed.reshape(-1, 3)
     if not np.all(node_fixed.all(axis=1) | ~node_fixed.any(axis=1)):
-        return  # per-component constraints break the 3-DOF blocks; plain GAMG then
-    xyz = np.asarray(coordinates, dtype=float)[~node_fixed.any(axis=1)]
-    coords = PETSc.Vec().createWithArray(xyz.ravel().copy(), bsize=3, comm=PETSc.COMM_SELF)
-    A.setBlockSize(3) if A.getBlockSize() != 3 else None
-    A.setNearNullSpace(PETSc.NullSpace().createRigidBody(coords))
-    coords.destroy()
+        return None
+    return np.asarray(coordinates, dtype=float)[~node_fixed.any(axis=1)]
+
+
+def _lobpcg(Kff, Mff, k, X0, shift, tol, options, coordinates, fixed, progress):
+    """voxmodal's LOBPCG (:mod:`modal.lobpcg`) with one GAMG V-cycle on K − σM per column;
+    ``-modal_lobpcg_pc_*`` options tune GAMG."""
+    with temporary_options(options):
+        precondition = GamgPreconditioner(Kff - shift * Mff if shift else Kff,
+                                          _free_node_coordinates(coordinates, fixed),
+                                          prefix=PREFIX + "lobpcg_")
+    try:
+        lam, X, meta = lobpcg_modes(Kff, Mff, k, X0, precondition, tol, progress=progress)
+    finally:
+        precondition.close()
+    meta.update(preconditioner="gamg", n_preconditioner_columns=precondition.n_applied)
+    return lam, X, meta
