@@ -4,6 +4,8 @@ Run: ``.venv/bin/python benchmarks/bench_large.py``. The static case (origin fix
 insertion) on the phantom's 4×, 2× and 1× levels with CHOLMOD — recording the factor's size —
 and on the phantom upsampled 2× per axis (0.2 mm voxels, ~0.9 M voxels, ~2.9 M DOF) with CG +
 GAMG. The factor size is fitted against DOF on log-log axes and extrapolated to the large mesh.
+``--modes K [--budget S]``: the K lowest modes of the large mesh by LOBPCG + GAMG, warm-started
+from its 2× level (results/large_modes.json).
 """
 
 from __future__ import annotations
@@ -43,7 +45,79 @@ def static_case(h, size, method):
             "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}
 
 
+def upsampled(base: fem.Volume) -> fem.Volume:
+    """The volume with every voxel split 2×2×2 (half the spacing, same shape)."""
+    data = np.repeat(np.repeat(np.repeat(base.data, 2, 0), 2, 1), 2, 2)
+    return fem.Volume(data, tuple(s / 2 for s in base.spacing), base.origin, base.regions,
+                      "upsampled")
+
+
+def large_modes(n_modes: int, budget_s: float) -> dict:
+    """LOBPCG + GAMG on the upsampled phantom, started from the modes of its 2× level (the
+    phantom's own 1× grid, solved by block Lanczos) prolonged onto it; stops after
+    ``budget_s`` seconds of iterating with what it reached."""
+    import modal
+    from fem.petsc import GamgPreconditioner
+    from modal.checks import residuals, rigid_mask
+    from modal.lobpcg import lobpcg_modes
+
+    hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(2, 1))
+    mat = fem.Material()
+
+    def system(size):
+        K, M = fem.assemble(hb[size], mat)
+        fixed = fem.BoundaryConditions.empty(hb[size]).fix(hb.region_nodes("origin", size))
+        return K, M, fixed.fixed_dofs
+
+    Kc, Mc, fixed_c = system(2)
+    t0 = time.perf_counter()
+    coarse = modal.eigenmodes(Kc, Mc, n_modes + 4, fixed_dofs=fixed_c, method="block")
+    coarse_s = time.perf_counter() - t0
+    del Kc, Mc
+    K, M, fixed = system(1)
+    X0 = modal.prolong_modes(hb, coarse, 2, 1, fixed)
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+    Kf, Mf = fem.submatrix(K, free), fem.submatrix(M, free)
+    del K, M
+    node_free = np.ones(hb[1].n_nodes, bool)
+    node_free[fixed[::3] // 3] = False
+    t0 = time.perf_counter()
+    precondition = GamgPreconditioner(Kf, hb[1].nodes[node_free], prefix="large_")
+    setup_s = time.perf_counter() - t0
+    history, started = [], time.perf_counter()
+
+    def stop_at_budget(_):
+        if time.perf_counter() - started > budget_s:
+            raise TimeoutError
+
+    row = {"size": "1 (upsampled 2x per axis)", "method": "lobpcg-gamg, warm from 2x level",
+           "free_dofs": int(len(free)), "n_modes": n_modes, "coarse_seconds": coarse_s,
+           "gamg_setup_s": setup_s, "budget_s": budget_s}
+    try:
+        lam, X, meta = lobpcg_modes(Kf, Mf, n_modes, X0[free], precondition, 1e-8,
+                                    progress=stop_at_budget, history=history)
+        res = residuals(Kf, Mf, lam, X, rigid_mask(Kf, Mf, lam))
+        row.update(converged=True, iterations=meta["iterations"],
+                   max_residual=float(res.max()),
+                   freq_hz=(np.sqrt(lam) / (2 * np.pi)).tolist(),
+                   freq_hz_2x_level=coarse.freq_hz[:n_modes].tolist())
+    except TimeoutError:
+        row.update(converged=False, iterations=len(history))
+    row.update(seconds=time.perf_counter() - started, history=history,
+               preconditioner_columns=precondition.n_applied,
+               peak_rss_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2)
+    precondition.close()
+    return row
+
+
 def main():
+    if "--modes" in sys.argv:  # the eigen-solve on the large mesh only (tens of minutes)
+        n_modes = int(sys.argv[sys.argv.index("--modes") + 1])
+        row = large_modes(n_modes, float(sys.argv[sys.argv.index("--budget") + 1])
+                          if "--budget" in sys.argv else 3600.0)
+        print({k: v for k, v in row.items() if k != "history"}, flush=True)
+        save("large_modes", row)
+        return
     rows = []
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4, 2, 1))
     for size in (4, 2, 1):
@@ -52,10 +126,7 @@ def main():
     x = np.log([r["dofs"] for r in rows])
     y = np.log([r["factor_nnz"] for r in rows])
     slope, intercept = np.polyfit(x[-2:], y[-2:], 1)
-    base = fem.anconeus_phantom()
-    big = fem.Volume(np.repeat(np.repeat(np.repeat(base.data, 2, 0), 2, 1), 2, 2),
-                     tuple(s / 2 for s in base.spacing), base.origin, base.regions, "upsampled")
-    hb = fem.build_hierarchy(big, sizes=(1,))
+    hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(1,))
     n_big = hb[1].n_dofs
     predicted_gb = float(np.exp(intercept + slope * np.log(n_big)) * 12 / 1024**3)
     rows.append({"size": "1 (upsampled 2x per axis)", "voxels": hb[1].n_elements,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
@@ -46,15 +47,35 @@ def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
 def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
     """The residual that round-off alone leaves, per mode: 64 ε ‖|K||φ|‖ on the same scale.
 
-    The lowest modes of a fine, soft mesh have λ many orders below ‖K‖/‖M‖; forming Kφ then
-    loses more digits than the relative residual can show, so no solver can go below this.
+    The lowest modes of a fine, soft mesh have λ many orders below ‖K‖/‖M‖. Rounding the exact
+    eigenvector to double precision alone (δφ ~ ε|φ|) already leaves a residual of order
+    ε‖|K||φ|‖ — as does forming Kφ in double — so no double-precision vector can do better,
+    whichever solver made it; 64 is the allowance above that level.
     """
     return _floor(K, X) / _scale(K, lam, X, M @ X, rigid)
 
 
-def _floor(K, X) -> np.ndarray:
-    absK = abs(sp.csr_matrix(K))
-    return 64 * np.finfo(float).eps * np.linalg.norm(absK @ np.abs(X), axis=0)
+def _floor(K, X, factor: float = 64.0) -> np.ndarray:
+    return factor * np.finfo(float).eps * np.linalg.norm(abs_product(K, X), axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _abs_product(indptr, indices, data, X):
+    out = np.zeros((len(indptr) - 1, X.shape[1]))
+    for i in numba.prange(len(indptr) - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            a = abs(data[p])
+            for j in range(X.shape[1]):
+                out[i, j] += a * abs(X[indices[p], j])
+    return out
+
+
+def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
+    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB)."""
+    K = sp.csr_matrix(K)
+    X = np.asarray(X, dtype=float)
+    out = _abs_product(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
+    return out.reshape(X.shape)
 
 
 def verify(K, M, lam, X, tol: float, ortho_tol: float = 1e-10):

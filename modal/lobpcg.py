@@ -7,9 +7,9 @@ of [X, W, P] loses definiteness once W and P become nearly dependent on X. Here 
 Rayleigh–Ritz basis is kept M-orthonormal explicitly (SVQB with dependent directions dropped,
 as in Duersch, Shao, Yang & Gu, SISC 2018), so each projected problem is a standard symmetric
 one that cannot break down. Only unconverged columns are iterated (soft locking); a column
-counts as converged at ``tol`` or at its round-off floor, as :func:`modal.checks.verify`
-judges it. The block carries a few guard vectors beyond the wanted ``k`` (faster convergence
-of the last wanted modes).
+counts as converged at ``tol``, at the round-off level of its residual, or when it has stalled
+within the round-off allowance of :func:`modal.checks.verify`. The block carries a few guard
+vectors beyond the wanted ``k`` (faster convergence of the last wanted modes).
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 
-from .checks import RIGID_TOL
+from .checks import RIGID_TOL, _floor
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
+STALL = 8     # iterations without halving its residual after which a column at round-off stops
 
 
 def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
@@ -61,17 +62,17 @@ def _rayleigh_ritz(K, M, X: np.ndarray):
 
 def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
                  precondition, tol: float, max_it: int = 2000, extra: int | None = None,
-                 seed: int = 0, progress=None):
+                 seed: int = 0, progress=None, history: list | None = None):
     """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
 
     ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column).
+    ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
     """
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
     n = K.shape[0]
     m = min(k + (extra if extra is not None else max(4, k // 5)), n // 3)
     if m < k:
         raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
-    abs_K = abs(K)
     k_norm = sparse_norm(K, 1)
     rigid_level = RIGID_TOL * k_norm / sparse_norm(M, 1)
     rng = np.random.default_rng(seed)
@@ -81,6 +82,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     X, _ = _svqb(M, X)
     X, KX = _rayleigh_ritz(K, M, X)
     P = KP = None
+    best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
     for it in range(1, max_it + 1):
         MX = M @ X
         lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
@@ -89,8 +91,15 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0),
                          np.abs(lam) * np.linalg.norm(MX, axis=0))
         res = np.linalg.norm(R, axis=0) / scale
-        floor = 8 * np.finfo(float).eps * np.linalg.norm(abs_K @ np.abs(X), axis=0) / scale
-        done = res <= np.maximum(tol, floor)
+        # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
+        # iterations within verify's round-off allowance (64 times that level)
+        floor = _floor(K, X, factor=1.0) / scale
+        improved = res < 0.5 * best
+        best = np.where(improved, res, best)
+        stalled = np.where(improved, 0, stalled + 1)
+        done = (res <= np.maximum(tol, floor)) | ((res <= 64 * floor) & (stalled >= STALL))
+        if history is not None:
+            history.append((it, int(done[:k].sum()), float(res[:k].max())))
         if progress is not None:
             progress(int(done[:k].sum()))
         if done[:k].all():

@@ -326,3 +326,15 @@ def test_inexact_inner_solves_are_caught_by_the_residual_check(small_beam):
     with pytest.raises(VoxmodalError, match="fail the residual check"):
         modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method="sinvert-gamg",
                          coordinates=mesh.nodes, options={"st_ksp_rtol": "1e-3"})
+
+
+def test_abs_product_equals_the_formed_absolute_matrix():
+    import scipy.sparse as sp
+
+    from modal.checks import abs_product
+
+    A = sp.random(300, 300, 0.05, format="csr", random_state=2)
+    A.data -= 0.5
+    X = np.random.default_rng(1).standard_normal((300, 4))
+    np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
+    np.testing.assert_allclose(abs_product(A, X[:, 0]), abs(A) @ np.abs(X[:, 0]), rtol=1e-14)
