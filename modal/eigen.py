@@ -192,7 +192,15 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
         eps.setInitialSpace([_vec(PETSc, A, x) for x in X0.T])
     if progress is not None:
         eps.setMonitor(lambda _eps, _its, nconv, *_: progress(min(nconv, k)))
-    solve_with_options(eps, options)
+    try:
+        solve_with_options(eps, options)
+    except PETSc.Error as exc:
+        for obj in (eps, A, B):
+            obj.destroy()
+        raise VoxmodalError(f"SLEPc {method} failed inside EPSSolve ({exc}); on a thin sheet "
+                            "SLEPc's LOBPCG breaks down, use method='lobpcg' or 'block'"
+                            if method == "slepc-lobpcg" else
+                            f"SLEPc {method} failed inside EPSSolve ({exc})") from exc
     nconv = eps.getConverged()
     its = eps.getIterationNumber()
     if nconv < k:
