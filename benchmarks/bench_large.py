@@ -5,7 +5,7 @@ insertion) on the phantom's 4×, 2× and 1× levels with CHOLMOD — recording t
 and on the phantom upsampled 2× per axis (0.2 mm voxels, ~0.9 M voxels, ~2.9 M DOF) with CG +
 GAMG. The factor size is fitted against DOF on log-log axes and extrapolated to the large mesh.
 ``--modes K [--budget S]``: the K lowest modes of the large mesh by LOBPCG + GAMG, warm-started
-from its 2× level (results/large_modes.json).
+from its 2× level (results/large_modes_K.json).
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def main():
         row = large_modes(n_modes, float(sys.argv[sys.argv.index("--budget") + 1])
                           if "--budget" in sys.argv else 3600.0)
         print({k: v for k, v in row.items() if k != "history"}, flush=True)
-        save("large_modes", row)
+        save(f"large_modes_{n_modes}", row)
         return
     rows = []
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4, 2, 1))
