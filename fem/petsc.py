@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -73,6 +75,22 @@ def cholesky_solver(A: sp.spmatrix, prefix: str = "static_", solver_types=None):
                         "singular (a part not held by any fixed node?)")
 
 
+@contextmanager
+def temporary_options(options: dict | None, prefix: str = ""):
+    """PETSc ``options`` (keys without ``prefix`` and the dash) set for one block only: the
+    options database is global, and none may leak into the next solve."""
+    PETSc, _ = petsc_modules()
+    opts = PETSc.Options()
+    keys = [prefix + key.lstrip("-") for key in (options or {})]
+    for key, value in zip(keys, (options or {}).values()):
+        opts.setValue(key, value)
+    try:
+        yield
+    finally:
+        for key in keys:
+            opts.delValue(key)
+
+
 def set_rigid_near_nullspace(mat, node_coordinates: np.ndarray | None) -> None:
     """Give GAMG the six rigid-body modes of these nodes (one row per node, 3 DOFs each)."""
     PETSc, _ = petsc_modules()
@@ -126,16 +144,11 @@ class GamgPreconditioner:
         self.pc.setOptionsPrefix(prefix)
         self.pc.setOperators(self.mat)
         self.pc.setType("gamg")
-        opts = PETSc.Options()
-        added = [prefix + k for k in self.DEFAULTS if not opts.hasName(prefix + k)]
-        for key in added:
-            opts.setValue(key, self.DEFAULTS[key[len(prefix):]])
-        try:  # the level smoothers read their options during set-up
+        given = PETSc.Options()
+        defaults = {k: v for k, v in self.DEFAULTS.items() if not given.hasName(prefix + k)}
+        with temporary_options(defaults, prefix):  # the level smoothers read them in set-up
             self.pc.setFromOptions()
             self.pc.setUp()
-        finally:
-            for key in added:
-                opts.delValue(key)
         self.n_applied = 0
 
     def __call__(self, R: np.ndarray) -> np.ndarray:

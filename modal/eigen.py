@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import time
-from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 from fem.petsc import GamgPreconditioner, petsc_modules, set_rigid_near_nullspace, to_petsc
+from fem.petsc import temporary_options as petsc_temporary_options
 from fem.sparse import submatrix
 
 from .basis import ModalBasis
@@ -52,7 +52,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     fixed_dofs : DOFs held at zero (eliminated)
     backend : ``"slepc"`` or ``"scipy"`` (``eigsh`` shift-invert, the baseline)
     method : SLEPc ``"krylovschur"`` (shift-invert + Cholesky), ``"sinvert-gamg"``
-        (shift-invert with CG + GAMG inner solves: no factor), ``"lobpcg"`` (+ GAMG), or
+        (shift-invert with CG + GAMG inner solves: no factor), ``"lobpcg"`` (voxmodal's
+        LOBPCG + GAMG, :mod:`modal.lobpcg`), ``"slepc-lobpcg"`` (SLEPc's EPSLOBPCG), or
         ``"block"``: block shift-invert Lanczos on the same PETSc factor (:mod:`modal.block`),
         solving for 16 right-hand sides at a time: the fastest path at fine levels
     tol : solver convergence tolerance; every pair must then pass ``check_tol``
@@ -197,10 +198,9 @@ def _slepc(Kff, Mff, k, tol, shift, method, options, X0, coordinates, fixed, pro
     except PETSc.Error as exc:
         for obj in (eps, A, B):
             obj.destroy()
-        raise VoxmodalError(f"SLEPc {method} failed inside EPSSolve ({exc}); on a thin sheet "
-                            "SLEPc's LOBPCG breaks down, use method='lobpcg' or 'block'"
-                            if method == "slepc-lobpcg" else
-                            f"SLEPc {method} failed inside EPSSolve ({exc})") from exc
+        hint = ("; SLEPc's LOBPCG breaks down on thin sheets: use method='lobpcg' or 'block'"
+                if method == "slepc-lobpcg" else "")
+        raise VoxmodalError(f"SLEPc {method} failed inside EPSSolve ({exc}){hint}") from exc
     nconv = eps.getConverged()
     its = eps.getIterationNumber()
     if nconv < k:
@@ -250,20 +250,9 @@ def _cholesky_type(PETSc) -> str:
     return "petsc"
 
 
-@contextmanager
 def temporary_options(options: dict | None):
-    """Set ``options`` (without the ``-modal_`` prefix) for one solve only: PETSc options are
-    global, and none may leak into the next solve."""
-    PETSc, _ = petsc_modules()
-    opts = PETSc.Options()
-    keys = [PREFIX + key.lstrip("-") for key in (options or {})]
-    for key, value in zip(keys, (options or {}).values()):
-        opts.setValue(key, value)
-    try:
-        yield
-    finally:
-        for key in keys:
-            opts.delValue(key)
+    """``options`` under the ``-modal_`` prefix, for one solve only."""
+    return petsc_temporary_options(options, PREFIX)
 
 
 def solve_with_options(eps, options: dict | None) -> None:
