@@ -181,9 +181,16 @@ def cmd_modes(args: argparse.Namespace) -> int:
     meta = basis.meta
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
     ranks = f" on {meta['ranks']} MPI ranks" if "ranks" in meta else ""
-    print(f"LOD {args.lod}x: {meta['n_free_dofs']} free DOF{ranks}; {meta['backend']} "
-          f"{meta.get('eps_type', meta['method'])}/{meta.get('st_type', '')}/"
-          f"{meta.get('factor', '')}; converged {meta.get('n_converged')} in "
+    if "eps_type" in meta:
+        solver = f"slepc {meta['eps_type']}/{meta['st_type']}/{meta['factor']}"
+    elif meta["method"] == "block":
+        solver = f"block Lanczos on {meta['factor']}"
+    elif meta["method"] == "lobpcg":
+        solver = "voxmodal LOBPCG + GAMG"
+    else:
+        solver = meta["backend"]
+    print(f"LOD {args.lod}x: {meta['n_free_dofs']} free DOF{ranks}; {solver}; "
+          f"converged {meta.get('n_converged')} in "
           f"{meta.get('iterations', '-')} iterations; {meta['total_seconds']:.2f} s; "
           f"cache {meta.get('cache', 'off')}; peak memory {peak:.2f} GB")
     if args.out:
