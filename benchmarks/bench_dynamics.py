@@ -21,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, save  # noqa: E402
+from modal.compare import compare, converged_reference  # noqa: E402
 
 import fem  # noqa: E402
 import modal  # noqa: E402
-from modal.compare import compare, converged_reference  # noqa: E402
 
 
 def setup(h, size, material):

@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
 import fem  # noqa: E402
+from fem.sparse import submatrix  # noqa: E402
 from fem.static import StaticSolver  # noqa: E402
 
 
@@ -56,10 +57,11 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     """LOBPCG + GAMG on the upsampled phantom, started from the modes of its 2× level (the
     phantom's own 1× grid, solved by block Lanczos) prolonged onto it; stops after
     ``budget_s`` seconds of iterating with what it reached."""
-    import modal
-    from fem.petsc import GamgPreconditioner
     from modal.checks import residuals, rigid_mask
     from modal.lobpcg import lobpcg_modes
+
+    import modal
+    from fem.petsc import GamgPreconditioner
 
     hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(2, 1))
     mat = fem.Material()
@@ -77,7 +79,7 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     K, M, fixed = system(1)
     X0 = modal.prolong_modes(hb, coarse, 2, 1, fixed)
     free = np.setdiff1d(np.arange(K.shape[0]), fixed)
-    Kf, Mf = fem.submatrix(K, free), fem.submatrix(M, free)
+    Kf, Mf = submatrix(K, free), submatrix(M, free)
     del K, M
     node_free = np.ones(hb[1].n_nodes, bool)
     node_free[fixed[::3] // 3] = False

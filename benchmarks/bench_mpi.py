@@ -22,8 +22,9 @@ from common import save  # noqa: E402
 
 
 def worker(lod: int, n_modes: int, out_dir: str) -> None:
-    import fem
     from modal.parallel import distributed_eigenmodes, world
+
+    import fem
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(lod,))
     mesh = h[lod]

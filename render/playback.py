@@ -65,11 +65,11 @@ def measure(model: modal.ModalModel, times: np.ndarray, repeat: int = 3):
 def play_offscreen(model: modal.ModalModel, surface: Surface, times: np.ndarray, path,
                    scale: float = 1.0, fps: int = 30, window_size=(640, 480),
                    view: str = "iso") -> PlaybackStats:
-    from . import scene
+    from . import draw
 
     frames, batch_fps, stream_fps = measure(model, times)
     render_fps = render_rate(surface, frames, scale, window_size, view)
-    scene.animate(surface, frames, path, scale=scale, fps=fps, window_size=window_size,
+    draw.animate(surface, frames, path, scale=scale, fps=fps, window_size=window_size,
                   view=view, capture=False)
     return PlaybackStats(len(frames), batch_fps, stream_fps, render_fps, surface.n_points,
                          model.basis.n_modes)
@@ -78,13 +78,13 @@ def play_offscreen(model: modal.ModalModel, surface: Surface, times: np.ndarray,
 def render_rate(surface: Surface, frames: np.ndarray, scale: float = 1.0,
                 window_size=(640, 480), view: str = "iso") -> float:
     """Frames per second of updating the surface points and rendering (no movie encoding)."""
-    from . import scene
+    from . import draw
 
-    plotter = scene.make_plotter(window_size=window_size)
+    plotter = draw.make_plotter(window_size=window_size)
     mags = np.linalg.norm(frames, axis=2)
-    _, poly = scene.add_deformed_surface(plotter, surface, frames[0], mags[0],
+    _, poly = draw.add_deformed_surface(plotter, surface, frames[0], mags[0],
                                          clim=(0, float(mags.max()) or 1.0), scale=scale)
-    scene.frame_camera(plotter, poly.bounds, view)
+    draw.frame_camera(plotter, poly.bounds, view)
     window = plotter.render_window  # render directly: Plotter.render() waits for show()
     window.Render()
     t0 = time.perf_counter()
@@ -100,12 +100,12 @@ def render_rate(surface: Surface, frames: np.ndarray, scale: float = 1.0,
 def play_interactive(model: modal.ModalModel, surface: Surface, dt: float, scale: float,
                      max_force: float, view: str = "iso") -> None:  # pragma: no cover - display
     """A window with a force slider; the modal stepper runs on a timer, showing fps."""
-    from . import scene
+    from . import draw
 
-    plotter = scene.make_plotter(off_screen=False)
-    _, poly = scene.add_deformed_surface(plotter, surface, None, np.zeros(surface.n_points),
+    plotter = draw.make_plotter(off_screen=False)
+    _, poly = draw.add_deformed_surface(plotter, surface, None, np.zeros(surface.n_points),
                                          clim=(0, 1), show_outline=True)
-    scene.frame_camera(plotter, poly.bounds, view)
+    draw.frame_camera(plotter, poly.bounds, view)
     stepper = model.stepper(dt)
     state = {"force": 0.0, "last": time.perf_counter(), "fps": 0.0}
     text = plotter.add_text("", font_size=10, color="black")

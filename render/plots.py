@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from fem.atomic import atomic_path
 
 
-def plot_error_vs_time(rows, reference_seconds: float, path: str | os.PathLike) -> None:
-    """Relative L2 error against run time, one curve with and one without static correction."""
+def plot_error_vs_time(rows, reference_seconds: float, path: str | os.PathLike) -> Path:
+    """Relative L2 error against run time, one curve with and one without static correction.
+
+    ``rows`` are dicts with the fields of :class:`modal.ComparisonRow`.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -16,13 +20,13 @@ def plot_error_vs_time(rows, reference_seconds: float, path: str | os.PathLike) 
 
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     for corrected, marker in ((False, "o"), (True, "s")):
-        sel = [r for r in rows if r.static_correction == corrected]
+        sel = [r for r in rows if r["static_correction"] == corrected]
         if not sel:
             continue
-        ax.loglog([r.seconds for r in sel], [r.relative_l2_error for r in sel], marker=marker,
+        ax.loglog([r["seconds"] for r in sel], [r["relative_l2_error"] for r in sel], marker=marker,
                   label="modal + static correction" if corrected else "modal")
         for r in sel:
-            ax.annotate(str(r.n_modes), (r.seconds, r.relative_l2_error), fontsize=7,
+            ax.annotate(str(r["n_modes"]), (r["seconds"], r["relative_l2_error"]), fontsize=7,
                         textcoords="offset points", xytext=(4, 2))
     ax.axvline(reference_seconds, color="k", ls="--", lw=1, label="direct (Newmark) reference")
     ax.axhline(0.01, color="grey", ls=":", lw=1, label="1% error")
@@ -34,3 +38,4 @@ def plot_error_vs_time(rows, reference_seconds: float, path: str | os.PathLike) 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
+    return Path(path)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fem import VoxelMesh, boundary_faces
+from fem import VoxelMesh
+from fem.surface import boundary_faces
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,139 @@
+"""fem under MPI: this rank's rows of K and M, and the distributed static solve.
+
+Partition: contiguous node ranges, one per rank. Nodes are numbered along the lattice with x
+slowest, so a node range is a slab of the volume. Every rank builds the (cheap) voxel mesh,
+then assembles only its own rows of K (:func:`fem.assemble.stiffness` with ``node_range``: each node
+gathers its bricks' blocks, so no entry is sent anywhere) straight into a distributed PETSc AIJ
+matrix with the fixed DOFs eliminated. Results are gathered on rank 0 only.
+
+Run under ``mpirun -n P`` (as root, OpenMPI also needs OMPI_ALLOW_RUN_AS_ROOT=1
+OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1). The distributed eigen-solve is :mod:`modal.eigen.parallel`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .assemble import stiffness
+from .bc import BoundaryConditions
+from .errors import VoxmodalError
+from .material import Material
+from .mesh import VoxelMesh
+from .petsc import petsc_modules
+
+
+def world():
+    PETSc, _ = petsc_modules()
+    return PETSc.COMM_WORLD
+
+
+def node_range(n_nodes: int, size: int, rank: int) -> tuple[int, int]:
+    """Contiguous, balanced node range owned by ``rank`` of ``size``."""
+    bounds = np.linspace(0, n_nodes, size + 1).round().astype(int)
+    return int(bounds[rank]), int(bounds[rank + 1])
+
+
+class DistributedSystem:
+    """This rank's rows of K and M (free DOFs only) as distributed PETSc matrices."""
+
+    def __init__(self, mesh: VoxelMesh, material: Material, fixed_dofs):
+        PETSc, _ = petsc_modules()
+        comm = PETSc.COMM_WORLD
+        self.comm, self.rank, self.size = comm, comm.getRank(), comm.getSize()
+        self.mesh = mesh
+        fixed = np.zeros(mesh.n_dofs, bool)
+        fixed[np.asarray(fixed_dofs, np.int64)] = True
+        self.free = np.flatnonzero(~fixed)
+        reduced = np.cumsum(~fixed) - 1
+        reduced[fixed] = -1
+        self.reduced = reduced
+        n0, n1 = node_range(mesh.n_nodes, self.size, self.rank)
+        t0 = time.perf_counter()
+        rows = stiffness(mesh, material, (n0, n1))
+        local_dofs = np.arange(3 * n0, 3 * n1)
+        keep_rows = ~fixed[local_dofs]
+        rows = rows[np.flatnonzero(keep_rows)]
+        cols = reduced[rows.indices]
+        keep = cols >= 0
+        counts = np.add.reduceat(keep, rows.indptr[:-1]) if rows.nnz else np.zeros(0, int)
+        counts[np.diff(rows.indptr) == 0] = 0
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(PETSc.IntType)
+        indices = cols[keep].astype(PETSc.IntType)
+        data = rows.data[keep]
+        self.n_local = int(keep_rows.sum())
+        self.n_global = int(len(self.free))
+        self.first = int(reduced[local_dofs][keep_rows][0]) if self.n_local else 0
+        size = ((self.n_local, self.n_global), (self.n_local, self.n_global))
+        self.A = PETSc.Mat().createAIJ(size=size, csr=(indptr, indices, data), comm=comm)
+        self.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        self.A.assemble()
+        self.absA = PETSc.Mat().createAIJ(size=size, csr=(indptr, indices, np.abs(data)),
+                                          comm=comm)
+        self.absA.assemble()
+        _, _, rho = material.per_voxel(mesh.n_elements)
+        share = np.repeat(rho * mesh.voxel_volume / 8.0, 8)
+        nodal = np.bincount(mesh.elements.ravel(), weights=share, minlength=mesh.n_nodes)
+        m_local = np.repeat(nodal, 3)[local_dofs][keep_rows]
+        diag = np.arange(self.n_local + 1, dtype=PETSc.IntType)
+        self.B = PETSc.Mat().createAIJ(size=size, csr=(diag, (self.first + diag[:-1]).astype(
+            PETSc.IntType), m_local), comm=comm)
+        self.B.assemble()
+        self.m_local = m_local
+        self.assemble_seconds = time.perf_counter() - t0
+
+    def mean_mass(self) -> float:
+        """The mean diagonal entry of the distributed M (a scale for the eigen-solve)."""
+        d = self.B.getDiagonal()
+        value = d.sum() / d.getSize()
+        d.destroy()
+        return float(value)
+
+    def destroy(self) -> None:
+        for mat in (self.A, self.absA, self.B):
+            mat.destroy()
+
+    def gather(self, vec) -> np.ndarray | None:
+        """The full (free-DOF) array on rank 0, None elsewhere."""
+        PETSc, _ = petsc_modules()
+        scatter, out = PETSc.Scatter.toZero(vec)
+        scatter.scatter(vec, out, False, PETSc.Scatter.Mode.FORWARD)
+        full = out.getArray().copy() if self.rank == 0 else None
+        scatter.destroy()
+        out.destroy()
+        return full
+
+
+def distributed_static(mesh: VoxelMesh, material: Material,
+                       bc: BoundaryConditions) -> tuple[np.ndarray | None, float]:
+    """K u = f on all ranks (MUMPS Cholesky); (N, 3) displacement on rank 0, and residual."""
+    PETSc, _ = petsc_modules()
+    if np.any(bc.values):
+        raise VoxmodalError("the distributed static solve supports zero prescribed values only")
+    system = DistributedSystem(mesh, material, bc.fixed_dofs)
+    b, x = system.A.createVecs()
+    f = bc.forces.ravel()[system.free]
+    lo, hi = b.getOwnershipRange()
+    b.setArray(f[lo:hi])
+    ksp = PETSc.KSP().create(system.comm)
+    ksp.setOperators(system.A)
+    ksp.setType("preonly")
+    ksp.getPC().setType("cholesky")
+    ksp.getPC().setFactorSolverType("mumps")
+    ksp.setOptionsPrefix("static_")
+    ksp.setFromOptions()
+    ksp.solve(b, x)
+    r = b.duplicate()
+    system.A.mult(x, r)
+    r.axpy(-1.0, b)
+    residual = r.norm() / max(b.norm(), 1e-300)
+    full = system.gather(x)
+    for obj in (b, x, r, ksp):
+        obj.destroy()
+    system.destroy()
+    if full is None:
+        return None, residual
+    u = np.zeros(mesh.n_dofs)
+    u[system.free] = full
+    return u.reshape(-1, 3), residual

@@ -1,0 +1,113 @@
+"""Verification of eigenpairs: residuals, M-orthonormality, Rayleigh–Ritz clean-up."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+from scipy.sparse.linalg import norm as sparse_norm
+
+from fem import VoxmodalError
+
+#: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖, the round-off level of the λ scale
+RIGID_TOL = 1e-11
+#: largest |ΦᵀMΦ − I| accepted
+ORTHO_TOL = 1e-10
+
+
+def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
+    """Best eigenpairs of (K, M) in span(X): sorted λ and M-orthonormal vectors.
+
+    Makes near-degenerate pairs (e.g. two equal bending frequencies) exactly M-orthogonal.
+    """
+    KX, MX = K @ X, M @ X
+    H = X.T @ KX
+    G = X.T @ MX
+    lam, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return lam, X @ Y
+
+
+def _scale(K, lam, X, MX, rigid) -> np.ndarray:
+    """Per-mode normalization: |λ|‖Mφ‖, or ‖K‖‖φ‖ for rigid-body modes (λ ≈ 0)."""
+    return np.where(rigid, sparse_norm(K, 1) * np.linalg.norm(X, axis=0),
+                    np.abs(lam) * np.linalg.norm(MX, axis=0))
+
+
+def residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, X: np.ndarray,
+              rigid: np.ndarray) -> np.ndarray:
+    """Relative residual per mode (see :class:`modal.ModalBasis`)."""
+    MX = M @ X
+    return np.linalg.norm(K @ X - MX * lam, axis=0) / _scale(K, lam, X, MX, rigid)
+
+
+def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
+    scale = sparse_norm(K, 1) / sparse_norm(M, 1)
+    return np.abs(lam) <= RIGID_TOL * scale
+
+
+def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
+    """The residual that round-off alone leaves, per mode: 64 ε ‖|K||φ|‖ on the same scale.
+
+    The lowest modes of a fine, soft mesh have λ many orders below ‖K‖/‖M‖. Rounding the exact
+    eigenvector to double precision alone (δφ ~ ε|φ|) already leaves a residual of order
+    ε‖|K||φ|‖ — as does forming Kφ in double — so no double-precision vector can do better,
+    whichever solver made it; 64 is the allowance above that level.
+    """
+    return roundoff_level(K, X) / _scale(K, lam, X, M @ X, rigid)
+
+
+def roundoff_level(K, X, factor: float = 64.0) -> np.ndarray:
+    """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled)."""
+    return factor * np.finfo(float).eps * np.linalg.norm(abs_product(K, X), axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _abs_product(indptr, indices, data, X):
+    out = np.zeros((len(indptr) - 1, X.shape[1]))
+    for i in numba.prange(len(indptr) - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            a = abs(data[p])
+            for j in range(X.shape[1]):
+                out[i, j] += a * abs(X[indices[p], j])
+    return out
+
+
+def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
+    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB)."""
+    K = sp.csr_matrix(K)
+    X = np.asarray(X, dtype=float)
+    out = _abs_product(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
+    return out.reshape(X.shape)
+
+
+def verify(K, M, lam, X, tol: float, ortho_tol: float = ORTHO_TOL):
+    """Check every pair; return (residuals, rigid mask, floors) or raise naming the failures.
+
+    A pair passes when its residual is below ``tol`` or, where round-off makes ``tol``
+    unreachable, below its :func:`roundoff_floor`.
+    """
+    rigid = rigid_mask(K, M, lam)
+    MX = M @ X  # formed once for the residuals, their floors and the Gram matrix
+    scale = _scale(K, lam, X, MX, rigid)
+    res = np.linalg.norm(K @ X - MX * lam, axis=0) / scale
+    floor = roundoff_level(K, X) / scale
+    accept(res, floor, tol)
+    check_orthonormal(X.T @ MX, ortho_tol)
+    return res, rigid, floor
+
+
+def accept(res: np.ndarray, floor: np.ndarray, tol: float) -> None:
+    """The acceptance rule every eigen path shares (serial and distributed): each residual
+    below ``tol`` or below its round-off floor; raises naming the modes that fail."""
+    bad = np.flatnonzero(~(res <= np.maximum(tol, floor)))
+    if bad.size:
+        raise VoxmodalError(f"{bad.size} eigenpair(s) fail the residual check (tol {tol:g}): "
+                            f"modes {bad[:10].tolist()} with residuals {res[bad[:10]].tolist()}")
+
+
+def check_orthonormal(gram: np.ndarray, tol: float = ORTHO_TOL) -> None:
+    """Raise unless the Gram matrix ΦᵀMΦ is the identity to ``tol``."""
+    ortho = np.abs(gram - np.eye(len(gram))).max() if len(gram) else 0.0
+    if ortho > tol:
+        raise VoxmodalError(f"modes are not M-orthonormal: max |ΦᵀMΦ − I| = {ortho:.2e}")

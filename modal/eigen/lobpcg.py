@@ -1,0 +1,126 @@
+"""LOBPCG preconditioned by GAMG: the lowest modes without any factorization.
+
+For levels whose Cholesky factor does not fit in memory. Why not SLEPc's EPSLOBPCG: on the
+phantom (a thin curved sheet) with a GAMG preconditioner it stops with "sygvd: info=81" at
+every block size, restart and locking setting tried (4×, 50 modes): its projected mass matrix
+of [X, W, P] loses definiteness once W and P become nearly dependent on X. Here the
+Rayleigh–Ritz basis is kept M-orthonormal explicitly (SVQB with dependent directions dropped,
+as in Duersch, Shao, Yang & Gu, SISC 2018), so each projected problem is a standard symmetric
+one that cannot break down. Only unconverged columns are iterated (soft locking); a column
+counts as converged at ``tol``, at the round-off level of its residual, or when it has stalled
+within the round-off allowance of :func:`modal.eigen.checks.verify`. The block carries a few guard
+vectors beyond the wanted ``k`` (faster convergence of the last wanted modes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+from scipy.sparse.linalg import norm as sparse_norm
+
+from fem import VoxmodalError
+
+from .checks import RIGID_TOL, roundoff_level
+
+DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
+STALL = 8     # iterations without halving its residual after which a column at round-off stops
+
+
+def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
+    """U made M-orthonormal (and KU transformed alike); dependent columns dropped."""
+    G = U.T @ (M @ U)
+    g = np.diag(G)
+    live = g > DROP * max(g.max(), 1e-300)   # a column that is (numerically) zero goes first
+    d = 1.0 / np.sqrt(g[live])
+    theta, V = la.eigh(d[:, None] * G[np.ix_(live, live)] * d[None, :])
+    keep = theta > DROP * max(theta.max(), 1e-300)
+    T = np.zeros((U.shape[1], int(keep.sum())))
+    T[live] = (d[:, None] * V[:, keep]) / np.sqrt(theta[keep])
+    return U @ T, None if KU is None else KU @ T
+
+
+def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray], KU=None, K_bases=None):
+    """U (and KU) with the components along the M-orthonormal ``bases`` removed, twice."""
+    for _ in range(2):
+        for j, Bj in enumerate(bases):
+            c = Bj.T @ (M @ U)
+            U = U - Bj @ c
+            if KU is not None:
+                KU = KU - K_bases[j] @ c
+    return U, KU
+
+
+def _rayleigh_ritz(K, M, X: np.ndarray):
+    """X rotated to the Ritz vectors of its span, exactly M-orthonormal, with K X formed
+    afresh: the residuals must not inherit the drift of the three-term recurrences."""
+    KX = K @ X
+    G = X.T @ (M @ X)
+    lam, Z = la.eigh(0.5 * (X.T @ KX + KX.T @ X), 0.5 * (G + G.T))
+    return X @ Z, KX @ Z
+
+
+def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
+                 precondition, tol: float, max_it: int = 2000, extra: int | None = None,
+                 seed: int = 0, progress=None, history: list | None = None):
+    """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
+
+    ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column).
+    ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
+    """
+    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    n = K.shape[0]
+    m = min(k + (extra if extra is not None else max(4, k // 5)), n // 3)
+    if m < k:
+        raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
+    k_norm = sparse_norm(K, 1)
+    rigid_level = RIGID_TOL * k_norm / sparse_norm(M, 1)
+    rng = np.random.default_rng(seed)
+    X = rng.standard_normal((n, m))
+    if X0 is not None:
+        X[:, :min(m, X0.shape[1])] = X0[:, :m]
+    X, _ = _svqb(M, X)
+    X, KX = _rayleigh_ritz(K, M, X)
+    P = KP = None
+    best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
+    for it in range(1, max_it + 1):
+        MX = M @ X
+        lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
+        R = KX - MX * lam
+        rigid = np.abs(lam) <= rigid_level
+        scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0),
+                         np.abs(lam) * np.linalg.norm(MX, axis=0))
+        res = np.linalg.norm(R, axis=0) / scale
+        # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
+        # iterations within verify's round-off allowance (64 times that level)
+        floor = roundoff_level(K, X, factor=1.0) / scale
+        improved = res < 0.5 * best
+        best = np.where(improved, res, best)
+        stalled = np.where(improved, 0, stalled + 1)
+        done = (res <= np.maximum(tol, floor)) | ((res <= 64 * floor) & (stalled >= STALL))
+        if history is not None:
+            history.append((it, int(done[:k].sum()), float(res[:k].max())))
+        if progress is not None:
+            progress(int(done[:k].sum()))
+        if done[:k].all():
+            return lam[:k], X[:, :k], {"iterations": it, "block": m, "n_converged": int(k),
+                                       "residual_max": float(res[:k].max())}
+        active = ~done
+        W, _ = _orthogonalize(M, precondition(R[:, active]), [X])
+        W, _ = _svqb(M, W)
+        KW = K @ W
+        bases, K_bases = [X, W], [KX, KW]
+        if P is not None:
+            Pa, KPa = _orthogonalize(M, P[:, active], [X, W], KP[:, active], [KX, KW])
+            Pa, KPa = _svqb(M, Pa, KPa)
+            bases.append(Pa)
+            K_bases.append(KPa)
+        S = np.hstack(bases)
+        H = S.T @ np.hstack(K_bases)
+        _, Z = la.eigh(0.5 * (H + H.T))
+        Z = Z[:, :m]
+        P = S[:, m:] @ Z[m:]                        # the new search directions: W and P parts
+        KP = np.hstack(K_bases[1:]) @ Z[m:]
+        X, KX = _rayleigh_ritz(K, M, S @ Z)
+    raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
+                        f"iterations (largest residual {res[:k].max():.2e})")

@@ -1,0 +1,249 @@
+"""What a scene run shows and leaves on disk: pictures, tables, a JSON summary, arrays, meshes.
+
+Every file goes through an atomic writer (:mod:`fem.atomic`): nothing half-written is left.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+import fem
+from fem.atomic import atomic_path
+from fem.cache import write_arrays
+from fem.static import STRAIN_WARNING
+from modal.eigen.solvers import describe
+
+from .schema import PICTURE_MODES
+from .table import format_table, progress_bar
+
+STRAIN_NOTE = (f"note: strains above {STRAIN_WARNING:.0%} — the paper's linear, infinitesimal-"
+               "strain theory does not hold at these loads for this material; the displacements"
+               " are those of the linear model, not of real tissue.")
+
+
+def mapped(runner, u: np.ndarray, to: int) -> np.ndarray:
+    """A simulated-level displacement on level ``to``, by the simulated bricks' shape functions."""
+    simulated = runner.spec["mesh"]["simulate"]
+    if simulated == to:
+        return u
+    P, _ = fem.prolongation_matrix(runner.get("hierarchy"), simulated, to)
+    return P @ u
+
+
+def nodal_average(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
+    """Average of the adjacent voxels' values at each node."""
+    total = np.bincount(mesh.elements.ravel(), np.repeat(per_voxel, 8), mesh.n_nodes)
+    count = np.bincount(mesh.elements.ravel(), minlength=mesh.n_nodes)
+    return total / count
+
+
+def pictures(runner) -> list[Path]:
+    from render import draw
+    from render.surface import Surface
+
+    spec, out = runner.spec, runner.out
+    if out is None:
+        raise fem.VoxmodalError("output.pictures needs an output directory (output.dir)")
+    pics, view = spec["output"]["pictures"], spec["output"]["view"]
+    h = runner.get("hierarchy")
+    show, simulate = spec["mesh"]["show"], spec["mesh"]["simulate"]
+    files = []
+    surface = Surface.of(h[show]) if {"static", "modes", "movie"} & set(pics) else None
+    if "wireframe" in pics:
+        files.append(out / "lods_wireframe.png")
+        draw.wireframe_lods([h[s] for s in h.sizes], files[-1], view=view)
+    if {"static", "volume"} & set(pics):
+        st = runner.get("static")[simulate]
+        shown = [mapped(runner, u, show) for u in st["displacement"]]
+        scale = spec["output"]["scale"] or draw.auto_scale(shown, h[show])
+    if "static" in pics:
+        b = spec["boundary"]
+        if spec["output"]["quantity"] == "von_mises":
+            material = runner.material(simulate)
+            scalars = [nodal_average(h[show], fem.von_mises(h[show], material, u))
+                       for u in shown]
+            name = "von Mises (Pa)"
+        else:
+            scalars, name = [fem.displacement_magnitude(u) for u in shown], "|u| (m)"
+        files.append(out / "static_forces.png")
+        draw.deformed_panels(surface, shown, [f"{f:g} N (×{scale:.2g})" for f in st["forces"]],
+                             scalars, runner.nodes(b["fixed"], show),
+                             runner.nodes(b["loaded"], show), files[-1], view=view, scale=scale,
+                             scalar_name=name)
+    if "volume" in pics:
+        from render.resample import resample_deformed
+
+        u1 = mapped(runner, runner.get("static")[simulate]["displacement"][-1], 1)
+        image, origin, secs = resample_deformed(runner.get("segmentation").density, h[1],
+                                                scale * u1)
+        runner.echo(f"          volume resampling: {image.size:,} voxels in {secs:.2f} s")
+        files.append(out / "volume.png")
+        draw.volume_render(image, origin, h[1].h, files[-1], view=view)
+    if "modes" in pics:
+        basis = runner.get("modes")
+        n = min(PICTURE_MODES, basis.n_modes)
+        vectors = np.stack([mapped(runner, basis.vectors[:, i].reshape(-1, 3), show).ravel()
+                            for i in range(n)], axis=1)
+        files.append(out / "modes.png")
+        draw.mode_grid(surface, vectors, basis.freq_hz, files[-1], view=view)
+    if "movie" in pics:
+        dyn = runner.get("dynamics")
+        frames = np.stack([mapped(runner, u, show)[surface.nodes] for u in dyn["displacement"]])
+        scale = spec["output"]["scale"] or draw.auto_scale(list(frames), h[show], 0.1)
+        files.append(out / f"movie.{spec['output']['movie']}")
+        with progress_bar("movie frames", len(frames)) as bar:
+            draw.animate(surface, frames, files[-1], scale=scale, view=view, capture=False,
+                         progress=bar.update)
+    return files
+
+
+# -- tables -------------------------------------------------------------------------------
+def mesh_table(runner) -> str:
+    h = runner.get("hierarchy")
+    b = runner.spec["boundary"]
+
+    def count(names, size):
+        return len(runner.nodes(names, size)) if set(names) <= set(h.regions) else "-"
+
+    rows = [[f"{s}x{s}x{s}", h[s].n_elements, h[s].n_nodes, count(b["fixed"], s),
+             count(b["loaded"], s), len(h.checks[s].nonmanifold_nodes),
+             f"{1e3 * h.build_seconds[s]:.1f}"] for s in h.sizes]
+    return format_table(["voxel size", "voxels", "nodes", "fixed pts", "loaded pts",
+                         "edge/vertex joints", "build ms"], rows)
+
+
+def static_table(runner, levels: dict) -> str:
+    h = runner.get("hierarchy")
+    rows = []
+    for size, st in levels.items():
+        t = st["seconds"]
+        for f, u, e, r in zip(st["forces"], st["displacement"], st["max_strain"],
+                              st["residual"]):
+            rows.append([f"{size}x", h[size].n_dofs, f"{f:g}",
+                         f"{1e3 * np.linalg.norm(u, axis=1).max():.4g}", f"{e:.3g}", f"{r:.1e}",
+                         str(st["solver"]), f"{t[0]:.2f}", f"{t[1]:.2f}", f"{t[2]:.3f}"])
+    return format_table(["LOD", "DOF", "force N", "max |u| mm", "max strain", "residual",
+                         "solver", "assemble s", "factor s", "solve s"], rows)
+
+
+def modes_table(basis) -> str:
+    rows = [[i + 1, f"{f:.5g}", f"{w:.5g}", f"{r:.1e}", "rigid" if i < basis.n_rigid else ""]
+            for i, (f, w, r) in enumerate(zip(basis.freq_hz, basis.omega, basis.residuals))]
+    return format_table(["mode", "freq Hz", "omega rad/s", "residual", ""], rows)
+
+
+def compare_table(rows: list[dict]) -> str:
+    return format_table(["modes", "static corr.", "rel. L2 error", "max err loaded (rel.)",
+                         "time s", "speed-up"],
+                        [[r["n_modes"], "yes" if r["static_correction"] else "no",
+                          f"{r['relative_l2_error']:.2e}", f"{r['max_error_loaded']:.2e}",
+                          f"{r['seconds']:.4f}", f"{r['speedup']:.0f}x"] for r in rows])
+
+
+# -- files --------------------------------------------------------------------------------
+def write_json(path: Path, data) -> Path:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, default=float))
+    return path
+
+
+def reports(runner) -> list[Path]:
+    spec, values = runner.spec, runner.results.values
+    size = spec["mesh"]["simulate"]
+    summary = {"scene": spec["name"], "stages": [r.__dict__ for r in runner.results.stages]}
+    lines = []
+    if spec["analysis"]["mesh"] is not None:
+        lines.append(mesh_table(runner))
+    if "static" in values:
+        levels = values["static"]
+        summary["static"] = {str(s): {
+            "forces_N": st["forces"].tolist(),
+            "max_displacement_m": [float(np.linalg.norm(u, axis=1).max())
+                                   for u in st["displacement"]],
+            "max_strain": st["max_strain"].tolist(), "residual": st["residual"].tolist(),
+            "solver": str(st["solver"])} for s, st in levels.items()}
+        lines.append(static_table(runner, levels))
+        if max(float(st["max_strain"].max()) for st in levels.values()) > STRAIN_WARNING:
+            lines.append(STRAIN_NOTE)
+    if "modes" in values:
+        b = values["modes"]
+        summary["modes"] = {"size": size, "freq_hz": b.freq_hz.tolist(),
+                            "residuals": b.residuals.tolist(), "n_rigid": b.n_rigid,
+                            "solver": describe(b.meta)}
+        lines.append(modes_table(b))
+    if "dynamics" in values:
+        u = values["dynamics"]["displacement"]
+        summary["dynamics"] = {"frames": int(len(u)),
+                               "max_displacement_m": float(np.linalg.norm(u, axis=2).max())}
+    if "compare" in values:
+        ref = values["reference"]
+        summary["compare"] = {"size": size, "dofs": runner.get("hierarchy")[size].n_dofs,
+                              "reference": {"method": spec["analysis"]["reference"]["method"]
+                                            if spec["analysis"]["reference"] else "newmark",
+                                            "dt": float(ref["dt"]),
+                                            "halving_change": float(ref["change"]),
+                                            "seconds": float(ref["seconds"])},
+                              "rows": values["compare"]}
+        lines.append(compare_table(values["compare"]))
+    if "playback" in values:
+        summary["playback"] = values["playback"]
+    for line in lines:
+        runner.echo(line)
+    if runner.out is None:
+        return []
+    return write_files(runner, summary, lines)
+
+
+def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
+    spec, out, values = runner.spec, runner.out, runner.results.values
+    size = spec["mesh"]["simulate"]
+    files = [write_json(out / "summary.json", summary)]
+    if spec["output"]["tables"] and lines:
+        with atomic_path(out / "summary.txt") as tmp:
+            tmp.write_text("\n\n".join(lines) + "\n")
+        files.append(out / "summary.txt")
+    if "compare" in values:
+        from render.plots import plot_error_vs_time
+
+        files.append(write_json(out / "compare.json", summary["compare"]))
+        files.append(plot_error_vs_time(values["compare"], float(values["reference"]["seconds"]),
+                                        out / "compare.png"))
+    if spec["output"]["npz"]:
+        arrays = {}
+        if "static" in values:
+            arrays["static_displacement"] = values["static"][size]["displacement"] \
+                if size in values["static"] else np.zeros(0)
+        if "modes" in values:
+            arrays["freq_hz"] = values["modes"].freq_hz
+            files.append(write_arrays(out / f"modes_{size}.npz", values["modes"].arrays(),
+                                      key=f"voxmodal modes of the {size}x level"))
+        if "dynamics" in values:
+            arrays["dynamics_displacement"] = values["dynamics"]["displacement"]
+        if arrays:
+            with atomic_path(out / "results.npz") as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+            files.append(out / "results.npz")
+    if spec["output"]["vtu"]:
+        files += write_vtus(runner)
+    return files
+
+
+def write_vtus(runner) -> list[Path]:
+    spec, out, values = runner.spec, runner.out, runner.results.values
+    h = runner.get("hierarchy")
+    files = []
+    if spec["analysis"]["mesh"] is not None:
+        files += [fem.write_vtu(h[s], out / f"mesh_{s}.vtu") for s in h.sizes]
+    if "static" in values:
+        for s, st in values["static"].items():
+            data = {f"u_{f:g}N": u for f, u in zip(st["forces"], st["displacement"])}
+            name = "static.vtu" if len(values["static"]) == 1 else f"static_{s}.vtu"
+            files.append(fem.write_vtu(h[s], out / name, point_data=data))
+    if "modes" in values:
+        b, size = values["modes"], spec["mesh"]["simulate"]
+        vectors = {f"mode_{i + 1:03d}": b.vectors[:, i].reshape(-1, 3) for i in range(b.n_modes)}
+        files.append(fem.write_vtu(h[size], out / f"modes_{size}.vtu", point_data=vectors))
+    return files

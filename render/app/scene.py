@@ -1,0 +1,192 @@
+"""A scene: one validated study, and the plan of what running it needs.
+
+The pipeline is lazy and cached: volume → segmentation → hierarchy → matrices → static / modes
+→ dynamics / reference / compare / playback → pictures. A stage runs only when an output the
+scene asks for needs it (:meth:`Scene.needed_stages`); the expensive ones (static solves, modes,
+responses, the reference) are stored by :class:`fem.cache.ArrayCache` under a digest of exactly
+the inputs they depend on — the volume file's bytes included — so editing the load reuses the
+modes and editing the volume file recomputes everything. Every stage is logged: ran, cached or
+skipped, with its time and the process's peak memory.
+
+>>> s = Scene.from_dict({"analysis": {"static": {"forces": [1.0]}}})
+>>> sorted(s.needed_stages())
+['hierarchy', 'matrices', 'segmentation', 'static', 'volume']
+>>> Scene.from_dict({"analysis": {"modes": {"n": 6}}}).n_modes()
+6
+"""
+
+from __future__ import annotations
+
+import resource
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fem import VoxmodalError
+from fem.cache import ArrayCache, digest, file_digest
+
+from .schema import BUNDLED, PICTURE_MODES, load_scene, setting, validate
+
+STAGES = ("volume", "segmentation", "hierarchy", "matrices", "static", "modes", "dynamics",
+          "reference", "compare", "playback", "pictures")
+
+
+@dataclass
+class StageRecord:
+    name: str
+    status: str          # "ran", "cached" or "skipped"
+    detail: str = ""
+    seconds: float = 0.0
+    peak_gb: float = 0.0
+
+
+@dataclass
+class Results:
+    """What a scene run produced (arrays in SI units) and how (``stages``, ``outputs``).
+
+    The stages' values are attributes: ``.static`` (per voxel size: forces, displacement,
+    max_strain, residual), ``.modes`` (a :class:`modal.ModalBasis`), ``.dynamics``,
+    ``.reference``, ``.compare`` (rows), ``.playback`` (frame rates), ``.hierarchy``.
+    """
+
+    scene: dict
+    stages: list[StageRecord] = field(default_factory=list)
+    outputs: list[Path] = field(default_factory=list)
+    values: dict = field(default_factory=dict)
+
+    def __getattr__(self, name):
+        try:
+            return self.values[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def status(self, stage: str) -> str:
+        return next((r.status for r in self.stages if r.name == stage), "not needed")
+
+
+def peak_memory_gb() -> float:
+    """The process's peak resident memory so far."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+
+
+class Scene:
+    """A validated scene; ``run()`` computes what it asks for.
+
+    Parameters
+    ----------
+    spec : dict
+        A scene as :func:`render.app.schema.validate` returns it (defaults filled in).
+    """
+
+    def __init__(self, spec: dict):
+        self.spec = spec
+
+    @classmethod
+    def from_toml(cls, path) -> Scene:
+        """The scene of a TOML file (see :mod:`render.app.schema`)."""
+        return cls(load_scene(path))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Scene:
+        """The scene of a dict shaped like a TOML scene (validated, defaults filled in)."""
+        return cls(validate(data))
+
+    # -- what is needed -------------------------------------------------------------------
+    def wants(self) -> dict[str, bool]:
+        a, pics = self.spec["analysis"], set(self.spec["output"]["pictures"])
+        reference = a["reference"] is not None or a["compare"] is not None
+        dynamics = a["dynamics"] is not None or "movie" in pics
+        return {
+            "static": a["static"] is not None or bool({"static", "volume"} & pics),
+            "modes": (a["modes"] is not None or dynamics or reference or "modes" in pics
+                      or a["playback"] is not None),
+            "dynamics": dynamics,
+            "reference": reference,
+            "compare": a["compare"] is not None,
+            "playback": a["playback"] is not None,
+            "pictures": bool(pics),
+        }
+
+    def needed_stages(self) -> set[str]:
+        w = self.wants()
+        need = {"volume", "segmentation", "hierarchy"}
+        need |= {name for name in STAGES if w.get(name)}
+        if w["static"] or w["modes"] or w["reference"]:
+            need.add("matrices")
+        return need
+
+    def sizes_needed(self) -> tuple[int, ...]:
+        """The levels to build: simulated, shown, statically solved, drawn, tabulated."""
+        m, a = self.spec["mesh"], self.spec["analysis"]
+        pics = set(self.spec["output"]["pictures"])
+        sizes = {m["simulate"], *self.static_sizes()}
+        if pics or a["playback"] is not None:
+            sizes.add(m["show"])
+        if "wireframe" in pics or a["mesh"] is not None:
+            sizes |= set(m["sizes"])
+        if "volume" in pics:
+            sizes.add(1)
+        return tuple(sorted(sizes, reverse=True))
+
+    def static_sizes(self) -> list[int]:
+        st = self.spec["analysis"]["static"]
+        if not self.wants()["static"]:
+            return []
+        return list(st["sizes"]) if st and st["sizes"] else [self.spec["mesh"]["simulate"]]
+
+    def n_modes(self) -> int:
+        """Exactly the largest mode count that an asked-for output needs."""
+        a, w = self.spec["analysis"], self.wants()
+        counts = [PICTURE_MODES] if "modes" in self.spec["output"]["pictures"] else []
+        if a["modes"] is not None and a["modes"]["max_freq_hz"] is None:
+            counts.append(a["modes"]["n"])
+        if w["dynamics"]:
+            counts.append(setting(self.spec, "dynamics")["n_modes"])
+        if a["playback"] is not None:
+            counts.append(a["playback"]["n_modes"])
+        if a["compare"] is not None:
+            counts.append(max(a["compare"]["modes"]))
+        return max(counts) if counts else setting(self.spec, "modes")["n"]
+
+    def times(self) -> tuple[float, int]:
+        """Output step and number of steps of the dynamics and the reference."""
+        d = setting(self.spec, "dynamics")
+        return float(d["dt"]), int(round(d["duration"] / d["dt"]))
+
+    def keys(self) -> dict[str, str]:
+        """Cache keys of the expensive stages, from exactly the inputs each depends on."""
+        spec = self.spec
+        vol = spec["volume"]
+        content = None
+        if vol["source"] not in BUNDLED:
+            if not Path(vol["source"]).is_file():
+                raise VoxmodalError(f"{vol['source']}: no such volume file")
+            content = file_digest(vol["source"])
+
+        def geometry(size: int) -> list:
+            return [vol, content, spec["regions"], size, spec["mesh"]["strict"],
+                    spec["material"]]
+
+        simulate = spec["mesh"]["simulate"]
+        b, load, damping = spec["boundary"], spec["load"], spec["damping"]
+        dyn, times = setting(spec, "dynamics"), self.times()
+        modes = [geometry(simulate), b["fixed"], self.n_modes(), spec["analysis"]["modes"],
+                 spec["solver"]]
+        keys = {f"static-{s}": "static-" + digest(geometry(s), b, load["direction"],
+                                                  spec["analysis"]["static"])
+                for s in self.static_sizes()}
+        keys["modes"] = "modes-" + digest(*modes)
+        keys["dynamics"] = "dynamics-" + digest(keys["modes"], b, load, damping, dyn, times)
+        keys["reference"] = "reference-" + digest(geometry(simulate), b, load, damping, times,
+                                                  setting(spec, "reference"))
+        return keys
+
+    def run(self, cache_dir: str | Path | None = ".voxmodal-cache", use_cache: bool = True,
+            out_dir: str | Path | None = None, echo=print) -> Results:
+        """Run the stages the scene's outputs need; returns the :class:`Results`.
+
+        ``out_dir`` overrides ``output.dir``; ``echo`` receives every line of the log.
+        """
+        from .stages import Runner
+
+        cache = ArrayCache(cache_dir if use_cache else None)
+        return Runner(self, cache, out_dir, echo).run()

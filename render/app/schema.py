@@ -1,0 +1,343 @@
+"""Scene files (TOML): one study, validated on load. All quantities are SI (m, s, N, Pa, kg).
+
+This module is where every default of voxmodal's application lives — the scene keys, the
+command line's flags (``voxmodal --help`` shows these values) and the pipeline read them from
+here. Unknown keys are errors, and every message names the key, the bad value and what is
+allowed. :data:`SCHEMA` is the reference for what a scene may say; ``render/app/scenes/*.toml``
+are examples. A relative ``volume.source`` is resolved from the scene file's folder,
+``output.dir`` from the current directory.
+
+>>> scene = validate({"analysis": {"modes": {"n": 6}}})
+>>> scene["analysis"]["modes"]["n"], scene["mesh"]["simulate"], setting(scene, "dynamics")["dt"]
+(6, 4, 0.002)
+>>> validate({"analysis": {"static": {"forces": [1.0, "heavy"]}}})
+Traceback (most recent call last):
+    ...
+fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected a number
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import tomllib
+
+from fem import VoxmodalError
+from fem.hierarchy import DEFAULT_SIZES
+from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
+from modal.eigen import SOLVERS
+
+NUM = (int, float)
+#: the mode count wherever one is not given (dynamics, playback, a modes analysis)
+DEFAULT_N_MODES = 20
+#: how many modes the "modes" picture draws (and computes, when nothing else needs more)
+PICTURE_MODES = 6
+#: the bundled volumes ``volume.source`` may name instead of a file
+BUNDLED = ("anconeus", "inclusion")
+SCENES_DIR = Path(__file__).parent / "scenes"
+DEFAULT_SCENE = SCENES_DIR / "default.toml"
+
+POSITIVE = ("> 0", lambda v: v > 0)
+NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
+AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
+FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
+POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
+VOXEL_SIZES = ("a power of two ≥ 1", lambda v: v >= 1 and v & (v - 1) == 0)
+
+# key: (type(s), allowed values / (description, predicate) / None, default[, item type]).
+# A dict value is a nested table; "named" is a table of named regions.
+SCHEMA: dict = {
+    "name": (str, None, "scene"),
+    "volume": {
+        "source": (str, None, "anconeus"),   # "anconeus", "inclusion" or a file path
+        "spacing": ((list, *NUM), POSITIVE, None, NUM),
+        "shape": (list, AT_LEAST_ONE, None, int),
+        "dtype": (str, None, None),
+        "surface_spacing": (NUM, POSITIVE, None),
+        "length_unit": (str, ["m", "mm", "cm", "um"], "mm"),
+        "sigma": (NUM, NON_NEGATIVE, 1.0),
+        "threshold": (NUM, None, 0.5),
+    },
+    "regions": "named",   # name → {type = "box"|"sphere"|"plane", ...}
+    "mesh": {
+        "sizes": (list, VOXEL_SIZES, list(DEFAULT_SIZES), int),
+        "simulate": (int, VOXEL_SIZES, 4),
+        "show": (int, VOXEL_SIZES, 2),
+        "strict": (bool, None, False),
+    },
+    "material": {
+        "E": (NUM, POSITIVE, MUSCLE_E),
+        "nu": (NUM, POISSON, MUSCLE_NU),
+        "rho": (NUM, POSITIVE, MUSCLE_RHO),
+        "regions": (list, None, [], dict),   # [{region = "name", E = ..., nu = ..., rho = ...}]
+    },
+    "boundary": {
+        "fixed": (list, None, ["origin"], str),
+        "loaded": (list, None, ["insertion"], str),
+        "weighting": (str, ["even", "area"], "even"),
+    },
+    "damping": {                            # Rayleigh: C = alpha M + beta K
+        "alpha": (NUM, NON_NEGATIVE, 1.0),  # 1/s
+        "beta": (NUM, NON_NEGATIVE, 1e-4),  # s
+    },
+    "load": {
+        "type": (str, ["step", "ramp", "sinusoid", "sampled", "stern"], "step"),
+        "magnitude": (NUM, None, 0.05),     # N: small enough for the linear theory
+        "direction": ((list, str), None, "line_of_action", NUM),
+        "t0": (NUM, NON_NEGATIVE, 0.0),
+        "t1": (NUM, NON_NEGATIVE, 0.1),
+        "freq_hz": (NUM, POSITIVE, 2.0),
+        "phase_deg": (NUM, None, 0.0),
+        "offset": (NUM, None, 0.0),
+        "times": (list, NON_NEGATIVE, None, NUM),
+        "values": (list, None, None, NUM),
+        "activation": (NUM, FRACTION, 1.0),
+        "angle_from_deg": (NUM, None, 60.0),
+        "angle_to_deg": (NUM, None, 140.0),
+        "muscle": (dict, None, {}),
+    },
+    "analysis": {                           # each present table asks for that analysis
+        "mesh": (dict, None, None),         # {}: the level table, every size built
+        "static": (dict, None, None),       # {forces = [...], sizes = [...]}
+        "modes": (dict, None, None),        # {n = 20} or {max_freq_hz = 100}
+        "dynamics": (dict, None, None),     # {duration, dt, n_modes, static_correction}
+        "reference": (dict, None, None),    # {method = "newmark" | "paper" | "central"}
+        "compare": (dict, None, None),      # {modes = [5, 10, 20]}
+        "playback": (dict, None, None),     # {frames = 90, n_modes = 20, dt = 1/30}
+    },
+    "solver": {
+        "options": (dict, None, {}),        # SLEPc/PETSc options without the -modal_ prefix
+        "method": (str, sorted(SOLVERS), "krylovschur"),
+    },
+    "output": {
+        "dir": (str, None, "out"),          # "" writes no file (tables are still printed)
+        "tables": (bool, None, True),
+        "vtu": (bool, None, False),         # mesh_<s>.vtu, static.vtu, modes_<s>.vtu
+        "npz": (bool, None, True),          # results.npz (and modes_<s>.npz, the basis)
+        "pictures": (list, None, [], str),  # wireframe, static, volume, modes, movie
+        "movie": (str, ["gif", "mp4"], "gif"),
+        "view": (str, ["xy", "xz", "yz", "iso"], "iso"),
+        "scale": (NUM, POSITIVE, None),     # display scale of displacements (None: automatic)
+        "quantity": (str, ["displacement", "von_mises"], "displacement"),
+    },
+}
+
+# The tables of [analysis]: their keys and defaults (a present table is filled from these).
+SUB_SCHEMAS = {
+    ("analysis", "mesh"): {},
+    ("analysis", "static"): {"forces": (list, None, [250.0, 500.0, 750.0, 1000.0], NUM),
+                             "sizes": (list, VOXEL_SIZES, None, int)},
+    ("analysis", "modes"): {"n": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                            "max_freq_hz": (NUM, POSITIVE, None)},
+    ("analysis", "dynamics"): {"duration": (NUM, POSITIVE, 0.5), "dt": (NUM, POSITIVE, 2e-3),
+                               "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                               "static_correction": (bool, None, True)},
+    ("analysis", "reference"): {"method": (str, ["newmark", "paper", "central"], "newmark"),
+                                "dt": (NUM, POSITIVE, None),
+                                "tolerance": (NUM, POSITIVE, 1e-3),
+                                "max_halvings": (int, NON_NEGATIVE, 4)},
+    ("analysis", "compare"): {"modes": (list, AT_LEAST_ONE, [5, 10, 20], int)},
+    ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
+                               "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                               "dt": (NUM, POSITIVE, 1 / 30),
+                               "interactive": (bool, None, False)},
+}
+
+REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"}}
+PICTURES = ("wireframe", "static", "volume", "modes", "movie")
+
+
+def _spec(path: str) -> tuple:
+    *table, key = path.split(".")
+    spec = SUB_SCHEMAS.get(tuple(table)) if len(table) == 2 else None
+    if spec is None:
+        spec = SCHEMA
+        for part in table:
+            spec = spec[part]
+    return spec[key]
+
+
+def default(path: str):
+    """The default of a dotted key, e.g. ``default("analysis.static.forces")``.
+
+    >>> default("mesh.simulate"), default("damping.beta")
+    (4, 0.0001)
+    """
+    return _spec(path)[2]
+
+
+def allowed(path: str) -> list:
+    """The allowed values of a dotted key that takes one of a list.
+
+    >>> allowed("analysis.reference.method")
+    ['newmark', 'paper', 'central']
+    """
+    return list(_spec(path)[1])
+
+
+def setting(scene: dict, name: str) -> dict:
+    """The ``[analysis]`` table ``name`` as given, or its defaults when it was not asked for
+    (e.g. the damping that a reference integration uses without a dynamics table)."""
+    given = scene["analysis"][name]
+    if given is not None:
+        return given
+    return {key: spec[2] for key, spec in SUB_SCHEMAS[("analysis", name)].items()}
+
+
+def _type_name(t) -> str:
+    ts = t if isinstance(t, tuple) else (t,)
+    names = {int: "integer", float: "number", str: "string", bool: "true/false",
+             list: "array", dict: "table"}
+    if set(ts) == {int, float}:
+        return "a number"
+    return " or ".join(dict.fromkeys(names[x] for x in ts))
+
+
+def _check_scalar(path: str, value, kinds, allowed) -> None:
+    if isinstance(value, bool) and bool not in kinds:
+        raise VoxmodalError(f"{path} = {value!r}: expected {_type_name(kinds)}")
+    if not isinstance(value, kinds):
+        raise VoxmodalError(f"{path} = {value!r}: expected {_type_name(kinds)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise VoxmodalError(f"{path} = {value!r}: expected a finite number")
+    if isinstance(allowed, list) and value not in allowed:
+        raise VoxmodalError(f"{path} = {value!r}: allowed values are {allowed}")
+    if isinstance(allowed, tuple) and isinstance(value, NUM) and not allowed[1](value):
+        raise VoxmodalError(f"{path} = {value!r}: must be {allowed[0]}")
+
+
+def _check(path: str, value, spec) -> None:
+    kind, allowed = spec[0], spec[1]
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    if isinstance(value, list) and list in kinds:
+        item = spec[3] if len(spec) > 3 else None
+        if item is not None:
+            for i, v in enumerate(value):
+                _check_scalar(f"{path}[{i}]", v, item if isinstance(item, tuple) else (item,),
+                              allowed)
+        return
+    if list in kinds and len(kinds) == 1:
+        raise VoxmodalError(f"{path} = {value!r}: expected an array")
+    _check_scalar(path, value, tuple(k for k in kinds if k is not list), allowed)
+
+
+def _fill(data: dict, schema: dict, prefix: str) -> dict:
+    unknown = sorted(set(data) - set(schema))
+    if unknown:
+        raise VoxmodalError(f"unknown key {prefix}{unknown[0]!s} (allowed in "
+                            f"[{prefix.rstrip('.') or 'top level'}]: {sorted(schema)})")
+    out = {}
+    for key, spec in schema.items():
+        path = f"{prefix}{key}"
+        if spec == "named":
+            regions = data.get(key, {})
+            if not isinstance(regions, dict):
+                raise VoxmodalError(f"{path} = {regions!r}: expected a table of named regions")
+            out[key] = {name: _region(f"{path}.{name}", r) for name, r in regions.items()}
+        elif isinstance(spec, dict):
+            sub = data.get(key, {})
+            if not isinstance(sub, dict):
+                raise VoxmodalError(f"{path} = {sub!r}: expected a table")
+            out[key] = _fill(sub, spec, f"{path}.")
+        elif data.get(key) is not None:  # None (from Python) means "the default"
+            _check(path, data[key], spec)
+            sub_schema = SUB_SCHEMAS.get(tuple(path.split(".")))
+            out[key] = (_fill(data[key], sub_schema, f"{path}.") if sub_schema is not None
+                        else data[key])
+        else:
+            out[key] = spec[2]
+    return out
+
+
+def _region(path: str, r) -> dict:
+    if not isinstance(r, dict) or r.get("type") not in REGION_KEYS:
+        raise VoxmodalError(f"{path}: a region needs type = one of {sorted(REGION_KEYS)}")
+    need = REGION_KEYS[r["type"]]
+    extra, missing = set(r) - need - {"type"}, need - set(r)
+    if extra or missing:
+        raise VoxmodalError(f"{path}: a {r['type']} region takes exactly {sorted(need)} "
+                            f"(unknown {sorted(extra)}, missing {sorted(missing)})")
+    for key in sorted(need):
+        value = r[key]
+        if key == "radius":
+            _check_scalar(f"{path}.radius", value, NUM, POSITIVE)
+        elif not (isinstance(value, list) and len(value) == 3):
+            raise VoxmodalError(f"{path}.{key} = {value!r}: expected an array of 3 numbers")
+        else:
+            for i, v in enumerate(value):
+                _check_scalar(f"{path}.{key}[{i}]", v, NUM, None)
+    return dict(r)
+
+
+def validate(data: dict) -> dict:
+    """The scene with defaults filled in; raises VoxmodalError naming the first problem."""
+    scene = _fill(data, SCHEMA, "")
+    mesh, analysis = scene["mesh"], scene["analysis"]
+    if not mesh["sizes"]:
+        raise VoxmodalError("mesh.sizes = []: give at least one voxel size")
+    for key in ("simulate", "show"):
+        if mesh[key] not in mesh["sizes"]:
+            raise VoxmodalError(f"mesh.{key} = {mesh[key]}: must be one of mesh.sizes "
+                                f"{mesh['sizes']}")
+    static = analysis["static"]
+    if static is not None:
+        if not static["forces"]:
+            raise VoxmodalError("analysis.static.forces = []: give at least one force")
+        if static["sizes"] is not None:
+            bad = [s for s in static["sizes"] if s not in mesh["sizes"]] or \
+                ([] if static["sizes"] else ["(none)"])
+            if bad:
+                raise VoxmodalError(f"analysis.static.sizes: {bad[0]} is not one of "
+                                    f"mesh.sizes {mesh['sizes']}")
+    bad = sorted(set(scene["output"]["pictures"]) - set(PICTURES))
+    if bad:
+        raise VoxmodalError(f"output.pictures: unknown picture {bad[0]!r} (allowed: "
+                            f"{list(PICTURES)})")
+    if scene["output"]["quantity"] == "von_mises" and mesh["show"] != mesh["simulate"]:
+        raise VoxmodalError("output.quantity = 'von_mises' needs mesh.show equal to "
+                            "mesh.simulate (stresses live on the simulated bricks)")
+    for i, entry in enumerate(scene["material"]["regions"]):
+        if "region" not in entry or set(entry) - {"region", "E", "nu", "rho"}:
+            raise VoxmodalError(f"material.regions[{i}] = {entry!r}: expected a table with "
+                                "region and any of E, nu, rho")
+    given_modes = (data.get("analysis") or {}).get("modes")
+    if isinstance(given_modes, dict) and {"n", "max_freq_hz"} <= set(given_modes):
+        raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
+    if analysis["compare"] is not None and not analysis["compare"]["modes"]:
+        raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
+    load = scene["load"]
+    if load["type"] == "sampled" and (load["times"] is None or load["values"] is None):
+        raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
+    if load["type"] == "ramp" and not load["t1"] > load["t0"]:
+        raise VoxmodalError(f"load.t1 = {load['t1']}: a ramp needs t1 > t0 = {load['t0']}")
+    d = load["direction"]
+    if isinstance(d, str) and d != "line_of_action":
+        raise VoxmodalError(f"load.direction = {d!r}: allowed values are 'line_of_action' or "
+                            "an array of 3 numbers")
+    if isinstance(d, list) and (len(d) != 3 or not any(d)):
+        raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
+    return scene
+
+
+def load_scene(path: str | Path) -> dict:
+    """Read and validate a TOML scene; a relative ``volume.source`` is resolved from its folder."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise VoxmodalError(f"{path}: no such scene file") from None
+    except IsADirectoryError:
+        raise VoxmodalError(f"{path}: is a directory, not a scene file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VoxmodalError(f"{path}: cannot read the scene file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise VoxmodalError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        scene = validate(data)
+    except VoxmodalError as exc:
+        raise VoxmodalError(f"{path}: {exc}") from None
+    src = scene["volume"]["source"]
+    if src not in BUNDLED and not Path(src).is_absolute():
+        scene["volume"]["source"] = str((path.parent / src).resolve())
+    return scene

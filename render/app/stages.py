@@ -1,0 +1,429 @@
+"""The stages of a scene run, each computed at most once and only when needed
+(see :mod:`render.app.scene`). Under ``mpirun`` the static and modal solves are distributed
+and rank 0 does the rest."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import fem
+import modal
+from modal.eigen.solvers import describe
+
+from .scene import STAGES, Results, Scene, StageRecord, peak_memory_gb
+from .schema import setting
+from .table import format_table, progress_bar
+
+WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
+           "modes": "no modal analysis, dynamics, playback or mode picture asked for",
+           "dynamics": "no dynamics or movie asked for",
+           "reference": "no direct reference or comparison asked for (modal only)",
+           "compare": "no comparison asked for",
+           "playback": "no playback asked for",
+           "pictures": "no picture asked for"}
+
+
+class Runner:
+    def __init__(self, scene: Scene, cache: fem.cache.ArrayCache, out_dir, echo):
+        from fem.petsc import petsc_modules
+
+        comm = petsc_modules()[0].COMM_WORLD
+        self.size, self.rank = comm.getSize(), comm.getRank()
+        self.parallel = self.size > 1
+        self.scene, self.spec, self.cache = scene, scene.spec, cache
+        self.echo = echo if self.rank == 0 else (lambda *_: None)
+        out = self.spec["output"]["dir"] if out_dir is None else str(out_dir)
+        self.out = Path(out) if out else None      # None: print the tables, write no file
+        self.results = Results(self.spec)
+        self.memo: dict = {}
+        self.assemble_seconds: dict[int, float] = {}
+        self._child_seconds: list[float] = []
+        self.keys = scene.keys()
+        playback = self.spec["analysis"]["playback"]
+        if playback and playback["interactive"]:
+            from render.backend import has_display
+
+            if not has_display():
+                raise fem.VoxmodalError("analysis.playback.interactive needs a display; "
+                                        "without one, playback writes a movie")
+
+    # -- bookkeeping ------------------------------------------------------------------------
+    def record(self, name, status, detail="", seconds=0.0):
+        rec = StageRecord(name, status, detail, seconds, peak_memory_gb())
+        self.results.stages.append(rec)
+        self.echo(f"[{status:>7}] {name:<12} {seconds:7.2f} s  {detail}")
+
+    def get(self, name: str, *args):
+        """The stage's value, computing it (and, first, what it needs) on first use."""
+        key = (name, *args)
+        if key not in self.memo:
+            self._child_seconds.append(0.0)
+            t0 = time.perf_counter()
+            value, status, detail = getattr(self, f"_{name}")(*args)
+            elapsed = time.perf_counter() - t0
+            own = elapsed - self._child_seconds.pop()  # a stage's own time, not its inputs'
+            if self._child_seconds:
+                self._child_seconds[-1] += elapsed
+            self.memo[key] = value
+            self.record(name, status, detail, own)
+        return self.memo[key]
+
+    def cached(self, key: str, compute, to_arrays, from_arrays):
+        # Under MPI every rank reads the same file, so all agree on a hit (and on the
+        # collective solve after a miss); only rank 0 holds full results and writes.
+        arrays = self.cache.load(self.keys[key])
+        if arrays is not None:
+            return from_arrays(arrays), "cached", f"from {self.keys[key]}"
+        value, detail = compute()
+        if self.rank == 0:
+            self.cache.save(self.keys[key], to_arrays(value))
+        return value, "ran", detail
+
+    # -- geometry ---------------------------------------------------------------------------
+    def _volume(self):
+        v = self.spec["volume"]
+        if v["source"] == "anconeus":
+            return fem.anconeus_phantom(), "ran", "bundled anconeus phantom"
+        if v["source"] == "inclusion":
+            return fem.inclusion_phantom(), "ran", "bundled inclusion phantom"
+        spacing = v["spacing"]
+        if isinstance(spacing, list) and len(spacing) == 1:
+            spacing = spacing[0]
+        vol = fem.read_volume(v["source"], spacing=spacing, shape=v["shape"], dtype=v["dtype"],
+                              surface_spacing=v["surface_spacing"], length_unit=v["length_unit"])
+        return vol, "ran", v["source"]
+
+    def _segmentation(self):
+        v = self.spec["volume"]
+        seg = fem.segment(self.get("volume"), sigma=v["sigma"], threshold=v["threshold"])
+        return seg, "ran", f"{seg.n_voxels} voxels, dropped {list(seg.dropped)}"
+
+    def _hierarchy(self):
+        sizes = self.scene.sizes_needed()
+        h = fem.build_hierarchy(self.get("segmentation"), sizes, strict=self.spec["mesh"]["strict"])
+        regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()}}
+        h = fem.Hierarchy(h.levels, h.checks, h.dropped, h.build_seconds, h.spacing, h.corner,
+                          regions)
+        skipped = sorted(set(self.spec["mesh"]["sizes"]) - set(sizes), reverse=True)
+        return h, "ran", (f"levels {list(h.sizes)}" +
+                          (f" (not built: {skipped}, no output needs them)" if skipped else ""))
+
+    def nodes(self, names, size: int) -> np.ndarray:
+        """Nodes of level ``size`` in the named regions (see :meth:`fem.Hierarchy.region_nodes`)."""
+        h = self.get("hierarchy")
+        for name in names:
+            if name not in h.regions:
+                raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
+                                        f"volume (defined: {sorted(h.regions)}); name it in "
+                                        "[regions], or hold nothing (--free) for a free body")
+        if not names:
+            return np.zeros(0, np.int64)
+        return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
+
+    def material(self, size: int) -> fem.Material:
+        m = self.spec["material"]
+        if not m["regions"]:
+            return fem.Material(m["E"], m["nu"], m["rho"])
+        h = self.get("hierarchy")
+        mesh = h[size]
+        values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
+        centers = mesh.element_centers()
+        for entry in m["regions"]:
+            if entry["region"] not in h.regions:
+                raise fem.VoxmodalError(f"material.regions: unknown region {entry['region']!r}"
+                                        f" (defined: {sorted(h.regions)})")
+            inside = h.regions[entry["region"]].contains(centers)
+            for k in ("E", "nu", "rho"):
+                if k in entry:
+                    values[k][inside] = float(entry[k])
+        return fem.Material(**values)
+
+    def fixed_dofs(self, size: int) -> np.ndarray:
+        mesh = self.get("hierarchy")[size]
+        held = self.nodes(self.spec["boundary"]["fixed"], size)
+        return fem.BoundaryConditions.empty(mesh).fix(held).fixed_dofs
+
+    def unit_load(self, size: int) -> fem.BoundaryConditions:
+        """Fixed nodes and a total force of 1 N on the loaded nodes of level ``size``."""
+        if ("unit_load", size) not in self.memo:
+            mesh = self.get("hierarchy")[size]
+            b = self.spec["boundary"]
+            fixed, loaded = self.nodes(b["fixed"], size), self.nodes(b["loaded"], size)
+            if not len(loaded):
+                raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: no node of the "
+                                        f"{size}x level lies in it")
+            d = self.spec["load"]["direction"]
+            self.memo[("unit_load", size)] = fem.attachment_conditions(
+                mesh, fixed, loaded, 1.0, None if d == "line_of_action" else d, b["weighting"])
+        return self.memo[("unit_load", size)]
+
+    def _matrices(self, size: int):
+        mesh = self.get("hierarchy")[size]
+        t0 = time.perf_counter()
+        K, M = fem.assemble(mesh, self.material(size))
+        self.assemble_seconds[size] = time.perf_counter() - t0
+        return (K, M), "ran", f"{size}x: {mesh.n_dofs} DOF (recomputed: faster than a cache read)"
+
+    # -- analyses ---------------------------------------------------------------------------
+    def _static(self):
+        sizes = self.scene.static_sizes()
+        forces = setting(self.spec, "static")["forces"]
+        levels, ran = {}, []
+        for size in sizes:
+            levels[size], status = self._static_level(size, forces)
+            ran.append(status)
+        worst = max(float(r["residual"].max()) for r in levels.values())
+        status = "cached" if set(ran) == {"cached"} else "ran"
+        return levels, status, (f"{len(forces)} load case(s) at {sizes}x, max residual "
+                                f"{worst:.1e}")
+
+    def _static_level(self, size: int, forces):
+        def compute():
+            if self.parallel:
+                return self._static_distributed(size, forces), f"on {self.size} ranks"
+            bc = self.unit_load(size)
+            mesh = self.get("hierarchy")[size]
+            K, _ = self.get("matrices", size)
+            rows = []
+            with fem.StaticSolver(mesh, self.material(size), bc, K) as solver:
+                for f in forces:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore", UserWarning)  # the report states it
+                        rows.append(solver.solve(fem.BoundaryConditions(bc.fixed, bc.values,
+                                                                        f * bc.forces)))
+            return {"forces": np.array(forces, float),
+                    "displacement": np.array([r.displacement for r in rows]),
+                    "max_strain": np.array([r.max_strain for r in rows]),
+                    "residual": np.array([r.residual for r in rows]),
+                    "seconds": np.array([self.assemble_seconds.get(size, 0.0),
+                                         rows[0].seconds["factor"],
+                                         max(r.seconds["solve"] for r in rows)]),
+                    "solver": np.array(rows[0].solver)}, ""
+
+        value, status, _ = self.cached(f"static-{size}", compute, lambda v: v, dict)
+        return value, status
+
+    def _static_distributed(self, size: int, forces) -> dict:
+        bc = self.unit_load(size)
+        mesh = self.get("hierarchy")[size]
+        out, residuals, seconds = [], [], []
+        for f in forces:
+            t0 = time.perf_counter()
+            u, res = fem.distributed_static(mesh, self.material(size), fem.BoundaryConditions(
+                bc.fixed, bc.values, f * bc.forces))
+            seconds.append(time.perf_counter() - t0)
+            out.append(u)
+            residuals.append(res)
+        strains = [float(fem.principal_strain_max(fem.voxel_strains(mesh, u)).max())
+                   if u is not None else 0.0 for u in out]
+        return {"forces": np.array(forces, float), "residual": np.array(residuals),
+                "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
+                "max_strain": np.array(strains),
+                "seconds": np.array([0.0, max(seconds), max(seconds)]),
+                "solver": np.array(f"mumps ({self.size} ranks)")}
+
+    def _modes(self):
+        a = self.spec["analysis"]["modes"]
+        band = a is not None and a["max_freq_hz"] is not None
+        solver = self.spec["solver"]
+        size = self.spec["mesh"]["simulate"]
+        n = None if band else self.scene.n_modes()
+
+        def compute():
+            mesh = self.get("hierarchy")[size]
+            fixed = self.fixed_dofs(size)
+            if self.parallel:
+                if band or solver["method"] != "krylovschur":
+                    raise fem.VoxmodalError("under MPI the eigen-solve is Krylov–Schur for a "
+                                            "mode count: drop max_freq_hz / --max-freq and "
+                                            "solver.method")
+                basis = modal.distributed_eigenmodes(mesh, self.material(size), fixed, n,
+                                                     options=solver["options"])
+            else:
+                K, M = self.get("matrices", size)
+                with progress_bar("eigenpairs converged", n) as bar:
+                    basis = modal.eigenmodes(K, M, n, max_freq_hz=a["max_freq_hz"] if band
+                                             else None, fixed_dofs=fixed,
+                                             method=solver["method"], options=solver["options"],
+                                             coordinates=mesh.nodes,
+                                             progress=lambda k: bar.update(k - bar.n))
+            free = "" if len(fixed) else " (free body: nothing held)"
+            return basis, (f"{basis.n_modes} modes up to {basis.freq_hz[-1]:.4g} Hz{free}, "
+                           f"max residual {basis.residuals.max():.1e}; {describe(basis.meta)}")
+
+        return self.cached("modes", compute, lambda b: b.arrays(), modal.ModalBasis.from_arrays)
+
+    def excitation(self) -> modal.Excitation:
+        bc = self.unit_load(self.spec["mesh"]["simulate"])
+        return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))
+
+    def times(self) -> np.ndarray:
+        dt, n = self.scene.times()
+        return dt * np.arange(n + 1)
+
+    def modal_model(self, basis: modal.ModalBasis, correct: bool, **kw) -> modal.ModalModel:
+        d = self.spec["damping"]
+        size = self.spec["mesh"]["simulate"]
+        K = self.get("matrices", size)[0] if correct else None
+        return modal.ModalModel(basis, self.excitation(), d["alpha"], d["beta"], K=K,
+                                fixed_dofs=self.fixed_dofs(size), static_correction=correct,
+                                **kw)
+
+    def _dynamics(self):
+        d = setting(self.spec, "dynamics")
+
+        def compute():
+            basis = self.get("modes").truncated(d["n_modes"])
+            times = self.times()
+            res = self.modal_model(basis, d["static_correction"]).simulate(times)
+            ms = 1e3 * (res.meta["integrate_seconds"] + res.meta["reconstruct_seconds"])
+            return ({"times": times, "displacement": res.displacement},
+                    f"{len(times)} frames, {basis.n_modes} modes, {ms:.1f} ms")
+
+        return self.cached("dynamics", compute, lambda v: v, dict)
+
+    def _reference(self):
+        d, ref = self.spec["damping"], setting(self.spec, "reference")
+        size = self.spec["mesh"]["simulate"]
+
+        def compute():
+            mesh = self.get("hierarchy")[size]
+            K, M = self.get("matrices", size)
+            system = modal.DirectSystem(K, M, self.fixed_dofs(size), d["alpha"], d["beta"])
+            times = self.times()
+            with progress_bar(f"{ref['method']} time steps", None) as bar:
+                res, change, secs, dt = modal.converged_reference(
+                    system, self.excitation(), times, ref["method"], ref["dt"],
+                    ref["tolerance"], ref["max_halvings"],
+                    omega_max=modal.omega_max_bound(mesh, self.material(size)),
+                    progress=bar.update)
+            value = {"times": times, "displacement": res.displacement,
+                     "seconds": np.array(secs), "dt": np.array(dt),
+                     "change": np.array(np.nan if change is None else change)}
+            return value, reference_detail(ref, value)
+
+        return self.cached("reference", compute, lambda v: v, dict)
+
+    def _compare(self):
+        d = self.spec["damping"]
+        ref = self.get("reference")
+        basis = self.get("modes")
+        size = self.spec["mesh"]["simulate"]
+        K, M = self.get("matrices", size)
+        reference = modal.Response(ref["times"], ref["displacement"])
+        loaded = self.nodes(self.spec["boundary"]["loaded"], size)
+        ks = [k for k in self.spec["analysis"]["compare"]["modes"] if k <= basis.n_modes]
+        rows = modal.compare(K, M, self.fixed_dofs(size), basis, self.excitation(), reference,
+                             float(ref["seconds"]), loaded, ks, d["alpha"], d["beta"])
+        return [r.__dict__ for r in rows], "ran", f"{len(rows)} modal variants against the " \
+                                                   "reference"
+
+    def _playback(self):
+        from render.playback import play_interactive, play_offscreen, playback_model
+
+        p = self.spec["analysis"]["playback"]
+        d = self.spec["damping"]
+        m = self.spec["mesh"]
+        h = self.get("hierarchy")
+        basis = self.get("modes").truncated(p["n_modes"])
+        model, surface = playback_model(h, m["simulate"], m["show"], basis, self.excitation(),
+                                        d["alpha"], d["beta"])
+        scale = self.spec["output"]["scale"] or 1.0
+        if p["interactive"]:  # pragma: no cover - needs a display
+            play_interactive(model, surface, p["dt"], scale, 2 * self.spec["load"]["magnitude"])
+            return {}, "ran", "interactive window closed"
+        if self.out is None:
+            raise fem.VoxmodalError("playback writes a movie: give an output directory")
+        path = self.out / f"play.{self.spec['output']['movie']}"
+        stats = play_offscreen(model, surface, p["dt"] * np.arange(p["frames"]), path, scale,
+                               view=self.spec["output"]["view"])
+        self.results.outputs.append(path)
+        value = dict(stats.__dict__, simulated=m["simulate"], shown=m["show"])
+        return value, "ran", (
+            f"simulated at {m['simulate']}x with {stats.n_modes} modes, shown at {m['show']}x "
+            f"({stats.surface_points} surface points, float32); simulation + reconstruction: "
+            f"{stats.batch_fps:,.0f} frames/s batched, {stats.stream_fps:,.0f} frames/s "
+            f"streamed; rendering: {stats.render_fps:.1f} frames/s; {path.name}")
+
+    def _pictures(self):
+        from .outputs import pictures
+
+        files = pictures(self)
+        self.results.outputs += files
+        return files, "ran", ", ".join(p.name for p in files)
+
+    # -- driver -----------------------------------------------------------------------------
+    def run(self) -> Results:
+        need = self.scene.needed_stages()
+        if self.rank != 0:  # helper ranks take part in the distributed solves only
+            for name in ("static", "modes"):
+                if name in need:
+                    self.get(name)
+            return self.results
+        for name in STAGES[4:]:
+            if name in need:
+                self.results.values[name] = self.get(name)
+            else:
+                self.record(name, "skipped", WHY_NOT[name])
+        for name in STAGES[:4]:
+            if not any(key[0] == name for key in self.memo):
+                why = ("each rank assembled its own rows in the distributed solves"
+                       if self.parallel and name == "matrices" else
+                       "every stage that needs it was cached" if name in need else
+                       "no output needs it")
+                self.record(name, "skipped", why)
+        self.results.values["hierarchy"] = self.memo.get(("hierarchy",))
+        from .outputs import reports
+
+        self.results.outputs += reports(self)
+        self.echo(stage_table(self.results))
+        return self.results
+
+
+def stage_table(results: Results) -> str:
+    rows = [[r.name, r.status, f"{r.seconds:.2f}", f"{r.peak_gb:.2f}"] for r in results.stages]
+    return format_table(["stage", "status", "seconds", "peak memory GB"], rows)
+
+
+def reference_detail(ref: dict, value: dict) -> str:
+    change = float(value["change"])
+    text = f"{ref['method']}, dt = {float(value['dt']):.3g} s, {float(value['seconds']):.2f} s"
+    if np.isnan(change):
+        return text + " (no self-convergence check: max_halvings = 0)"
+    if change >= ref["tolerance"]:
+        return text + (f"; WARNING: halving dt still changes it by {change:.1e} (> "
+                       f"{ref['tolerance']:g}): the reference is not converged")
+    return text + f"; halving dt changes it by {change:.1e}"
+
+
+def region(spec: dict) -> fem.Region:
+    t = spec["type"]
+    if t == "box":
+        return fem.Box(tuple(spec["lo"]), tuple(spec["hi"]))
+    if t == "sphere":
+        return fem.Sphere(tuple(spec["center"]), float(spec["radius"]))
+    return fem.HalfSpace(tuple(spec["point"]), tuple(spec["normal"]))
+
+
+def load_history(load: dict):
+    """The scalar time history of a scene's ``[load]`` (multiplies the unit load pattern)."""
+    t, mag = load["type"], load["magnitude"]
+    if t == "step":
+        return modal.Step(mag, load["t0"])
+    if t == "ramp":
+        return modal.Ramp(mag, load["t0"], load["t1"])
+    if t == "sinusoid":
+        return modal.Sinusoid(mag, load["freq_hz"], np.deg2rad(load["phase_deg"]),
+                              load["offset"])
+    if t == "sampled":
+        return modal.Sampled(tuple(load["times"]), tuple(mag * np.asarray(load["values"])))
+    # Stern: the joint angle moves linearly from angle_from to angle_to over [t0, t1]
+    a0, a1 = np.deg2rad(load["angle_from_deg"]), np.deg2rad(load["angle_to_deg"])
+    ramp = modal.Ramp(a1 - a0, load["t0"], load["t1"])
+    stern = modal.SternHistory(lambda t: a0 + ramp(t), load["activation"],
+                               modal.SternMuscle(**load["muscle"]))
+    return lambda t: mag * stern(t)

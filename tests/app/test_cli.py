@@ -1,0 +1,82 @@
+import re
+
+import numpy as np
+import pyvista as pv
+
+from render.app.cli import main
+
+
+def test_version(capsys):
+    try:
+        main(["--version"])
+    except SystemExit as exc:
+        assert exc.code == 0
+    assert re.match(r"voxmodal \d+\.\d+", capsys.readouterr().out)
+
+
+def test_mesh_writes_levels_matching_the_table(tmp_path, capsys):
+    assert main(["mesh", "--sizes", "16", "8", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for size in (16, 8):
+        grid = pv.read(tmp_path / f"mesh_{size}.vtu")
+        row = next(line for line in out.splitlines() if line.strip().startswith(f"{size}x"))
+        voxels, nodes = map(int, row.split()[1:3])
+        assert (grid.n_cells, grid.n_points) == (voxels, nodes)
+
+
+def test_mesh_bad_file_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / "x.raw"
+    bad.write_bytes(b"\0" * 10)
+    assert main(["mesh", str(bad), "--shape", "2", "2", "2", "--dtype", "uint16"]) == 2
+    err = capsys.readouterr().err
+    assert "x.raw" in err and "10 bytes" in err and "Traceback" not in err
+
+
+def test_static_is_linear_in_the_force_and_notes_the_strain(capsys):
+    assert main(["static", "--sizes", "16", "--lods", "16", "--forces", "250", "500"]) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.startswith("16x")]
+    (u1, u2) = (float(r[3]) for r in rows)
+    assert abs(u2 / u1 - 2.0) < 1e-3
+    assert "linear" in out  # the note about strains beyond the linear theory
+
+
+def test_modes_table_with_petsc_options(tmp_path, capsys):
+    args = ["modes", "--sizes", "16", "--lod", "16", "--n-modes", "4", "--no-cache",
+            "--out", str(tmp_path), "-modal_eps_ncv", "12"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()]
+    freqs = [float(r[1]) for r in rows[:4]]
+    assert freqs == sorted(freqs) and all(float(r[3]) < 1e-8 for r in rows[:4])
+    grid = pv.read(tmp_path / "modes_16.vtu")
+    assert {"mode_001", "mode_004"} <= set(grid.point_data.keys())
+
+
+def test_compare_writes_errors_that_fall_with_more_modes(tmp_path, capsys):
+    import json
+
+    args = ["compare", "--sizes", "8", "--lod", "8", "--duration", "0.1", "--dt", "0.002",
+            "--modes", "2", "10", "--no-cache", "--force", "0.01", "--out", str(tmp_path)]
+    assert main(args) == 0
+    rec = json.loads((tmp_path / "compare.json").read_text())
+    err = {(r["n_modes"], r["static_correction"]): r["relative_l2_error"] for r in rec["rows"]}
+    assert err[(10, True)] < err[(2, False)]
+    assert rec["reference"]["halving_change"] < 1e-3
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+
+
+def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):
+    import imageio.v2 as imageio
+
+    assert main(["render", "--sizes", "16", "8", "--what", "wireframe", "static", "modes",
+                 "--simulate", "16", "--show", "8", "--no-cache", "--out", str(tmp_path)]) == 0
+    for name in ("lods_wireframe.png", "static_forces.png", "modes.png"):
+        img = imageio.imread(tmp_path / name)
+        assert img.std() > 5  # not a blank frame
+    assert main(["play", "--sizes", "16", "8", "--simulate", "16", "--show", "8", "--frames",
+                 "6", "--n-modes", "4", "--no-cache", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "frames/s batched" in out
+    frames = imageio.mimread(tmp_path / "play.gif")
+    assert len(frames) == 6 and np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0

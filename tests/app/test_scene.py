@@ -1,0 +1,173 @@
+import json
+import logging
+
+import numpy as np
+import pytest
+from mpi import mpirun, needs_mpirun
+
+from fem import VoxmodalError
+from render.app import Scene
+from render.app.schema import SCENES_DIR, load_scene, validate
+
+SCENES = sorted(SCENES_DIR.glob("*.toml"))
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"mesh": {"simulate": 3}}, r"mesh.simulate = 3: must be a power of two"),
+    ({"mesh": {"sizes": [8, 4], "simulate": 2}}, r"mesh.simulate = 2: must be one of mesh.sizes"),
+    ({"volume": {"sorce": "x"}}, r"unknown key volume.sorce"),
+    ({"colour": 1}, r"unknown key colour"),
+    ({"load": {"type": "impulse"}}, r"load.type = 'impulse': allowed values are"),
+    ({"material": {"E": "soft"}}, r"material.E = 'soft': expected a number"),
+    ({"analysis": {"modes": {"n": 5, "max_freq_hz": 10.0}}}, r"exactly one of n or max_freq"),
+    ({"analysis": {"static": {"force": [1.0]}}}, r"unknown key analysis.static.force"),
+    ({"regions": {"tip": {"type": "box", "lo": [0, 0, 0]}}}, r"missing \['hi'\]"),
+    ({"output": {"pictures": ["hologram"]}}, r"unknown picture 'hologram'"),
+    ({"load": {"type": "sampled"}}, r"needs load.times and load.values"),
+    ({"mesh": {"strict": "yes"}}, r"mesh.strict = 'yes': expected true/false"),
+])
+def test_bad_scenes_name_key_value_and_allowed(data, message):
+    with pytest.raises(VoxmodalError, match=message):
+        validate(data)
+
+
+def test_bad_toml_names_the_file(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text("[mesh\nsizes = 1")
+    with pytest.raises(VoxmodalError, match=r"broken.toml: not valid TOML"):
+        load_scene(path)
+
+
+def small(extra: dict) -> dict:
+    """A quick scene on the phantom's 8x LOD."""
+    base = {"mesh": {"sizes": [8], "simulate": 8, "show": 8},
+            "load": {"type": "step", "magnitude": 0.01},
+            "output": {"npz": False}}
+    for key, value in extra.items():
+        base[key] = {**base.get(key, {}), **value}
+    return base
+
+
+def run(data, tmp_path, **kw):
+    return Scene.from_dict(data).run(cache_dir=tmp_path / "cache", out_dir=tmp_path / "out",
+                                     echo=lambda *_: None, **kw)
+
+
+def test_static_only_scene_never_computes_modes(tmp_path):
+    res = run(small({"analysis": {"static": {"forces": [1.0, 2.0]}}}), tmp_path)
+    assert res.status("static") == "ran"
+    for stage in ("modes", "dynamics", "reference", "compare", "pictures"):
+        assert res.status(stage) == "skipped"
+    assert res.hierarchy.sizes == (8,)
+    u = res.static[8]["displacement"]
+    np.testing.assert_allclose(u[1], 2 * u[0], rtol=1e-10)  # linear in the force
+
+
+def test_playback_scene_never_runs_direct_integration(tmp_path):
+    res = run(small({"analysis": {"playback": {"frames": 10, "n_modes": 5}}}), tmp_path)
+    assert res.status("modes") == "ran" and res.status("playback") == "ran"
+    assert res.modes.n_modes == 5  # exactly the count asked for
+    for stage in ("reference", "static", "dynamics"):
+        assert res.status(stage) == "skipped"
+
+
+def test_shown_fine_level_is_built_but_not_assembled(tmp_path):
+    data = small({"mesh": {"sizes": [8, 4], "simulate": 8, "show": 4},
+                  "analysis": {"modes": {"n": 4}}, "output": {"pictures": ["modes"]}})
+    res = run(data, tmp_path)
+    assert res.hierarchy.sizes == (8, 4)
+    matrices = next(r for r in res.stages if r.name == "matrices")
+    assert str(res.hierarchy[8].n_dofs) in matrices.detail  # only the simulated level
+
+
+def test_second_run_with_changed_load_reuses_modes(tmp_path):
+    data = small({"analysis": {"dynamics": {"duration": 0.1, "dt": 0.01, "n_modes": 5,
+                                            "static_correction": False}}})
+    first = run(data, tmp_path)
+    again = run(data, tmp_path)
+    assert (first.status("modes"), first.status("dynamics")) == ("ran", "ran")
+    assert (again.status("modes"), again.status("dynamics")) == ("cached", "cached")
+    assert again.status("matrices") == "skipped"  # everything that needed it was cached
+    np.testing.assert_array_equal(first.dynamics["displacement"],
+                                  again.dynamics["displacement"])
+    data["load"]["magnitude"] = 0.02
+    changed = run(data, tmp_path)
+    assert (changed.status("modes"), changed.status("dynamics")) == ("cached", "ran")
+    np.testing.assert_allclose(changed.dynamics["displacement"],
+                               2 * first.dynamics["displacement"], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("change", [
+    {"mesh": {"sizes": [8, 4], "simulate": 4, "show": 4}},
+    {"material": {"E": 2e5}},
+    {"boundary": {"fixed": ["insertion"], "loaded": ["origin"]}},
+    {"solver": {"options": {"eps_ncv": 24}}},
+])
+def test_modes_cache_invalidates_on_inputs(tmp_path, change):
+    data = small({"analysis": {"modes": {"n": 4}}})
+    assert run(data, tmp_path).status("modes") == "ran"
+    assert run(data, tmp_path).status("modes") == "cached"
+    assert run(small({**data, **change}), tmp_path).status("modes") == "ran"
+
+
+def test_corrupt_cache_is_detected_and_recomputed(tmp_path, caplog):
+    data = small({"analysis": {"modes": {"n": 4}}})
+    first = run(data, tmp_path)
+    (path,) = (tmp_path / "cache").glob("modes-*.npz")
+    with np.load(path) as f:
+        arrays = dict(f)
+    arrays["omega"] = arrays["omega"] * 1.01
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    with caplog.at_level(logging.WARNING):
+        again = run(data, tmp_path)
+    assert again.status("modes") == "ran" and "corrupt" in caplog.text
+    np.testing.assert_allclose(again.modes.omega, first.modes.omega, rtol=1e-12)
+
+
+def test_per_region_material_stiffens_the_inclusion(tmp_path):
+    base = {"volume": {"source": "inclusion"}, "mesh": {"sizes": [4], "simulate": 4, "show": 4},
+            "boundary": {"fixed": ["base"], "loaded": ["top"]},
+            "load": {"direction": [0.0, 0.0, -1.0]}, "material": {"E": 2e4},
+            "analysis": {"static": {"forces": [0.1]}}, "output": {"npz": False}}
+    soft = run(base, tmp_path)
+    stiff = run({**base, "material": {"E": 2e4, "regions": [{"region": "inclusion",
+                                                             "E": 2e6}]}}, tmp_path)
+    peak = lambda r: np.abs(r.static[4]["displacement"]).max()  # noqa: E731
+    assert peak(stiff) < peak(soft)
+
+
+@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
+def test_every_example_scene_runs(path, tmp_path):
+    scene = Scene.from_toml(path)
+    res = scene.run(cache_dir=tmp_path / "cache", out_dir=tmp_path / "out",
+                    echo=lambda *_: None)
+    for f in res.outputs:
+        assert f.exists() and f.stat().st_size > 0
+    pictures = scene.spec["output"]["pictures"]
+    drawn = [f for f in res.outputs if f.suffix in (".png", ".gif", ".mp4")
+             and f.name != "compare.png"]
+    assert len(drawn) == len(pictures)
+    if "compare" in res.values:
+        errors = {(r["n_modes"], r["static_correction"]): r["relative_l2_error"]
+                  for r in res.compare}
+        ks = sorted({k for k, _ in errors})
+        assert errors[(ks[-1], True)] < errors[(ks[0], False)]  # more modes, smaller error
+
+
+@needs_mpirun
+def test_scene_under_mpi_matches_serial(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n'
+                     '[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 6 }\n'
+                     '[output]\nnpz = false\n')
+    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "mpi"),
+                     "--no-cache"])
+    assert out.returncode == 0, out.stderr[-2000:]
+    par = json.loads((tmp_path / "mpi" / "summary.json").read_text())
+    ser = Scene.from_toml(scene).run(cache_dir=None, out_dir=tmp_path / "serial",
+                                     echo=lambda *_: None)
+    np.testing.assert_allclose(par["modes"]["freq_hz"], ser.modes.freq_hz, rtol=1e-9)
+    np.testing.assert_allclose(par["static"]["8"]["max_displacement_m"],
+                               [np.linalg.norm(ser.static[8]["displacement"][0], axis=1).max()],
+                               rtol=1e-8)

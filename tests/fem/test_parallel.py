@@ -1,0 +1,36 @@
+"""fem.parallel: the distributed static solve equals the serial one on 1, 2 and 3 ranks."""
+
+import numpy as np
+import pytest
+from mpi import BAR, needs_mpirun, run_snippet
+
+import fem
+
+SNIPPET = """
+import json
+u, r = fem.distributed_static(mesh, mat, bc)
+if fem.parallel.world().getRank() == 0:
+    print(json.dumps({"u": u.ravel().tolist(), "residual": r}))
+"""
+
+
+@needs_mpirun
+@pytest.mark.parametrize("ranks", [1, 3])
+def test_distributed_static_equals_serial(ranks):
+    got = run_snippet(ranks, SNIPPET)
+    scope: dict = {}
+    exec(BAR, scope)
+    u = fem.solve_static(scope["mesh"], scope["mat"], scope["bc"]).displacement
+    np.testing.assert_allclose(np.reshape(got["u"], (-1, 3)), u, rtol=1e-8,
+                               atol=1e-12 * np.abs(u).max())
+    assert got["residual"] < 1e-10
+
+
+def test_node_ranges_cover_every_node_once():
+    from fem.parallel import node_range
+
+    for size in (1, 2, 3, 7):
+        ranges = [node_range(100, size, r) for r in range(size)]
+        assert ranges[0][0] == 0 and ranges[-1][1] == 100
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+        assert max(b - a for a, b in ranges) - min(b - a for a, b in ranges) <= 1

@@ -1,0 +1,25 @@
+"""Test problems for the eigen-solvers: clamped square beams, with a dense reference."""
+
+import numpy as np
+import scipy.linalg as la
+
+from fem import BoundaryConditions, Material, VoxelMesh, assemble, select_nodes
+from fem.sparse import submatrix
+
+
+def beam(n: int, length_per_width: int = 6, width: float = 0.01, rho=1000.0, E=1e6, nu=0.3):
+    h = width / n
+    mesh = VoxelMesh.from_mask(np.ones((length_per_width * n, n, n), bool), spacing=h)
+    K, M = assemble(mesh, Material(E=E, nu=nu, rho=rho))
+    clamp = BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
+    return mesh, K, M, clamp.fixed_dofs
+
+
+def dense_reference(K, M, fixed_dofs):
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed_dofs)
+    return la.eigh(K[free][:, free].toarray(), M[free][:, free].toarray(), eigvals_only=True)
+
+
+def free_system(K, M, fixed):
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+    return free, submatrix(K, free), submatrix(M, free)

@@ -1,0 +1,34 @@
+
+import numpy as np
+import pytest
+from beams import beam, dense_reference, free_system  # noqa: F401
+
+import modal
+from fem import VoxmodalError
+
+
+def test_residual_floor_accepts_only_roundoff_level_excess(small_beam):
+    from modal.eigen.checks import roundoff_floor, verify
+
+    _, K, M, fixed = small_beam
+    basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+    Kf, Mf, X = K[free][:, free], M[free][:, free], basis.vectors[free]
+    floor = roundoff_floor(Kf, Mf, basis.eigenvalues, X, np.zeros(4, bool))
+    assert np.all(floor < 1e-9)  # a small mesh: the floor lies far below the tolerance
+    bad = X.copy()
+    bad[:, 0] += 1e-6 * np.random.default_rng(0).standard_normal(len(free))
+    with pytest.raises(VoxmodalError, match=r"fail the residual check.*modes \[0\]"):
+        verify(Kf, Mf, basis.eigenvalues, bad, 1e-8, ortho_tol=1.0)
+
+
+def test_abs_product_equals_the_formed_absolute_matrix():
+    import scipy.sparse as sp
+
+    from modal.eigen.checks import abs_product
+
+    A = sp.random(300, 300, 0.05, format="csr", random_state=2)
+    A.data -= 0.5
+    X = np.random.default_rng(1).standard_normal((300, 4))
+    np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
+    np.testing.assert_allclose(abs_product(A, X[:, 0]), abs(A) @ np.abs(X[:, 0]), rtol=1e-14)
