@@ -21,7 +21,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, save  # noqa: E402
-from modal.compare import compare, converged_reference  # noqa: E402
 
 import fem  # noqa: E402
 import modal  # noqa: E402
@@ -41,11 +40,13 @@ def accuracy(h, size, material, duration=0.5, dt=2e-3, ks=(5, 10, 20, 50, 100)):
     t0 = time.perf_counter()
     basis = modal.eigenmodes(K, M, max(ks), fixed_dofs=fixed)
     modes_s = time.perf_counter() - t0
-    ref, change, ref_s, ref_dt = converged_reference(K, M, fixed, exc, duration, dt, 1.0, 1e-4)
-    rows = compare(K, M, fixed, basis, exc, ref, ref_s, loaded, ks, 1.0, 1e-4)
+    system = modal.DirectSystem(K, M, fixed, 1.0, 1e-4)
+    times = dt * np.arange(int(round(duration / dt)) + 1)
+    ref, change, ref_s, ref_dt = modal.converged_reference(system, exc, times)
+    rows = modal.compare(K, M, fixed, basis, exc, ref, ref_s, loaded, ks, 1.0, 1e-4)
     from render.plots import plot_error_vs_time
 
-    plot_error_vs_time(rows, ref_s, RESULTS / "compare.png")
+    plot_error_vs_time([r.__dict__ for r in rows], ref_s, RESULTS / "compare.png")
     return {"lod": size, "dofs": mesh.n_dofs, "modes_seconds": modes_s,
             "reference": {"dt": ref_dt, "halving_change": change, "seconds": ref_s},
             "rows": [r.__dict__ for r in rows]}

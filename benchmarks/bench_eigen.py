@@ -30,7 +30,7 @@ SOLVERS = {
     "lobpcg-gamg": {"method": "lobpcg", "tol": 1e-9},
     "slepc-lobpcg-gamg": {"method": "slepc-lobpcg", "tol": 1e-9,
                           "options": {"eps_max_it": 400}},
-    "scipy-eigsh": {"backend": "scipy"},
+    "scipy-eigsh": {"method": "scipy"},
 }
 BASELINE = "slepc-ks-cholmod"   # ratios against it and scipy, per size, from the same run
 

@@ -57,11 +57,10 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     """LOBPCG + GAMG on the upsampled phantom, started from the modes of its 2× level (the
     phantom's own 1× grid, solved by block Lanczos) prolonged onto it; stops after
     ``budget_s`` seconds of iterating with what it reached."""
-    from modal.checks import residuals, rigid_mask
-    from modal.lobpcg import lobpcg_modes
-
     import modal
     from fem.petsc import GamgPreconditioner
+    from modal.eigen.checks import residuals, rigid_mask
+    from modal.eigen.lobpcg import lobpcg_modes
 
     hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(2, 1))
     mat = fem.Material()

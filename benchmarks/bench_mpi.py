@@ -22,9 +22,9 @@ from common import save  # noqa: E402
 
 
 def worker(lod: int, n_modes: int, out_dir: str) -> None:
-    from modal.parallel import distributed_eigenmodes, world
-
     import fem
+    from fem.parallel import world
+    from modal import distributed_eigenmodes
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(lod,))
     mesh = h[lod]

@@ -158,18 +158,10 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
     """
     n = K.shape[0]
     M = sp.csr_matrix(M)
-    m_diag = M.diagonal()
     if np.any(M.indices != np.repeat(np.arange(n), np.diff(M.indptr))):
         raise VoxmodalError("the block solver needs a diagonal (lumped) mass matrix")
-    D = np.sqrt(m_diag)[:, None]
-    b = max(block or BLOCK, 0 if X0 is None else X0.shape[1])
-    b = min(b, max(1, (n - k) // 3))
-    budget = int(MEMORY_LIMIT_GB * 1024**3 / (8 * n))
-    max_dim = min(max_dim or budget, n - b)
-    if max_dim < k + 2 * b:
-        raise VoxmodalError(f"block Lanczos needs a basis of at least {k + 2 * b} vectors of "
-                            f"{n} DOF ({8 * n * (k + 2 * b) / 1024**3:.1f} GB); raise "
-                            "modal.eigen.block.MEMORY_LIMIT_GB or use method='krylovschur'")
+    D = np.sqrt(M.diagonal())[:, None]
+    b, max_dim = _sizes(n, k, block, X0, max_dim)
     rng = np.random.default_rng(seed)
     Q = np.empty((n, max_dim + b), order="F")
     T = np.zeros((max_dim + b, max_dim + b))
@@ -219,16 +211,35 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
                 continue
             if restarts == max_restarts:
                 break
-            restarts += 1                          # thick restart: keep the best Ritz vectors
-            p = min(m - b, k + max(b, (max_dim - k) // 2))
-            Q[:, :p] = Q[:, :m] @ Z[:, :p]
-            Q[:, p:p + b] = Q[:, nxt]
-            T[:] = 0.0
-            T[:p, :p] = np.diag(theta[:p])
-            T[p:p + b, :p] = coupling[:, :p]
-            T[:p, p:p + b] = coupling[:, :p].T
-            start = p
+            restarts += 1
+            start = _thick_restart(Q, T, Z, theta, coupling, m, b, k, max_dim)
     finally:
         solver.close()
     raise VoxmodalError(f"block Lanczos: {int(np.sum(est <= tol))} of {k} modes converged "
                         f"after {max_restarts} restarts (largest estimate {est.max():.2e})")
+
+
+def _sizes(n: int, k: int, block: int | None, X0, max_dim: int | None) -> tuple[int, int]:
+    """Block width and largest basis for k pairs of an n-DOF problem, within the budget."""
+    b = max(block or BLOCK, 0 if X0 is None else X0.shape[1])
+    b = min(b, max(1, (n - k) // 3))
+    budget = int(MEMORY_LIMIT_GB * 1024**3 / (8 * n))
+    max_dim = min(max_dim or budget, n - b)
+    if max_dim < k + 2 * b:
+        raise VoxmodalError(f"block Lanczos needs a basis of at least {k + 2 * b} vectors of "
+                            f"{n} DOF ({8 * n * (k + 2 * b) / 1024**3:.1f} GB); raise "
+                            "modal.eigen.block.MEMORY_LIMIT_GB or use method='krylovschur'")
+    return b, max_dim
+
+
+def _thick_restart(Q, T, Z, theta, coupling, m: int, b: int, k: int, max_dim: int) -> int:
+    """Keep the best Ritz vectors with their coupling to the newest block (an arrowhead T);
+    returns the first column of that block, where Lanczos goes on."""
+    p = min(m - b, k + max(b, (max_dim - k) // 2))
+    Q[:, :p] = Q[:, :m] @ Z[:, :p]
+    Q[:, p:p + b] = Q[:, m:m + b]
+    T[:] = 0.0
+    T[:p, :p] = np.diag(theta[:p])
+    T[p:p + b, :p] = coupling[:, :p]
+    T[:p, p:p + b] = coupling[:, :p].T
+    return p

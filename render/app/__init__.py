@@ -16,7 +16,8 @@ True
 'skipped'
 """
 
-from .scene import Results, Scene, StageRecord
+from .results import Results, StageRecord
+from .scene import Scene
 from .schema import DEFAULT_N_MODES, DEFAULT_SCENE, SCHEMA, default, load_scene, validate
 
 __all__ = ["DEFAULT_N_MODES", "DEFAULT_SCENE", "SCHEMA", "Results", "Scene", "StageRecord",

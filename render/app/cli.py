@@ -1,219 +1,116 @@
-"""The ``voxmodal`` command line: a thin shell that turns flags into a scene and runs it.
-
-Every subcommand builds a scene (:mod:`render.app.schema`) and runs the one pipeline
-(:class:`render.app.Scene`), so laziness, caching and validation are the same for all of them;
-every default shown by ``--help`` is the schema's.
-"""
+"""The ``voxmodal`` command line: every subcommand turns its flags into a scene and runs the
+one pipeline, so laziness, caching and validation are the same for all; every default shown by
+``--help`` is the scene schema's."""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import fem
+from render import __version__
 
 from .scene import Scene
-from .schema import DEFAULT_SCENE, PICTURES, allowed, default, load_scene
+from .schema import CACHE_DIR, DEFAULT_SCENE, PICTURES, default, load_scene, spec_of
 
 
-def _version() -> str:
-    try:
-        return version("voxmodal")
-    except PackageNotFoundError:  # running from a checkout without install
-        from render import __version__
-
-        return __version__
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):  # the schema's defaults
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
 
 
-def add_volume_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("volume", nargs="?", help="volume file (default: the bundled anconeus phantom)")
-    p.add_argument("--spacing", type=float, nargs="+", help="voxel spacing in metres (.npy/.raw)")
-    p.add_argument("--shape", type=int, nargs=3, help="raw file shape")
-    p.add_argument("--dtype", help="raw file dtype, e.g. uint8")
-    p.add_argument("--surface-spacing", type=float, help="voxel size (m) to voxelize a surface")
-    p.add_argument("--sigma", type=float, default=default("volume.sigma"),
-                   help="Gaussian filter width in voxels")
-    p.add_argument("--threshold", type=float, default=default("volume.threshold"),
-                   help="segmentation threshold")
-    p.add_argument("--sizes", type=int, nargs="+", default=default("mesh.sizes"),
-                   help="voxel sizes of the levels")
-    p.add_argument("--strict", action="store_true",
-                   help="refuse levels with voxels joined only by an edge or a vertex")
-    for key, unit in (("E", "Pa"), ("nu", ""), ("rho", "kg/m3")):
-        p.add_argument(f"--{key}", type=float, default=default(f"material.{key}"),
-                       help=f"material {key} {unit}".rstrip())
-    p.add_argument("--cache-dir", default=".voxmodal-cache", help="cache directory")
-    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+def flag(p: argparse.ArgumentParser, name: str, key: str | None, help: str = "", **kw) -> None:
+    """A flag whose type, choices and default come from the schema key ``key``."""
+    if key is not None:
+        kind, allowed, value, *item = spec_of(key)
+        kinds = item[0] if item else kind
+        kinds = kinds if isinstance(kinds, tuple) else (kinds,)
+        if kind is list:
+            kw.setdefault("nargs", "+")
+        kw.setdefault("type", float if float in kinds else int if int in kinds else str)
+        if isinstance(allowed, list):
+            kw.setdefault("choices", allowed)
+        kw.setdefault("default", value)
+    p.add_argument(name, help=help or " ", **kw)
 
 
-def add_levels(p, simulate: str = "--simulate", show: bool = True) -> None:
-    p.add_argument(simulate, dest="simulate", type=int, default=default("mesh.simulate"),
-                   help="voxel size of the level simulated")
-    if show:
-        p.add_argument("--show", type=int, default=default("mesh.show"),
-                       help="voxel size of the level shown")
-
-
-def add_damping(p) -> None:
-    p.add_argument("--alpha", type=float, default=default("damping.alpha"),
-                   help="Rayleigh mass coefficient, 1/s")
-    p.add_argument("--beta", type=float, default=default("damping.beta"),
-                   help="Rayleigh stiffness coefficient, s")
-
-
-def add_view(p) -> None:
-    p.add_argument("--view", choices=allowed("output.view"), default=default("output.view"))
-    p.add_argument("--scale", type=float, help="display scale of displacements (default auto)")
-
-
-def base_scene(args) -> dict:
-    """The scene parts every subcommand shares: volume, levels, material, output."""
-    source = "anconeus" if args.volume is None else str(Path(args.volume).absolute())
-    volume = {k: v for k, v in {"source": source, "spacing": args.spacing, "shape": args.shape,
-                                "dtype": args.dtype, "surface_spacing": args.surface_spacing,
-                                "sigma": args.sigma, "threshold": args.threshold}.items()
-              if v is not None}
-    simulate = getattr(args, "simulate", default("mesh.simulate"))
-    show = getattr(args, "show", simulate)
-    sizes = sorted({*args.sizes, simulate, show}, reverse=True)
-    out = getattr(args, "out", None)
-    return {"name": f"voxmodal {args.command}", "volume": volume,
-            "mesh": {"sizes": sizes, "simulate": simulate, "show": show, "strict": args.strict},
-            "material": {"E": args.E, "nu": args.nu, "rho": args.rho},
-            "solver": {"options": args.petsc},
-            "output": {"dir": out or "", "pictures": [], "npz": bool(out), "vtu": bool(out)}}
-
-
-def mesh_scene(args) -> dict:
-    return {"analysis": {"mesh": {}}, "output": {"npz": False}}
-
-
-def static_scene(args) -> dict:
-    lods = args.lods or [args.simulate]
-    return {"mesh": {"sizes": sorted({*args.sizes, *lods}, reverse=True), "simulate": lods[0],
-                     "show": lods[0]},
-            "load": {"direction": args.direction or "line_of_action"},
-            "analysis": {"static": {"forces": args.forces, "sizes": lods}}}
-
-
-def modes_scene(args) -> dict:
-    modes = {"max_freq_hz": args.max_freq} if args.max_freq else {"n": args.n_modes}
-    return {"boundary": {"fixed": [] if args.free else default("boundary.fixed")},
-            "solver": {"method": args.method}, "analysis": {"modes": modes}}
-
-
-def compare_scene(args) -> dict:
-    return {"load": {"type": "step", "magnitude": args.force},
-            "damping": {"alpha": args.alpha, "beta": args.beta},
-            "analysis": {"dynamics": {"duration": args.duration, "dt": args.dt},
-                         "reference": {"method": args.reference},
-                         "compare": {"modes": args.modes}}}
-
-
-def render_scene(args) -> dict:
-    analysis = {"static": {"forces": args.forces}} if {"static", "volume"} & set(args.what) \
-        else {}
-    return {"analysis": analysis,
-            "output": {"pictures": args.what, "view": args.view, "scale": args.scale,
-                       "quantity": args.quantity, "npz": False, "vtu": False}}
-
-
-def play_scene(args) -> dict:
-    # a raised cosine from 0 to the peak force: force/2 · (1 − cos 2πft)
-    return {"load": {"type": "sinusoid", "magnitude": args.force / 2, "offset": args.force / 2,
-                     "phase_deg": -90.0, "freq_hz": args.freq},
-            "damping": {"alpha": args.alpha, "beta": args.beta},
-            "analysis": {"playback": {"frames": args.frames, "n_modes": args.n_modes,
-                                      "dt": args.dt, "interactive": args.interactive}},
-            "output": {"movie": args.format, "view": args.view, "scale": args.scale,
-                       "npz": False, "vtu": False}}
-
-
-def merged(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for key, value in extra.items():
-        out[key] = {**base.get(key, {}), **value} if isinstance(value, dict) else value
-    return out
+COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
+          ("--shape", "volume.shape", "raw file shape"), ("--dtype", "volume.dtype", "raw dtype"),
+          ("--surface-spacing", "volume.surface_spacing", "voxel size to voxelize a surface, m"),
+          ("--sigma", "volume.sigma", "Gaussian filter width in voxels"),
+          ("--threshold", "volume.threshold", "segmentation threshold"),
+          ("--sizes", "mesh.sizes", "voxel sizes of the levels"),
+          ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
+          ("--rho", "material.rho", "density, kg/m3")]
+DAMPING = [("--alpha", "damping.alpha", "Rayleigh mass coefficient, 1/s"),
+           ("--beta", "damping.beta", "Rayleigh stiffness coefficient, s")]
+VIEW = [("--view", "output.view", "camera"),
+        ("--scale", "output.scale", "display scale of displacements (default automatic)")]
+LEVELS = [("--simulate", "mesh.simulate", "voxel size simulated"),
+          ("--show", "mesh.show", "voxel size shown")]
+LOD = [("--lod", "mesh.simulate", "voxel size of the level")]
+COMMANDS = {  # name: (help, output help, flags)
+    "mesh": ("segment a volume and build its voxel meshes", "directory for mesh_<size>.vtu", []),
+    "static": ("static solve: origin fixed, force at the insertion", None, [
+        ("--simulate", "mesh.simulate", "voxel size solved (without --lods)"),
+        ("--lods", "analysis.static.sizes", "voxel sizes to solve"),
+        ("--forces", "analysis.static.forces", "total forces, N"),
+        ("--direction", None, "force direction (default: the line of action)")]),
+    "modes": ("lowest eigenmodes of one level (SLEPc)", "directory for modes_<size>.npz/.vtu",
+              [*LOD, ("--n-modes", "analysis.modes.n", "number of modes"),
+               ("--max-freq", "analysis.modes.max_freq_hz", "all modes below this, Hz "
+                "(instead of --n-modes)"),
+               ("--method", "solver.method", "eigen-solver (block: fastest at fine levels)"),
+               ("--free", None, "no fixed nodes (free-free body)")]),
+    "compare": ("modal superposition against direct integration",
+                "directory for compare.json and compare.png", [
+                    *LOD, ("--force", "load.magnitude", "sudden force at the insertion, N"),
+                    ("--duration", "analysis.dynamics.duration", "simulated time, s"),
+                    ("--dt", "analysis.dynamics.dt", "output step and first reference step, s"),
+                    ("--modes", "analysis.compare.modes", "mode counts compared"),
+                    ("--reference", "analysis.reference.method", "direct integrator"),
+                    *DAMPING]),
+    "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [
+        *LEVELS, ("--what", None, "pictures"),
+        ("--forces", "analysis.static.forces", "total forces, N"),
+        ("--quantity", "output.quantity", "colour of the static panels"), *VIEW]),
+    "play": ("real-time playback from reduced modes", "output directory", [
+        *LEVELS, ("--n-modes", "analysis.playback.n_modes", "modes played back"),
+        ("--force", "load.magnitude", "peak force at the insertion, N"),
+        ("--freq", "load.freq_hz", "load frequency, Hz"),
+        ("--dt", "analysis.playback.dt", "frame step, s"),
+        ("--frames", "analysis.playback.frames", "frames"),
+        ("--format", "output.movie", "movie format"),
+        ("--interactive", None, "a window with a force slider"), *DAMPING, *VIEW]),
+}
+WRITES = {"render", "play"}  # the commands whose output is files: they write by default
+SPECIAL = {"--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
+           "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
+           "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
+                          choices=[p for p in PICTURES if p != "movie"])}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = HelpFormatter
     parser = argparse.ArgumentParser(prog="voxmodal", description=__doc__, formatter_class=fmt)
-    parser.add_argument("--version", action="version", version=f"voxmodal {_version()}")
+    parser.add_argument("--version", action="version", version=f"voxmodal {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
     sub = parser.add_subparsers(dest="command", required=True)
-
-    def command(name, help, to_scene, out_help="output directory (default: write no file)",
-                **kw):
-        p = sub.add_parser(name, help=help, formatter_class=fmt, **kw)
-        add_volume_args(p)
-        p.add_argument("--out", help=out_help)
-        p.set_defaults(to_scene=to_scene)
-        return p
-
-    command("mesh", "segment a volume and build its hierarchical voxel meshes", mesh_scene,
-            "directory for mesh_<size>.vtu files")
-    p = command("static", "static solve: origin fixed, force at the insertion", static_scene)
-    add_levels(p, show=False)
-    p.add_argument("--lods", type=int, nargs="+", help="voxel sizes to solve (default --simulate)")
-    p.add_argument("--forces", type=float, nargs="+", default=default("analysis.static.forces"),
-                   help="total forces, N")
-    p.add_argument("--direction", type=float, nargs=3, help="force direction (default: the "
-                   "line of action, insertion to origin)")
-    p = command("modes", "lowest eigenmodes of one level (SLEPc)", modes_scene,
-                "directory for modes_<size>.npz and modes_<size>.vtu",
-                epilog="Any further -modal_eps_* / -modal_st_* option goes to SLEPc.")
-    add_levels(p, "--lod", show=False)
-    band = p.add_mutually_exclusive_group()
-    band.add_argument("--n-modes", type=int, default=default("analysis.modes.n"),
-                      help="number of modes")
-    band.add_argument("--max-freq", type=float, help="all modes below this frequency, Hz")
-    p.add_argument("--method", choices=allowed("solver.method"),
-                   default=default("solver.method"), help="eigen-solver (block: fastest at "
-                   "fine levels; lobpcg / sinvert-gamg: iterative, no factor)")
-    p.add_argument("--free", action="store_true", help="no fixed nodes (free-free body)")
-    p = command("compare", "modal superposition against direct integration", compare_scene,
-                "directory for compare.json and compare.png")
-    add_levels(p, "--lod", show=False)
-    p.add_argument("--force", type=float, default=default("load.magnitude"),
-                   help="sudden force at the insertion, N")
-    p.add_argument("--duration", type=float, default=default("analysis.dynamics.duration"),
-                   help="simulated time, s")
-    p.add_argument("--dt", type=float, default=default("analysis.dynamics.dt"),
-                   help="output step and first reference step, s")
-    p.add_argument("--modes", type=int, nargs="+", default=default("analysis.compare.modes"))
-    p.add_argument("--reference", choices=allowed("analysis.reference.method"),
-                   default=default("analysis.reference.method"), help="direct integrator")
-    add_damping(p)
-    p = command("render", "pictures: LOD wireframes, static forces, volume, modes", render_scene,
-                "output directory")
-    p.set_defaults(out=default("output.dir"))
-    add_levels(p)
-    p.add_argument("--what", nargs="+", default=["wireframe", "static", "modes"],
-                   choices=[name for name in PICTURES if name != "movie"])
-    p.add_argument("--forces", type=float, nargs="+", default=default("analysis.static.forces"))
-    p.add_argument("--quantity", choices=allowed("output.quantity"),
-                   default=default("output.quantity"))
-    add_view(p)
-    p = command("play", "real-time playback from reduced modes", play_scene, "output directory")
-    p.set_defaults(out=default("output.dir"))
-    add_levels(p)
-    p.add_argument("--n-modes", type=int, default=default("analysis.playback.n_modes"),
-                   help="modes played back")
-    p.add_argument("--force", type=float, default=default("load.magnitude"),
-                   help="peak force at the insertion, N")
-    p.add_argument("--freq", type=float, default=default("load.freq_hz"), help="load freq, Hz")
-    p.add_argument("--dt", type=float, default=default("analysis.playback.dt"),
-                   help="frame step, s")
-    p.add_argument("--frames", type=int, default=default("analysis.playback.frames"))
-    p.add_argument("--format", choices=allowed("output.movie"),
-                   default=default("output.movie"))
-    p.add_argument("--interactive", action="store_true", help="a window with a force slider")
-    add_damping(p)
-    add_view(p)
+    for name, (help, out_help, flags) in COMMANDS.items():
+        p = sub.add_parser(name, help=help, formatter_class=fmt,
+                           epilog="Any -modal_eps_* / -modal_st_* option goes to SLEPc.")
+        p.add_argument("volume", nargs="?", help="volume file (default: the anconeus phantom)")
+        p.add_argument("--strict", action="store_true", help="refuse edge/vertex-only joints")
+        for opt, key, what in COMMON + flags:
+            flag(p, opt, key, what, **SPECIAL.get(opt, {}))
+        p.add_argument("--out", default=default("output.dir") if name in WRITES else None,
+                       help=out_help or "output directory (default: write no file)")
+        add_cache_args(p)
+        p.set_defaults(to_scene=globals().get(f"{name}_scene", lambda scene, args: None))
     for name, help in (("run", "run a scene file (default: the bundled default scene)"),
                        ("demo", "the main job: the default scene on the bundled phantom")):
         p = sub.add_parser(name, help=help, formatter_class=fmt)
@@ -221,10 +118,74 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE), help="scene .toml")
         p.add_argument("--out", default=None if name == "run" else default("output.dir"),
                        help="output directory (default: the scene's output.dir)")
-        p.add_argument("--cache-dir", default=".voxmodal-cache", help="cache directory")
-        p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+        add_cache_args(p)
         p.set_defaults(to_scene=None)
     return parser
+
+
+def add_cache_args(p) -> None:
+    p.add_argument("--cache-dir", default=CACHE_DIR, help="cache directory")
+    p.add_argument("--no-cache", action="store_true", help="recompute every stage")
+
+
+def put(scene: dict, key: str, value) -> None:
+    """``scene[a][b][c] = value`` for the dotted key ``a.b.c``."""
+    *tables, last = key.split(".")
+    for name in tables:
+        scene = scene.setdefault(name, {})
+    scene[last] = value
+
+
+def base_scene(args) -> dict:
+    """Every flag that names a schema key, put at its key; then what all commands share."""
+    scene: dict = {"name": f"voxmodal {args.command}"}
+    for opt, key, _ in COMMON + COMMANDS[args.command][2]:
+        if key is not None and getattr(args, opt[2:].replace("-", "_")) is not None:
+            put(scene, key, getattr(args, opt[2:].replace("-", "_")))
+    put(scene, "volume.source", "anconeus" if args.volume is None else
+        str(Path(args.volume).absolute()))
+    mesh = scene["mesh"]
+    mesh.setdefault("show", mesh.setdefault("simulate", default("mesh.simulate")))
+    mesh["sizes"] = sorted({*mesh["sizes"], mesh["simulate"], mesh["show"]}, reverse=True)
+    scene.update(output={**scene.get("output", {}), "dir": args.out or "",
+                         "npz": bool(args.out), "vtu": bool(args.out)},
+                 solver={**scene.get("solver", {}), "options": args.petsc})
+    put(scene, "mesh.strict", args.strict)
+    return scene
+
+
+def mesh_scene(scene: dict, args) -> None:
+    top = max(args.sizes)  # nothing is simulated: build exactly the levels asked for
+    scene["mesh"].update(sizes=sorted(args.sizes, reverse=True), simulate=top, show=top)
+    scene.update(analysis={"mesh": {}}, output={**scene["output"], "npz": False})
+
+
+def static_scene(scene: dict, args) -> None:
+    lods = args.lods or [args.simulate]
+    scene["analysis"]["static"]["sizes"] = lods
+    scene["mesh"].update(sizes=sorted({*scene["mesh"]["sizes"], *lods}, reverse=True),
+                         simulate=lods[0], show=lods[0])
+    scene["load"] = {"direction": args.direction or "line_of_action"}
+
+
+def modes_scene(scene: dict, args) -> None:
+    if args.max_freq is not None:
+        del scene["analysis"]["modes"]["n"]
+    scene["boundary"] = {"fixed": [] if args.free else default("boundary.fixed")}
+
+
+def render_scene(scene: dict, args) -> None:
+    if not {"static", "volume"} & set(args.what):
+        del scene["analysis"]["static"]
+    scene["output"].update(pictures=args.what, npz=False, vtu=False)
+
+
+def play_scene(scene: dict, args) -> None:
+    # a raised cosine from 0 to the peak force: force/2 · (1 − cos 2πft)
+    scene["load"].update(type="sinusoid", magnitude=args.force / 2, offset=args.force / 2,
+                         phase_deg=-90.0)
+    scene["analysis"]["playback"]["interactive"] = args.interactive
+    scene["output"].update(npz=False, vtu=False)
 
 
 def split_petsc_options(argv: list[str]) -> tuple[list[str], dict]:
@@ -250,13 +211,15 @@ def scene_of(args) -> Scene:
     """The scene a command line describes."""
     if args.to_scene is None:  # run / demo
         spec = load_scene(getattr(args, "scene", DEFAULT_SCENE))
-        if args.petsc:
-            spec["solver"]["options"] = {**spec["solver"]["options"], **args.petsc}
+        spec["solver"]["options"] = {**spec["solver"]["options"], **args.petsc}
         return Scene(spec)
-    return Scene.from_dict(merged(base_scene(args), args.to_scene(args)))
+    scene = base_scene(args)
+    args.to_scene(scene, args)
+    return Scene.from_dict(scene)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``voxmodal ARGS``; returns the exit status (2 and one line on bad input)."""
     parser = build_parser()
     rest, petsc = split_petsc_options(sys.argv[1:] if argv is None else list(argv))
     args = parser.parse_args(rest)
@@ -270,15 +233,13 @@ def main(argv: list[str] | None = None) -> int:
         results = scene.run(cache_dir=args.cache_dir, use_cache=not args.no_cache,
                             out_dir=args.out)
         if results.outputs:
-            where = args.out or scene.spec["output"]["dir"]
-            print(f"wrote {len(results.outputs)} files to {where}")
+            print(f"wrote {len(results.outputs)} files to {results.outputs[0].parent}")
     except fem.VoxmodalError as exc:
         print(f"voxmodal: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        name = exc.filename or ""
-        print(f"voxmodal: error: {name}{': ' if name else ''}{exc.strerror or exc}",
-              file=sys.stderr)
+        name = f"{exc.filename}: " if exc.filename else ""
+        print(f"voxmodal: error: {name}{exc.strerror or exc}", file=sys.stderr)
         return 2
     return 0
 

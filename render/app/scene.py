@@ -17,55 +17,14 @@ skipped, with its time and the process's peak memory.
 
 from __future__ import annotations
 
-import resource
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from fem import VoxmodalError
 from fem.cache import ArrayCache, digest, file_digest
 
-from .schema import BUNDLED, PICTURE_MODES, load_scene, setting, validate
-
-STAGES = ("volume", "segmentation", "hierarchy", "matrices", "static", "modes", "dynamics",
-          "reference", "compare", "playback", "pictures")
-
-
-@dataclass
-class StageRecord:
-    name: str
-    status: str          # "ran", "cached" or "skipped"
-    detail: str = ""
-    seconds: float = 0.0
-    peak_gb: float = 0.0
-
-
-@dataclass
-class Results:
-    """What a scene run produced (arrays in SI units) and how (``stages``, ``outputs``).
-
-    The stages' values are attributes: ``.static`` (per voxel size: forces, displacement,
-    max_strain, residual), ``.modes`` (a :class:`modal.ModalBasis`), ``.dynamics``,
-    ``.reference``, ``.compare`` (rows), ``.playback`` (frame rates), ``.hierarchy``.
-    """
-
-    scene: dict
-    stages: list[StageRecord] = field(default_factory=list)
-    outputs: list[Path] = field(default_factory=list)
-    values: dict = field(default_factory=dict)
-
-    def __getattr__(self, name):
-        try:
-            return self.values[name]
-        except KeyError:
-            raise AttributeError(name) from None
-
-    def status(self, stage: str) -> str:
-        return next((r.status for r in self.stages if r.name == stage), "not needed")
-
-
-def peak_memory_gb() -> float:
-    """The process's peak resident memory so far."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+from .results import STAGES, Results
+from .schema import BUNDLED, CACHE_DIR, PICTURE_MODES, load_scene, setting, validate
+from .stages import Runner
 
 
 class Scene:
@@ -180,13 +139,11 @@ class Scene:
                                                   setting(spec, "reference"))
         return keys
 
-    def run(self, cache_dir: str | Path | None = ".voxmodal-cache", use_cache: bool = True,
+    def run(self, cache_dir: str | Path | None = CACHE_DIR, use_cache: bool = True,
             out_dir: str | Path | None = None, echo=print) -> Results:
         """Run the stages the scene's outputs need; returns the :class:`Results`.
 
         ``out_dir`` overrides ``output.dir``; ``echo`` receives every line of the log.
         """
-        from .stages import Runner
-
         cache = ArrayCache(cache_dir if use_cache else None)
         return Runner(self, cache, out_dir, echo).run()

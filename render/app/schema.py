@@ -35,6 +35,8 @@ DEFAULT_N_MODES = 20
 PICTURE_MODES = 6
 #: the bundled volumes ``volume.source`` may name instead of a file
 BUNDLED = ("anconeus", "inclusion")
+#: where the command line and Scene.run keep cached stages by default
+CACHE_DIR = ".voxmodal-cache"
 SCENES_DIR = Path(__file__).parent / "scenes"
 DEFAULT_SCENE = SCENES_DIR / "default.toml"
 
@@ -148,7 +150,8 @@ REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"p
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")
 
 
-def _spec(path: str) -> tuple:
+def spec_of(path: str) -> tuple:
+    """The schema entry (type, allowed, default[, item type]) of a dotted key."""
     *table, key = path.split(".")
     spec = SUB_SCHEMAS.get(tuple(table)) if len(table) == 2 else None
     if spec is None:
@@ -164,7 +167,7 @@ def default(path: str):
     >>> default("mesh.simulate"), default("damping.beta")
     (4, 0.0001)
     """
-    return _spec(path)[2]
+    return spec_of(path)[2]
 
 
 def allowed(path: str) -> list:
@@ -173,7 +176,7 @@ def allowed(path: str) -> list:
     >>> allowed("analysis.reference.method")
     ['newmark', 'paper', 'central']
     """
-    return list(_spec(path)[1])
+    return list(spec_of(path)[1])
 
 
 def setting(scene: dict, name: str) -> dict:

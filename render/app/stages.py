@@ -12,23 +12,18 @@ import numpy as np
 
 import fem
 import modal
+from fem.cache import ArrayCache
 from modal.eigen.solvers import describe
 
-from .scene import STAGES, Results, Scene, StageRecord, peak_memory_gb
+from .problem import load_history, region
+from .results import STAGES, WHY_NOT, Results, StageRecord, peak_memory_gb, stage_table
 from .schema import setting
-from .table import format_table, progress_bar
-
-WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
-           "modes": "no modal analysis, dynamics, playback or mode picture asked for",
-           "dynamics": "no dynamics or movie asked for",
-           "reference": "no direct reference or comparison asked for (modal only)",
-           "compare": "no comparison asked for",
-           "playback": "no playback asked for",
-           "pictures": "no picture asked for"}
+from .table import progress_bar
 
 
 class Runner:
-    def __init__(self, scene: Scene, cache: fem.cache.ArrayCache, out_dir, echo):
+    def __init__(self, scene, cache: ArrayCache, out_dir, echo):
+        """``scene``: a :class:`render.app.Scene`; ``cache``: where its stages are kept."""
         from fem.petsc import petsc_modules
 
         comm = petsc_modules()[0].COMM_WORLD
@@ -384,11 +379,6 @@ class Runner:
         return self.results
 
 
-def stage_table(results: Results) -> str:
-    rows = [[r.name, r.status, f"{r.seconds:.2f}", f"{r.peak_gb:.2f}"] for r in results.stages]
-    return format_table(["stage", "status", "seconds", "peak memory GB"], rows)
-
-
 def reference_detail(ref: dict, value: dict) -> str:
     change = float(value["change"])
     text = f"{ref['method']}, dt = {float(value['dt']):.3g} s, {float(value['seconds']):.2f} s"
@@ -398,32 +388,3 @@ def reference_detail(ref: dict, value: dict) -> str:
         return text + (f"; WARNING: halving dt still changes it by {change:.1e} (> "
                        f"{ref['tolerance']:g}): the reference is not converged")
     return text + f"; halving dt changes it by {change:.1e}"
-
-
-def region(spec: dict) -> fem.Region:
-    t = spec["type"]
-    if t == "box":
-        return fem.Box(tuple(spec["lo"]), tuple(spec["hi"]))
-    if t == "sphere":
-        return fem.Sphere(tuple(spec["center"]), float(spec["radius"]))
-    return fem.HalfSpace(tuple(spec["point"]), tuple(spec["normal"]))
-
-
-def load_history(load: dict):
-    """The scalar time history of a scene's ``[load]`` (multiplies the unit load pattern)."""
-    t, mag = load["type"], load["magnitude"]
-    if t == "step":
-        return modal.Step(mag, load["t0"])
-    if t == "ramp":
-        return modal.Ramp(mag, load["t0"], load["t1"])
-    if t == "sinusoid":
-        return modal.Sinusoid(mag, load["freq_hz"], np.deg2rad(load["phase_deg"]),
-                              load["offset"])
-    if t == "sampled":
-        return modal.Sampled(tuple(load["times"]), tuple(mag * np.asarray(load["values"])))
-    # Stern: the joint angle moves linearly from angle_from to angle_to over [t0, t1]
-    a0, a1 = np.deg2rad(load["angle_from_deg"]), np.deg2rad(load["angle_to_deg"])
-    ramp = modal.Ramp(a1 - a0, load["t0"], load["t1"])
-    stern = modal.SternHistory(lambda t: a0 + ramp(t), load["activation"],
-                               modal.SternMuscle(**load["muscle"]))
-    return lambda t: mag * stern(t)
