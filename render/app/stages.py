@@ -138,9 +138,12 @@ class Runner:
         return fem.Material(**values)
 
     def fixed_dofs(self, size: int) -> np.ndarray:
-        mesh = self.get("hierarchy")[size]
-        held = self.nodes(self.spec["boundary"]["fixed"], size)
-        return fem.BoundaryConditions.empty(mesh).fix(held).fixed_dofs
+        names = self.spec["boundary"]["fixed"]
+        held = self.nodes(names, size)
+        if names and not len(held):
+            raise fem.VoxmodalError(f"boundary.fixed = {names}: no node of the {size}x level "
+                                    "lies in it")
+        return (3 * held[:, None] + np.arange(3)).ravel()
 
     def unit_load(self, size: int) -> fem.BoundaryConditions:
         """Fixed nodes and a total force of 1 N on the loaded nodes of level ``size``."""

@@ -80,3 +80,52 @@ def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):
     assert "frames/s batched" in out
     frames = imageio.mimread(tmp_path / "play.gif")
     assert len(frames) == 6 and np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0
+
+
+def stage_status(out: str, stage: str) -> str:
+    row = next(line.split() for line in out.splitlines()
+               if line.split()[:1] == [stage] and len(line.split()) == 4)
+    return row[1]
+
+
+def test_static_solves_each_level_through_the_cached_pipeline(tmp_path, capsys):
+    args = ["static", "--sizes", "16", "8", "--lods", "16", "8", "--forces", "0.01",
+            "--cache-dir", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    rows = {r.split()[0]: r.split() for r in out.splitlines() if r.split()[:1] in (["16x"],
+                                                                                  ["8x"])}
+    assert set(rows) == {"16x", "8x"} and stage_status(out, "static") == "ran"
+    assert float(rows["8x"][3]) > float(rows["16x"][3])  # the finer level is less stiff
+    assert main(args) == 0
+    again = capsys.readouterr().out
+    assert stage_status(again, "static") == "cached"
+    assert stage_status(again, "matrices") == "skipped"
+
+
+def test_modes_of_a_users_volume_need_a_hold_or_free(tmp_path, capsys):
+    path = tmp_path / "block.npy"
+    np.save(path, np.pad(np.ones((8, 4, 4)), 1))
+    base = ["modes", str(path), "--spacing", "0.002", "--sigma", "0", "--sizes", "2", "1",
+            "--lod", "1", "--n-modes", "8", "--no-cache"]
+    assert main(base) == 2
+    err = capsys.readouterr().err
+    assert "'origin'" in err and "--free" in err and len(err.strip().splitlines()) == 1
+    assert main([*base, "--free"]) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:1].isdigit()
+            and len(line.split()) >= 4]
+    assert len(rows) == 8 and sum(r[-1] == "rigid" for r in rows) == 6  # a free body
+    assert "free body" in out
+
+
+def test_help_shows_the_schema_defaults(capsys):
+    from render.app.schema import default
+
+    try:
+        main(["play", "--help"])
+    except SystemExit:
+        pass
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"modes played back (default: {default('analysis.playback.n_modes')})" in text
+    assert f"(default: {default('damping.beta')})" in text

@@ -171,3 +171,55 @@ def test_scene_under_mpi_matches_serial(tmp_path):
     np.testing.assert_allclose(par["static"]["8"]["max_displacement_m"],
                                [np.linalg.norm(ser.static[8]["displacement"][0], axis=1).max()],
                                rtol=1e-8)
+
+
+def test_a_volume_file_edited_in_place_recomputes(tmp_path):
+    import fem
+
+    path = tmp_path / "bar.nrrd"
+    bar = np.zeros((14, 6, 6))
+    bar[1:13, 1:5, 1:5] = 1.0
+    fem.write_volume(fem.Volume(bar, spacing=1e-3), path)
+    data = {"volume": {"source": str(path), "sigma": 0.0},
+            "regions": {"end": {"type": "plane", "point": [0.0015, 0, 0],
+                                "normal": [-1, 0, 0]}},
+            "mesh": {"sizes": [1], "simulate": 1, "show": 1},
+            "boundary": {"fixed": ["end"], "loaded": []},
+            "analysis": {"modes": {"n": 4}}, "output": {"npz": False}}
+    first = run(data, tmp_path)
+    assert run(data, tmp_path).status("modes") == "cached"
+    # the same file name and shape, the spacing doubled in its header
+    regions = {"end": {"type": "plane", "point": [0.003, 0, 0], "normal": [-1, 0, 0]}}
+    fem.write_volume(fem.Volume(bar, spacing=2e-3), path)
+    again = run({**data, "regions": regions}, tmp_path)
+    assert again.status("modes") == "ran"
+    # every length doubled, same material: every frequency halves
+    np.testing.assert_allclose(again.modes.freq_hz, first.modes.freq_hz / 2, rtol=1e-9)
+
+
+@pytest.mark.parametrize("analysis, pictures, expected", [
+    ({"modes": {"n": 6}}, [], 6),
+    ({"modes": {"n": 3}}, ["modes"], 6),                    # the picture draws six
+    ({"modes": {"n": 4}, "compare": {"modes": [2, 7]}}, [], 7),
+    ({"playback": {"frames": 3, "n_modes": 5}}, [], 5),
+])
+def test_exactly_the_modes_an_output_needs(tmp_path, analysis, pictures, expected):
+    scene = Scene.from_dict(small({"analysis": analysis, "output": {"pictures": pictures}}))
+    assert scene.n_modes() == expected
+
+
+def test_the_reference_reports_its_self_convergence(tmp_path):
+    data = small({"analysis": {"dynamics": {"duration": 0.04, "dt": 0.004, "n_modes": 5},
+                               "reference": {"method": "newmark", "dt": 5e-4}}})
+    res = run(data, tmp_path)
+    ref = res.reference
+    assert float(ref["change"]) < 1e-3                  # halving Δt changed it by < 0.1%
+    assert float(ref["dt"]) <= 5e-4
+    detail = next(r.detail for r in res.stages if r.name == "reference")
+    assert "newmark" in detail and "halving dt changes it by" in detail
+    # the paper's first-order, numerically damped scheme does not settle in one halving
+    data["analysis"]["reference"] = {"method": "paper", "max_halvings": 1}
+    res = run(data, tmp_path)
+    assert float(res.reference["change"]) > 1e-3
+    detail = next(r.detail for r in res.stages if r.name == "reference")
+    assert "WARNING" in detail and "not converged" in detail

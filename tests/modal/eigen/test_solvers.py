@@ -1,0 +1,73 @@
+"""modal.eigen.solvers: solvers are values; every one goes through the same set-up and check."""
+
+import numpy as np
+import pytest
+import scipy.linalg as la
+from beams import dense_reference
+
+import modal
+from fem import VoxmodalError
+from modal.eigen import SOLVERS, KrylovSchur, solver_for
+from modal.eigen.checks import accept, check_orthonormal
+
+
+class DenseSolver:
+    """A user's own solver: dense eigh of the free-DOF pencil it is given."""
+
+    name = "dense"
+
+    def __init__(self, perturb: float = 0.0):
+        self.perturb, self.calls = perturb, []
+
+    def solve(self, problem, k, X0):
+        self.calls.append((problem.K.shape[0], k, problem.shift))
+        lam, X = la.eigh(problem.K.toarray(), problem.M.toarray(), subset_by_index=[0, k - 1])
+        X = X + self.perturb * np.random.default_rng(0).standard_normal(X.shape)
+        return lam, X, {"n_converged": k}
+
+
+def test_a_solver_object_is_set_up_and_checked_like_the_built_in_ones(small_beam):
+    _, K, M, fixed = small_beam
+    mine = DenseSolver()
+    basis = modal.eigenmodes(K, M, 5, fixed_dofs=fixed, method=mine)
+    (n_free, k, shift), = mine.calls
+    assert (n_free, k, shift) == (K.shape[0] - len(fixed), 5, 0.0)   # fixed DOFs eliminated
+    np.testing.assert_allclose(basis.eigenvalues, dense_reference(K, M, fixed)[:5], rtol=1e-10)
+    assert basis.meta["method"] == "dense" and basis.residuals.max() < 1e-8
+    ks = modal.eigenmodes(K, M, 5, fixed_dofs=fixed, method=KrylovSchur())
+    np.testing.assert_allclose(basis.omega, ks.omega, rtol=1e-10)
+
+
+def test_a_wrong_solver_is_refused_by_the_shared_check(small_beam):
+    _, K, M, fixed = small_beam
+    with pytest.raises(VoxmodalError, match="fail the residual check"):
+        modal.eigenmodes(K, M, 5, fixed_dofs=fixed, method=DenseSolver(perturb=1e-3))
+
+
+def test_the_acceptance_rule_is_tol_or_the_roundoff_floor():
+    accept(np.array([1e-9, 5e-8]), np.array([0.0, 6e-8]), 1e-8)   # second: at its floor
+    with pytest.raises(VoxmodalError, match=r"modes \[1\]"):
+        accept(np.array([1e-9, 5e-8]), np.array([0.0, 1e-8]), 1e-8)
+    with pytest.raises(VoxmodalError, match="not M-orthonormal"):
+        check_orthonormal(np.eye(3) + 1e-6)
+
+
+@pytest.mark.parametrize("request_, message", [
+    ({"method": "lanczos"}, r"unknown eigen method 'lanczos' \(allowed: \['block'"),
+    ({"n_modes": 0}, r"n_modes = 0: expected a whole number ≥ 1"),
+    ({"n_modes": 2.5}, r"n_modes = 2.5"),
+    ({"n_modes": 10_000}, r"the problem has \d+ free DOF, so at most \d+ modes"),
+    ({"n_modes": None, "max_freq_hz": float("nan")}, r"max_freq_hz = nan"),
+])
+def test_bad_requests_are_refused_before_any_solve(small_beam, request_, message):
+    _, K, M, fixed = small_beam
+    kwargs = {"n_modes": 3, **request_}
+    with pytest.raises(VoxmodalError, match=message):
+        modal.eigenmodes(K, M, kwargs.pop("n_modes"), fixed_dofs=fixed, **kwargs)
+
+
+def test_every_registered_name_resolves_to_its_solver():
+    assert all(solver_for(name) is solver and solver.name == name
+               for name, solver in SOLVERS.items())
+    mine = DenseSolver()
+    assert solver_for(mine) is mine
