@@ -48,7 +48,7 @@ bench: $(STAMP)
 FIG := benchmarks/results/figures
 figures: $(STAMP)
 	$(VENV)/bin/voxmodal render --what wireframe --view xy --out $(FIG)
-	$(VENV)/bin/voxmodal render --what static modes --simulate 4 --show 2 --out $(FIG)
+	$(VENV)/bin/voxmodal render --what static modes --simulate 4 --show 2 --forces 0 250 500 750 1000 --out $(FIG)
 	$(VENV)/bin/voxmodal render --what volume --simulate 2 --show 1 --out $(FIG)
 
 clean:

@@ -18,4 +18,5 @@ def pyvista(off_screen: bool | None = None):
 
 
 def has_display() -> bool:
+    """Whether an X or Wayland display is there for a real window."""
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))

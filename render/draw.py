@@ -18,6 +18,14 @@ FIXED_COLOR, LOADED_COLOR = "blue", "gold"  # the paper's blue (fixed) and yello
 
 
 def make_plotter(shape=(1, 1), window_size=(800, 600), off_screen: bool | None = None):
+    """A pyvista ``Plotter`` on a white background, off-screen when there is no display.
+
+    Parameters
+    ----------
+    shape : (rows, columns) of subplots
+    window_size : (width, height) in pixels
+    off_screen : force off-screen (True) or a window (False); default: by the display
+    """
     pv = pyvista(off_screen)
     plotter = pv.Plotter(shape=shape, window_size=window_size,
                          off_screen=pv.OFF_SCREEN if off_screen is None else off_screen,
@@ -57,6 +65,7 @@ def add_deformed_surface(plotter, surface: Surface, displacement=None, scalars=N
 
 
 def add_points(plotter, mesh: VoxelMesh, nodes, color, displacement=None, size=10.0):
+    """Nodes ``nodes`` of ``mesh`` as spheres (moved by ``displacement``, (N, 3), if given)."""
     pv = pyvista()
     pts = mesh.nodes[nodes]
     if displacement is not None:
@@ -80,7 +89,18 @@ def screenshot(plotter, path: str | os.PathLike | None = None) -> np.ndarray:
 
 def wireframe_lods(meshes: Sequence[VoxelMesh], path=None, window_size=(1500, 360),
                    view="xy") -> np.ndarray:
-    """All LODs side by side as wireframes (paper Fig. 6)."""
+    """All LODs side by side as wireframes (paper Fig. 6).
+
+    Parameters
+    ----------
+    meshes : the levels, coarse to fine
+    path : PNG to write (atomically), or None
+    view : "xy", "xz", "yz" or "iso"
+
+    Returns
+    -------
+    (height, width, 3) uint8 image
+    """
     plotter = make_plotter((1, len(meshes)), window_size)
     bounds = _bounds(np.vstack([m.nodes for m in meshes]))
     for i, mesh in enumerate(meshes):
@@ -98,7 +118,22 @@ def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], title
                     scalars: Sequence[np.ndarray] | None = None, fixed=None, loaded=None,
                     path=None, window_size=(1500, 380), view="xy", scale: float = 1.0,
                     scalar_name="|u| (m)") -> np.ndarray:
-    """One shaded deformed surface per load case, same camera and colour range (Fig. 7/8)."""
+    """One shaded deformed surface per load case, same camera and colour range (Fig. 7/8).
+
+    Parameters
+    ----------
+    surface : the shown level's boundary (:meth:`render.Surface.of`)
+    displacements : one (n_nodes, 3) displacement of that level per panel, metres
+    titles : one caption per panel
+    scalars : per-node colour values per panel (e.g. |u| or von Mises), or None
+    fixed, loaded : node indices drawn blue / yellow (the paper's colours)
+    path : PNG to write (atomically), or None
+    scale : display scale of the displacements (state it in the titles)
+
+    Returns
+    -------
+    (height, width, 3) uint8 image
+    """
     plotter = make_plotter((1, len(displacements)), window_size)
     pts = np.vstack([surface.points(u, scale) for u in displacements])
     bounds = _bounds(pts)
@@ -126,7 +161,19 @@ def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], title
 def volume_render(image: np.ndarray, origin, spacing, path=None, window_size=(800, 600),
                   view="xy", iso: float | None = 0.5,
                   opacity=(0.0, 0.02, 0.06, 0.12, 0.2)) -> np.ndarray:
-    """Ray-cast the resampled density and (optionally) overlay a smoothed isosurface."""
+    """Ray-cast the resampled density and (optionally) overlay a smoothed isosurface.
+
+    Parameters
+    ----------
+    image : (nx, ny, nz) density on a regular grid (:func:`render.resample_deformed`)
+    origin, spacing : the grid's corner and voxel size, metres
+    iso : density of the overlaid isosurface, or None for none
+    opacity : opacity transfer function over the density range [0, 1]
+
+    Returns
+    -------
+    (height, width, 3) uint8 image
+    """
     pv = pyvista()
     grid = pv.ImageData(dimensions=image.shape, spacing=tuple(spacing), origin=tuple(origin))
     grid.point_data["density"] = np.asarray(image, np.float32).ravel(order="F")
@@ -155,7 +202,19 @@ def normalized_mode(vector: np.ndarray, length: float) -> np.ndarray:
 def mode_grid(surface: Surface, vectors: np.ndarray, freqs_hz: np.ndarray, path=None,
               columns: int = 3, panel=(420, 320), view="xy",
               amplitude: float = 0.08) -> np.ndarray:
-    """The first modes on a grid, each normalized and sign-fixed; colour is |φ|."""
+    """The first modes on a grid, each normalized and sign-fixed; colour is |φ|.
+
+    Parameters
+    ----------
+    surface : the shown level's boundary
+    vectors : (3 n_nodes, k) mode shapes on that level
+    freqs_hz : their frequencies, for the captions
+    amplitude : peak displacement drawn, as a fraction of the body's size
+
+    Returns
+    -------
+    (height, width, 3) uint8 image
+    """
     n = vectors.shape[1]
     rows = int(np.ceil(n / columns))
     plotter = make_plotter((rows, columns), (panel[0] * columns, panel[1] * rows))
@@ -178,8 +237,21 @@ def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale
             capture: bool = True, progress=None) -> list[np.ndarray]:
     """Write a GIF or MP4 (by extension) of surface displacement ``frames`` (T, n_points, 3).
 
-    The camera is framed once on every frame's extent, so the muscle does not jump.
-    Returns the rendered images (when ``capture``).
+    The camera is framed once on every frame's extent, so the muscle does not jump; the file
+    is written atomically.
+
+    Parameters
+    ----------
+    surface : the shown boundary; ``frames`` are displacements of its points
+    frames : (T, n_points, 3), metres
+    path : ``.gif`` or ``.mp4``
+    scale : display scale
+    capture : also return every frame's image
+    progress : called with 1 after every frame
+
+    Returns
+    -------
+    list of (height, width, 3) images (empty unless ``capture``)
     """
     from fem.atomic import atomic_path
 

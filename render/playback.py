@@ -21,6 +21,8 @@ from .surface import Surface
 
 @dataclass(frozen=True)
 class PlaybackStats:
+    """What a playback measured (frames per second of each part)."""
+
     frames: int
     batch_fps: float       # simulation + surface reconstruction, all frames in one go
     stream_fps: float      # the same through the per-frame stepper
@@ -41,6 +43,20 @@ def surface_output(h: fem.Hierarchy, simulated: int, shown: int, surface: Surfac
 def playback_model(h: fem.Hierarchy, simulated: int, shown: int, basis: modal.ModalBasis,
                    excitation: modal.Excitation, alpha: float, beta: float,
                    dtype=np.float32) -> tuple[modal.ModalModel, Surface]:
+    """The reduced model that plays back: simulated on level ``simulated``, its output the
+    points of level ``shown``'s surface (through the simulated bricks' shape functions).
+
+    Parameters
+    ----------
+    h : the hierarchy; ``basis`` holds modes of level ``simulated``
+    excitation : the load (patterns on the simulated level, scalar histories)
+    alpha, beta : Rayleigh damping
+    dtype : of the reconstructed points (float32 halves the memory traffic)
+
+    Returns
+    -------
+    (ModalModel, Surface)
+    """
     surface = Surface.of(h[shown])
     output = surface_output(h, simulated, shown, surface)
     return modal.ModalModel(basis, excitation, alpha, beta, dtype=dtype, output=output), surface
@@ -65,6 +81,14 @@ def measure(model: modal.ModalModel, times: np.ndarray, repeat: int = 3):
 def play_offscreen(model: modal.ModalModel, surface: Surface, times: np.ndarray, path,
                    scale: float = 1.0, fps: int = 30, window_size=(640, 480),
                    view: str = "iso") -> PlaybackStats:
+    """Play ``times`` into a movie at ``path`` and measure what each part costs.
+
+    Returns
+    -------
+    PlaybackStats
+        Frames per second of batched and of streamed simulation + reconstruction, and of
+        rendering (surface update + draw, no encoding).
+    """
     from . import draw
 
     frames, batch_fps, stream_fps = measure(model, times)

@@ -24,6 +24,7 @@ class Surface:
 
     @classmethod
     def of(cls, mesh: VoxelMesh) -> Surface:
+        """The boundary quads of ``mesh`` and the nodes on them."""
         quads, _ = boundary_faces(mesh)
         nodes, inverse = np.unique(quads, return_inverse=True)
         return cls(mesh, nodes, inverse.reshape(-1, 4))
@@ -42,6 +43,7 @@ class Surface:
         return p + scale * u
 
     def polydata(self, displacement=None, scale: float = 1.0, **point_data):
+        """A ``pyvista.PolyData`` of the (displaced, scaled) surface with point arrays."""
         from .backend import pyvista
 
         pv = pyvista()

@@ -41,6 +41,7 @@ def nodal_average(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
 
 
 def pictures(runner) -> list[Path]:
+    """Draw the scene's ``output.pictures`` into the output directory."""
     from render import draw
     from render.surface import Surface
 
@@ -102,6 +103,7 @@ def pictures(runner) -> list[Path]:
 
 # -- tables -------------------------------------------------------------------------------
 def mesh_table(runner) -> str:
+    """One row per level: voxels, nodes, held and loaded nodes, joints, build time."""
     h = runner.get("hierarchy")
     b = runner.spec["boundary"]
 
@@ -116,6 +118,7 @@ def mesh_table(runner) -> str:
 
 
 def static_table(runner, levels: dict) -> str:
+    """One row per level and force: DOF, peak displacement, strain, residual, cost."""
     h = runner.get("hierarchy")
     rows = []
     for size, st in levels.items():
@@ -130,12 +133,14 @@ def static_table(runner, levels: dict) -> str:
 
 
 def modes_table(basis) -> str:
+    """One row per mode: frequency, ω, residual, rigid or not."""
     rows = [[i + 1, f"{f:.5g}", f"{w:.5g}", f"{r:.1e}", "rigid" if i < basis.n_rigid else ""]
             for i, (f, w, r) in enumerate(zip(basis.freq_hz, basis.omega, basis.residuals))]
     return format_table(["mode", "freq Hz", "omega rad/s", "residual", ""], rows)
 
 
 def compare_table(rows: list[dict]) -> str:
+    """One row per modal variant: error against the reference and speed-up."""
     return format_table(["modes", "static corr.", "rel. L2 error", "max err loaded (rel.)",
                          "time s", "speed-up"],
                         [[r["n_modes"], "yes" if r["static_correction"] else "no",
@@ -145,12 +150,14 @@ def compare_table(rows: list[dict]) -> str:
 
 # -- files --------------------------------------------------------------------------------
 def write_json(path: Path, data) -> Path:
+    """Write ``data`` as JSON, atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=2, default=float))
     return path
 
 
 def reports(runner) -> list[Path]:
+    """Print the scene's tables and write its files (none without an output dir)."""
     spec, values = runner.spec, runner.results.values
     size = spec["mesh"]["simulate"]
     summary = {"scene": spec["name"], "stages": [r.__dict__ for r in runner.results.stages]}
@@ -198,6 +205,7 @@ def reports(runner) -> list[Path]:
 
 
 def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
+    """summary.json/.txt, compare.json/.png, results.npz, modes_<s>.npz, VTUs."""
     spec, out, values = runner.spec, runner.out, runner.results.values
     size = spec["mesh"]["simulate"]
     files = [write_json(out / "summary.json", summary)]
@@ -232,6 +240,7 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
 
 
 def write_vtus(runner) -> list[Path]:
+    """mesh_<s>.vtu, static(_<s>).vtu and modes_<s>.vtu, as the run produced them."""
     spec, out, values = runner.spec, runner.out, runner.results.values
     h = runner.get("hierarchy")
     files = []

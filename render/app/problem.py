@@ -9,6 +9,7 @@ import modal
 
 
 def region(spec: dict) -> fem.Region:
+    """The :class:`fem.Region` of a scene's ``[regions]`` entry."""
     t = spec["type"]
     if t == "box":
         return fem.Box(tuple(spec["lo"]), tuple(spec["hi"]))

@@ -6,6 +6,8 @@ import resource
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .table import format_table
 
 #: every stage of the pipeline, in the order of the data flow
@@ -23,6 +25,8 @@ WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
 
 @dataclass
 class StageRecord:
+    """One line of the stage log."""
+
     name: str
     status: str          # "ran", "cached" or "skipped"
     detail: str = ""
@@ -51,6 +55,7 @@ class Results:
             raise AttributeError(name) from None
 
     def status(self, stage: str) -> str:
+        """The status of ``stage`` in this run: ran, cached, skipped or not needed."""
         return next((r.status for r in self.stages if r.name == stage), "not needed")
 
 
@@ -60,5 +65,18 @@ def peak_memory_gb() -> float:
 
 
 def stage_table(results: Results) -> str:
+    """The stage log as a table: status, own seconds, peak memory."""
     rows = [[r.name, r.status, f"{r.seconds:.2f}", f"{r.peak_gb:.2f}"] for r in results.stages]
     return format_table(["stage", "status", "seconds", "peak memory GB"], rows)
+
+
+def reference_detail(ref: dict, value: dict) -> str:
+    """The reference stage's log line: its step, cost and self-convergence."""
+    change = float(value["change"])
+    text = f"{ref['method']}, dt = {float(value['dt']):.3g} s, {float(value['seconds']):.2f} s"
+    if np.isnan(change):
+        return text + " (no self-convergence check: max_halvings = 0)"
+    if change >= ref["tolerance"]:
+        return text + (f"; WARNING: halving dt still changes it by {change:.1e} (> "
+                       f"{ref['tolerance']:g}): the reference is not converged")
+    return text + f"; halving dt changes it by {change:.1e}"

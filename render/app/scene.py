@@ -51,6 +51,7 @@ class Scene:
 
     # -- what is needed -------------------------------------------------------------------
     def wants(self) -> dict[str, bool]:
+        """Which analyses the scene's outputs ask for."""
         a, pics = self.spec["analysis"], set(self.spec["output"]["pictures"])
         reference = a["reference"] is not None or a["compare"] is not None
         dynamics = a["dynamics"] is not None or "movie" in pics
@@ -66,6 +67,7 @@ class Scene:
         }
 
     def needed_stages(self) -> set[str]:
+        """The stages those analyses need (everything else is skipped)."""
         w = self.wants()
         need = {"volume", "segmentation", "hierarchy"}
         need |= {name for name in STAGES if w.get(name)}
@@ -87,6 +89,7 @@ class Scene:
         return tuple(sorted(sizes, reverse=True))
 
     def static_sizes(self) -> list[int]:
+        """The levels statically solved (``analysis.static.sizes`` or the simulated)."""
         st = self.spec["analysis"]["static"]
         if not self.wants()["static"]:
             return []

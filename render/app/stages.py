@@ -16,12 +16,22 @@ from fem.cache import ArrayCache
 from modal.eigen.solvers import describe
 
 from .problem import load_history, region
-from .results import STAGES, WHY_NOT, Results, StageRecord, peak_memory_gb, stage_table
+from .results import (
+    STAGES,
+    WHY_NOT,
+    Results,
+    StageRecord,
+    peak_memory_gb,
+    reference_detail,
+    stage_table,
+)
 from .schema import setting
 from .table import progress_bar
 
 
 class Runner:
+    """Runs one scene: each stage at most once, cached where it is expensive."""
+
     def __init__(self, scene, cache: ArrayCache, out_dir, echo):
         """``scene``: a :class:`render.app.Scene`; ``cache``: where its stages are kept."""
         from fem.petsc import petsc_modules
@@ -48,6 +58,7 @@ class Runner:
 
     # -- bookkeeping ------------------------------------------------------------------------
     def record(self, name, status, detail="", seconds=0.0):
+        """Log one stage: its status, detail, own seconds and the peak memory so far."""
         rec = StageRecord(name, status, detail, seconds, peak_memory_gb())
         self.results.stages.append(rec)
         self.echo(f"[{status:>7}] {name:<12} {seconds:7.2f} s  {detail}")
@@ -68,6 +79,7 @@ class Runner:
         return self.memo[key]
 
     def cached(self, key: str, compute, to_arrays, from_arrays):
+        """The value under ``self.keys[key]`` from the cache, or computed and stored."""
         # Under MPI every rank reads the same file, so all agree on a hit (and on the
         # collective solve after a miss); only rank 0 holds full results and writes.
         arrays = self.cache.load(self.keys[key])
@@ -120,6 +132,7 @@ class Runner:
         return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
 
     def material(self, size: int) -> fem.Material:
+        """The material of level ``size`` (per-voxel where regions override it)."""
         m = self.spec["material"]
         if not m["regions"]:
             return fem.Material(m["E"], m["nu"], m["rho"])
@@ -138,6 +151,7 @@ class Runner:
         return fem.Material(**values)
 
     def fixed_dofs(self, size: int) -> np.ndarray:
+        """The DOFs held on level ``size`` (none for a free body)."""
         names = self.spec["boundary"]["fixed"]
         held = self.nodes(names, size)
         if names and not len(held):
@@ -256,14 +270,17 @@ class Runner:
         return self.cached("modes", compute, lambda b: b.arrays(), modal.ModalBasis.from_arrays)
 
     def excitation(self) -> modal.Excitation:
+        """The scene's load on the simulated level: unit pattern × history."""
         bc = self.unit_load(self.spec["mesh"]["simulate"])
         return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))
 
     def times(self) -> np.ndarray:
+        """The output times of the dynamics and the reference."""
         dt, n = self.scene.times()
         return dt * np.arange(n + 1)
 
     def modal_model(self, basis: modal.ModalBasis, correct: bool, **kw) -> modal.ModalModel:
+        """The modal model of ``basis`` under the scene's load and damping."""
         d = self.spec["damping"]
         size = self.spec["mesh"]["simulate"]
         K = self.get("matrices", size)[0] if correct else None
@@ -356,6 +373,7 @@ class Runner:
 
     # -- driver -----------------------------------------------------------------------------
     def run(self) -> Results:
+        """Run every needed stage, log the rest as skipped, write the reports."""
         need = self.scene.needed_stages()
         if self.rank != 0:  # helper ranks take part in the distributed solves only
             for name in ("static", "modes"):
@@ -380,14 +398,3 @@ class Runner:
         self.results.outputs += reports(self)
         self.echo(stage_table(self.results))
         return self.results
-
-
-def reference_detail(ref: dict, value: dict) -> str:
-    change = float(value["change"])
-    text = f"{ref['method']}, dt = {float(value['dt']):.3g} s, {float(value['seconds']):.2f} s"
-    if np.isnan(change):
-        return text + " (no self-convergence check: max_halvings = 0)"
-    if change >= ref["tolerance"]:
-        return text + (f"; WARNING: halving dt still changes it by {change:.1e} (> "
-                       f"{ref['tolerance']:g}): the reference is not converged")
-    return text + f"; halving dt changes it by {change:.1e}"
