@@ -28,6 +28,7 @@ from .dynamics import (
     Step,
     SternHistory,
     SternMuscle,
+    central_difference_limit,
     compare,
     converged_reference,
     integrate_direct,
@@ -41,9 +42,9 @@ from .dynamics import (
 from .eigen import SOLVERS, distributed_eigenmodes, eigenmodes, prolong_modes
 
 __all__ = [
-    "SOLVERS", "ComparisonRow", "DirectSystem", "Excitation", "ModalBasis", "ModalModel",
-    "ModalStepper", "Ramp", "Response", "Sampled", "Sinusoid", "Step", "SternHistory",
-    "SternMuscle", "compare", "converged_reference", "distributed_eigenmodes", "eigenmodes",
-    "integrate_direct", "max_error_at", "modal_damping", "omega_max_bound", "prolong_modes",
-    "relative_l2_error", "static_capture", "stern_force",
+    "ComparisonRow", "DirectSystem", "Excitation", "ModalBasis", "ModalModel", "ModalStepper",
+    "Ramp", "Response", "SOLVERS", "Sampled", "Sinusoid", "Step", "SternHistory", "SternMuscle",
+    "central_difference_limit", "compare", "converged_reference", "distributed_eigenmodes",
+    "eigenmodes", "integrate_direct", "max_error_at", "modal_damping", "omega_max_bound",
+    "prolong_modes", "relative_l2_error", "static_capture", "stern_force",
 ]

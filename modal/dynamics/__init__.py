@@ -24,7 +24,7 @@ True
 """
 
 from .compare import ComparisonRow, compare, converged_reference
-from .direct import DirectSystem, integrate_direct, omega_max_bound
+from .direct import DirectSystem, central_difference_limit, integrate_direct, omega_max_bound
 from .loads import Excitation, Ramp, Sampled, Sinusoid, Step
 from .response import Response, max_error_at, relative_l2_error
 from .stern import SternHistory, SternMuscle, stern_force
@@ -32,7 +32,8 @@ from .superpose import ModalModel, ModalStepper, modal_damping, static_capture
 
 __all__ = [
     "ComparisonRow", "DirectSystem", "Excitation", "ModalModel", "ModalStepper", "Ramp",
-    "Response", "Sampled", "Sinusoid", "Step", "SternHistory", "SternMuscle", "compare",
-    "converged_reference", "integrate_direct", "max_error_at", "modal_damping",
-    "omega_max_bound", "relative_l2_error", "static_capture", "stern_force",
+    "Response", "Sampled", "Sinusoid", "Step", "SternHistory", "SternMuscle",
+    "central_difference_limit", "compare", "converged_reference", "integrate_direct",
+    "max_error_at", "modal_damping", "omega_max_bound", "relative_l2_error", "static_capture",
+    "stern_force",
 ]

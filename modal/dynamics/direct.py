@@ -9,8 +9,10 @@
   it is unconditionally stable and numerically damped (damping ratio ≈ Ω/2 for small Ω).
 * ``newmark``: average acceleration (β = 1/4, γ = 1/2), unconditionally stable and
   energy-conserving without damping; one factorization of K + γC/(βΔt) + M/(βΔt²).
-* ``central``: explicit central difference with lumped M (only M must be inverted, a diagonal);
-  stable for Δt ≤ 2/ω_max, checked against the element bound of :func:`omega_max_bound`.
+* ``central``: explicit central difference with lumped M (only M must be inverted, a diagonal),
+  second order with Rayleigh damping (mass damping centred, stiffness damping by a second-order
+  backward difference); its step is checked against :func:`central_difference_limit` at the
+  element bound of :func:`omega_max_bound` (2/ω_max without damping, less with βK).
 """
 
 from __future__ import annotations
@@ -95,12 +97,14 @@ def integrate_direct(system: DirectSystem, excitation: Excitation, dt: float, n_
     elif method == "central":
         if omega_max is None:
             raise VoxmodalError("central difference needs omega_max (see omega_max_bound)")
-        critical = 2.0 / omega_max
+        critical = central_difference_limit(omega_max, system.alpha, system.beta)
         sub = 1
         if dt > critical:
             if not subcycle:
                 raise VoxmodalError(f"central difference is unstable for dt = {dt:.4g} s: the "
-                                    f"critical step is 2/ω_max = {critical:.4g} s")
+                                    f"critical step for ω_max = {omega_max:.4g} rad/s with "
+                                    f"damping α = {system.alpha:g}, β = {system.beta:g} is "
+                                    f"{critical:.4g} s")
             sub = int(np.ceil(dt / critical))
         frames, kin, strain = _central(system, P, excitation, times, dt, sub, x, v, trace)
     else:
@@ -187,24 +191,59 @@ def _paper(system, P, amps, dt, x, v, trace):
     return trace.result()
 
 
+def central_difference_limit(omega: float, alpha: float = 0.0, beta: float = 0.0) -> float:
+    """The largest stable step of :func:`integrate_direct`'s central difference for a mode ω
+    under Rayleigh damping C = αM + βK.
+
+    The scheme per mode is (x⁺ − 2x + x⁻)/Δt² + α(x⁺ − x⁻)/(2Δt) + βω²(3x − 4x⁻ + x⁻⁻)/(2Δt)
+    + ω²x = 0: mass damping centred (a diagonal, so still explicit), stiffness damping by the
+    second-order backward difference of the velocity. Its step limit is the largest Δt at
+    which every root of the characteristic cubic stays on or inside the unit circle (found by
+    bisection; it is 2/ω without damping and falls as βω grows, e.g. 0.83/ω at βω = 1).
+
+    >>> round(central_difference_limit(1.0), 6), round(central_difference_limit(1.0, 0, 1.0), 4)
+    (2.0, 0.8288)
+    """
+    if omega <= 0:
+        return np.inf
+
+    def stable(dt: float) -> bool:
+        a, b = alpha * dt / 2, beta * omega**2 * dt / 2
+        roots = np.roots([1 + a, -2 + (omega * dt) ** 2 + 3 * b, 1 - a - 4 * b, b])
+        return bool(np.abs(roots).max() <= 1 + 1e-10)
+
+    lo, hi = 0.0, 2.0 / omega * (1 + 1e-9)
+    if stable(hi):
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
 def _central(system, P, excitation, times, dt, sub, x, v, trace):
     m, K = system.m, system.K
     h = dt / sub
     alpha, beta = system.alpha, system.beta
-    # M ẍ + αM ẋ (centred, implicit but diagonal) + βK ẋ (lagged half step) + K x = f
+    # M ẍ + αM ẋ (centred: implicit but diagonal) + βK ẋ (second-order backward difference,
+    # explicit) + K x = f: second order in Δt with damping, explicit with lumped M
     trace.add(x, v)
     f = excitation.amplitudes(np.array([0.0])) @ P.T
     acc = (f[0] - system.damping_times(v) - K @ x) / m
     x_prev = x - h * v + 0.5 * h**2 * acc
+    x_prev2 = x - 2 * h * v + 2 * h**2 * acc
+    lhs = m / h**2 + alpha * m / (2 * h)
     t = 0.0
     for _ in range(len(times) - 1):
         for _sub in range(sub):
             f_now = (excitation.amplitudes(np.array([t])) @ P.T)[0]
-            lag = (x - x_prev) / h
-            rhs = f_now - K @ x - beta * (K @ lag) + m * (2 * x - x_prev) / h**2 \
+            velocity = (3 * x - 4 * x_prev + x_prev2) / (2 * h)
+            rhs = f_now - K @ (x + beta * velocity) + m * (2 * x - x_prev) / h**2 \
                 + alpha * m * x_prev / (2 * h)
-            x_new = rhs / (m / h**2 + alpha * m / (2 * h))
-            x_prev, x = x, x_new
+            x_prev2, x_prev, x = x_prev, x, rhs / lhs
             t += h
+        if not np.abs(x).max(initial=0.0) < 1e27:  # NaN, inf, or past the observable universe
+            raise VoxmodalError(f"central difference diverged by t = {t:.4g} s (step "
+                                f"{h:.3g} s): the stability bound does not hold here")
         trace.add(x, (x - x_prev) / h)
     return trace.result()

@@ -123,10 +123,11 @@ def test_central_difference_limit_is_real(bar):
         modal.integrate_direct(system, exc, 1.01 * 2 / bound, 10, "central", omega_max=bound)
     ok = modal.integrate_direct(system, exc, 0.99 * 2 / bound, 3000, "central", omega_max=bound)
     assert np.abs(ok.displacement).max() < 1e-3
-    # pretend a lower ω_max to get past the check: a step above the true limit blows up
+    # pretend a lower ω_max to get past the check: a step above the true limit blows up,
+    # and the integrator says so instead of returning inf
     dt = 1.05 * 2 / true_max
-    blown = modal.integrate_direct(system, exc, dt, 300, "central", omega_max=2 / dt)
-    assert np.abs(blown.displacement[-1]).max() > 1e6 * np.abs(ok.displacement).max()
+    with pytest.raises(VoxmodalError, match="diverged"):
+        modal.integrate_direct(system, exc, dt, 3000, "central", omega_max=2 / dt)
     sub = modal.integrate_direct(system, exc, 3 * 2 / bound, 1000, "central", omega_max=bound,
                                  subcycle=True)
     assert np.abs(sub.displacement).max() < 1e-3
@@ -191,3 +192,43 @@ def test_static_correction_recovers_the_static_solution(bar):
     capture = corr_model.capture[0]
     assert 0 < capture < 1
     assert err(plain) == pytest.approx(1 - capture, rel=0.5)
+
+
+def test_central_difference_is_second_order_with_rayleigh_damping(bar):
+    mesh, K, M, fixed, load, _ = bar
+    system = modal.DirectSystem(K, M, fixed, alpha=2.0, beta=1e-4)   # the scenes' damping
+    exc = modal.Excitation(load, (modal.Sinusoid(1.0, 20.0),))   # smooth in time
+    bound = modal.omega_max_bound(mesh, MAT)
+    T, dt0 = 0.05, 0.5 * modal.central_difference_limit(bound, 2.0, 1e-4)
+    n0 = int(np.ceil(T / dt0))
+
+    def tip(level):
+        n = n0 * 2**level
+        res = modal.integrate_direct(system, exc, T / n, n, "central", omega_max=bound)
+        return res.displacement[-1]
+
+    ref = tip(6)
+    errors = [np.linalg.norm(tip(k) - ref) for k in (1, 2, 3)]
+    order = np.polyfit(np.log([1, 0.5, 0.25]), np.log(errors), 1)[0]
+    assert order > 1.9   # the lagged stiffness-damping velocity gave 1.06 here
+
+
+def test_central_difference_guard_uses_the_damped_limit(bar):
+    mesh, K, M, fixed, load, _ = bar
+    alpha, beta = 1.0, 1e-4
+    system = modal.DirectSystem(K, M, fixed, alpha, beta)
+    free = np.setdiff1d(np.arange(mesh.n_dofs), fixed)
+    true_max = np.sqrt(la.eigh(K[free][:, free].toarray(), M[free][:, free].toarray(),
+                               eigvals_only=True)[-1])
+    limit = modal.central_difference_limit(true_max, alpha, beta)
+    assert limit < 0.8 * 2 / true_max            # stiffness damping lowers it well below 2/ω
+    exc = modal.Excitation(load, (modal.Step(1.0),))
+    with pytest.raises(VoxmodalError, match="critical step"):
+        modal.integrate_direct(system, exc, 1.01 * limit, 10, "central", omega_max=true_max)
+    ok = modal.integrate_direct(system, exc, 0.99 * limit, 4000, "central", omega_max=true_max)
+    assert np.abs(ok.displacement).max() < 1e-2
+    # just above the damped limit (still below 2/ω_max) the scheme really does blow up
+    with pytest.raises(VoxmodalError, match="diverged"):
+        modal.integrate_direct(system, exc, 1.05 * limit, 4000, "central",
+                               omega_max=0.9 * true_max)  # a bound too low lets it through
+
