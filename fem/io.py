@@ -9,6 +9,7 @@ files carry no geometry, so ``spacing`` (metres) is an argument.
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -58,11 +59,7 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
     ext = _suffix(p)
     default_spacing = 1e-3 if spacing is None else spacing
     if ext == ".npy":
-        try:
-            data = np.load(p, allow_pickle=False)
-        except ValueError as exc:
-            raise VoxmodalError(f"{src}: not a plain numeric .npy array ({exc})") from None
-        return Volume(data, default_spacing, origin, source=src)
+        return Volume(_read_npy(p), default_spacing, origin, source=src)
     if ext == ".raw":
         return _read_raw(p, shape, dtype, order, default_spacing, origin)
     if ext in (".nrrd", ".nhdr"):
@@ -79,13 +76,74 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
                         f".nii, .nii.gz, .vti or a surface {', '.join(SURFACE_EXTS)})")
 
 
+def available_memory() -> int:
+    """Bytes of memory available now (MemAvailable), for refusing impossible volumes early."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def check_declared(src: str, shape, itemsize: int, data_bytes: int | None = None) -> None:
+    """Refuse, before anything is allocated, a header whose declared size cannot be right:
+    more data than the file holds (``data_bytes``), or more than memory can work on (the
+    pipeline keeps a float64 copy: 8 bytes per voxel at least)."""
+    dims = [int(d) for d in shape]
+    if len(dims) != 3 or min(dims) <= 0:
+        raise VoxmodalError(f"{src}: declares a shape of {tuple(dims)}; expected 3 positive sizes")
+    n = dims[0] * dims[1] * dims[2]  # Python ints: no overflow for absurd headers
+    if data_bytes is not None and n * itemsize > data_bytes:
+        raise VoxmodalError(f"{src}: declares {tuple(dims)} voxels of {itemsize} byte(s) = "
+                            f"{n * itemsize:,} bytes, but the file holds only {data_bytes:,}")
+    need, avail = n * max(itemsize, 8), available_memory()
+    if need > avail:
+        raise VoxmodalError(f"{src}: declares {tuple(dims)} = {n:,} voxels; working on them "
+                            f"needs about {need / 1e9:.3g} GB, more than the "
+                            f"{avail / 1e9:.3g} GB available")
+
+
+def _read_npy(p: Path) -> np.ndarray:
+    src = str(p)
+    try:
+        with open(p, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(fh)
+            offset = fh.tell()
+    except Exception as exc:  # empty, truncated or not an .npy at all
+        raise VoxmodalError(f"{src}: not a readable .npy file ({exc or type(exc).__name__})") \
+            from None
+    if dtype.hasobject or len(shape) != 3:
+        raise VoxmodalError(f"{src}: expected a 3-D numeric array, found shape {shape} of "
+                            f"{dtype}")
+    check_declared(src, shape, dtype.itemsize, p.stat().st_size - offset)
+    try:
+        return np.load(p, allow_pickle=False)
+    except ValueError as exc:
+        raise VoxmodalError(f"{src}: not a plain numeric .npy array ({exc})") from None
+
+
 def _read_raw(p: Path, shape, dtype, order, spacing, origin) -> Volume:
     src = str(p)
     if shape is None or dtype is None:
         raise VoxmodalError(f"{src}: a raw file needs shape and dtype")
     if len(shape) != 3 or min(shape) <= 0:
         raise VoxmodalError(f"{src}: shape must be three positive integers, got {shape}")
-    dt = np.dtype(dtype)
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        raise VoxmodalError(f"{src}: dtype {dtype!r} is not a numpy type (e.g. uint8, "
+                            "int16, float32)") from None
+    if dt.hasobject or dt.kind not in "biuf":
+        raise VoxmodalError(f"{src}: dtype {dtype!r} is not a numeric voxel type")
+    if order not in ("C", "F"):
+        raise VoxmodalError(f"{src}: order {order!r}: expected 'C' (x slowest) or 'F'")
+    check_declared(src, shape, dt.itemsize)
     expected = int(np.prod(shape)) * dt.itemsize
     actual = p.stat().st_size
     if actual != expected:
@@ -99,6 +157,14 @@ def _read_nrrd(p: Path, length_unit: str) -> Volume:
     import nrrd
 
     src = str(p)
+    try:
+        header = nrrd.read_header(str(p))
+        sizes = header["sizes"]
+        itemsize = _nrrd_itemsize(str(header["type"]))
+    except Exception as exc:  # pynrrd raises its own error types
+        raise VoxmodalError(f"{src}: cannot read the NRRD header ({exc})") from None
+    raw = header.get("encoding", "raw") == "raw" and "data file" not in header
+    check_declared(src, sizes, itemsize, p.stat().st_size if raw else None)
     try:
         data, header = nrrd.read(str(p))
     except Exception as exc:  # pynrrd raises its own error types
@@ -115,15 +181,37 @@ def _read_nrrd(p: Path, length_unit: str) -> Volume:
     return Volume(data, spacing * scale, origin * scale, source=src)
 
 
+def _nrrd_itemsize(kind: str) -> int:
+    """Bytes per voxel of an NRRD ``type`` field (e.g. "unsigned short", "float", "int64")."""
+    kind = kind.lower().replace("_t", "")
+    for words, size in ((("longlong", "long long", "int64", "double"), 8),
+                        (("char", "int8"), 1), (("short", "int16"), 2),
+                        (("int", "float"), 4)):
+        if any(w in kind for w in words):
+            return size
+    raise ValueError(f"unsupported NRRD type {kind!r}")
+
+
 def _read_nifti(p: Path) -> Volume:
     import nibabel
 
     src = str(p)
     try:
-        img = nibabel.load(str(p))
+        img = nibabel.load(str(p))   # the header only: the data are read below
+        shape, itemsize = img.shape[:3], img.get_data_dtype().itemsize
+        offset = int(img.dataobj.offset)
+    except Exception as exc:  # nibabel raises several types
+        raise VoxmodalError(f"{src}: cannot read the NIfTI header ({exc or type(exc).__name__})"
+                            ) from None
+    if len(img.shape) not in (3, 4) or (len(img.shape) == 4 and img.shape[3] != 1):
+        raise VoxmodalError(f"{src}: expected a 3-D image, the header declares {img.shape}")
+    gz = _suffix(p) == ".nii.gz"
+    check_declared(src, shape, itemsize, None if gz else p.stat().st_size - offset)
+    try:
         data = np.asanyarray(img.dataobj)
     except Exception as exc:  # nibabel raises several types
-        raise VoxmodalError(f"{src}: cannot read NIfTI ({exc})") from None
+        raise VoxmodalError(f"{src}: cannot read NIfTI data ({exc or type(exc).__name__})"
+                            ) from None
     if data.ndim == 4 and data.shape[3] == 1:
         data = data[..., 0]
     unit = img.header.get_xyzt_units()[0]
@@ -137,6 +225,15 @@ def _read_vti(p: Path) -> Volume:
     import pyvista as pv
 
     src = str(p)
+    with open(p, "rb") as fh:
+        head = fh.read(1 << 16).decode("latin-1")
+    extent = re.search(r'WholeExtent="\s*([-\d\s]+?)\s*"', head)
+    if extent is None:
+        raise VoxmodalError(f"{src}: not VTK XML image data (no WholeExtent in its header)")
+    e = [int(v) for v in extent.group(1).split()]
+    if len(e) != 6:
+        raise VoxmodalError(f"{src}: WholeExtent {extent.group(1)!r} is not six integers")
+    check_declared(src, (e[1] - e[0] + 1, e[3] - e[2] + 1, e[5] - e[4] + 1), 8)
     try:
         img = pv.read(str(p))
     except Exception as exc:  # VTK reader errors
@@ -169,7 +266,8 @@ def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: st
     surf.points = surf.points * _unit_scale(length_unit, src)
     lo = np.asarray(surf.bounds[::2]) - pad * spacing
     hi = np.asarray(surf.bounds[1::2]) + pad * spacing
-    dims = np.ceil((hi - lo) / spacing).astype(int) + 1
+    dims = [int(np.ceil((b - a) / spacing)) + 1 for a, b in zip(lo, hi)]
+    check_declared(f"{src} at surface_spacing {spacing:g} m", dims, 8)
     ref = pv.ImageData(dimensions=dims, spacing=(spacing,) * 3, origin=lo)
     mask = surf.voxelize_binary_mask(reference_volume=ref)
     data = np.asarray(mask.active_scalars, dtype=np.uint8).reshape(dims, order="F")

@@ -22,6 +22,7 @@ from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 from .petsc import petsc_modules
+from .static import RESIDUAL_TOL, unsolvable
 
 
 def world():
@@ -132,6 +133,8 @@ def distributed_static(mesh: VoxelMesh, material: Material,
     for obj in (b, x, r, ksp):
         obj.destroy()
     system.destroy()
+    if not residual <= RESIDUAL_TOL:
+        raise VoxmodalError(unsolvable(mesh, residual))
     if full is None:
         return None, residual
     u = np.zeros(mesh.n_dofs)

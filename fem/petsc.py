@@ -76,9 +76,13 @@ def cholesky_solver(A: sp.spmatrix, prefix: str = "static_", solver_types=None):
 
 
 @contextmanager
-def temporary_options(options: dict | None, prefix: str = ""):
+def temporary_options(options: dict | None, prefix: str = "", require_used: bool = True):
     """PETSc ``options`` (keys without ``prefix`` and the dash) set for one block only: the
-    options database is global, and none may leak into the next solve."""
+    options database is global, and none may leak into the next solve.
+
+    With ``require_used``, an option that no PETSc object read in the block (a misspelled or
+    inapplicable name) is an error naming it, not silently ignored.
+    """
     PETSc, _ = petsc_modules()
     opts = PETSc.Options()
     keys = [prefix + key.lstrip("-") for key in (options or {})]
@@ -86,9 +90,29 @@ def temporary_options(options: dict | None, prefix: str = ""):
         opts.setValue(key, value)
     try:
         yield
+        unused = [key for key in keys if not option_used(key)] if require_used else []
+        if unused:
+            raise VoxmodalError(f"PETSc option(s) {['-' + k for k in unused]} were not read by "
+                                "any solver: misspelled, or not for this method")
     finally:
         for key in keys:
             opts.delValue(key)
+
+
+def option_used(name: str) -> bool:
+    """Whether PETSc read option ``name`` (PetscOptionsUsed on the global database)."""
+    import ctypes
+
+    used = ctypes.c_int(0)  # PetscBool; the name goes without its leading dash here
+    err = _libpetsc().PetscOptionsUsed(None, name.lstrip("-").encode(), ctypes.byref(used))
+    return err != 0 or bool(used.value)  # if PETSc cannot tell, do not accuse the option
+
+
+def _libpetsc():
+    import ctypes
+
+    PETSc, _ = petsc_modules()
+    return ctypes.CDLL(PETSc.__file__, mode=ctypes.RTLD_GLOBAL)
 
 
 def set_rigid_near_nullspace(mat, node_coordinates: np.ndarray | None) -> None:

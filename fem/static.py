@@ -21,6 +21,10 @@ from .sparse import submatrix
 
 #: Above this strain the linear (infinitesimal-strain) theory of the paper is not trustworthy.
 STRAIN_WARNING = 0.05
+#: every static solve must reach this relative residual ‖K u − f‖ / ‖f‖, or it is refused
+RESIDUAL_TOL = 1e-8
+#: bricks longer than this times their shortest edge make K ill-conditioned: a warning
+ASPECT_WARNING = 100.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +49,23 @@ def unheld_components(mesh: VoxelMesh, bc: BoundaryConditions) -> list[tuple[int
     held[label[bc.fixed.any(axis=1)]] = True
     sizes = np.bincount(label, minlength=n_comp)
     return [(c, int(sizes[c])) for c in range(n_comp) if not held[c]]
+
+
+def unsolvable(mesh: VoxelMesh, residual: float) -> str:
+    """Why a static solve missed :data:`RESIDUAL_TOL`, as far as the mesh tells."""
+    from .checks import check_mask
+
+    causes = []
+    joints = len(check_mask(mesh.mask()).nonmanifold_nodes)
+    if joints:
+        causes.append(f"{joints} edge/vertex-only joint(s) let parts turn about them (a "
+                      "mechanism): hold every part, or build with strict=True to find them")
+    aspect = max(mesh.h) / min(mesh.h)
+    if aspect > ASPECT_WARNING:
+        causes.append(f"bricks of aspect ratio {aspect:.0f} make K ill-conditioned")
+    why = "; ".join(causes) or "K is singular or ill-conditioned for these constraints"
+    return (f"static solve refused: relative residual {residual:.1e} > {RESIDUAL_TOL:g} "
+            f"({why})")
 
 
 def reduce_system(K: sp.spmatrix, bc: BoundaryConditions):
@@ -74,6 +95,10 @@ class StaticSolver:
             desc = ", ".join(f"part {c} ({size} nodes)" for c, size in loose)
             raise VoxmodalError(f"singular system: no fixed node holds {desc}; fix at least "
                                 "one node of every part")
+        aspect = max(mesh.h) / min(mesh.h)
+        if aspect > ASPECT_WARNING:
+            warnings.warn(f"bricks of aspect ratio {aspect:.0f} (edges {mesh.h} m): K is "
+                          "ill-conditioned; expect a large residual", stacklevel=2)
         self.mesh, self.material, self.bc = mesh, material, bc
         self.seconds: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -103,6 +128,8 @@ class StaticSolver:
         seconds = {**self.seconds, "solve": time.perf_counter() - t0}
         norm_f = np.linalg.norm(f)
         residual = float(np.linalg.norm(self.Kff @ u_free - f) / (norm_f if norm_f > 0 else 1))
+        if not residual <= RESIDUAL_TOL:
+            raise VoxmodalError(unsolvable(self.mesh, residual))
         u = bc.values.ravel().copy()
         u[bc.free_dofs] = u_free
         u = u.reshape(-1, 3)

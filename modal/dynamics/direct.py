@@ -202,7 +202,7 @@ def central_difference_limit(omega: float, alpha: float = 0.0, beta: float = 0.0
     bisection; it is 2/ω without damping and falls as βω grows, e.g. 0.83/ω at βω = 1).
 
     >>> round(central_difference_limit(1.0), 6), round(central_difference_limit(1.0, 0, 1.0), 4)
-    (2.0, 0.8288)
+    (2.0, 0.8284)
     """
     if omega <= 0:
         return np.inf

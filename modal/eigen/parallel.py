@@ -51,8 +51,11 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
     B.scale(1.0 / scale)
     eps = slepc.create_eps(A, B, n_modes, tol, comm=system.comm)
     vecs = []
+    # as in the serial path: a free body gets a shift just below zero (its rigid modes at 0)
+    shift = 0.0 if len(fixed_dofs) else -1e-7 * A.norm(PETSc.NormType.NORM_1) / B.norm(
+        PETSc.NormType.NORM_1)
     try:
-        slepc.factor_with(slepc.shift_invert(eps, 0.0), "mumps")
+        slepc.factor_with(slepc.shift_invert(eps, shift), "mumps")
         slepc.solve_with_options(eps, options)
         slepc.require_converged(eps, n_modes, "krylovschur (MPI)")
         A.scale(scale)
@@ -80,7 +83,7 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
             xa.destroy()
             vectors.append(system.gather(x))
         accept(res, floor, check_tol)
-        meta = {"method": "krylovschur", "ranks": system.size,
+        meta = {"method": "krylovschur", "ranks": system.size, "shift": shift,
                 "n_free_dofs": system.n_global, "assemble_seconds": system.assemble_seconds,
                 **slepc.describe(eps, options)}
     finally:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 
 import fem
@@ -122,15 +123,29 @@ def main(argv: list[str] | None = None) -> int:
                             out_dir=args.out)
         if results.outputs:
             print(f"wrote {len(results.outputs)} files to {results.outputs[0].parent}")
-    except fem.VoxmodalError as exc:
-        print(f"voxmodal: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        name = f"{exc.filename}: " if exc.filename else ""
-        print(f"voxmodal: error: {name}{exc.strerror or exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:  # one line for the user, never a traceback (-v shows it)
+        if args.verbose and not isinstance(exc, fem.VoxmodalError):
+            raise
+        return fail(exc)
     return 0
 
+
+def fail(exc: Exception) -> int:
+    """Print one line for ``exc``; under MPI end the whole job, so no rank waits forever."""
+    if isinstance(exc, fem.VoxmodalError):
+        line = str(exc)
+    elif isinstance(exc, OSError):
+        line = f"{exc.filename}: {exc.strerror or exc}" if exc.filename else str(exc)
+    else:
+        line = f"internal error ({type(exc).__name__}: {exc}); run with -v for the traceback"
+    petsc = sys.modules.get("petsc4py.PETSc")
+    size = petsc.COMM_WORLD.getSize() if petsc is not None else 1
+    rank = f" (rank {petsc.COMM_WORLD.getRank()} of {size})" if size > 1 else ""
+    print(f"voxmodal: error{rank}: {line}", file=sys.stderr, flush=True)
+    if size > 1:  # skip MPI_Finalize, which would wait for the others: mpirun ends them all
+        sys.stdout.flush()
+        os._exit(2)
+    return 2
 
 if __name__ == "__main__":
     sys.exit(main())

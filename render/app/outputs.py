@@ -16,7 +16,7 @@ from fem.cache import write_arrays
 from fem.static import STRAIN_WARNING
 from modal.eigen.solvers import describe
 
-from .schema import PICTURE_MODES
+from .schema import PICTURE_MODES, setting
 from .table import format_table, progress_bar
 
 STRAIN_NOTE = (f"note: strains above {STRAIN_WARNING:.0%} — the paper's linear, infinitesimal-"
@@ -150,10 +150,25 @@ def compare_table(rows: list[dict]) -> str:
 
 # -- files --------------------------------------------------------------------------------
 def write_json(path: Path, data) -> Path:
-    """Write ``data`` as JSON, atomically."""
+    """Write ``data`` as JSON, atomically; a NaN or infinity anywhere is refused."""
+    try:
+        text = json.dumps(data, indent=2, default=float, allow_nan=False)
+    except ValueError:
+        raise fem.VoxmodalError(f"{path}: a result is not finite (NaN or inf); nothing "
+                                "written") from None
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, default=float))
+        tmp.write_text(text)
     return path
+
+
+def finite(name: str, arrays: dict) -> dict:
+    """``arrays`` unchanged, or an error naming the first one that holds a NaN or inf."""
+    for key, a in arrays.items():
+        a = np.asarray(a)
+        if a.dtype.kind in "fc" and not np.all(np.isfinite(a)):
+            raise fem.VoxmodalError(f"{name}: {key} is not finite (NaN or inf); nothing "
+                                    "written")
+    return arrays
 
 
 def reports(runner) -> list[Path]:
@@ -188,10 +203,10 @@ def reports(runner) -> list[Path]:
     if "compare" in values:
         ref = values["reference"]
         summary["compare"] = {"size": size, "dofs": runner.get("hierarchy")[size].n_dofs,
-                              "reference": {"method": spec["analysis"]["reference"]["method"]
-                                            if spec["analysis"]["reference"] else "newmark",
+                              "reference": {"method": setting(spec, "reference")["method"],
                                             "dt": float(ref["dt"]),
-                                            "halving_change": float(ref["change"]),
+                                            "halving_change": None if np.isnan(ref["change"])
+                                            else float(ref["change"]),
                                             "seconds": float(ref["seconds"])},
                               "rows": values["compare"]}
         lines.append(compare_table(values["compare"]))
@@ -232,7 +247,7 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
             arrays["dynamics_displacement"] = values["dynamics"]["displacement"]
         if arrays:
             with atomic_path(out / "results.npz") as tmp, open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
+                np.savez(fh, **finite("results.npz", arrays))
             files.append(out / "results.npz")
     if spec["output"]["vtu"]:
         files += write_vtus(runner)
@@ -250,7 +265,7 @@ def write_vtus(runner) -> list[Path]:
         for s, st in values["static"].items():
             data = {f"u_{f:g}N": u for f, u in zip(st["forces"], st["displacement"])}
             name = "static.vtu" if len(values["static"]) == 1 else f"static_{s}.vtu"
-            files.append(fem.write_vtu(h[s], out / name, point_data=data))
+            files.append(fem.write_vtu(h[s], out / name, point_data=finite(name, data)))
     if "modes" in values:
         b, size = values["modes"], spec["mesh"]["simulate"]
         vectors = {f"mode_{i + 1:03d}": b.vectors[:, i].reshape(-1, 3) for i in range(b.n_modes)}

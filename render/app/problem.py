@@ -1,4 +1,9 @@
-"""The mechanical problem a scene describes: its named regions and its load history."""
+"""The mechanical problem a scene describes: named regions, materials, what is held, the load.
+
+:class:`ProblemParts` is the part of the scene runner (:class:`render.app.stages.Runner`) that
+turns the scene's ``[regions]``, ``[material]``, ``[boundary]`` and ``[load]`` into fem and
+modal objects on a level of the hierarchy (its ``get``, ``spec`` and ``memo`` are the runner's).
+"""
 
 from __future__ import annotations
 
@@ -36,3 +41,71 @@ def load_history(load: dict):
     stern = modal.SternHistory(lambda t: a0 + ramp(t), load["activation"],
                                modal.SternMuscle(**load["muscle"]))
     return lambda t: mag * stern(t)
+
+
+class ProblemParts:
+    """Regions, material, held DOFs and the load of a scene, on any level."""
+
+    def nodes(self, names, size: int) -> np.ndarray:
+        """Nodes of level ``size`` in the named regions (see :meth:`fem.Hierarchy.region_nodes`)."""
+        h = self.get("hierarchy")
+        for name in names:
+            if name not in h.regions:
+                raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
+                                        f"volume (defined: {sorted(h.regions)}); name it in "
+                                        "[regions], or hold nothing (--free) for a free body")
+        if not names:
+            return np.zeros(0, np.int64)
+        return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
+
+    def material(self, size: int) -> fem.Material:
+        """The material of level ``size`` (per-voxel where regions override it)."""
+        m = self.spec["material"]
+        if not m["regions"]:
+            return fem.Material(m["E"], m["nu"], m["rho"])
+        h = self.get("hierarchy")
+        mesh = h[size]
+        values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
+        centers = mesh.element_centers()
+        for entry in m["regions"]:
+            if entry["region"] not in h.regions:
+                raise fem.VoxmodalError(f"material.regions: unknown region {entry['region']!r}"
+                                        f" (defined: {sorted(h.regions)})")
+            inside = h.regions[entry["region"]].contains(centers)
+            for k in ("E", "nu", "rho"):
+                if k in entry:
+                    values[k][inside] = float(entry[k])
+        return fem.Material(**values)
+
+    def fixed_dofs(self, size: int) -> np.ndarray:
+        """The DOFs held on level ``size`` (none for a free body)."""
+        names = self.spec["boundary"]["fixed"]
+        held = self.nodes(names, size)
+        if names and not len(held):
+            raise fem.VoxmodalError(f"boundary.fixed = {names}: no node of the {size}x level "
+                                    "lies in it")
+        return (3 * held[:, None] + np.arange(3)).ravel()
+
+    def unit_load(self, size: int) -> fem.BoundaryConditions:
+        """Fixed nodes and a total force of 1 N on the loaded nodes of level ``size``."""
+        if ("unit_load", size) not in self.memo:
+            mesh = self.get("hierarchy")[size]
+            b = self.spec["boundary"]
+            fixed, loaded = self.nodes(b["fixed"], size), self.nodes(b["loaded"], size)
+            if not len(loaded):
+                raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: no node of the "
+                                        f"{size}x level lies in it")
+            d = self.spec["load"]["direction"]
+            bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0,
+                                           None if d == "line_of_action" else d, b["weighting"])
+            if not np.any(bc.forces[~bc.fixed]):
+                raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: every loaded node "
+                                        f"of the {size}x level is held by boundary.fixed = "
+                                        f"{b['fixed']}, so the load moves nothing")
+            self.memo[("unit_load", size)] = bc
+        return self.memo[("unit_load", size)]
+
+    def excitation(self) -> modal.Excitation:
+        """The scene's load on the simulated level: unit pattern × history."""
+        bc = self.unit_load(self.spec["mesh"]["simulate"])
+        return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))

@@ -279,6 +279,11 @@ def validate(data: dict) -> dict:
     mesh, analysis = scene["mesh"], scene["analysis"]
     if not mesh["sizes"]:
         raise VoxmodalError("mesh.sizes = []: give at least one voxel size")
+    vol = scene["volume"]
+    if isinstance(vol["spacing"], list) and len(vol["spacing"]) not in (1, 3):
+        raise VoxmodalError(f"volume.spacing = {vol['spacing']}: expected one number or three")
+    if vol["shape"] is not None and len(vol["shape"]) != 3:
+        raise VoxmodalError(f"volume.shape = {vol['shape']}: expected three whole numbers")
     for key in ("simulate", "show"):
         if mesh[key] not in mesh["sizes"]:
             raise VoxmodalError(f"mesh.{key} = {mesh[key]}: must be one of mesh.sizes "

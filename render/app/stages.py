@@ -12,10 +12,11 @@ import numpy as np
 
 import fem
 import modal
+from fem.atomic import remove_stale_temporaries
 from fem.cache import ArrayCache
 from modal.eigen.solvers import describe
 
-from .problem import load_history, region
+from .problem import ProblemParts, region
 from .results import (
     STAGES,
     WHY_NOT,
@@ -29,7 +30,7 @@ from .schema import setting
 from .table import progress_bar
 
 
-class Runner:
+class Runner(ProblemParts):
     """Runs one scene: each stage at most once, cached where it is expensive."""
 
     def __init__(self, scene, cache: ArrayCache, out_dir, echo):
@@ -44,6 +45,10 @@ class Runner:
         out = self.spec["output"]["dir"] if out_dir is None else str(out_dir)
         self.out = Path(out) if out else None      # None: print the tables, write no file
         self.results = Results(self.spec)
+        for folder in (self.out, cache.dir):  # what a killed earlier run left half-written
+            if folder is not None and self.rank == 0:
+                for path in remove_stale_temporaries(folder):
+                    echo(f"removed {path}, left half-written by a run that was stopped")
         self.memo: dict = {}
         self.assemble_seconds: dict[int, float] = {}
         self._child_seconds: list[float] = []
@@ -118,60 +123,6 @@ class Runner:
         skipped = sorted(set(self.spec["mesh"]["sizes"]) - set(sizes), reverse=True)
         return h, "ran", (f"levels {list(h.sizes)}" +
                           (f" (not built: {skipped}, no output needs them)" if skipped else ""))
-
-    def nodes(self, names, size: int) -> np.ndarray:
-        """Nodes of level ``size`` in the named regions (see :meth:`fem.Hierarchy.region_nodes`)."""
-        h = self.get("hierarchy")
-        for name in names:
-            if name not in h.regions:
-                raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
-                                        f"volume (defined: {sorted(h.regions)}); name it in "
-                                        "[regions], or hold nothing (--free) for a free body")
-        if not names:
-            return np.zeros(0, np.int64)
-        return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
-
-    def material(self, size: int) -> fem.Material:
-        """The material of level ``size`` (per-voxel where regions override it)."""
-        m = self.spec["material"]
-        if not m["regions"]:
-            return fem.Material(m["E"], m["nu"], m["rho"])
-        h = self.get("hierarchy")
-        mesh = h[size]
-        values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
-        centers = mesh.element_centers()
-        for entry in m["regions"]:
-            if entry["region"] not in h.regions:
-                raise fem.VoxmodalError(f"material.regions: unknown region {entry['region']!r}"
-                                        f" (defined: {sorted(h.regions)})")
-            inside = h.regions[entry["region"]].contains(centers)
-            for k in ("E", "nu", "rho"):
-                if k in entry:
-                    values[k][inside] = float(entry[k])
-        return fem.Material(**values)
-
-    def fixed_dofs(self, size: int) -> np.ndarray:
-        """The DOFs held on level ``size`` (none for a free body)."""
-        names = self.spec["boundary"]["fixed"]
-        held = self.nodes(names, size)
-        if names and not len(held):
-            raise fem.VoxmodalError(f"boundary.fixed = {names}: no node of the {size}x level "
-                                    "lies in it")
-        return (3 * held[:, None] + np.arange(3)).ravel()
-
-    def unit_load(self, size: int) -> fem.BoundaryConditions:
-        """Fixed nodes and a total force of 1 N on the loaded nodes of level ``size``."""
-        if ("unit_load", size) not in self.memo:
-            mesh = self.get("hierarchy")[size]
-            b = self.spec["boundary"]
-            fixed, loaded = self.nodes(b["fixed"], size), self.nodes(b["loaded"], size)
-            if not len(loaded):
-                raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: no node of the "
-                                        f"{size}x level lies in it")
-            d = self.spec["load"]["direction"]
-            self.memo[("unit_load", size)] = fem.attachment_conditions(
-                mesh, fixed, loaded, 1.0, None if d == "line_of_action" else d, b["weighting"])
-        return self.memo[("unit_load", size)]
 
     def _matrices(self, size: int):
         mesh = self.get("hierarchy")[size]
@@ -268,11 +219,6 @@ class Runner:
                            f"max residual {basis.residuals.max():.1e}; {describe(basis.meta)}")
 
         return self.cached("modes", compute, lambda b: b.arrays(), modal.ModalBasis.from_arrays)
-
-    def excitation(self) -> modal.Excitation:
-        """The scene's load on the simulated level: unit pattern × history."""
-        bc = self.unit_load(self.spec["mesh"]["simulate"])
-        return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))
 
     def times(self) -> np.ndarray:
         """The output times of the dynamics and the reference."""

@@ -2,6 +2,7 @@ import re
 
 import numpy as np
 import pyvista as pv
+from mpi import mpirun, needs_mpirun
 
 from render.app.cli import main
 
@@ -129,3 +130,30 @@ def test_help_shows_the_schema_defaults(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert f"modes played back (default: {default('analysis.playback.n_modes')})" in text
     assert f"(default: {default('damping.beta')})" in text
+
+
+FAIL_ON_RANK_0 = """
+import sys
+from fem import VoxmodalError
+from fem.petsc import petsc_modules
+import render.app.stages as stages
+from render.app.cli import main
+
+if petsc_modules()[0].COMM_WORLD.getRank() == 0:   # rank 1 goes on into the collective solve
+    def boom(self):
+        raise VoxmodalError("injected failure on rank 0")
+    stages.Runner._static = boom
+sys.exit(main(["run", sys.argv[1], "--no-cache", "--out", sys.argv[2]]))
+"""
+
+
+@needs_mpirun
+def test_an_error_on_one_rank_ends_the_whole_job(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text("[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n"
+                     "[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 4 }\n")
+    out = mpirun(2, ["-c", FAIL_ON_RANK_0, str(scene), str(tmp_path / "out")], timeout=120)
+    assert out.returncode != 0
+    lines = [x for x in out.stderr.splitlines() if x.startswith("voxmodal: error")]
+    assert lines == ["voxmodal: error (rank 0 of 2): injected failure on rank 0"]
+    assert "Traceback" not in out.stderr

@@ -150,3 +150,28 @@ def test_iterative_static_solve_matches_cholesky():
     assert iterative.solver == "cg+gamg" and iterative.residual < 1e-9
     np.testing.assert_allclose(iterative.displacement, direct.displacement, rtol=0,
                                atol=1e-8 * np.abs(direct.displacement).max())
+
+
+def test_a_mechanism_through_a_vertex_joint_is_refused_not_returned():
+    mask = np.zeros((4, 4, 4), bool)
+    mask[:2, :2, :2] = True                 # held cube
+    mask[2:, 2:, 2:] = True                 # joined to it by one vertex only
+    mesh = VoxelMesh.from_mask(mask, spacing=0.01)
+    held = select_nodes(mesh, plane_axis=0, at=0.0)
+    tip = select_nodes(mesh, plane_axis=0, at=0.04)
+    bc = BoundaryConditions.empty(mesh).fix(held).add_force(tip, total=(0.0, 0.0, 1e-3))
+    with pytest.raises(VoxmodalError, match=r"residual .* > 1e-08 \(1 edge/vertex-only joint"):
+        solve_static(mesh, Material(E=1e5, nu=0.3), bc)
+
+
+def test_extreme_bricks_warn_and_a_missed_residual_is_refused():
+    mesh = VoxelMesh.from_mask(np.ones((6, 6, 2), bool), spacing=(1e-2, 1e-2, 1e-6))
+    bc = (BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
+          .add_force(select_nodes(mesh, plane_axis=0, at=0.06), total=(0.0, 1e-3, 0.0)))
+    with pytest.warns(UserWarning, match="aspect ratio 10000"):
+        try:
+            result = solve_static(mesh, Material(E=1e5, nu=0.3), bc)
+        except VoxmodalError as exc:       # refused: it must say why
+            assert "aspect ratio 10000" in str(exc)
+        else:                              # or solved: then to the tolerance
+            assert result.residual <= 1e-8
