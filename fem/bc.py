@@ -122,8 +122,14 @@ def select_nodes(mesh: VoxelMesh, region: Region | None = None, *, plane_axis: i
 
 def line_of_action(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray) -> np.ndarray:
     """Unit vector from the loaded nodes' centroid towards the fixed nodes' centroid."""
+    if not len(fixed) or not len(loaded):
+        raise VoxmodalError("the line of action needs held and loaded nodes")
     d = mesh.nodes[fixed].mean(axis=0) - mesh.nodes[loaded].mean(axis=0)
-    return d / np.linalg.norm(d)
+    length = np.linalg.norm(d)
+    if not length > 1e-9 * np.ptp(mesh.nodes, axis=0).max():
+        raise VoxmodalError("the held and the loaded nodes have the same centroid: the line "
+                            "of action is undefined; give the load a direction")
+    return d / length
 
 
 def attachment_conditions(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray,
@@ -136,5 +142,6 @@ def attachment_conditions(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray
     """
     d = line_of_action(mesh, fixed, loaded) if direction is None else np.asarray(direction, float)
     d = d / np.linalg.norm(d)
-    return (BoundaryConditions.empty(mesh).fix(fixed)
-            .add_force(loaded, total=force * d, mesh=mesh, weighting=weighting))
+    bc = BoundaryConditions.empty(mesh)
+    bc = bc.fix(fixed) if len(fixed) else bc  # nothing held: a free body (the solve says so)
+    return bc.add_force(loaded, total=force * d, mesh=mesh, weighting=weighting)

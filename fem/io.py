@@ -205,6 +205,10 @@ def _read_nifti(p: Path) -> Volume:
                             ) from None
     if len(img.shape) not in (3, 4) or (len(img.shape) == 4 and img.shape[3] != 1):
         raise VoxmodalError(f"{src}: expected a 3-D image, the header declares {img.shape}")
+    least = int(img.header["sizeof_hdr"]) + 4
+    if offset < least:
+        raise VoxmodalError(f"{src}: vox_offset {offset} points into the header (a single-file "
+                            f"NIfTI's data start at byte {least} or later)")
     gz = _suffix(p) == ".nii.gz"
     check_declared(src, shape, itemsize, None if gz else p.stat().st_size - offset)
     try:

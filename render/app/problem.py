@@ -96,6 +96,10 @@ class ProblemParts:
                 raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: no node of the "
                                         f"{size}x level lies in it")
             d = self.spec["load"]["direction"]
+            if d == "line_of_action" and not len(fixed):
+                raise fem.VoxmodalError("load.direction = 'line_of_action' runs from the "
+                                        "loaded to the held nodes, and boundary.fixed holds "
+                                        "none: give load.direction as 3 numbers")
             bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0,
                                            None if d == "line_of_action" else d, b["weighting"])
             if not np.any(bc.forces[~bc.fixed]):

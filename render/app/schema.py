@@ -4,8 +4,9 @@ This module is where every default of voxmodal's application lives — the scene
 command line's flags (``voxmodal --help`` shows these values) and the pipeline read them from
 here. Unknown keys are errors, and every message names the key, the bad value and what is
 allowed. :data:`SCHEMA` is the reference for what a scene may say; ``render/app/scenes/*.toml``
-are examples. A relative ``volume.source`` is resolved from the scene file's folder,
-``output.dir`` from the current directory.
+are examples. Relative paths in a scene file (``volume.source``, ``output.dir``) are resolved
+from the scene file's folder — except ``output.dir`` of the scenes bundled with voxmodal, which
+is resolved from the current directory (the run prints where it writes).
 
 >>> scene = validate({"analysis": {"modes": {"n": 6}}})
 >>> scene["analysis"]["modes"]["n"], scene["mesh"]["simulate"], setting(scene, "dynamics")["dt"]
@@ -329,7 +330,7 @@ def validate(data: dict) -> dict:
 
 
 def load_scene(path: str | Path) -> dict:
-    """Read and validate a TOML scene; a relative ``volume.source`` is resolved from its folder."""
+    """Read and validate a TOML scene; its relative paths are resolved from its folder."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -348,4 +349,8 @@ def load_scene(path: str | Path) -> dict:
     src = scene["volume"]["source"]
     if src not in BUNDLED and not Path(src).is_absolute():
         scene["volume"]["source"] = str((path.parent / src).resolve())
+    out = scene["output"]["dir"]
+    bundled = path.resolve().parent == SCENES_DIR.resolve()  # a package folder is no place
+    if out and not Path(out).is_absolute() and not bundled:  # for results: the current one
+        scene["output"]["dir"] = str((path.parent / out).resolve())
     return scene

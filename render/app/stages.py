@@ -45,6 +45,8 @@ class Runner(ProblemParts):
         out = self.spec["output"]["dir"] if out_dir is None else str(out_dir)
         self.out = Path(out) if out else None      # None: print the tables, write no file
         self.results = Results(self.spec)
+        if self.out is not None:
+            echo(f"output directory: {self.out.resolve()}")
         for folder in (self.out, cache.dir):  # what a killed earlier run left half-written
             if folder is not None and self.rank == 0:
                 for path in remove_stale_temporaries(folder):
