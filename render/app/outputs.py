@@ -117,15 +117,14 @@ def mesh_table(runner) -> str:
                          "edge/vertex joints", "build ms"], rows)
 
 
-def static_table(runner, levels: dict) -> str:
+def static_table(levels: dict) -> str:
     """One row per level and force: DOF, peak displacement, strain, residual, cost."""
-    h = runner.get("hierarchy")
     rows = []
     for size, st in levels.items():
         t = st["seconds"]
         for f, u, e, r in zip(st["forces"], st["displacement"], st["max_strain"],
                               st["residual"]):
-            rows.append([f"{size}x", h[size].n_dofs, f"{f:g}",
+            rows.append([f"{size}x", int(st["dofs"]), f"{f:g}",
                          f"{1e3 * np.linalg.norm(u, axis=1).max():.4g}", f"{e:.3g}", f"{r:.1e}",
                          str(st["solver"]), f"{t[0]:.2f}", f"{t[1]:.2f}", f"{t[2]:.3f}"])
     return format_table(["LOD", "DOF", "force N", "max |u| mm", "max strain", "residual",
@@ -187,7 +186,7 @@ def reports(runner) -> list[Path]:
                                    for u in st["displacement"]],
             "max_strain": st["max_strain"].tolist(), "residual": st["residual"].tolist(),
             "solver": str(st["solver"])} for s, st in levels.items()}
-        lines.append(static_table(runner, levels))
+        lines.append(static_table(levels))
         if max(float(st["max_strain"].max()) for st in levels.values()) > STRAIN_WARNING:
             lines.append(STRAIN_NOTE)
     if "modes" in values:
@@ -202,7 +201,7 @@ def reports(runner) -> list[Path]:
                                "max_displacement_m": float(np.linalg.norm(u, axis=2).max())}
     if "compare" in values:
         ref = values["reference"]
-        summary["compare"] = {"size": size, "dofs": runner.get("hierarchy")[size].n_dofs,
+        summary["compare"] = {"size": size, "dofs": int(ref["displacement"][0].size),
                               "reference": {"method": setting(spec, "reference")["method"],
                                             "dt": float(ref["dt"]),
                                             "halving_change": None if np.isnan(ref["change"])

@@ -160,7 +160,7 @@ class Runner(ProblemParts):
                         warnings.simplefilter("ignore", UserWarning)  # the report states it
                         rows.append(solver.solve(fem.BoundaryConditions(bc.fixed, bc.values,
                                                                         f * bc.forces)))
-            return {"forces": np.array(forces, float),
+            return {"forces": np.array(forces, float), "dofs": np.array(mesh.n_dofs),
                     "displacement": np.array([r.displacement for r in rows]),
                     "max_strain": np.array([r.max_strain for r in rows]),
                     "residual": np.array([r.residual for r in rows]),
@@ -186,6 +186,7 @@ class Runner(ProblemParts):
         strains = [float(fem.principal_strain_max(fem.voxel_strains(mesh, u)).max())
                    if u is not None else 0.0 for u in out]
         return {"forces": np.array(forces, float), "residual": np.array(residuals),
+                "dofs": np.array(mesh.n_dofs),
                 "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
                 "max_strain": np.array(strains),
                 "seconds": np.array([0.0, max(seconds), max(seconds)]),
@@ -333,6 +334,8 @@ class Runner(ProblemParts):
                 self.results.values[name] = self.get(name)
             else:
                 self.record(name, "skipped", WHY_NOT[name])
+        if self.spec["analysis"]["mesh"] is not None or (self.out and self.spec["output"]["vtu"]):
+            self.get("hierarchy")  # the level table and the VTU files draw on it
         for name in STAGES[:4]:
             if not any(key[0] == name for key in self.memo):
                 why = ("each rank assembled its own rows in the distributed solves"
