@@ -36,7 +36,7 @@ from .atomic import atomic_path
 log = logging.getLogger(__name__)
 
 #: part of every key: bump it when a cached result's meaning changes
-CACHE_VERSION = "voxmodal-2"
+CACHE_VERSION = "voxmodal-3"
 _KEY, _SUM = "__key__", "__checksum__"
 
 

@@ -19,7 +19,9 @@ fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected a number
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 from pathlib import Path
 
 import tomllib
@@ -27,6 +29,7 @@ import tomllib
 from fem import VoxmodalError
 from fem.hierarchy import DEFAULT_SIZES
 from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
+from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
 
 NUM = (int, float)
@@ -315,7 +318,17 @@ def validate(data: dict) -> dict:
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
     if analysis["compare"] is not None and not analysis["compare"]["modes"]:
         raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
+    for key, value in scene["solver"]["options"].items():
+        if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
+            raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "
+                                "the -modal_ prefix, e.g. eps_ncv)")
+        _check_scalar(f"solver.options.{key}", value, (str, int, float, bool), None)
     load = scene["load"]
+    fields = {f.name for f in dataclasses.fields(SternMuscle)}
+    for key, value in load["muscle"].items():
+        if key not in fields:
+            raise VoxmodalError(f"unknown key load.muscle.{key} (allowed: {sorted(fields)})")
+        _check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
     if load["type"] == "sampled" and (load["times"] is None or load["values"] is None):
         raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
     if load["type"] == "ramp" and not load["t1"] > load["t0"]:

@@ -34,7 +34,8 @@ def test_mesh_bad_file_is_one_clear_error(tmp_path, capsys):
 
 
 def test_static_is_linear_in_the_force_and_notes_the_strain(capsys):
-    assert main(["static", "--sizes", "16", "--lods", "16", "--forces", "250", "500"]) == 0
+    assert main(["static", "--sizes", "16", "--lods", "16", "--forces", "250", "500",
+                 "--no-cache"]) == 0
     out = capsys.readouterr().out
     rows = [line.split() for line in out.splitlines() if line.startswith("16x")]
     (u1, u2) = (float(r[3]) for r in rows)
