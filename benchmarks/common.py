@@ -25,7 +25,10 @@ def peak_rss_gb() -> float:
 
 
 def save(name: str, results) -> Path:
-    RESULTS.mkdir(exist_ok=True)
+    """Write ``results/<name>.json`` atomically (a killed benchmark leaves the old file)."""
+    from fem.atomic import atomic_path
+
     path = RESULTS / f"{name}.json"
-    path.write_text(json.dumps(results, indent=2))
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(results, indent=2))
     return path
