@@ -1,13 +1,16 @@
 """Volume readers and writers, by file extension.
 
-Units: NRRD, NIfTI and surface files are read in their own length unit (NIfTI's header unit,
-NRRD's ``space units``, else millimetres, the medical-imaging default) and converted to metres;
-``.vti`` spacing is taken as metres (that is what :func:`write_volume` writes); ``.npy`` and raw
-files carry no geometry, so ``spacing`` (metres) is an argument.
+Units: NRRD, NIfTI, VTI and surface files are read in their own length unit (NIfTI's header
+unit, NRRD's ``space units``, a VTI's ``length_unit`` field — which :func:`write_volume` writes —,
+else ``length_unit``, by default millimetres as ParaView and Slicer write) and converted to
+metres; ``.npy`` and raw files carry no geometry, so ``spacing`` (metres) is an argument, and
+1 mm is assumed, with a warning, when it is not given. A geometry argument that a header
+overrides is reported, not silently dropped.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 from pathlib import Path
@@ -21,6 +24,7 @@ from .volume import Volume
 _UNIT_TO_METRE = {"m": 1.0, "meter": 1.0, "metre": 1.0, "mm": 1e-3, "millimeter": 1e-3,
                   "micron": 1e-6, "um": 1e-6, "cm": 1e-2}
 SURFACE_EXTS = (".stl", ".obj", ".ply", ".vtp")
+log = logging.getLogger(__name__)
 
 
 def _suffix(path: Path) -> str:
@@ -57,6 +61,10 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
     if not p.is_file():
         raise VoxmodalError(f"{src}: no such file")
     ext = _suffix(p)
+    _report_ignored(src, ext, spacing=spacing, shape=shape, dtype=dtype,
+                    surface_spacing=surface_spacing, order=None if order == "C" else order)
+    if spacing is None and ext in (".npy", ".raw"):
+        log.warning("%s: no spacing given; assuming 1 mm voxels", src)
     default_spacing = 1e-3 if spacing is None else spacing
     if ext == ".npy":
         return Volume(_read_npy(p), default_spacing, origin, source=src)
@@ -67,13 +75,24 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
     if ext in (".nii", ".nii.gz"):
         return _read_nifti(p)
     if ext == ".vti":
-        return _read_vti(p)
+        return _read_vti(p, length_unit)
     if ext in SURFACE_EXTS:
         if surface_spacing is None:
             raise VoxmodalError(f"{src}: a surface needs surface_spacing (metres) to voxelize")
         return voxelize_surface(p, surface_spacing, length_unit=length_unit)
     raise VoxmodalError(f"{src}: unknown volume format {ext!r} (expected .npy, .raw, .nrrd, "
                         f".nii, .nii.gz, .vti or a surface {', '.join(SURFACE_EXTS)})")
+
+
+_USES = {".npy": {"spacing"}, ".raw": {"spacing", "shape", "dtype", "order"},
+         **{ext: {"surface_spacing"} for ext in SURFACE_EXTS}}
+
+
+def _report_ignored(src: str, ext: str, **given) -> None:
+    """One line for each argument the file's own header decides instead."""
+    for name, value in given.items():
+        if value is not None and name not in _USES.get(ext, set()):
+            log.warning("%s: %s = %s ignored: the %s file decides it", src, name, value, ext)
 
 
 def available_memory() -> int:
@@ -225,7 +244,7 @@ def _read_nifti(p: Path) -> Volume:
     return Volume(np.asarray(data), spacing, origin, source=src)
 
 
-def _read_vti(p: Path) -> Volume:
+def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
     import pyvista as pv
 
     src = str(p)
@@ -245,7 +264,11 @@ def _read_vti(p: Path) -> Volume:
     if not isinstance(img, pv.ImageData) or img.active_scalars is None:
         raise VoxmodalError(f"{src}: expected VTK ImageData with point scalars")
     data = np.asarray(img.active_scalars).reshape(img.dimensions, order="F")
-    return Volume(data, img.spacing, img.origin, source=src)
+    unit = str(img.field_data["length_unit"][0]) if "length_unit" in img.field_data \
+        else length_unit
+    scale = _unit_scale(unit, src)
+    return Volume(data, np.asarray(img.spacing) * scale, np.asarray(img.origin) * scale,
+                  source=src)
 
 
 def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",
@@ -299,8 +322,11 @@ def _write_npy(volume: Volume, path: Path) -> None:
 def _write_vti(volume: Volume, path: Path) -> None:
     import pyvista as pv
 
-    img = pv.ImageData(dimensions=volume.shape, spacing=volume.spacing, origin=volume.origin)
+    mm = 1e3  # as ParaView and Slicer write it, with the unit stated in the file
+    img = pv.ImageData(dimensions=volume.shape, spacing=np.asarray(volume.spacing) * mm,
+                       origin=np.asarray(volume.origin) * mm)
     img.point_data["density"] = volume.data.ravel(order="F")
+    img.field_data["length_unit"] = ["mm"]
     img.save(str(path))
 
 

@@ -43,6 +43,20 @@ def largest_component(mask: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
     return labels == keep, dropped
 
 
+#: bodies outside this overall size (m) are flagged: most likely a unit mistake
+PLAUSIBLE_SIZE = (1e-3, 3.0)
+
+
+def warn_implausible_size(volume: Volume, mask: np.ndarray) -> None:
+    """One warning when the body's largest extent is outside :data:`PLAUSIBLE_SIZE`."""
+    idx = np.argwhere(mask)
+    size = float(((np.ptp(idx, axis=0) + 1) * np.asarray(volume.spacing)).max())
+    if not PLAUSIBLE_SIZE[0] <= size <= PLAUSIBLE_SIZE[1]:
+        log.warning("%s: the body is %.3g m across — outside %g–%g m for tissue; is the "
+                    "spacing in metres (a unit mistake scales every frequency)?",
+                    volume.source, size, *PLAUSIBLE_SIZE)
+
+
 def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
             keep_largest: bool = True) -> Segmentation:
     """Smooth ``volume`` with a Gaussian of ``sigma`` voxels and keep voxels ``>= threshold``.
@@ -65,5 +79,6 @@ def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
         if dropped:
             log.warning("%s: dropped %d disconnected part(s) of %s voxels", volume.source,
                         len(dropped), list(dropped))
+    warn_implausible_size(volume, mask)
     return Segmentation(mask, density, float(threshold), volume.spacing, volume.origin,
                         dropped, volume.regions)

@@ -10,6 +10,8 @@ from .schema import PICTURES, default
 
 COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--shape", "volume.shape", "raw file shape"), ("--dtype", "volume.dtype", "raw dtype"),
+          ("--order", "volume.order", "raw layout: C = x slowest, F = x fastest"),
+          ("--length-unit", "volume.length_unit", "unit of files that do not state theirs"),
           ("--surface-spacing", "volume.surface_spacing", "voxel size to voxelize a surface, m"),
           ("--sigma", "volume.sigma", "Gaussian filter width in voxels"),
           ("--threshold", "volume.threshold", "segmentation threshold"),

@@ -110,11 +110,15 @@ def mesh_table(runner) -> str:
     def count(names, size):
         return len(runner.nodes(names, size)) if set(names) <= set(h.regions) else "-"
 
+    def mm(values):
+        return "×".join(f"{1e3 * v:.3g}" for v in values)
+
     rows = [[f"{s}x{s}x{s}", h[s].n_elements, h[s].n_nodes, count(b["fixed"], s),
              count(b["loaded"], s), len(h.checks[s].nonmanifold_nodes),
-             f"{1e3 * h.build_seconds[s]:.1f}"] for s in h.sizes]
+             f"{1e3 * h.build_seconds[s]:.1f}", mm(h[s].h), mm(np.ptp(h[s].nodes, axis=0))]
+            for s in h.sizes]
     return format_table(["voxel size", "voxels", "nodes", "fixed pts", "loaded pts",
-                         "edge/vertex joints", "build ms"], rows)
+                         "edge/vertex joints", "build ms", "brick mm", "extent mm"], rows)
 
 
 def static_table(levels: dict) -> str:
@@ -221,7 +225,6 @@ def reports(runner) -> list[Path]:
 def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
     """summary.json/.txt, compare.json/.png, results.npz, modes_<s>.npz, VTUs."""
     spec, out, values = runner.spec, runner.out, runner.results.values
-    size = spec["mesh"]["simulate"]
     files = [write_json(out / "summary.json", summary)]
     if spec["output"]["tables"] and lines:
         with atomic_path(out / "summary.txt") as tmp:
@@ -234,39 +237,76 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
         files.append(plot_error_vs_time(values["compare"], float(values["reference"]["seconds"]),
                                         out / "compare.png"))
     if spec["output"]["npz"]:
-        arrays = {}
-        if "static" in values:
-            arrays["static_displacement"] = values["static"][size]["displacement"] \
-                if size in values["static"] else np.zeros(0)
-        if "modes" in values:
-            arrays["freq_hz"] = values["modes"].freq_hz
-            files.append(write_arrays(out / f"modes_{size}.npz", values["modes"].arrays(),
-                                      key=f"voxmodal modes of the {size}x level"))
-        if "dynamics" in values:
-            arrays["dynamics_displacement"] = values["dynamics"]["displacement"]
-        if arrays:
-            with atomic_path(out / "results.npz") as tmp, open(tmp, "wb") as fh:
-                np.savez(fh, **finite("results.npz", arrays))
-            files.append(out / "results.npz")
+        files += write_npz(runner)
     if spec["output"]["vtu"]:
         files += write_vtus(runner)
     return files
 
 
+def write_npz(runner) -> list[Path]:
+    """results.npz (SI, units in the names) and modes_<s>.npz (the basis, reloadable)."""
+    out, values = runner.out, runner.results.values
+    size = runner.spec["mesh"]["simulate"]
+    arrays, files = {}, []
+    if "static" in values or "modes" in values or "dynamics" in values:
+        arrays["node_coordinates_m"] = runner.get("hierarchy")[size].nodes
+    if "static" in values and size in values["static"]:
+        arrays["static_forces_N"] = values["static"][size]["forces"]
+        arrays["static_displacement_m"] = values["static"][size]["displacement"]
+    if "modes" in values:
+        arrays["freq_hz"] = values["modes"].freq_hz
+        arrays["mode_shapes"] = values["modes"].vectors.reshape(-1, 3, values["modes"].n_modes)
+        files.append(write_arrays(out / f"modes_{size}.npz", values["modes"].arrays(),
+                                  key=f"voxmodal modes of the {size}x level"))
+    if "dynamics" in values:
+        arrays["dynamics_times_s"] = values["dynamics"]["times"]
+        arrays["dynamics_displacement_m"] = values["dynamics"]["displacement"]
+    if arrays:
+        with atomic_path(out / "results.npz") as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **finite("results.npz", arrays))
+        files.append(out / "results.npz")
+    return files
+
+
 def write_vtus(runner) -> list[Path]:
-    """mesh_<s>.vtu, static(_<s>).vtu and modes_<s>.vtu, as the run produced them."""
+    """mesh_<s>.vtu; static(_<s>).vtu with displacement, von Mises stress and the largest
+    principal strain per load; modes_<s>.vtu with the frequencies; dynamics.pvd (ParaView)."""
     spec, out, values = runner.spec, runner.out, runner.results.values
     h = runner.get("hierarchy")
     files = []
     if spec["analysis"]["mesh"] is not None:
         files += [fem.write_vtu(h[s], out / f"mesh_{s}.vtu") for s in h.sizes]
-    if "static" in values:
-        for s, st in values["static"].items():
-            data = {f"u_{f:g}N": u for f, u in zip(st["forces"], st["displacement"])}
-            name = "static.vtu" if len(values["static"]) == 1 else f"static_{s}.vtu"
-            files.append(fem.write_vtu(h[s], out / name, point_data=finite(name, data)))
+    for s, st in values.get("static", {}).items():
+        mesh, material = h[s], runner.material(s)
+        point, cell = {}, {}
+        for f, u in zip(st["forces"], st["displacement"]):
+            point[f"displacement_{f:g}N_m"] = u
+            cell[f"von_mises_{f:g}N_Pa"] = fem.von_mises(mesh, material, u)
+            cell[f"max_principal_strain_{f:g}N"] = fem.principal_strain_max(
+                fem.voxel_strains(mesh, u))
+        name = "static.vtu" if len(values["static"]) == 1 else f"static_{s}.vtu"
+        files.append(fem.write_vtu(mesh, out / name, point_data=finite(name, point),
+                                   cell_data=finite(name, cell)))
     if "modes" in values:
         b, size = values["modes"], spec["mesh"]["simulate"]
         vectors = {f"mode_{i + 1:03d}": b.vectors[:, i].reshape(-1, 3) for i in range(b.n_modes)}
-        files.append(fem.write_vtu(h[size], out / f"modes_{size}.vtu", point_data=vectors))
+        files.append(fem.write_vtu(h[size], out / f"modes_{size}.vtu", point_data=vectors,
+                                   field_data={"frequency_hz": b.freq_hz,
+                                               "normalization": [MODE_NORMALIZATION]}))
+    if "dynamics" in values:
+        files.append(write_series(h[spec["mesh"]["simulate"]], values["dynamics"], out))
     return files
+
+
+MODE_NORMALIZATION = "mass-normalized: phi^T M phi = 1 (phi in m/sqrt(kg))"
+
+
+def write_series(mesh: fem.VoxelMesh, dyn: dict, out: Path) -> Path:
+    """dynamics.pvd over dynamics/frame_<k>.vtu: the displacement history for ParaView."""
+    frames = []
+    for k, (t, u) in enumerate(zip(dyn["times"], dyn["displacement"])):
+        name = f"dynamics/frame_{k:05d}.vtu"
+        fem.write_vtu(mesh, out / name, point_data=finite(name, {"displacement_m": u}),
+                      field_data={"time_s": float(t)})
+        frames.append((float(t), name))
+    return fem.vtu.write_pvd(out / "dynamics.pvd", frames)

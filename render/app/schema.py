@@ -60,8 +60,9 @@ SCHEMA: dict = {
         "spacing": ((list, *NUM), POSITIVE, None, NUM),
         "shape": (list, AT_LEAST_ONE, None, int),
         "dtype": (str, None, None),
+        "order": (str, ["C", "F"], "C"),    # raw files: C = x slowest, F = x fastest
         "surface_spacing": (NUM, POSITIVE, None),
-        "length_unit": (str, ["m", "mm", "cm", "um"], "mm"),
+        "length_unit": (str, ["m", "mm", "cm", "um"], "mm"),  # files that do not say theirs
         "sigma": (NUM, NON_NEGATIVE, 1.0),
         "threshold": (NUM, None, 0.5),
     },

@@ -108,8 +108,10 @@ class Runner(ProblemParts):
         if isinstance(spacing, list) and len(spacing) == 1:
             spacing = spacing[0]
         vol = fem.read_volume(v["source"], spacing=spacing, shape=v["shape"], dtype=v["dtype"],
-                              surface_spacing=v["surface_spacing"], length_unit=v["length_unit"])
-        return vol, "ran", v["source"]
+                              order=v["order"], surface_spacing=v["surface_spacing"],
+                              length_unit=v["length_unit"])
+        mm = ", ".join(f"{1e3 * h:.4g}" for h in vol.spacing)
+        return vol, "ran", f"{v['source']}: {'×'.join(map(str, vol.shape))} voxels of {mm} mm"
 
     def _segmentation(self):
         v = self.spec["volume"]

@@ -23,6 +23,10 @@ def test_mesh_writes_levels_matching_the_table(tmp_path, capsys):
         row = next(line for line in out.splitlines() if line.strip().startswith(f"{size}x"))
         voxels, nodes = map(int, row.split()[1:3])
         assert (grid.n_cells, grid.n_points) == (voxels, nodes)
+        brick, extent = row.split()[-2:]                      # in mm
+        assert brick == "×".join([f"{0.4 * size:.3g}"] * 3)   # the phantom's 0.4 mm voxels
+        np.testing.assert_allclose([float(x) for x in extent.split("×")],
+                                   1e3 * np.diff(grid.bounds)[::2], rtol=2e-3)
 
 
 def test_mesh_bad_file_is_one_clear_error(tmp_path, capsys):

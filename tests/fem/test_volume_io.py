@@ -100,3 +100,52 @@ def test_failed_write_leaves_nothing(tmp_path, volume, monkeypatch):
     with pytest.raises(RuntimeError):
         write_volume(volume, tmp_path / "v.vti")
     assert os.listdir(tmp_path) == []
+
+
+def test_a_paraview_vti_is_millimetres_and_ours_says_its_unit(tmp_path):
+    import pyvista as pv
+
+    img = pv.ImageData(dimensions=(4, 5, 6), spacing=(0.4, 0.4, 0.8), origin=(10, 0, 0))
+    img.point_data["density"] = np.arange(120, dtype=np.float32)
+    img.save(str(tmp_path / "slicer.vti"))          # no unit in the file: ParaView's mm
+    vol = read_volume(tmp_path / "slicer.vti")
+    np.testing.assert_allclose(vol.spacing, (4e-4, 4e-4, 8e-4))
+    np.testing.assert_allclose(vol.origin, (0.01, 0, 0))
+    assert read_volume(tmp_path / "slicer.vti", length_unit="m").spacing == (0.4, 0.4, 0.8)
+    fem.write_volume(vol, tmp_path / "ours.vti")     # states "mm": read back the same
+    again = read_volume(tmp_path / "ours.vti", length_unit="m")
+    np.testing.assert_allclose(again.spacing, vol.spacing, rtol=1e-12)
+    np.testing.assert_array_equal(again.data, vol.data)
+
+
+def test_raw_in_fortran_order(tmp_path):
+    data = np.arange(2 * 3 * 4, dtype=np.uint16).reshape(2, 3, 4)
+    path = tmp_path / "x_fastest.raw"
+    path.write_bytes(data.tobytes(order="F"))
+    vol = read_volume(path, shape=(2, 3, 4), dtype="uint16", order="F", spacing=1e-3)
+    np.testing.assert_array_equal(vol.data, data)
+    assert not np.array_equal(read_volume(path, shape=(2, 3, 4), dtype="uint16",
+                                          spacing=1e-3).data, data)
+
+
+def test_an_argument_the_header_overrides_is_reported(tmp_path, caplog):
+    import logging
+
+    fem.write_volume(Volume(np.ones((3, 3, 3)), spacing=2e-3), tmp_path / "v.nii")
+    with caplog.at_level(logging.WARNING):
+        vol = read_volume(tmp_path / "v.nii", spacing=5e-3)
+    assert vol.spacing == pytest.approx((2e-3,) * 3)
+    assert "spacing = 0.005 ignored: the .nii file decides it" in caplog.text
+
+
+def test_an_implausible_body_size_is_flagged(caplog):
+    import logging
+
+    data = np.pad(np.ones((4, 4, 4)), 1)
+    with caplog.at_level(logging.WARNING):
+        fem.segment(Volume(data, spacing=2.0), sigma=0)      # 8 m of "muscle"
+    assert "8 m across" in caplog.text and "unit mistake" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        fem.segment(Volume(data, spacing=2e-3), sigma=0)
+    assert "across" not in caplog.text

@@ -1,0 +1,78 @@
+"""render.app.outputs: every file a run writes reads back in pyvista / numpy with its fields,
+in SI units named in the fields."""
+
+import json
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import fem
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    from render.app import Scene
+
+    out = tmp_path_factory.mktemp("outputs")
+    scene = {"mesh": {"sizes": [8], "simulate": 8, "show": 8},
+             "load": {"type": "step", "magnitude": 0.01},
+             "analysis": {"static": {"forces": [0.01, 0.02]}, "modes": {"n": 5},
+                          "dynamics": {"duration": 0.04, "dt": 0.01, "n_modes": 5}},
+             "output": {"dir": str(out), "vtu": True, "npz": True}}
+    return Scene.from_dict(scene).run(cache_dir=None, echo=lambda *_: None), out
+
+
+def test_static_vtu_has_displacement_stress_and_strain(run):
+    res, out = run
+    grid = pv.read(out / "static.vtu")
+    h = res.hierarchy
+    mesh, u = h[8], res.static[8]["displacement"]
+    np.testing.assert_allclose(grid.point_data["displacement_0.02N_m"], u[1], rtol=1e-12)
+    assert np.allclose(grid.points, mesh.nodes)                         # node positions, m
+    vm = fem.von_mises(mesh, fem.Material(), u[1])
+    np.testing.assert_allclose(grid.cell_data["von_mises_0.02N_Pa"], vm, rtol=1e-12)
+    np.testing.assert_allclose(grid.cell_data["von_mises_0.02N_Pa"],
+                               2 * grid.cell_data["von_mises_0.01N_Pa"], rtol=1e-9)  # linear
+    strain = grid.cell_data["max_principal_strain_0.02N"]
+    assert strain.shape == (mesh.n_elements,) and 0 < strain.max() < 0.05
+
+
+def test_modes_vtu_carries_frequencies_and_their_normalization(run):
+    res, out = run
+    grid = pv.read(out / "modes_8.vtu")
+    np.testing.assert_allclose(grid.field_data["frequency_hz"], res.modes.freq_hz, rtol=1e-12)
+    assert "phi^T M phi = 1" in str(grid.field_data["normalization"][0])
+    phi = grid.point_data["mode_003"].ravel()
+    m = fem.lumped_mass_vector(res.hierarchy[8], fem.Material())
+    assert abs(phi @ (m * phi) - 1.0) < 1e-9                             # as stated
+
+
+def test_dynamics_is_a_paraview_time_series(run):
+    res, out = run
+    root = ET.parse(out / "dynamics.pvd").getroot()
+    sets = root.findall("./Collection/DataSet")
+    times = [float(d.get("timestep")) for d in sets]
+    np.testing.assert_allclose(times, res.dynamics["times"], rtol=1e-9)
+    last = pv.read(out / sets[-1].get("file"))
+    np.testing.assert_allclose(last.point_data["displacement_m"],
+                               res.dynamics["displacement"][-1], rtol=1e-12)
+
+
+def test_results_npz_and_summary_name_their_units(run):
+    res, out = run
+    with np.load(out / "results.npz") as data:
+        keys = set(data.files)
+        assert {"node_coordinates_m", "static_forces_N", "static_displacement_m", "freq_hz",
+                "mode_shapes", "dynamics_times_s", "dynamics_displacement_m"} <= keys
+        np.testing.assert_allclose(data["freq_hz"], res.modes.freq_hz)
+        assert data["dynamics_displacement_m"].shape == (len(data["dynamics_times_s"]),
+                                                         len(data["node_coordinates_m"]), 3)
+        np.testing.assert_array_equal(data["mode_shapes"][:, :, 0],
+                                      res.modes.vectors[:, 0].reshape(-1, 3))
+    every = [k for k in keys if not re.search(r"_(m|N|s|hz)$|mode_shapes", k)]
+    assert not every, every
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["modes"]["freq_hz"] == pytest.approx(res.modes.freq_hz.tolist())
