@@ -29,16 +29,16 @@ from .mesh import VoxelMesh
 from .parallel import distributed_static
 from .phantom import anconeus_phantom, inclusion_phantom
 from .post import displacement_magnitude, principal_strain_max, von_mises, voxel_strains
-from .regions import Box, HalfSpace, Region, Sphere
+from .regions import Box, Exact, Extreme, HalfSpace, Region, Sphere
 from .segment import Segmentation, segment
 from .static import StaticResult, StaticSolver, solve_static
 from .volume import Volume
 from .vtu import write_vtu
 
 __all__ = [
-    "MUSCLE", "BoundaryConditions", "Box", "HalfSpace", "Hierarchy", "Material", "Region",
-    "Segmentation", "Sphere", "StaticResult", "StaticSolver", "Volume", "VoxelMesh",
-    "VoxmodalError", "anconeus_phantom", "assemble", "attachment_conditions",
+    "BoundaryConditions", "Box", "Exact", "Extreme", "HalfSpace", "Hierarchy", "MUSCLE",
+    "Material", "Region", "Segmentation", "Sphere", "StaticResult", "StaticSolver", "Volume",
+    "VoxelMesh", "VoxmodalError", "anconeus_phantom", "assemble", "attachment_conditions",
     "build_hierarchy", "displacement_magnitude", "distributed_static", "inclusion_phantom",
     "line_of_action", "lumped_mass_vector", "principal_strain_max", "prolongation_matrix",
     "rayleigh_damping", "read_volume", "segment", "select_nodes", "solve_static", "von_mises",

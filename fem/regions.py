@@ -64,3 +64,51 @@ class HalfSpace(Region):
         n = np.asarray(self.normal, dtype=float)
         return HalfSpace(tuple(np.asarray(self.point) - distance * n / np.linalg.norm(n)),
                          self.normal)
+
+
+@dataclass(frozen=True)
+class Exact(Region):
+    """``region`` selected exactly: a point is in it when its position is, at every level.
+
+    The regions a volume brings (e.g. the phantom's attachments) grow by one voxel edge per
+    level in :meth:`fem.Hierarchy.region_nodes`, so that blocky coarse levels still find them;
+    wrapping one in ``Exact`` turns that off.
+
+    >>> import numpy as np
+    >>> Exact(Box((0, 0, 0), (1, 1, 1))).grown(0.5).contains(np.array([[1.2, 0, 0]]))
+    array([False])
+    """
+
+    region: Region
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        return self.region.contains(points)
+
+    def grown(self, distance: float) -> Exact:
+        return self
+
+
+@dataclass(frozen=True)
+class Extreme(Region):
+    """The body's extreme node layer along ``axis`` (0, 1, 2) on ``side`` ("min" or "max"),
+    and every node within ``depth`` metres of it — of whichever level is asked.
+
+    >>> import numpy as np
+    >>> pts = np.array([[0, 0, 0], [0, 0, 1e-3], [0, 0, 2e-3]], float)
+    >>> Extreme(2, "min").contains(pts).tolist(), Extreme(2, "max", 1e-3).contains(pts).tolist()
+    ([True, False, False], [False, True, True])
+    """
+
+    axis: int
+    side: str
+    depth: float = 0.0
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        x = np.asarray(points, dtype=float)[:, self.axis]
+        if not len(x):
+            return np.zeros(0, bool)
+        tol = self.depth + 1e-9 * max(float(np.ptp(x)), 1e-300)
+        return x <= x.min() + tol if self.side == "min" else x >= x.max() - tol
+
+    def grown(self, distance: float) -> Extreme:
+        return self  # a level's own extreme layer: exact at every level

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from fem import VoxmodalError
+
 from .schema import PICTURES, default
 
 COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
@@ -17,7 +19,11 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--threshold", "volume.threshold", "segmentation threshold"),
           ("--sizes", "mesh.sizes", "voxel sizes of the levels"),
           ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
-          ("--rho", "material.rho", "density, kg/m3")]
+          ("--rho", "material.rho", "density, kg/m3"),
+          ("--fix", None, "held region (repeatable): xmin … zmax[:DEPTH], box:x0,y0,z0,x1,y1,z1,"
+                          " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm) or a region name;"
+                          " default: the volume's origin region"),
+          ("--load", None, "loaded region (repeatable), as --fix; default: insertion")]
 DAMPING = [("--alpha", "damping.alpha", "Rayleigh mass coefficient, 1/s"),
            ("--beta", "damping.beta", "Rayleigh stiffness coefficient, s")]
 VIEW = [("--view", "output.view", "camera"),
@@ -60,7 +66,9 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--interactive", None, "a window with a force slider"), *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default
-SPECIAL = {"--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
+SPECIAL = {"--fix": dict(action="append", metavar="SPEC"),
+           "--load": dict(action="append", metavar="SPEC"),
+           "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
            "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
                           choices=[p for p in PICTURES if p != "movie"])}
@@ -89,7 +97,58 @@ def base_scene(args) -> dict:
                          "npz": bool(args.out), "vtu": bool(args.out)},
                  solver={**scene.get("solver", {}), "options": args.petsc})
     put(scene, "mesh.strict", args.strict)
+    for flag, key in (("fix", "fixed"), ("load", "loaded")):
+        for i, text in enumerate(getattr(args, flag) or []):
+            name, spec = boundary_spec(f"--{flag}", text, f"{flag}_{i + 1}")
+            if spec is not None:
+                put(scene, f"regions.{name}", spec)
+            scene.setdefault("boundary", {}).setdefault(key, []).append(name)
     return scene
+
+
+UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6}
+
+
+def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
+    """``(region name, scene region or None)`` for a --fix / --load SPEC.
+
+    >>> boundary_spec("--fix", "zmin:2mm", "fix_1")
+    ('fix_1', {'type': 'extreme', 'axis': 'z', 'side': 'min', 'depth': 0.002})
+    >>> boundary_spec("--load", "box:0,0,0,10,5,1mm", "load_1")[1]["hi"]
+    [0.01, 0.005, 0.001]
+    >>> boundary_spec("--fix", "origin", "fix_1")
+    ('origin', None)
+    """
+    kind, _, rest = text.partition(":")
+    if kind in {f"{a}{s}" for a in "xyz" for s in ("min", "max")}:
+        spec = {"type": "extreme", "axis": kind[0], "side": kind[1:]}
+        if rest:
+            spec["depth"] = lengths(flag, text, rest, 1)[0]
+        return name, spec
+    if kind == "box":
+        v = lengths(flag, text, rest, 6)
+        return name, {"type": "box", "lo": v[:3], "hi": v[3:]}
+    if kind == "sphere":
+        v = lengths(flag, text, rest, 4)
+        return name, {"type": "sphere", "center": v[:3], "radius": v[3]}
+    if rest or not kind.isidentifier():
+        raise VoxmodalError(f"{flag} {text!r}: expected xmin…zmax[:DEPTH], box:x0,y0,z0,x1,y1,"
+                            "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um) or a region name")
+    return kind, None
+
+
+def lengths(flag: str, text: str, body: str, count: int) -> list[float]:
+    """``count`` comma-separated numbers with one unit at the end (metres when none)."""
+    unit = next((u for u in sorted(UNITS, key=len, reverse=True) if body.endswith(u)), "")
+    try:
+        values = [float(v) * UNITS.get(unit, 1.0) for v in body[:len(body) - len(unit)]
+                  .split(",")]
+    except ValueError:
+        values = []
+    if len(values) != count:
+        raise VoxmodalError(f"{flag} {text!r}: expected {count} number(s) and a unit "
+                            f"(m, cm, mm, um)")
+    return values
 
 
 def mesh_scene(scene: dict, args) -> None:
@@ -112,7 +171,10 @@ def modes_scene(scene: dict, args) -> None:
     """voxmodal modes: a count or a band; --free holds nothing."""
     if args.max_freq is not None:
         del scene["analysis"]["modes"]["n"]
-    scene["boundary"] = {"fixed": [] if args.free else default("boundary.fixed")}
+    if args.free and args.fix:
+        raise VoxmodalError("--free and --fix contradict each other: give one")
+    if args.free:
+        scene.setdefault("boundary", {})["fixed"] = []
 
 
 def render_scene(scene: dict, args) -> None:

@@ -14,13 +14,17 @@ import modal
 
 
 def region(spec: dict) -> fem.Region:
-    """The :class:`fem.Region` of a scene's ``[regions]`` entry."""
+    """The :class:`fem.Region` of a scene's ``[regions]`` entry: exact unless ``grow``."""
     t = spec["type"]
     if t == "box":
-        return fem.Box(tuple(spec["lo"]), tuple(spec["hi"]))
-    if t == "sphere":
-        return fem.Sphere(tuple(spec["center"]), float(spec["radius"]))
-    return fem.HalfSpace(tuple(spec["point"]), tuple(spec["normal"]))
+        shape = fem.Box(tuple(spec["lo"]), tuple(spec["hi"]))
+    elif t == "sphere":
+        shape = fem.Sphere(tuple(spec["center"]), float(spec["radius"]))
+    elif t == "plane":
+        shape = fem.HalfSpace(tuple(spec["point"]), tuple(spec["normal"]))
+    else:
+        shape = fem.Extreme("xyz".index(spec["axis"]), spec["side"], float(spec.get("depth", 0)))
+    return shape if spec.get("grow", False) else fem.Exact(shape)
 
 
 def load_history(load: dict):

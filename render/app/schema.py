@@ -151,7 +151,11 @@ SUB_SCHEMAS = {
                                "interactive": (bool, None, False)},
 }
 
-REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"}}
+REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"},
+               "extreme": {"axis", "side"}}
+#: keys a region may add: ``grow`` (select within one voxel edge at every level, as the
+#: phantom's own regions do; default: exactly), ``depth`` (of an extreme layer, m)
+REGION_OPTIONAL = {"grow", "depth"}
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")
 
 
@@ -262,14 +266,22 @@ def _region(path: str, r) -> dict:
     if not isinstance(r, dict) or r.get("type") not in REGION_KEYS:
         raise VoxmodalError(f"{path}: a region needs type = one of {sorted(REGION_KEYS)}")
     need = REGION_KEYS[r["type"]]
-    extra, missing = set(r) - need - {"type"}, need - set(r)
+    optional = {"grow"} | ({"depth"} if r["type"] == "extreme" else set())
+    extra, missing = set(r) - need - optional - {"type"}, need - set(r)
     if extra or missing:
-        raise VoxmodalError(f"{path}: a {r['type']} region takes exactly {sorted(need)} "
-                            f"(unknown {sorted(extra)}, missing {sorted(missing)})")
-    for key in sorted(need):
+        raise VoxmodalError(f"{path}: a {r['type']} region takes {sorted(need)} and optionally "
+                            f"{sorted(optional)} (unknown {sorted(extra)}, missing "
+                            f"{sorted(missing)})")
+    for key in sorted(need | (optional & set(r))):
         value = r[key]
-        if key == "radius":
-            _check_scalar(f"{path}.radius", value, NUM, POSITIVE)
+        if key == "radius" or key == "depth":
+            _check_scalar(f"{path}.{key}", value, NUM, POSITIVE if key == "radius" else
+                          NON_NEGATIVE)
+        elif key == "grow":
+            _check_scalar(f"{path}.grow", value, (bool,), None)
+        elif key in ("axis", "side"):
+            _check_scalar(f"{path}.{key}", value, (str,),
+                          ["x", "y", "z"] if key == "axis" else ["min", "max"])
         elif not (isinstance(value, list) and len(value) == 3):
             raise VoxmodalError(f"{path}.{key} = {value!r}: expected an array of 3 numbers")
         else:

@@ -4,6 +4,7 @@ import numpy as np
 import pyvista as pv
 from mpi import mpirun, needs_mpirun
 
+import fem
 from render.app.cli import main
 
 
@@ -162,3 +163,40 @@ def test_an_error_on_one_rank_ends_the_whole_job(tmp_path):
     lines = [x for x in out.stderr.splitlines() if x.startswith("voxmodal: error")]
     assert lines == ["voxmodal: error (rank 0 of 2): injected failure on rank 0"]
     assert "Traceback" not in out.stderr
+
+
+def test_fix_zmin_clamps_exactly_one_node_layer(tmp_path, capsys):
+    import modal
+
+    bar = np.zeros((6, 6, 42))
+    bar[1:5, 1:5, 1:41] = 1.0                       # 8 × 8 × 80 mm at 2 mm voxels
+    np.save(tmp_path / "bar.npy", bar)
+    args = ["modes", str(tmp_path / "bar.npy"), "--spacing", "0.002", "--sigma", "0",
+            "--sizes", "1", "--lod", "1", "--n-modes", "4", "--fix", "zmin", "--no-cache",
+            "--out", str(tmp_path / "out"), "--E", "1e6", "--rho", "1000"]
+    assert main(args) == 0
+    with np.load(tmp_path / "out" / "modes_1.npz") as data:
+        basis = modal.ModalBasis.from_arrays(data)
+    held = np.all(basis.vectors.reshape(-1, 3, 4) == 0, axis=(1, 2))
+    assert held.sum() == 5 * 5                       # one layer of the 4 × 4-voxel section
+    # an independent computation: the same clamp by fem.select_nodes
+    mesh = fem.VoxelMesh.from_mask(bar.astype(bool), spacing=0.002)
+    K, M = fem.assemble(mesh, fem.Material(E=1e6, nu=0.45, rho=1000.0))
+    layer = fem.select_nodes(mesh, plane_axis=2, at=mesh.nodes[:, 2].min())
+    ref = modal.eigenmodes(K, M, 4, fixed_dofs=fem.BoundaryConditions.empty(mesh).fix(layer)
+                           .fixed_dofs)
+    np.testing.assert_allclose(basis.omega, ref.omega, rtol=1e-9)
+    # Euler–Bernoulli clamped–free: f1 = 1.875² / (2π L²) · sqrt(E I / (ρ A)); the coarse
+    # trilinear bricks are stiffer in bending, so slightly above, never below
+    L, a = 0.08, 0.008
+    f1 = 1.875**2 / (2 * np.pi * L**2) * np.sqrt(1e6 * a**4 / 12 / (1000.0 * a**2))
+    assert 1.0 < basis.freq_hz[0] / f1 < 1.15
+
+
+def test_bad_boundary_specs_are_named(capsys):
+    for spec, message in (("top:3", "expected xmin…zmax"), ("box:1,2,3mm", "expected 6 number"),
+                          ("zmin:deep", "expected 1 number"),
+                          ("wmin", "boundary region 'wmin' is not defined")):
+        assert main(["modes", "--sizes", "16", "--lod", "16", "--fix", spec]) == 2
+        err = capsys.readouterr().err
+        assert spec in err and message in err and len(err.splitlines()) == 1
