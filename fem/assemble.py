@@ -93,6 +93,9 @@ def stiffness(mesh: VoxelMesh, material: Material,
     """
     lam, mu = material.lame(mesh.n_elements)
     A, B = lame_matrices(mesh.h)
+    if not mesh.axis_aligned:  # every brick turns alike: rotate the two matrices once
+        R = np.kron(np.eye(8), np.asarray(mesh.direction))
+        A, B = R @ A @ R.T, R @ B @ R.T
     elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
     neighbour, corner_element = _node_tables(elements, mesh.n_nodes, _SLOT)
     n0, n1 = (0, mesh.n_nodes) if node_range is None else node_range

@@ -136,7 +136,8 @@ def build_hierarchy(source: Volume | Segmentation | np.ndarray,
     if not sizes or any(int(s) != s or s < 1 for s in sizes):
         raise VoxmodalError(f"voxel sizes must be positive integers, got {sizes}")
     h = np.broadcast_to(np.asarray(spacing, dtype=float), (3,))
-    corner = np.asarray(origin, dtype=float) - 0.5 * h
+    direction = np.asarray(getattr(source, "direction", np.eye(3)), dtype=float)
+    corner = np.asarray(origin, dtype=float) - direction @ (0.5 * h)
     levels, checks, dropped, seconds = {}, {}, {}, {}
     for s in sorted(set(int(s) for s in sizes), reverse=True):
         t0 = time.perf_counter()
@@ -146,7 +147,7 @@ def build_hierarchy(source: Volume | Segmentation | np.ndarray,
             mask, lost = largest_component(block_mean(density, s) >= threshold)
         if not mask.any():
             raise VoxmodalError(f"voxel size {s}: no block reaches the threshold {threshold}")
-        levels[s] = VoxelMesh.from_mask(mask, h * s, corner, voxel_size=s)
+        levels[s] = VoxelMesh.from_mask(mask, h * s, corner, voxel_size=s, direction=direction)
         seconds[s] = time.perf_counter() - t0
         checks[s] = check_mask(mask)
         dropped[s] = lost

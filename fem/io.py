@@ -190,14 +190,15 @@ def _read_nrrd(p: Path, length_unit: str) -> Volume:
         raise VoxmodalError(f"{src}: cannot read NRRD ({exc})") from None
     if data.ndim != 3:
         raise VoxmodalError(f"{src}: expected 3-D data, got shape {data.shape}")
-    if "space directions" in header:
-        spacing = np.linalg.norm(np.asarray(header["space directions"], dtype=float), axis=1)
+    if "space directions" in header:   # one row per grid axis: its step in world space
+        steps = np.asarray(header["space directions"], dtype=float).T
     else:
-        spacing = np.asarray(header.get("spacings", (1.0, 1.0, 1.0)), dtype=float)
+        steps = np.diag(np.asarray(header.get("spacings", (1.0, 1.0, 1.0)), dtype=float))
+    spacing, direction = _steps(steps, src)
     units = header.get("space units", [length_unit] * 3)
     scale = _unit_scale(units[0], src)
     origin = np.asarray(header.get("space origin", (0.0, 0.0, 0.0)), dtype=float)
-    return Volume(data, spacing * scale, origin * scale, source=src)
+    return Volume(data, spacing * scale, origin * scale, source=src, direction=direction)
 
 
 def _nrrd_itemsize(kind: str) -> int:
@@ -209,6 +210,16 @@ def _nrrd_itemsize(kind: str) -> int:
         if any(w in kind for w in words):
             return size
     raise ValueError(f"unsupported NRRD type {kind!r}")
+
+
+def _steps(steps: np.ndarray, src: str) -> tuple[np.ndarray, tuple]:
+    """(spacing, direction) of a 3 × 3 matrix whose columns are the grid axes' world steps."""
+    from .volume import orthonormal_direction
+
+    spacing = np.linalg.norm(steps, axis=0)
+    if not np.all(spacing > 0):
+        raise VoxmodalError(f"{src}: a grid axis has zero length ({spacing.tolist()})")
+    return spacing, orthonormal_direction(steps / spacing, src)
 
 
 def _read_nifti(p: Path) -> Volume:
@@ -239,9 +250,10 @@ def _read_nifti(p: Path) -> Volume:
         data = data[..., 0]
     unit = img.header.get_xyzt_units()[0]
     scale = _unit_scale("mm" if unit in (None, "unknown") else unit, src)
-    spacing = np.asarray(img.header.get_zooms()[:3], dtype=float) * scale
-    origin = np.asarray(img.affine[:3, 3], dtype=float) * scale
-    return Volume(np.asarray(data), spacing, origin, source=src)
+    affine = np.asarray(img.affine, dtype=float)  # the sform, else the qform (nibabel's choice)
+    spacing, direction = _steps(affine[:3, :3], src)
+    return Volume(np.asarray(data), spacing * scale, affine[:3, 3] * scale, source=src,
+                  direction=direction)
 
 
 def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
@@ -268,7 +280,7 @@ def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
         else length_unit
     scale = _unit_scale(unit, src)
     return Volume(data, np.asarray(img.spacing) * scale, np.asarray(img.origin) * scale,
-                  source=src)
+                  source=src, direction=np.asarray(img.direction_matrix))
 
 
 def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",
@@ -324,7 +336,8 @@ def _write_vti(volume: Volume, path: Path) -> None:
 
     mm = 1e3  # as ParaView and Slicer write it, with the unit stated in the file
     img = pv.ImageData(dimensions=volume.shape, spacing=np.asarray(volume.spacing) * mm,
-                       origin=np.asarray(volume.origin) * mm)
+                       origin=np.asarray(volume.origin) * mm,
+                       direction_matrix=np.asarray(volume.direction))
     img.point_data["density"] = volume.data.ravel(order="F")
     img.field_data["length_unit"] = ["mm"]
     img.save(str(path))
@@ -335,7 +348,7 @@ def _write_nrrd(volume: Volume, path: Path) -> None:
 
     mm = 1e3
     header = {"space dimension": 3, "space units": ["mm"] * 3,
-              "space directions": np.diag(np.asarray(volume.spacing) * mm),
+              "space directions": (volume.affine[:3, :3] * mm).T,
               "space origin": np.asarray(volume.origin) * mm}
     nrrd.write(str(path), volume.data, header)
 
@@ -344,8 +357,8 @@ def _write_nifti(volume: Volume, path: Path) -> None:
     import nibabel
 
     mm = 1e3
-    affine = np.diag([*(np.asarray(volume.spacing) * mm), 1.0])
-    affine[:3, 3] = np.asarray(volume.origin) * mm
+    affine = volume.affine.copy()
+    affine[:3] *= mm
     img = nibabel.Nifti1Image(volume.data, affine)
     img.header.set_xyzt_units("mm")
     nibabel.save(img, str(path))

@@ -17,7 +17,7 @@ def locate(mesh: VoxelMesh, points: np.ndarray, tol: float = 1e-9):
     (in [0, 1]³ when inside; beyond it for points outside every brick, which get the nearest
     brick), and a boolean mask of those outside points.
     """
-    t = (np.asarray(points, dtype=float) - np.asarray(mesh.corner)) / np.asarray(mesh.h)
+    t = mesh.grid_positions(points) / np.asarray(mesh.h)
     grid = mesh.element_grid
     shape = np.array(grid.shape)
     element = np.full(len(t), -1, dtype=np.int64)

@@ -39,7 +39,8 @@ class VoxelMesh:
     voxel_index : (E, 3) int, each element's voxel in this level's grid
     voxel_size : int, edge of a voxel in finest-grid voxels (16, 8, 4, 2, 1)
     h : (3,) float, brick edge lengths in metres
-    corner : (3,) float, position of lattice node (0, 0, 0)
+    corner : (3,) float, world position of lattice node (0, 0, 0)
+    direction : (3, 3), columns the world directions of the grid's axes (identity: axis-aligned)
 
     >>> m = VoxelMesh.from_mask(np.ones((2, 2, 2), bool), spacing=1.0)
     >>> m.n_elements, m.n_nodes
@@ -52,11 +53,13 @@ class VoxelMesh:
     voxel_size: int
     h: tuple[float, float, float]
     corner: tuple[float, float, float]
+    direction: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
     @classmethod
     def from_mask(cls, mask: np.ndarray, spacing=1.0, origin=(0.0, 0.0, 0.0),
-                  voxel_size: int = 1) -> VoxelMesh:
-        """Build the mesh of the True voxels of ``mask``; ``origin`` is voxel (0,0,0)'s corner."""
+                  voxel_size: int = 1, direction=None) -> VoxelMesh:
+        """Build the mesh of the True voxels of ``mask``; ``origin`` is voxel (0,0,0)'s corner
+        and ``direction`` (default: axis-aligned) turns the grid's axes into world axes."""
         mask = np.asarray(mask, dtype=bool)
         if mask.ndim != 3:
             raise VoxmodalError(f"mask must be 3-D, got shape {mask.shape}")
@@ -73,8 +76,27 @@ class VoxelMesh:
         used[lin.ravel()] = True
         new_id = np.cumsum(used) - 1
         lattice = np.stack(np.unravel_index(np.flatnonzero(used), tuple(lat)), axis=1)
-        nodes = np.asarray(origin, dtype=float) + lattice * h
-        return cls(nodes, new_id[lin], vox, int(voxel_size), tuple(h), tuple(map(float, origin)))
+        direction = np.eye(3) if direction is None else np.asarray(direction, dtype=float)
+        nodes = lattice * h
+        if not np.array_equal(direction, np.eye(3)):
+            nodes = nodes @ direction.T
+        nodes = np.asarray(origin, dtype=float) + nodes
+        return cls(nodes, new_id[lin], vox, int(voxel_size), tuple(h), tuple(map(float, origin)),
+                   tuple(tuple(float(v) for v in row) for row in direction))
+
+    @property
+    def axis_aligned(self) -> bool:
+        """Whether the grid's axes are the world axes (no rotation or flip)."""
+        return np.array_equal(np.asarray(self.direction), np.eye(3))
+
+    def to_grid(self, vectors: np.ndarray) -> np.ndarray:
+        """World vectors (rows) in the grid's own axes (``direction``ᵀ v)."""
+        v = np.asarray(vectors, dtype=float)
+        return v if self.axis_aligned else v @ np.asarray(self.direction)
+
+    def grid_positions(self, points: np.ndarray) -> np.ndarray:
+        """World points in the grid frame, relative to ``corner``, in metres."""
+        return self.to_grid(np.asarray(points, dtype=float) - np.asarray(self.corner))
 
     @property
     def n_nodes(self) -> int:
@@ -95,7 +117,7 @@ class VoxelMesh:
     @cached_property
     def lattice(self) -> np.ndarray:
         """(N, 3) integer lattice coordinates of the nodes."""
-        return np.rint((self.nodes - np.asarray(self.corner)) / np.asarray(self.h)).astype(np.int64)
+        return np.rint(self.grid_positions(self.nodes) / np.asarray(self.h)).astype(np.int64)
 
     @cached_property
     def grid_shape(self) -> tuple[int, int, int]:
@@ -115,7 +137,11 @@ class VoxelMesh:
         return out
 
     def element_centers(self) -> np.ndarray:
-        return np.asarray(self.corner) + (self.voxel_index + 0.5) * np.asarray(self.h)
+        """(E, 3) world positions of the bricks' centres."""
+        local = (self.voxel_index + 0.5) * np.asarray(self.h)
+        if not self.axis_aligned:
+            local = local @ np.asarray(self.direction).T
+        return np.asarray(self.corner) + local
 
     def to_pyvista(self, **point_data):
         """An ``UnstructuredGrid`` of VTK hexahedra (pyvista is imported only here)."""

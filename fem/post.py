@@ -12,7 +12,8 @@ from .mesh import VoxelMesh
 def voxel_strains(mesh: VoxelMesh, displacement: np.ndarray) -> np.ndarray:
     """(E, 6) small strains (Voigt, engineering shear) at each brick's centre."""
     B0 = strain_matrix(np.full(3, 0.5), mesh.h)
-    ue = np.asarray(displacement).reshape(-1, 3)[mesh.elements].reshape(mesh.n_elements, 24)
+    u = mesh.to_grid(np.asarray(displacement).reshape(-1, 3))  # strains in the grid's axes
+    ue = u[mesh.elements].reshape(mesh.n_elements, 24)
     return ue @ B0.T
 
 

@@ -10,7 +10,7 @@ from scipy import ndimage
 
 from .errors import VoxmodalError
 from .regions import Region
-from .volume import Triple, Volume
+from .volume import IDENTITY, Triple, Volume
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +26,7 @@ class Segmentation:
     origin: Triple
     dropped: tuple[int, ...] = ()
     regions: dict[str, Region] = field(default_factory=dict)
+    direction: tuple = IDENTITY
 
     @property
     def n_voxels(self) -> int:
@@ -81,4 +82,4 @@ def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
                         len(dropped), list(dropped))
     warn_implausible_size(volume, mask)
     return Segmentation(mask, density, float(threshold), volume.spacing, volume.origin,
-                        dropped, volume.regions)
+                        dropped, volume.regions, volume.direction)

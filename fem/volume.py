@@ -1,7 +1,10 @@
 """Volumes: a 3-D scalar array on a regular grid, with spacing and origin in metres.
 
-Conventions: ``data[i, j, k]`` is the value at the centre of voxel ``(i, j, k)``, located at
-``origin + (i, j, k) * spacing`` (the VTK ImageData convention).
+Conventions: ``data[i, j, k]`` is the value at the centre of voxel ``(i, j, k)``, located in
+world coordinates at ``origin + direction @ ((i, j, k) * spacing)`` — :attr:`Volume.affine` —
+where the columns of ``direction`` are the world directions of the grid's axes (a rotation,
+possibly with flips, as NIfTI's sform, NRRD's ``space directions`` and VTI's ``Direction``
+give it; a sheared grid is refused).
 """
 
 from __future__ import annotations
@@ -14,6 +17,28 @@ from .errors import VoxmodalError
 from .regions import Region
 
 Triple = tuple[float, float, float]
+
+
+IDENTITY = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def orthonormal_direction(direction, source: str = "<array>") -> tuple:
+    """``direction`` (3 × 3, columns = the grid axes in world) with unit columns, or an error
+    naming the shear when the axes are not orthogonal."""
+    d = np.asarray(direction, dtype=float).reshape(3, 3)
+    if not np.all(np.isfinite(d)):
+        raise VoxmodalError(f"{source}: the direction matrix is not finite")
+    norms = np.linalg.norm(d, axis=0)
+    if np.any(norms == 0):
+        raise VoxmodalError(f"{source}: a grid axis has zero length in the direction matrix")
+    d = d / norms
+    gram = d.T @ d
+    off = np.abs(gram - np.eye(3)).max()
+    if off > 1e-6:
+        angle = np.degrees(np.arcsin(min(1.0, off)))
+        raise VoxmodalError(f"{source}: the grid's axes are not orthogonal (sheared by "
+                            f"{angle:.3g}°): voxmodal needs a rectilinear grid; resample it")
+    return tuple(tuple(float(v) for v in row) for row in d)
 
 
 def _triple(value, name: str, source: str) -> Triple:
@@ -39,6 +64,7 @@ class Volume:
     origin: Triple = (0.0, 0.0, 0.0)
     regions: dict[str, Region] = field(default_factory=dict)
     source: str = "<array>"
+    direction: tuple = IDENTITY
 
     def __post_init__(self) -> None:
         data = np.asarray(self.data)
@@ -58,6 +84,16 @@ class Volume:
         object.__setattr__(self, "spacing", spacing)
         object.__setattr__(self, "origin", _triple(self.origin, "origin", self.source))
         object.__setattr__(self, "regions", dict(self.regions))
+        object.__setattr__(self, "direction", orthonormal_direction(self.direction,
+                                                                    self.source))
+
+    @property
+    def affine(self) -> np.ndarray:
+        """(4, 4) voxel index → world position (metres) of the voxel's centre."""
+        out = np.eye(4)
+        out[:3, :3] = np.asarray(self.direction) * np.asarray(self.spacing)
+        out[:3, 3] = self.origin
+        return out
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -44,12 +44,14 @@ def resample_deformed(density: np.ndarray, mesh: VoxelMesh, displacement: np.nda
     """
     t0 = time.perf_counter()
     h = np.asarray(mesh.h)
-    corner = np.asarray(mesh.corner)
-    field = lattice_field(mesh, displacement)
-    u = np.asarray(displacement).reshape(-1, 3)
-    deformed = mesh.nodes + u
-    lo = np.minimum(deformed.min(axis=0), mesh.nodes.min(axis=0)) - pad * h
-    hi = np.maximum(deformed.max(axis=0), mesh.nodes.max(axis=0)) + pad * h
+    # work in the grid's own axes (a rotated grid's picture is drawn in its frame)
+    corner = np.zeros(3) if not mesh.axis_aligned else np.asarray(mesh.corner)
+    u = mesh.to_grid(np.asarray(displacement).reshape(-1, 3))
+    nodes = mesh.grid_positions(mesh.nodes) + corner
+    field = lattice_field(mesh, u)
+    deformed = nodes + u
+    lo = np.minimum(deformed.min(axis=0), nodes.min(axis=0)) - pad * h
+    hi = np.maximum(deformed.max(axis=0), nodes.max(axis=0)) + pad * h
     shape = np.ceil((hi - lo) / h).astype(int)
     origin = lo + 0.5 * h  # voxel centres of the output grid
     axes = [origin[a] + h[a] * np.arange(shape[a]) for a in range(3)]

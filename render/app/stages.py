@@ -4,6 +4,7 @@ and rank 0 does the rest."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from pathlib import Path
@@ -122,8 +123,7 @@ class Runner(ProblemParts):
         sizes = self.scene.sizes_needed()
         h = fem.build_hierarchy(self.get("segmentation"), sizes, strict=self.spec["mesh"]["strict"])
         regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()}}
-        h = fem.Hierarchy(h.levels, h.checks, h.dropped, h.build_seconds, h.spacing, h.corner,
-                          regions)
+        h = dataclasses.replace(h, regions=regions)
         skipped = sorted(set(self.spec["mesh"]["sizes"]) - set(sizes), reverse=True)
         return h, "ran", (f"levels {list(h.sizes)}" +
                           (f" (not built: {skipped}, no output needs them)" if skipped else ""))
