@@ -71,7 +71,7 @@ def anconeus_phantom(**params) -> Volume:
         "insertion": Box((-big, (J_INSERTION - span) * h, -big), (big, big, big)),
     }
     return Volume(anconeus_density(**params), (h, h, h), (0.0, 0.0, 0.0), regions,
-                  source="anconeus_phantom")
+                  source="anconeus_phantom", level=0.5)  # a tissue-probability map
 
 
 def inclusion_phantom(shape=(48, 40, 32), spacing: float = 1.0e-3) -> Volume:
@@ -95,4 +95,5 @@ def inclusion_phantom(shape=(48, 40, 32), spacing: float = 1.0e-3) -> Volume:
         "top": Box((-big, -big, top - 3e-3), (big, big, big)),
         "inclusion": Sphere(tuple(float(x) for x in (c + [4.0, 3.0, 2.0]) * h), 6e-3),
     }
-    return Volume(density, (h, h, h), (0.0, 0.0, 0.0), regions, source="inclusion_phantom")
+    return Volume(density, (h, h, h), (0.0, 0.0, 0.0), regions, source="inclusion_phantom",
+                  level=0.5)

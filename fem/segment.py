@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,10 +28,16 @@ class Segmentation:
     dropped: tuple[int, ...] = ()
     regions: dict[str, Region] = field(default_factory=dict)
     direction: tuple = IDENTITY
+    threshold_rule: str = "given"   # how the threshold was chosen (e.g. "Otsu")
 
     @property
     def n_voxels(self) -> int:
         return int(np.count_nonzero(self.mask))
+
+    @property
+    def tissue_volume(self) -> float:
+        """The kept tissue's volume, m³."""
+        return self.n_voxels * float(np.prod(self.spacing))
 
 
 def largest_component(mask: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -58,9 +65,76 @@ def warn_implausible_size(volume: Volume, mask: np.ndarray) -> None:
                     volume.source, size, *PLAUSIBLE_SIZE)
 
 
-def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
+def otsu(values: np.ndarray, bins: int = 256) -> float:
+    """Otsu's threshold: the level that maximizes the between-class variance of ``values``.
+
+    >>> x = np.r_[np.zeros(900), np.ones(100)]
+    >>> 0.0 < otsu(x) <= 1.0
+    True
+    """
+    hist, edges = np.histogram(np.asarray(values, dtype=float).ravel(), bins=bins)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    w0 = np.cumsum(hist)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(hist * centres)
+    mu0 = m0 / np.maximum(w0, 1)
+    mu1 = (m0[-1] - m0) / np.maximum(w1, 1)
+    between = w0 * w1 * (mu0 - mu1) ** 2
+    return float(edges[int(np.argmax(between[:-1])) + 1])
+
+
+_FRACTION = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*\*\s*(max|range)\s*$")
+
+
+def threshold_ok(threshold) -> bool:
+    """Whether ``threshold`` is a form :func:`resolve_threshold` understands."""
+    if isinstance(threshold, int | float) and not isinstance(threshold, bool):
+        return bool(np.isfinite(threshold))
+    text = str(threshold).strip()
+    try:
+        return bool(np.isfinite(float(text)))
+    except ValueError:
+        return text == "auto" or bool(_FRACTION.match(text))
+
+
+def resolve_threshold(threshold, density: np.ndarray, volume: Volume) -> tuple[float, str]:
+    """The threshold in the volume's units and how it was chosen.
+
+    ``threshold`` is a number; ``"auto"`` — the level the volume states (a probability map's
+    0.5), else Otsu's method on the filtered density —; or a fraction of the intensity range,
+    ``"0.5*max"`` (of the maximum) or ``"0.3*range"`` (of min … max).
+
+    >>> d = np.linspace(0, 200, 11)
+    >>> resolve_threshold("0.5*max", d, Volume(np.zeros((1, 1, 1))))
+    (100.0, '0.5*max')
+    """
+    if isinstance(threshold, int | float) and not isinstance(threshold, bool):
+        return float(threshold), "given"
+    text = str(threshold).strip()
+    try:
+        return float(text), "given"
+    except ValueError:
+        pass
+    if text == "auto":
+        if volume.level is not None:
+            return float(volume.level), "the volume's own level"
+        return otsu(density), "Otsu"
+    match = _FRACTION.match(text)
+    if not match or not threshold_ok(text):
+        raise VoxmodalError(f"{volume.source}: threshold {threshold!r}: expected a number, "
+                            "'auto', or a fraction such as '0.5*max' or '0.3*range'")
+    f, of = float(match.group(1)), match.group(2)
+    lo, hi = float(density.min()), float(density.max())
+    return (f * hi if of == "max" else lo + f * (hi - lo)), text
+
+
+def segment(volume: Volume, sigma: float = 1.0, threshold="auto",
             keep_largest: bool = True) -> Segmentation:
     """Smooth ``volume`` with a Gaussian of ``sigma`` voxels and keep voxels ``>= threshold``.
+
+    ``threshold``: a number, ``"auto"`` (the volume's stated level, else Otsu) or a fraction
+    of the intensity range (``"0.5*max"``, ``"0.3*range"``); see :func:`resolve_threshold`.
+    The value used and how it was chosen are logged and kept in the result.
 
     >>> v = Volume(np.pad(np.ones((4, 4, 4)), 2), spacing=1e-3)
     >>> segment(v, sigma=0.5).n_voxels
@@ -70,9 +144,10 @@ def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
         raise VoxmodalError(f"{volume.source}: sigma must be >= 0, got {sigma}")
     data = volume.data.astype(np.float32)
     density = ndimage.gaussian_filter(data, sigma) if sigma > 0 else data
-    mask = density >= threshold
+    value, how = resolve_threshold(threshold, density, volume)
+    mask = density >= value
     if not mask.any():
-        raise VoxmodalError(f"{volume.source}: threshold {threshold} leaves no voxel "
+        raise VoxmodalError(f"{volume.source}: threshold {value:.4g} ({how}) leaves no voxel "
                             f"(filtered values lie in [{density.min():.4g}, {density.max():.4g}])")
     dropped: tuple[int, ...] = ()
     if keep_largest:
@@ -81,5 +156,7 @@ def segment(volume: Volume, sigma: float = 1.0, threshold: float = 0.5,
             log.warning("%s: dropped %d disconnected part(s) of %s voxels", volume.source,
                         len(dropped), list(dropped))
     warn_implausible_size(volume, mask)
-    return Segmentation(mask, density, float(threshold), volume.spacing, volume.origin,
-                        dropped, volume.regions, volume.direction)
+    tissue = int(np.count_nonzero(mask)) * float(np.prod(volume.spacing))
+    log.info("%s: threshold %.4g (%s) keeps %.4g cm³", volume.source, value, how, tissue * 1e6)
+    return Segmentation(mask, density, float(value), volume.spacing, volume.origin,
+                        dropped, volume.regions, volume.direction, how)

@@ -65,6 +65,8 @@ class Volume:
     regions: dict[str, Region] = field(default_factory=dict)
     source: str = "<array>"
     direction: tuple = IDENTITY
+    #: the iso-level the volume itself states (a tissue-probability map: 0.5), or None
+    level: float | None = None
 
     def __post_init__(self) -> None:
         data = np.asarray(self.data)

@@ -16,7 +16,8 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--length-unit", "volume.length_unit", "unit of files that do not state theirs"),
           ("--surface-spacing", "volume.surface_spacing", "voxel size to voxelize a surface, m"),
           ("--sigma", "volume.sigma", "Gaussian filter width in voxels"),
-          ("--threshold", "volume.threshold", "segmentation threshold"),
+          ("--threshold", "volume.threshold", "segmentation threshold: a number, auto (the "
+                                              "volume's own level, else Otsu), 0.5*max, …"),
           ("--sizes", "mesh.sizes", "voxel sizes of the levels"),
           ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
           ("--rho", "material.rho", "density, kg/m3"),
@@ -66,7 +67,7 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--interactive", None, "a window with a force slider"), *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default
-SPECIAL = {"--fix": dict(action="append", metavar="SPEC"),
+SPECIAL = {"--fix": dict(action="append", metavar="SPEC"), "--threshold": dict(type=str),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),

@@ -29,6 +29,7 @@ import tomllib
 from fem import VoxmodalError
 from fem.hierarchy import DEFAULT_SIZES
 from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
+from fem.segment import threshold_ok
 from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
 
@@ -64,7 +65,7 @@ SCHEMA: dict = {
         "surface_spacing": (NUM, POSITIVE, None),
         "length_unit": (str, ["m", "mm", "cm", "um"], "mm"),  # files that do not say theirs
         "sigma": (NUM, NON_NEGATIVE, 1.0),
-        "threshold": (NUM, None, 0.5),
+        "threshold": ((str, *NUM), None, "auto"),   # a number, "auto" (Otsu), "0.5*max"
     },
     "regions": "named",   # name → {type = "box"|"sphere"|"plane", ...}
     "mesh": {
@@ -297,6 +298,9 @@ def validate(data: dict) -> dict:
     if not mesh["sizes"]:
         raise VoxmodalError("mesh.sizes = []: give at least one voxel size")
     vol = scene["volume"]
+    if not threshold_ok(vol["threshold"]):
+        raise VoxmodalError(f"volume.threshold = {vol['threshold']!r}: expected a number, "
+                            "'auto' (Otsu) or a fraction such as '0.5*max' or '0.3*range'")
     if isinstance(vol["spacing"], list) and len(vol["spacing"]) not in (1, 3):
         raise VoxmodalError(f"volume.spacing = {vol['spacing']}: expected one number or three")
     if vol["shape"] is not None and len(vol["shape"]) != 3:

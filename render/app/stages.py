@@ -117,7 +117,9 @@ class Runner(ProblemParts):
     def _segmentation(self):
         v = self.spec["volume"]
         seg = fem.segment(self.get("volume"), sigma=v["sigma"], threshold=v["threshold"])
-        return seg, "ran", f"{seg.n_voxels} voxels, dropped {list(seg.dropped)}"
+        return seg, "ran", (f"threshold {seg.threshold:.4g} ({seg.threshold_rule}): "
+                            f"{seg.n_voxels} voxels = {1e6 * seg.tissue_volume:.4g} cm³, "
+                            f"dropped {list(seg.dropped)}")
 
     def _hierarchy(self):
         sizes = self.scene.sizes_needed()

@@ -36,5 +36,32 @@ def test_gaussian_filter_of_a_box_is_separable():
 
 
 def test_threshold_leaving_nothing_is_an_error():
-    with pytest.raises(VoxmodalError, match=r"threshold 2 leaves no voxel"):
+    with pytest.raises(VoxmodalError, match=r"threshold 2 \(given\) leaves no voxel"):
         segment(Volume(np.ones((3, 3, 3))), threshold=2)
+
+
+def test_auto_threshold_finds_the_tissue_of_a_0_255_probability_map():
+    from scipy import ndimage
+
+    n, r = 64, 20.0
+    x = np.indices((n, n, n)) - (n - 1) / 2
+    inside = (x**2).sum(axis=0) <= r**2                       # a ball of 33,510 voxels
+    prob = ndimage.gaussian_filter(inside.astype(float), 2.0)  # a soft, realistic edge
+    img = np.round(255 * prob).astype(np.uint8)                # stored as 0..255
+    true = 4 / 3 * np.pi * r**3
+    auto = segment(Volume(img, spacing=1e-3), sigma=1.0)
+    assert auto.threshold_rule == "Otsu" and 50 < auto.threshold < 205
+    assert abs(auto.n_voxels / true - 1) < 0.03                # within 3% of the tissue
+    naive = segment(Volume(img, spacing=1e-3), sigma=1.0, threshold=0.5)
+    assert naive.n_voxels > 1.3 * true                         # the old default: far too much
+    half = segment(Volume(img, spacing=1e-3), sigma=1.0, threshold="0.5*max")
+    assert abs(half.n_voxels / true - 1) < 0.05 and half.threshold == pytest.approx(
+        0.5 * half.density.max())
+
+
+def test_a_probability_map_keeps_its_own_level():
+    import fem
+
+    seg = segment(fem.anconeus_phantom())
+    assert (seg.threshold, seg.threshold_rule) == (0.5, "the volume's own level")
+    assert seg.n_voxels == 111162                              # Table 1's 1x count unchanged
