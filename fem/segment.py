@@ -29,6 +29,7 @@ class Segmentation:
     regions: dict[str, Region] = field(default_factory=dict)
     direction: tuple = IDENTITY
     threshold_rule: str = "given"   # how the threshold was chosen (e.g. "Otsu")
+    labels: np.ndarray | None = None  # a label map's labels on the body (0 elsewhere)
 
     @property
     def n_voxels(self) -> int:

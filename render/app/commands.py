@@ -22,8 +22,8 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
           ("--rho", "material.rho", "density, kg/m3"),
           ("--fix", None, "held region (repeatable): xmin … zmax[:DEPTH], box:x0,y0,z0,x1,y1,z1,"
-                          " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm) or a region name;"
-                          " default: the volume's origin region"),
+                          " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm), label:N or a "
+                          "region name; default: the volume's origin region"),
           ("--load", None, "loaded region (repeatable), as --fix; default: insertion")]
 DAMPING = [("--alpha", "damping.alpha", "Rayleigh mass coefficient, 1/s"),
            ("--beta", "damping.beta", "Rayleigh stiffness coefficient, s")]
@@ -132,9 +132,16 @@ def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
     if kind == "sphere":
         v = lengths(flag, text, rest, 4)
         return name, {"type": "sphere", "center": v[:3], "radius": v[3]}
+    if kind == "label":
+        try:
+            return name, {"type": "label", "labels": [int(v) for v in rest.split(",")]}
+        except ValueError:
+            raise VoxmodalError(f"{flag} {text!r}: expected label:N[,M…] (integer labels)") \
+                from None
     if rest or not kind.isidentifier():
         raise VoxmodalError(f"{flag} {text!r}: expected xmin…zmax[:DEPTH], box:x0,y0,z0,x1,y1,"
-                            "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um) or a region name")
+                            "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um), label:N or a "
+                            "region name")
     return kind, None
 
 

@@ -53,6 +53,19 @@ class ProblemParts:
     def nodes(self, names, size: int) -> np.ndarray:
         """Nodes of level ``size`` in the named regions (see :meth:`fem.Hierarchy.region_nodes`)."""
         h = self.get("hierarchy")
+        labelled = {n: r for n, r in self.spec["regions"].items() if r["type"] == "label"}
+        if labelled and set(names) & set(labelled):
+            from fem.labels import label_nodes
+
+            seg = self.get("segmentation")
+            if seg.labels is None:
+                raise fem.VoxmodalError(f"regions {sorted(set(names) & set(labelled))} select "
+                                        "by label, but the volume is not a label map "
+                                        "(give [tissues])")
+            found = [label_nodes(h[size], seg.labels, labelled[n]["labels"]) for n in names
+                     if n in labelled]
+            rest = [n for n in names if n not in labelled]
+            return np.unique(np.concatenate([*found, self.nodes(rest, size)]))
         for name in names:
             if name not in h.regions:
                 raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
@@ -62,14 +75,27 @@ class ProblemParts:
             return np.zeros(0, np.int64)
         return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
 
+    def tissue_of_label(self) -> dict[int, int]:
+        """Label → index of its tissue in ``[tissues]`` (scene order)."""
+        return {label: i for i, t in enumerate(self.spec["tissues"].values())
+                for label in t["labels"]}
+
     def material(self, size: int) -> fem.Material:
-        """The material of level ``size`` (per-voxel where regions override it)."""
-        m = self.spec["material"]
-        if not m["regions"]:
+        """The material of level ``size``: the tissues' (by majority per brick) where the
+        volume is a label map, the uniform one else; then per-region overrides."""
+        m, tissues = self.spec["material"], list(self.spec["tissues"].values())
+        if not m["regions"] and not tissues:
             return fem.Material(m["E"], m["nu"], m["rho"])
         h = self.get("hierarchy")
         mesh = h[size]
         values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
+        if tissues:
+            from fem.labels import element_tissue
+
+            which = element_tissue(mesh, self.get("segmentation").labels,
+                                   self.tissue_of_label(), len(tissues))
+            for k in ("E", "nu", "rho"):
+                values[k] = np.array([float(t.get(k, m[k])) for t in tissues])[which]
         centers = mesh.element_centers()
         for entry in m["regions"]:
             if entry["region"] not in h.regions:

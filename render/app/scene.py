@@ -125,7 +125,7 @@ class Scene:
             content = file_digest(vol["source"])
 
         def geometry(size: int) -> list:
-            return [vol, content, spec["regions"], size, spec["mesh"]["strict"],
+            return [vol, content, spec["regions"], spec["tissues"], size, spec["mesh"]["strict"],
                     spec["material"]]
 
         simulate = spec["mesh"]["simulate"]

@@ -20,7 +20,6 @@ fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected a number
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from pathlib import Path
 
@@ -33,7 +32,19 @@ from fem.segment import threshold_ok
 from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
 
-NUM = (int, float)
+from .values import (
+    AT_LEAST_ONE,
+    FRACTION,
+    NON_NEGATIVE,
+    NUM,
+    POISSON,
+    POSITIVE,
+    VOXEL_SIZES,
+    check_scalar,
+    region_entry,
+    tissue_entry,
+)
+
 #: the mode count wherever one is not given (dynamics, playback, a modes analysis)
 DEFAULT_N_MODES = 20
 #: how many modes the "modes" picture draws (and computes, when nothing else needs more)
@@ -44,13 +55,6 @@ BUNDLED = ("anconeus", "inclusion")
 CACHE_DIR = ".voxmodal-cache"
 SCENES_DIR = Path(__file__).parent / "scenes"
 DEFAULT_SCENE = SCENES_DIR / "default.toml"
-
-POSITIVE = ("> 0", lambda v: v > 0)
-NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
-AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
-FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
-POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
-VOXEL_SIZES = ("a power of two ≥ 1", lambda v: v >= 1 and v & (v - 1) == 0)
 
 # key: (type(s), allowed values / (description, predicate) / None, default[, item type]).
 # A dict value is a nested table; "named" is a table of named regions.
@@ -67,7 +71,8 @@ SCHEMA: dict = {
         "sigma": (NUM, NON_NEGATIVE, 1.0),
         "threshold": ((str, *NUM), None, "auto"),   # a number, "auto" (Otsu), "0.5*max"
     },
-    "regions": "named",   # name → {type = "box"|"sphere"|"plane", ...}
+    "regions": "named",   # name → {type = "box"|"sphere"|"plane"|"extreme"|"label", ...}
+    "tissues": "tissues",  # name → {labels = [..], E, nu, rho}: the volume is a label map
     "mesh": {
         "sizes": (list, VOXEL_SIZES, list(DEFAULT_SIZES), int),
         "simulate": (int, VOXEL_SIZES, 4),
@@ -152,11 +157,6 @@ SUB_SCHEMAS = {
                                "interactive": (bool, None, False)},
 }
 
-REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"},
-               "extreme": {"axis", "side"}}
-#: keys a region may add: ``grow`` (select within one voxel edge at every level, as the
-#: phantom's own regions do; default: exactly), ``depth`` (of an extreme layer, m)
-REGION_OPTIONAL = {"grow", "depth"}
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")
 
 
@@ -198,28 +198,6 @@ def setting(scene: dict, name: str) -> dict:
     return {key: spec[2] for key, spec in SUB_SCHEMAS[("analysis", name)].items()}
 
 
-def _type_name(t) -> str:
-    ts = t if isinstance(t, tuple) else (t,)
-    names = {int: "integer", float: "number", str: "string", bool: "true/false",
-             list: "array", dict: "table"}
-    if set(ts) == {int, float}:
-        return "a number"
-    return " or ".join(dict.fromkeys(names[x] for x in ts))
-
-
-def _check_scalar(path: str, value, kinds, allowed) -> None:
-    if isinstance(value, bool) and bool not in kinds:
-        raise VoxmodalError(f"{path} = {value!r}: expected {_type_name(kinds)}")
-    if not isinstance(value, kinds):
-        raise VoxmodalError(f"{path} = {value!r}: expected {_type_name(kinds)}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise VoxmodalError(f"{path} = {value!r}: expected a finite number")
-    if isinstance(allowed, list) and value not in allowed:
-        raise VoxmodalError(f"{path} = {value!r}: allowed values are {allowed}")
-    if isinstance(allowed, tuple) and isinstance(value, NUM) and not allowed[1](value):
-        raise VoxmodalError(f"{path} = {value!r}: must be {allowed[0]}")
-
-
 def _check(path: str, value, spec) -> None:
     kind, allowed = spec[0], spec[1]
     kinds = kind if isinstance(kind, tuple) else (kind,)
@@ -227,12 +205,12 @@ def _check(path: str, value, spec) -> None:
         item = spec[3] if len(spec) > 3 else None
         if item is not None:
             for i, v in enumerate(value):
-                _check_scalar(f"{path}[{i}]", v, item if isinstance(item, tuple) else (item,),
+                check_scalar(f"{path}[{i}]", v, item if isinstance(item, tuple) else (item,),
                               allowed)
         return
     if list in kinds and len(kinds) == 1:
         raise VoxmodalError(f"{path} = {value!r}: expected an array")
-    _check_scalar(path, value, tuple(k for k in kinds if k is not list), allowed)
+    check_scalar(path, value, tuple(k for k in kinds if k is not list), allowed)
 
 
 def _fill(data: dict, schema: dict, prefix: str) -> dict:
@@ -243,11 +221,13 @@ def _fill(data: dict, schema: dict, prefix: str) -> dict:
     out = {}
     for key, spec in schema.items():
         path = f"{prefix}{key}"
-        if spec == "named":
-            regions = data.get(key, {})
-            if not isinstance(regions, dict):
-                raise VoxmodalError(f"{path} = {regions!r}: expected a table of named regions")
-            out[key] = {name: _region(f"{path}.{name}", r) for name, r in regions.items()}
+        if spec in ("named", "tissues"):
+            table = data.get(key, {})
+            if not isinstance(table, dict):
+                raise VoxmodalError(f"{path} = {table!r}: expected a table of named "
+                                    f"{'regions' if spec == 'named' else 'tissues'}")
+            check = region_entry if spec == "named" else tissue_entry
+            out[key] = {name: check(f"{path}.{name}", r) for name, r in table.items()}
         elif isinstance(spec, dict):
             sub = data.get(key, {})
             if not isinstance(sub, dict):
@@ -263,38 +243,18 @@ def _fill(data: dict, schema: dict, prefix: str) -> dict:
     return out
 
 
-def _region(path: str, r) -> dict:
-    if not isinstance(r, dict) or r.get("type") not in REGION_KEYS:
-        raise VoxmodalError(f"{path}: a region needs type = one of {sorted(REGION_KEYS)}")
-    need = REGION_KEYS[r["type"]]
-    optional = {"grow"} | ({"depth"} if r["type"] == "extreme" else set())
-    extra, missing = set(r) - need - optional - {"type"}, need - set(r)
-    if extra or missing:
-        raise VoxmodalError(f"{path}: a {r['type']} region takes {sorted(need)} and optionally "
-                            f"{sorted(optional)} (unknown {sorted(extra)}, missing "
-                            f"{sorted(missing)})")
-    for key in sorted(need | (optional & set(r))):
-        value = r[key]
-        if key == "radius" or key == "depth":
-            _check_scalar(f"{path}.{key}", value, NUM, POSITIVE if key == "radius" else
-                          NON_NEGATIVE)
-        elif key == "grow":
-            _check_scalar(f"{path}.grow", value, (bool,), None)
-        elif key in ("axis", "side"):
-            _check_scalar(f"{path}.{key}", value, (str,),
-                          ["x", "y", "z"] if key == "axis" else ["min", "max"])
-        elif not (isinstance(value, list) and len(value) == 3):
-            raise VoxmodalError(f"{path}.{key} = {value!r}: expected an array of 3 numbers")
-        else:
-            for i, v in enumerate(value):
-                _check_scalar(f"{path}.{key}[{i}]", v, NUM, None)
-    return dict(r)
-
-
 def validate(data: dict) -> dict:
     """The scene with defaults filled in; raises VoxmodalError naming the first problem."""
     scene = _fill(data, SCHEMA, "")
-    mesh, analysis = scene["mesh"], scene["analysis"]
+    _check_geometry(scene)
+    _check_analyses(scene, data)
+    _check_load(scene)
+    return scene
+
+
+def _check_geometry(scene: dict) -> None:
+    """What the volume, the levels, the materials and the pictures say, together."""
+    mesh = scene["mesh"]
     if not mesh["sizes"]:
         raise VoxmodalError("mesh.sizes = []: give at least one voxel size")
     vol = scene["volume"]
@@ -309,6 +269,25 @@ def validate(data: dict) -> dict:
         if mesh[key] not in mesh["sizes"]:
             raise VoxmodalError(f"mesh.{key} = {mesh[key]}: must be one of mesh.sizes "
                                 f"{mesh['sizes']}")
+    for i, entry in enumerate(scene["material"]["regions"]):
+        if "region" not in entry or set(entry) - {"region", "E", "nu", "rho"}:
+            raise VoxmodalError(f"material.regions[{i}] = {entry!r}: expected a table with "
+                                "region and any of E, nu, rho")
+    seen: dict = {}
+    for name, t in scene["tissues"].items():
+        for label in t["labels"]:
+            if label in seen:
+                raise VoxmodalError(f"tissues.{name}.labels: label {label} is already "
+                                    f"tissues.{seen[label]}'s")
+            seen[label] = name
+    if scene["output"]["quantity"] == "von_mises" and mesh["show"] != mesh["simulate"]:
+        raise VoxmodalError("output.quantity = 'von_mises' needs mesh.show equal to "
+                            "mesh.simulate (stresses live on the simulated bricks)")
+
+
+def _check_analyses(scene: dict, data: dict) -> None:
+    """The analyses, the pictures and the solver options."""
+    mesh, analysis = scene["mesh"], scene["analysis"]
     static = analysis["static"]
     if static is not None:
         if not static["forces"]:
@@ -323,13 +302,6 @@ def validate(data: dict) -> dict:
     if bad:
         raise VoxmodalError(f"output.pictures: unknown picture {bad[0]!r} (allowed: "
                             f"{list(PICTURES)})")
-    if scene["output"]["quantity"] == "von_mises" and mesh["show"] != mesh["simulate"]:
-        raise VoxmodalError("output.quantity = 'von_mises' needs mesh.show equal to "
-                            "mesh.simulate (stresses live on the simulated bricks)")
-    for i, entry in enumerate(scene["material"]["regions"]):
-        if "region" not in entry or set(entry) - {"region", "E", "nu", "rho"}:
-            raise VoxmodalError(f"material.regions[{i}] = {entry!r}: expected a table with "
-                                "region and any of E, nu, rho")
     given_modes = (data.get("analysis") or {}).get("modes")
     if isinstance(given_modes, dict) and {"n", "max_freq_hz"} <= set(given_modes):
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
@@ -339,13 +311,17 @@ def validate(data: dict) -> dict:
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
             raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "
                                 "the -modal_ prefix, e.g. eps_ncv)")
-        _check_scalar(f"solver.options.{key}", value, (str, int, float, bool), None)
+        check_scalar(f"solver.options.{key}", value, (str, int, float, bool), None)
+
+
+def _check_load(scene: dict) -> None:
+    """The load's history and direction, and the muscle model's parameters."""
     load = scene["load"]
     fields = {f.name for f in dataclasses.fields(SternMuscle)}
     for key, value in load["muscle"].items():
         if key not in fields:
             raise VoxmodalError(f"unknown key load.muscle.{key} (allowed: {sorted(fields)})")
-        _check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
+        check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
     if load["type"] == "sampled" and (load["times"] is None or load["values"] is None):
         raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
     if load["type"] == "ramp" and not load["t1"] > load["t0"]:
@@ -356,7 +332,6 @@ def validate(data: dict) -> dict:
                             "an array of 3 numbers")
     if isinstance(d, list) and (len(d) != 3 or not any(d)):
         raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
-    return scene
 
 
 def load_scene(path: str | Path) -> dict:

@@ -116,7 +116,12 @@ class Runner(ProblemParts):
 
     def _segmentation(self):
         v = self.spec["volume"]
-        seg = fem.segment(self.get("volume"), sigma=v["sigma"], threshold=v["threshold"])
+        if self.spec["tissues"]:
+            from fem.labels import segment_labels
+
+            seg = segment_labels(self.get("volume"), self.tissue_of_label())
+        else:
+            seg = fem.segment(self.get("volume"), sigma=v["sigma"], threshold=v["threshold"])
         return seg, "ran", (f"threshold {seg.threshold:.4g} ({seg.threshold_rule}): "
                             f"{seg.n_voxels} voxels = {1e6 * seg.tissue_volume:.4g} cm³, "
                             f"dropped {list(seg.dropped)}")
@@ -124,7 +129,8 @@ class Runner(ProblemParts):
     def _hierarchy(self):
         sizes = self.scene.sizes_needed()
         h = fem.build_hierarchy(self.get("segmentation"), sizes, strict=self.spec["mesh"]["strict"])
-        regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()}}
+        regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()
+                                   if r["type"] != "label"}}
         h = dataclasses.replace(h, regions=regions)
         skipped = sorted(set(self.spec["mesh"]["sizes"]) - set(sizes), reverse=True)
         return h, "ran", (f"levels {list(h.sizes)}" +

@@ -1,0 +1,97 @@
+"""The values a scene may hold: numbers with their ranges, and the entries of its named tables
+(``[regions]``, ``[tissues]``), each checked with a message naming the key, the value and what
+is allowed (used by :mod:`render.app.schema`)."""
+
+from __future__ import annotations
+
+import math
+
+from fem import VoxmodalError
+
+NUM = (int, float)
+POSITIVE = ("> 0", lambda v: v > 0)
+NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
+AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
+FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
+POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
+VOXEL_SIZES = ("a power of two ≥ 1", lambda v: v >= 1 and v & (v - 1) == 0)
+
+REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"},
+               "extreme": {"axis", "side"}, "label": {"labels"}}
+#: keys a region may add: ``grow`` (select within one voxel edge at every level, as the
+#: phantom's own regions do; default: exactly), ``depth`` (of an extreme layer, m)
+REGION_OPTIONAL = {"grow", "depth"}
+
+
+def type_name(t) -> str:
+    ts = t if isinstance(t, tuple) else (t,)
+    names = {int: "integer", float: "number", str: "string", bool: "true/false",
+             list: "array", dict: "table"}
+    if set(ts) == {int, float}:
+        return "a number"
+    return " or ".join(dict.fromkeys(names[x] for x in ts))
+
+
+def check_scalar(path: str, value, kinds, allowed) -> None:
+    if isinstance(value, bool) and bool not in kinds:
+        raise VoxmodalError(f"{path} = {value!r}: expected {type_name(kinds)}")
+    if not isinstance(value, kinds):
+        raise VoxmodalError(f"{path} = {value!r}: expected {type_name(kinds)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise VoxmodalError(f"{path} = {value!r}: expected a finite number")
+    if isinstance(allowed, list) and value not in allowed:
+        raise VoxmodalError(f"{path} = {value!r}: allowed values are {allowed}")
+    if isinstance(allowed, tuple) and isinstance(value, NUM) and not allowed[1](value):
+        raise VoxmodalError(f"{path} = {value!r}: must be {allowed[0]}")
+
+
+def region_entry(path: str, r) -> dict:
+    if not isinstance(r, dict) or r.get("type") not in REGION_KEYS:
+        raise VoxmodalError(f"{path}: a region needs type = one of {sorted(REGION_KEYS)}")
+    need = REGION_KEYS[r["type"]]
+    optional = {"grow"} | ({"depth"} if r["type"] == "extreme" else set())
+    extra, missing = set(r) - need - optional - {"type"}, need - set(r)
+    if extra or missing:
+        raise VoxmodalError(f"{path}: a {r['type']} region takes {sorted(need)} and optionally "
+                            f"{sorted(optional)} (unknown {sorted(extra)}, missing "
+                            f"{sorted(missing)})")
+    for key in sorted(need | (optional & set(r))):
+        value = r[key]
+        if key == "radius" or key == "depth":
+            check_scalar(f"{path}.{key}", value, NUM, POSITIVE if key == "radius" else
+                          NON_NEGATIVE)
+        elif key == "grow":
+            check_scalar(f"{path}.grow", value, (bool,), None)
+        elif key == "labels":
+            if not (isinstance(value, list) and value):
+                raise VoxmodalError(f"{path}.labels = {value!r}: expected an array of labels")
+            for i, v in enumerate(value):
+                check_scalar(f"{path}.labels[{i}]", v, (int,), None)
+        elif key in ("axis", "side"):
+            check_scalar(f"{path}.{key}", value, (str,),
+                          ["x", "y", "z"] if key == "axis" else ["min", "max"])
+        elif not (isinstance(value, list) and len(value) == 3):
+            raise VoxmodalError(f"{path}.{key} = {value!r}: expected an array of 3 numbers")
+        else:
+            for i, v in enumerate(value):
+                check_scalar(f"{path}.{key}[{i}]", v, NUM, None)
+    return dict(r)
+
+
+TISSUE_KEYS = {"labels", "E", "nu", "rho"}
+
+
+def tissue_entry(path: str, t) -> dict:
+    if not isinstance(t, dict) or "labels" not in t or set(t) - TISSUE_KEYS:
+        raise VoxmodalError(f"{path} = {t!r}: a tissue takes labels = [...] and any of E, nu, "
+                            "rho")
+    labels = t["labels"]
+    if not (isinstance(labels, list) and labels):
+        raise VoxmodalError(f"{path}.labels = {labels!r}: expected an array of labels")
+    for i, v in enumerate(labels):
+        check_scalar(f"{path}.labels[{i}]", v, (int,), ("≥ 1", lambda x: x >= 1))
+    for key in ("E", "nu", "rho"):
+        if key in t:
+            ranges = {"E": POSITIVE, "nu": POISSON, "rho": POSITIVE}
+            check_scalar(f"{path}.{key}", t[key], NUM, ranges[key])
+    return dict(t)

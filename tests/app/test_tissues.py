@@ -1,0 +1,81 @@
+"""Label maps in scenes: tissues with their own materials, regions by label, majority bricks."""
+
+import logging
+
+import numpy as np
+import pytest
+
+import fem
+from render.app import Scene
+
+
+def labelled_bar(path, spacing=1e-3):
+    lab = np.zeros((22, 6, 6), np.int16)
+    lab[1:11, 1:5, 1:5] = 1        # soft half (muscle)
+    lab[11:21, 1:5, 1:5] = 2       # stiff half (tendon)
+    lab[0, 0, 0] = 7               # a stray label no tissue lists: background
+    fem.write_volume(fem.Volume(lab, spacing=spacing), path)
+    return lab
+
+
+SCENE = {"tissues": {"muscle": {"labels": [1], "E": 1e5}, "tendon": {"labels": [2], "E": 1e7}},
+         "mesh": {"sizes": [1], "simulate": 1, "show": 1},
+         "regions": {"held": {"type": "extreme", "axis": "x", "side": "min"},
+                     "pulled": {"type": "extreme", "axis": "x", "side": "max"}},
+         "boundary": {"fixed": ["held"], "loaded": ["pulled"]},
+         "load": {"direction": [0.0, 0.0, 1.0]},
+         "analysis": {"static": {"forces": [1e-3]}}, "output": {"dir": ""}}
+
+
+def test_two_tissues_match_an_independent_computation(tmp_path, caplog):
+    lab = labelled_bar(tmp_path / "bar.nii")
+    with caplog.at_level(logging.WARNING):
+        res = Scene.from_dict({**SCENE, "volume": {"source": str(tmp_path / "bar.nii")}}).run(
+            cache_dir=None, echo=lambda *_: None)
+    assert "labels [7] are not in any tissue" in caplog.text
+    u = res.static[1]["displacement"][0]
+    # by hand: the same bricks, one material per label, the same clamp and traction
+    mesh = fem.VoxelMesh.from_mask(np.isin(lab, [1, 2]), spacing=1e-3,
+                                   origin=(-5e-4, -5e-4, -5e-4))
+    labels = lab[tuple(mesh.voxel_index.T)]
+    mat = fem.Material(E=np.where(labels == 1, 1e5, 1e7), nu=0.45, rho=1060.0)
+    x = mesh.nodes[:, 0]
+    held, pulled = np.flatnonzero(x == x.min()), np.flatnonzero(x == x.max())
+    bc = fem.attachment_conditions(mesh, held, pulled, 1e-3, (0, 0, 1))
+    ref = fem.solve_static(mesh, mat, bc).displacement
+    np.testing.assert_allclose(mesh.nodes, res.hierarchy[1].nodes, atol=1e-15)
+    np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    soft = fem.solve_static(mesh, fem.Material(E=1e5, nu=0.45, rho=1060.0), bc).displacement
+    assert np.abs(u).max() < 0.9 * np.abs(soft).max()   # the stiff (tip) half does stiffen it
+
+
+def test_coarse_bricks_take_the_majority_tissue(tmp_path):
+    from fem.labels import element_tissue
+
+    lab = np.zeros((8, 4, 4), np.int16)
+    lab[:, :, :] = 1
+    lab[5:, :, :] = 2               # blocks of 2: voxels 4|5 straddle; 4 of 8 would be a tie
+    lab[4, :, :1] = 2               # … so tip one block to tendon by a voxel column
+    seg = fem.labels.segment_labels(fem.Volume(lab), {1: 0, 2: 1})
+    h = fem.build_hierarchy(seg, sizes=(2,))
+    which = element_tissue(h[2], seg.labels, {1: 0, 2: 1}, 2)
+    for e, v in enumerate(h[2].voxel_index):
+        block = lab[2 * v[0]:2 * v[0] + 2, 2 * v[1]:2 * v[1] + 2, 2 * v[2]:2 * v[2] + 2]
+        counts = [(block == 1).sum(), (block == 2).sum()]
+        assert which[e] == int(np.argmax(counts))
+
+
+def test_regions_by_label_and_bad_tissues(tmp_path):
+    labelled_bar(tmp_path / "bar.nii")
+    data = {**SCENE, "volume": {"source": str(tmp_path / "bar.nii")},
+            "regions": {"tendon_end": {"type": "label", "labels": [2]},
+                        "held": {"type": "extreme", "axis": "x", "side": "min"}},
+            "boundary": {"fixed": ["held"], "loaded": ["tendon_end"]}}
+    res = Scene.from_dict(data).run(cache_dir=None, echo=lambda *_: None)
+    assert res.static[1]["displacement"].shape[1] == res.hierarchy[1].n_nodes
+    with pytest.raises(fem.VoxmodalError, match=r"label 2 is already tissues.muscle's"):
+        Scene.from_dict({**data, "tissues": {"muscle": {"labels": [1, 2]},
+                                             "tendon": {"labels": [2]}}})
+    with pytest.raises(fem.VoxmodalError, match=r"label\(s\) \[9\] do not occur"):
+        Scene.from_dict({**data, "tissues": {"muscle": {"labels": [9]}}}).run(
+            cache_dir=None, echo=lambda *_: None)
