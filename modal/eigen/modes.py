@@ -8,6 +8,7 @@ clean-up and one residual and M-orthonormality check (:mod:`modal.eigen.checks`)
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 
@@ -22,6 +23,8 @@ from fem.sparse import submatrix
 from ..basis import ModalBasis
 from .checks import rayleigh_ritz, verify
 from .solvers import Problem, solver_for
+
+log = logging.getLogger(__name__)
 
 #: the solvers' own stopping tolerance, and the residual every returned pair must pass
 DEFAULT_TOL = 1e-10
@@ -158,6 +161,9 @@ def _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift
                 warm_start=initial_space is not None,
                 residual_floor_max=float(floor.max()) if len(floor) else 0.0,
                 n_at_roundoff_floor=int(np.sum(res > check_tol)))
+    log.info("%s: %d modes of %d free DOF in %.2f s (%s iterations), residuals ≤ %.1e",
+             solver.name, len(lam), len(free), meta["total_seconds"],
+             meta.get("iterations", "-"), float(res.max()) if len(res) else 0.0)
     return ModalBasis(omega, vectors, res, int(rigid.sum()), meta)
 
 

@@ -24,7 +24,9 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--fix", None, "held region (repeatable): xmin … zmax[:DEPTH], box:x0,y0,z0,x1,y1,z1,"
                           " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm), label:N or a "
                           "region name; default: the volume's origin region"),
-          ("--load", None, "loaded region (repeatable), as --fix; default: insertion")]
+          ("--load", None, "loaded region (repeatable), as --fix; default: insertion"),
+          ("--tissue", None, "the volume is a label map: NAME=LABEL[,LABEL…][:E[:nu[:rho]]] "
+                             "(repeatable; unlisted labels are background)")]
 DAMPING = [("--alpha", "damping.alpha", "Rayleigh mass coefficient, 1/s"),
            ("--beta", "damping.beta", "Rayleigh stiffness coefficient, s")]
 VIEW = [("--view", "output.view", "camera"),
@@ -67,7 +69,8 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--interactive", None, "a window with a force slider"), *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default
-SPECIAL = {"--fix": dict(action="append", metavar="SPEC"), "--threshold": dict(type=str),
+SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
+           "--fix": dict(action="append", metavar="SPEC"), "--threshold": dict(type=str),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
@@ -98,6 +101,9 @@ def base_scene(args) -> dict:
                          "npz": bool(args.out), "vtu": bool(args.out)},
                  solver={**scene.get("solver", {}), "options": args.petsc})
     put(scene, "mesh.strict", args.strict)
+    for text in args.tissue or []:
+        name, spec = tissue_spec(text)
+        put(scene, f"tissues.{name}", spec)
     for flag, key in (("fix", "fixed"), ("load", "loaded")):
         for i, text in enumerate(getattr(args, flag) or []):
             name, spec = boundary_spec(f"--{flag}", text, f"{flag}_{i + 1}")
@@ -143,6 +149,25 @@ def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
                             "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um), label:N or a "
                             "region name")
     return kind, None
+
+
+def tissue_spec(text: str) -> tuple[str, dict]:
+    """``(name, scene tissue)`` for a --tissue NAME=LABELS[:E[:nu[:rho]]].
+
+    >>> tissue_spec("tendon=2,3:1e9")
+    ('tendon', {'labels': [2, 3], 'E': 1000000000.0})
+    """
+    name, _, rest = text.partition("=")
+    labels, *values = rest.split(":")
+    try:
+        spec = {"labels": [int(v) for v in labels.split(",")]}
+        spec.update({k: float(v) for k, v in zip(("E", "nu", "rho"), values, strict=False)})
+    except ValueError:
+        spec = None
+    if not name.isidentifier() or spec is None or len(values) > 3:
+        raise VoxmodalError(f"--tissue {text!r}: expected NAME=LABEL[,LABEL…][:E[:nu[:rho]]], "
+                            "e.g. tendon=2:1e9")
+    return name, spec
 
 
 def lengths(flag: str, text: str, body: str, count: int) -> list[float]:

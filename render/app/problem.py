@@ -69,8 +69,9 @@ class ProblemParts:
         for name in names:
             if name not in h.regions:
                 raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
-                                        f"volume (defined: {sorted(h.regions)}); name it in "
-                                        "[regions], or hold nothing (--free) for a free body")
+                                        f"volume (defined: {sorted(h.regions)}); give it in "
+                                        "[regions] or as --fix SPEC, or hold nothing (--free) "
+                                        "for a free body")
         if not names:
             return np.zeros(0, np.int64)
         return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
