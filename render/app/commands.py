@@ -22,8 +22,8 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
           ("--rho", "material.rho", "density, kg/m3"),
           ("--fix", None, "held region (repeatable): xmin … zmax[:DEPTH], box:x0,y0,z0,x1,y1,z1,"
-                          " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm), label:N or a "
-                          "region name; default: the volume's origin region"),
+                          " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm), label:N, "
+                          "mask:FILE or a region name; default: the volume's origin region"),
           ("--load", None, "loaded region (repeatable), as --fix; default: insertion"),
           ("--tissue", None, "the volume is a label map: NAME=LABEL[,LABEL…][:E[:nu[:rho]]] "
                              "(repeatable; unlisted labels are background)")]
@@ -138,6 +138,10 @@ def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
     if kind == "sphere":
         v = lengths(flag, text, rest, 4)
         return name, {"type": "sphere", "center": v[:3], "radius": v[3]}
+    if kind == "mask":
+        if not rest:
+            raise VoxmodalError(f"{flag} {text!r}: expected mask:FILE (a volume on the same grid)")
+        return name, {"type": "mask", "file": str(Path(rest).absolute())}
     if kind == "label":
         try:
             return name, {"type": "label", "labels": [int(v) for v in rest.split(",")]}
@@ -146,8 +150,8 @@ def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
                 from None
     if rest or not kind.isidentifier():
         raise VoxmodalError(f"{flag} {text!r}: expected xmin…zmax[:DEPTH], box:x0,y0,z0,x1,y1,"
-                            "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um), label:N or a "
-                            "region name")
+                            "z1, sphere:x,y,z,r (with a unit: m, cm, mm, um), label:N, "
+                            "mask:FILE or a region name")
     return kind, None
 
 

@@ -310,3 +310,27 @@ def write_series(mesh: fem.VoxelMesh, dyn: dict, out: Path) -> Path:
                       field_data={"time_s": float(t)})
         frames.append((float(t), name))
     return fem.vtu.write_pvd(out / "dynamics.pvd", frames)
+
+
+def write_playback(runner, model, surface, times: np.ndarray) -> list[Path]:
+    """play.npz (times, surface points and their displacements, SI) and, with ``vtu``, the
+    frames as a ParaView series (play.pvd over play/frame_<k>.vtp)."""
+    out, files = runner.out, []
+    u = model.simulate(times).displacement                       # (T, n_points, 3)
+    if runner.spec["output"]["npz"]:
+        arrays = finite("play.npz", {"times_s": times, "surface_points_m": surface.points(),
+                                     "displacement_m": u})
+        with atomic_path(out / "play.npz") as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        files.append(out / "play.npz")
+    if runner.spec["output"]["vtu"]:
+        frames = []
+        for k, (t, uk) in enumerate(zip(times, u)):
+            name = f"play/frame_{k:05d}.vtp"
+            poly = surface.polydata(uk)
+            poly.point_data["displacement_m"] = uk
+            with atomic_path(out / name) as tmp:
+                poly.save(str(tmp))
+            frames.append((float(t), name))
+        files.append(fem.vtu.write_pvd(out / "play.pvd", frames))
+    return files

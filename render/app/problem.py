@@ -53,18 +53,11 @@ class ProblemParts:
     def nodes(self, names, size: int) -> np.ndarray:
         """Nodes of level ``size`` in the named regions (see :meth:`fem.Hierarchy.region_nodes`)."""
         h = self.get("hierarchy")
-        labelled = {n: r for n, r in self.spec["regions"].items() if r["type"] == "label"}
-        if labelled and set(names) & set(labelled):
-            from fem.labels import label_nodes
-
-            seg = self.get("segmentation")
-            if seg.labels is None:
-                raise fem.VoxmodalError(f"regions {sorted(set(names) & set(labelled))} select "
-                                        "by label, but the volume is not a label map "
-                                        "(give [tissues])")
-            found = [label_nodes(h[size], seg.labels, labelled[n]["labels"]) for n in names
-                     if n in labelled]
-            rest = [n for n in names if n not in labelled]
+        voxelwise = {n: r for n, r in self.spec["regions"].items()
+                     if r["type"] in ("label", "mask") and n in names}
+        if voxelwise:
+            found = [self.voxel_region_nodes(n, r, size) for n, r in voxelwise.items()]
+            rest = [n for n in names if n not in voxelwise]
             return np.unique(np.concatenate([*found, self.nodes(rest, size)]))
         for name in names:
             if name not in h.regions:
@@ -75,6 +68,23 @@ class ProblemParts:
         if not names:
             return np.zeros(0, np.int64)
         return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))
+
+    def voxel_region_nodes(self, name: str, spec: dict, size: int) -> np.ndarray:
+        """Nodes of the level's bricks that hold a voxel of a label (or of a mask file)."""
+        from fem.labels import label_nodes
+
+        seg = self.get("segmentation")
+        if spec["type"] == "label":
+            if seg.labels is None:
+                raise fem.VoxmodalError(f"regions.{name} selects by label, but the volume is "
+                                        "not a label map (give [tissues] or --tissue)")
+            return label_nodes(self.get("hierarchy")[size], seg.labels, spec["labels"])
+        mask = fem.read_volume(spec["file"]).data
+        if mask.shape != seg.mask.shape:
+            raise fem.VoxmodalError(f"{spec['file']}: a mask of shape {mask.shape} for a "
+                                    f"volume of shape {seg.mask.shape}: it must be on the "
+                                    "volume's grid")
+        return label_nodes(self.get("hierarchy")[size], (mask != 0).astype(np.int8), [1])
 
     def tissue_of_label(self) -> dict[int, int]:
         """Label → index of its tissue in ``[tissues]`` (scene order)."""

@@ -124,9 +124,12 @@ class Scene:
                 raise VoxmodalError(f"{vol['source']}: no such volume file")
             content = file_digest(vol["source"])
 
+        masks = [file_digest(r["file"]) for r in spec["regions"].values()
+                 if r["type"] == "mask" and Path(r["file"]).is_file()]
+
         def geometry(size: int) -> list:
-            return [vol, content, spec["regions"], spec["tissues"], size, spec["mesh"]["strict"],
-                    spec["material"]]
+            return [vol, content, spec["regions"], masks, spec["tissues"], size,
+                    spec["mesh"]["strict"], spec["material"]]
 
         simulate = spec["mesh"]["simulate"]
         b, load, damping = spec["boundary"], spec["load"], spec["damping"]

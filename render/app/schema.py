@@ -354,6 +354,9 @@ def load_scene(path: str | Path) -> dict:
     src = scene["volume"]["source"]
     if src not in BUNDLED and not Path(src).is_absolute():
         scene["volume"]["source"] = str((path.parent / src).resolve())
+    for r in scene["regions"].values():
+        if r["type"] == "mask" and not Path(r["file"]).is_absolute():
+            r["file"] = str((path.parent / r["file"]).resolve())
     out = scene["output"]["dir"]
     bundled = path.resolve().parent == SCENES_DIR.resolve()  # a package folder is no place
     if out and not Path(out).is_absolute() and not bundled:  # for results: the current one

@@ -130,7 +130,7 @@ class Runner(ProblemParts):
         sizes = self.scene.sizes_needed()
         h = fem.build_hierarchy(self.get("segmentation"), sizes, strict=self.spec["mesh"]["strict"])
         regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()
-                                   if r["type"] != "label"}}
+                                   if r["type"] not in ("label", "mask")}}
         h = dataclasses.replace(h, regions=regions)
         skipped = sorted(set(self.spec["mesh"]["sizes"]) - set(sizes), reverse=True)
         return h, "ran", (f"levels {list(h.sizes)}" +
@@ -316,6 +316,10 @@ class Runner(ProblemParts):
         stats = play_offscreen(model, surface, p["dt"] * np.arange(p["frames"]), path, scale,
                                view=self.spec["output"]["view"])
         self.results.outputs.append(path)
+        from .outputs import write_playback
+
+        self.results.outputs += write_playback(self, model, surface,
+                                               p["dt"] * np.arange(p["frames"]))
         value = dict(stats.__dict__, simulated=m["simulate"], shown=m["show"])
         return value, "ran", (
             f"simulated at {m['simulate']}x with {stats.n_modes} modes, shown at {m['show']}x "

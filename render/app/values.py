@@ -17,7 +17,7 @@ POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
 VOXEL_SIZES = ("a power of two ≥ 1", lambda v: v >= 1 and v & (v - 1) == 0)
 
 REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"},
-               "extreme": {"axis", "side"}, "label": {"labels"}}
+               "extreme": {"axis", "side"}, "label": {"labels"}, "mask": {"file"}}
 #: keys a region may add: ``grow`` (select within one voxel edge at every level, as the
 #: phantom's own regions do; default: exactly), ``depth`` (of an extreme layer, m)
 REGION_OPTIONAL = {"grow", "depth"}
@@ -62,6 +62,8 @@ def region_entry(path: str, r) -> dict:
                           NON_NEGATIVE)
         elif key == "grow":
             check_scalar(f"{path}.grow", value, (bool,), None)
+        elif key == "file":
+            check_scalar(f"{path}.file", value, (str,), None)
         elif key == "labels":
             if not (isinstance(value, list) and value):
                 raise VoxmodalError(f"{path}.labels = {value!r}: expected an array of labels")

@@ -79,3 +79,45 @@ def test_regions_by_label_and_bad_tissues(tmp_path):
     with pytest.raises(fem.VoxmodalError, match=r"label\(s\) \[9\] do not occur"):
         Scene.from_dict({**data, "tissues": {"muscle": {"labels": [9]}}}).run(
             cache_dir=None, echo=lambda *_: None)
+
+
+def test_a_mask_file_region_holds_the_voxels_it_marks(tmp_path):
+    from render.app.cli import main
+
+    lab = labelled_bar(tmp_path / "bar.nii")
+    end = np.zeros(lab.shape, np.uint8)
+    end[1:3] = 1                                   # the first two voxel layers
+    fem.write_volume(fem.Volume(end, spacing=1e-3), tmp_path / "end.nii")
+    args = ["modes", str(tmp_path / "bar.nii"), "--tissue", "muscle=1:1e5", "--tissue",
+            "tendon=2:1e7", "--fix", f"mask:{tmp_path / 'end.nii'}", "--sizes", "1", "--lod",
+            "1", "--n-modes", "3", "--no-cache", "--out", str(tmp_path / "out")]
+    assert main(args) == 0
+    import modal
+
+    with np.load(tmp_path / "out" / "modes_1.npz") as data:
+        basis = modal.ModalBasis.from_arrays(data)
+    held = np.all(basis.vectors.reshape(-1, 3, 3) == 0, axis=(1, 2))
+    assert held.sum() == 3 * 5 * 5                  # the nodes of two layers of 4 × 4 bricks
+    wrong = np.zeros((3, 3, 3), np.uint8)
+    fem.write_volume(fem.Volume(wrong), tmp_path / "wrong.nii")
+    args[args.index(f"mask:{tmp_path / 'end.nii'}")] = f"mask:{tmp_path / 'wrong.nii'}"
+    assert main(args) == 2
+
+
+def test_playback_writes_its_frames_for_other_tools(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    import pyvista as pv
+
+    scene = {"mesh": {"sizes": [8], "simulate": 8, "show": 8},
+             "analysis": {"playback": {"frames": 4, "n_modes": 3}},
+             "output": {"dir": str(tmp_path), "vtu": True}}
+    Scene.from_dict(scene).run(cache_dir=None, echo=lambda *_: None)
+    with np.load(tmp_path / "play.npz") as data:
+        assert data["displacement_m"].shape == (4, len(data["surface_points_m"]), 3)
+        np.testing.assert_allclose(data["times_s"], np.arange(4) / 30)
+        last = data["displacement_m"][-1]
+    frames = ET.parse(tmp_path / "play.pvd").getroot().findall("./Collection/DataSet")
+    assert len(frames) == 4
+    poly = pv.read(tmp_path / frames[-1].get("file"))
+    np.testing.assert_allclose(poly.point_data["displacement_m"], last, rtol=1e-6)
