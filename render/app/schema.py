@@ -216,7 +216,8 @@ def _check(path: str, value, spec) -> None:
 def _fill(data: dict, schema: dict, prefix: str) -> dict:
     unknown = sorted(set(data) - set(schema))
     if unknown:
-        raise VoxmodalError(f"unknown key {prefix}{unknown[0]!s} (allowed in "
+        key = unknown[0] if str(unknown[0]).isprintable() else repr(unknown[0])
+        raise VoxmodalError(f"unknown key {prefix}{key} (allowed in "
                             f"[{prefix.rstrip('.') or 'top level'}]: {sorted(schema)})")
     out = {}
     for key, spec in schema.items():
@@ -227,6 +228,10 @@ def _fill(data: dict, schema: dict, prefix: str) -> dict:
                 raise VoxmodalError(f"{path} = {table!r}: expected a table of named "
                                     f"{'regions' if spec == 'named' else 'tissues'}")
             check = region_entry if spec == "named" else tissue_entry
+            for name in table:
+                if not (isinstance(name, str) and name.isidentifier()):
+                    raise VoxmodalError(f"{path}: {name!r} is not a usable name (letters, "
+                                        "digits and _, not starting with a digit)")
             out[key] = {name: check(f"{path}.{name}", r) for name, r in table.items()}
         elif isinstance(spec, dict):
             sub = data.get(key, {})
