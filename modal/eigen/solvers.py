@@ -179,7 +179,7 @@ def solver_for(method) -> object:
                             f"{sorted(SOLVERS)} or a solver object)") from None
 
 
-def describe(meta: dict) -> str:
+def describe_solver(meta: dict) -> str:
     """One line naming the solver that ran, from a basis's ``meta``."""
     ranks = f" on {meta['ranks']} MPI ranks" if meta.get("ranks", 1) > 1 else ""
     if "eps_type" in meta:

@@ -14,7 +14,7 @@ import fem
 from fem.atomic import atomic_path
 from fem.cache import write_arrays
 from fem.static import STRAIN_WARNING
-from modal.eigen.solvers import describe
+from modal.eigen.solvers import describe_solver
 
 from .schema import PICTURE_MODES, setting
 from .table import format_table, progress_bar
@@ -197,7 +197,7 @@ def reports(runner) -> list[Path]:
         b = values["modes"]
         summary["modes"] = {"size": size, "freq_hz": b.freq_hz.tolist(),
                             "residuals": b.residuals.tolist(), "n_rigid": b.n_rigid,
-                            "solver": describe(b.meta)}
+                            "solver": describe_solver(b.meta)}
         lines.append(modes_table(b))
     if "dynamics" in values:
         u = values["dynamics"]["displacement"]

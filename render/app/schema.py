@@ -325,7 +325,8 @@ def _check_load(scene: dict) -> None:
     fields = {f.name for f in dataclasses.fields(SternMuscle)}
     for key, value in load["muscle"].items():
         if key not in fields:
-            raise VoxmodalError(f"unknown key load.muscle.{key} (allowed: {sorted(fields)})")
+            shown = key if str(key).isprintable() else repr(key)
+            raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
         check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
     if load["type"] == "sampled" and (load["times"] is None or load["values"] is None):
         raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")

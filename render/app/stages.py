@@ -15,7 +15,7 @@ import fem
 import modal
 from fem.atomic import remove_stale_temporaries
 from fem.cache import ArrayCache
-from modal.eigen.solvers import describe
+from modal.eigen.solvers import describe_solver
 
 from .problem import ProblemParts, region
 from .results import (
@@ -228,8 +228,9 @@ class Runner(ProblemParts):
                                              coordinates=mesh.nodes,
                                              progress=lambda k: bar.update(k - bar.n))
             free = "" if len(fixed) else " (free body: nothing held)"
+            solver_line = describe_solver(basis.meta)
             return basis, (f"{basis.n_modes} modes up to {basis.freq_hz[-1]:.4g} Hz{free}, "
-                           f"max residual {basis.residuals.max():.1e}; {describe(basis.meta)}")
+                           f"max residual {basis.residuals.max():.1e}; {solver_line}")
 
         return self.cached("modes", compute, lambda b: b.arrays(), modal.ModalBasis.from_arrays)
 
