@@ -328,10 +328,17 @@ def _check_load(scene: dict) -> None:
             shown = key if str(key).isprintable() else repr(key)
             raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
         check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
-    if load["type"] == "sampled" and (load["times"] is None or load["values"] is None):
-        raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
-    if load["type"] == "ramp" and not load["t1"] > load["t0"]:
-        raise VoxmodalError(f"load.t1 = {load['t1']}: a ramp needs t1 > t0 = {load['t0']}")
+    if load["type"] == "sampled":
+        times, values = load["times"], load["values"]
+        if times is None or values is None:
+            raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
+        if len(times) < 2 or len(times) != len(values) or any(
+                b <= a for a, b in zip(times, times[1:])):
+            raise VoxmodalError(f"load.times = {times}, load.values = {values}: a sampled "
+                                "load needs ≥ 2 strictly increasing times, one value each")
+    if load["type"] in ("ramp", "stern") and not load["t1"] > load["t0"]:
+        raise VoxmodalError(f"load.t1 = {load['t1']}: a {load['type']} load needs t1 > t0 = "
+                            f"{load['t0']}")
     d = load["direction"]
     if isinstance(d, str) and d != "line_of_action":
         raise VoxmodalError(f"load.direction = {d!r}: allowed values are 'line_of_action' or "
