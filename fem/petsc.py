@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from contextlib import contextmanager
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -108,7 +109,9 @@ def option_used(name: str) -> bool:
     return err != 0 or bool(used.value)  # if PETSc cannot tell, do not accuse the option
 
 
+@lru_cache(maxsize=1)
 def _libpetsc():
+    """The loaded PETSc library (opened once), for the calls petsc4py does not wrap."""
     import ctypes
 
     PETSc, _ = petsc_modules()

@@ -262,9 +262,7 @@ def write_npz(runner) -> list[Path]:
         arrays["dynamics_times_s"] = values["dynamics"]["times"]
         arrays["dynamics_displacement_m"] = values["dynamics"]["displacement"]
     if arrays:
-        with atomic_path(out / "results.npz") as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **finite("results.npz", arrays))
-        files.append(out / "results.npz")
+        files.append(save_npz(out / "results.npz", arrays))
     return files
 
 
@@ -303,13 +301,29 @@ MODE_NORMALIZATION = "mass-normalized: phi^T M phi = 1 (phi in m/sqrt(kg))"
 
 def write_series(mesh: fem.VoxelMesh, dyn: dict, out: Path) -> Path:
     """dynamics.pvd over dynamics/frame_<k>.vtu: the displacement history for ParaView."""
-    frames = []
-    for k, (t, u) in enumerate(zip(dyn["times"], dyn["displacement"])):
-        name = f"dynamics/frame_{k:05d}.vtu"
-        fem.write_vtu(mesh, out / name, point_data=finite(name, {"displacement_m": u}),
-                      field_data={"time_s": float(t)})
-        frames.append((float(t), name))
-    return fem.vtu.write_pvd(out / "dynamics.pvd", frames)
+    def frame(path: Path, t: float, u: np.ndarray) -> None:
+        fem.write_vtu(mesh, path, point_data=finite(path.name, {"displacement_m": u}),
+                      field_data={"time_s": t})
+
+    return time_series(out, "dynamics", ".vtu", dyn["times"], dyn["displacement"], frame)
+
+
+def time_series(out: Path, stem: str, suffix: str, times, frames, write_frame) -> Path:
+    """``<stem>.pvd`` over ``<stem>/frame_<k><suffix>``, each written by
+    ``write_frame(path, time, frame)`` (atomically)."""
+    entries = []
+    for k, (t, u) in enumerate(zip(times, frames)):
+        name = f"{stem}/frame_{k:05d}{suffix}"
+        write_frame(out / name, float(t), u)
+        entries.append((float(t), name))
+    return fem.vtu.write_pvd(out / f"{stem}.pvd", entries)
+
+
+def save_npz(path: Path, arrays: dict) -> Path:
+    """``arrays`` as ``.npz``, atomically, refusing any NaN or inf."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **finite(path.name, arrays))
+    return path
 
 
 def write_playback(runner, model, surface, times: np.ndarray) -> list[Path]:
@@ -318,19 +332,14 @@ def write_playback(runner, model, surface, times: np.ndarray) -> list[Path]:
     out, files = runner.out, []
     u = model.simulate(times).displacement                       # (T, n_points, 3)
     if runner.spec["output"]["npz"]:
-        arrays = finite("play.npz", {"times_s": times, "surface_points_m": surface.points(),
-                                     "displacement_m": u})
-        with atomic_path(out / "play.npz") as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-        files.append(out / "play.npz")
+        files.append(save_npz(out / "play.npz", {"times_s": times, "displacement_m": u,
+                                                 "surface_points_m": surface.points()}))
     if runner.spec["output"]["vtu"]:
-        frames = []
-        for k, (t, uk) in enumerate(zip(times, u)):
-            name = f"play/frame_{k:05d}.vtp"
+        def frame(path: Path, t: float, uk: np.ndarray) -> None:
             poly = surface.polydata(uk)
             poly.point_data["displacement_m"] = uk
-            with atomic_path(out / name) as tmp:
+            with atomic_path(path) as tmp:
                 poly.save(str(tmp))
-            frames.append((float(t), name))
-        files.append(fem.vtu.write_pvd(out / "play.pvd", frames))
+
+        files.append(time_series(out, "play", ".vtp", times, u, frame))
     return files

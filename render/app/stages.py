@@ -349,8 +349,9 @@ class Runner(ProblemParts):
                 self.results.values[name] = self.get(name)
             else:
                 self.record(name, "skipped", WHY_NOT[name])
-        if self.spec["analysis"]["mesh"] is not None or (self.out and self.spec["output"]["vtu"]):
-            self.get("hierarchy")  # the level table and the VTU files draw on it
+        o = self.spec["output"]
+        if self.spec["analysis"]["mesh"] is not None or (self.out and (o["vtu"] or o["npz"])):
+            self.get("hierarchy")  # the level table, VTUs and results.npz's coordinates
         for name in STAGES[:4]:
             if not any(key[0] == name for key in self.memo):
                 why = ("each rank assembled its own rows in the distributed solves"
