@@ -93,7 +93,13 @@ class ProblemParts:
 
     def material(self, size: int) -> fem.Material:
         """The material of level ``size``: the tissues' (by majority per brick) where the
-        volume is a label map, the uniform one else; then per-region overrides."""
+        volume is a label map, the uniform one else; then per-region overrides (built once
+        per level: the static, modal, reference and output stages all ask)."""
+        if ("material", size) not in self.memo:
+            self.memo[("material", size)] = self._build_material(size)
+        return self.memo[("material", size)]
+
+    def _build_material(self, size: int) -> fem.Material:
         m, tissues = self.spec["material"], list(self.spec["tissues"].values())
         if not m["regions"] and not tissues:
             return fem.Material(m["E"], m["nu"], m["rho"])
