@@ -4,8 +4,9 @@
 VENV      := .venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.voxmodal-installed
+# xvfb and chromium: the live window's and the live page's tests open them for real
 SYS_PKGS  := python3-petsc4py python3-slepc4py python3-venv libopenblas0-pthread openmpi-bin \
-             libgl1 libxrender1 libosmesa6
+             libgl1 libxrender1 libosmesa6 xvfb chromium
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PETSC_DIR := /usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real
 SLEPC_DIR := /usr/lib/slepcdir/slepc3.18/x86_64-linux-gnu-real

@@ -31,14 +31,16 @@ from .draw import (
     volume_render,
     wireframe_lods,
 )
-from .playback import PlaybackStats, play_interactive, play_offscreen, playback_model
+from .live import Controls, LiveModel, LiveSession, LodPolicy
+from .playback import PlaybackStats, play_offscreen, playback_model
 from .plots import plot_error_vs_time
 from .resample import resample_deformed
 from .surface import Surface
 
 __all__ = [
-    "PlaybackStats", "Surface", "add_deformed_surface", "add_points", "add_wireframe",
-    "animate", "auto_scale", "deformed_panels", "frame_camera", "make_plotter", "mode_grid",
-    "play_interactive", "play_offscreen", "playback_model", "plot_error_vs_time",
-    "resample_deformed", "screenshot", "volume_render", "wireframe_lods",
+    "Controls", "LiveModel", "LiveSession", "LodPolicy", "PlaybackStats", "Surface",
+    "add_deformed_surface", "add_points", "add_wireframe", "animate", "auto_scale",
+    "deformed_panels", "frame_camera", "make_plotter", "mode_grid", "play_offscreen",
+    "playback_model", "plot_error_vs_time", "resample_deformed", "screenshot", "volume_render",
+    "wireframe_lods",
 ]

@@ -3,6 +3,7 @@ mode grids, and animations with a fixed camera. pyvista is imported lazily (rend
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Sequence
 
@@ -17,7 +18,8 @@ BACKGROUND = "white"
 FIXED_COLOR, LOADED_COLOR = "blue", "gold"  # the paper's blue (fixed) and yellow (loaded)
 
 
-def make_plotter(shape=(1, 1), window_size=(800, 600), off_screen: bool | None = None):
+def make_plotter(shape=(1, 1), window_size=(800, 600), off_screen: bool | None = None,
+                 multi_samples: int | None = None):
     """A pyvista ``Plotter`` on a white background, off-screen when there is no display.
 
     Parameters
@@ -25,11 +27,17 @@ def make_plotter(shape=(1, 1), window_size=(800, 600), off_screen: bool | None =
     shape : (rows, columns) of subplots
     window_size : (width, height) in pixels
     off_screen : force off-screen (True) or a window (False); default: by the display
+    multi_samples : MSAA samples (default pyvista's theme: 4; live views use 0, since in
+        software rendering 4 samples cost ~2.5× the draw)
     """
     pv = pyvista(off_screen)
+    extra = {}
+    if multi_samples is not None:
+        extra["theme"] = copy.deepcopy(pv.global_theme)
+        extra["theme"].multi_samples = multi_samples
     plotter = pv.Plotter(shape=shape, window_size=window_size,
                          off_screen=pv.OFF_SCREEN if off_screen is None else off_screen,
-                         border=False)
+                         border=False, **extra)
     plotter.set_background(BACKGROUND)
     return plotter
 

@@ -119,33 +119,3 @@ def render_rate(surface: Surface, frames: np.ndarray, scale: float = 1.0,
     rate = len(frames) / (time.perf_counter() - t0)
     plotter.close()
     return rate
-
-
-def play_interactive(model: modal.ModalModel, surface: Surface, dt: float, scale: float,
-                     max_force: float, view: str = "iso") -> None:  # pragma: no cover - display
-    """A window with a force slider; the modal stepper runs on a timer, showing fps."""
-    from . import draw
-
-    plotter = draw.make_plotter(off_screen=False)
-    _, poly = draw.add_deformed_surface(plotter, surface, None, np.zeros(surface.n_points),
-                                         clim=(0, 1), show_outline=True)
-    draw.frame_camera(plotter, poly.bounds, view)
-    stepper = model.stepper(dt)
-    state = {"force": 0.0, "last": time.perf_counter(), "fps": 0.0}
-    text = plotter.add_text("", font_size=10, color="black")
-    plotter.add_slider_widget(lambda v: state.update(force=v), (0.0, max_force), value=0.0,
-                              title="force (N)")
-
-    def tick(_step):
-        u = stepper.step([state["force"]])
-        poly.points = surface.points(u, scale)
-        mag = np.linalg.norm(u, axis=1)
-        poly.point_data["|u| (m)"] = mag / (mag.max() or 1.0)
-        now = time.perf_counter()
-        state["fps"] = 0.9 * state["fps"] + 0.1 / max(now - state["last"], 1e-6)
-        state["last"] = now
-        text.SetInput(f"{state['fps']:.0f} fps")
-        plotter.render()
-
-    plotter.add_timer_event(max_steps=10**9, duration=int(1000 * dt), callback=tick)
-    plotter.show()

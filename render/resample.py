@@ -37,13 +37,16 @@ def lattice_field(mesh: VoxelMesh, displacement: np.ndarray) -> np.ndarray:
 
 def resample_deformed(density: np.ndarray, mesh: VoxelMesh, displacement: np.ndarray,
                       iterations: int = 4, pad: int = 4):
-    """Deformed ``density`` (defined on the voxel centres of ``mesh``'s grid) on a regular grid.
+    """Deformed ``density`` (defined on the voxel centres of the finest grid) on a regular grid.
 
-    Returns ``(image, origin, seconds)``; the grid has the mesh's spacing and covers the
-    deformed body plus ``pad`` voxels. ``mesh`` must be the finest level (voxel size 1).
+    Returns ``(image, origin, seconds)``; the grid has ``mesh``'s spacing and covers the
+    deformed body plus ``pad`` voxels. ``mesh`` is any level of the hierarchy (a coarser one
+    gives a coarser, cheaper image: the live view's volume style); ``displacement`` is per node
+    of ``mesh``.
     """
     t0 = time.perf_counter()
     h = np.asarray(mesh.h)
+    fine = h / mesh.voxel_size   # the density's voxel
     # work in the grid's own axes (a rotated grid's picture is drawn in its frame)
     corner = np.zeros(3) if not mesh.axis_aligned else np.asarray(mesh.corner)
     u = mesh.to_grid(np.asarray(displacement).reshape(-1, 3))
@@ -62,8 +65,8 @@ def resample_deformed(density: np.ndarray, mesh: VoxelMesh, displacement: np.nda
         ux = np.stack([ndimage.map_coordinates(field[a], idx, order=1, mode="nearest")
                        for a in range(3)])
         x = y - ux
-    # density[i] sits at the centre of voxel i: corner + (i + ½) h
-    idx = (x - corner[:, None, None, None]) / h[:, None, None, None] - 0.5
+    # density[i] sits at the centre of fine voxel i: corner + (i + ½) h_fine
+    idx = (x - corner[:, None, None, None]) / fine[:, None, None, None] - 0.5
     image = ndimage.map_coordinates(density.astype(np.float32), idx, order=1, mode="constant",
                                     cval=0.0)
     return image, origin, time.perf_counter() - t0

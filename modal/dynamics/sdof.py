@@ -14,21 +14,21 @@ from scipy.linalg import expm
 
 
 def exact_step_matrices(omega: np.ndarray, c: np.ndarray, dt: float):
-    """Per mode: A (k, 2, 2) and B (k, 2, 2) with z⁺ = A z + B @ (p_n, p_{n+1})."""
-    k = len(omega)
-    A = np.empty((k, 2, 2))
-    B = np.empty((k, 2, 2))
-    for i in range(k):
-        G = np.zeros((4, 4))
-        G[0, 1] = 1.0
-        G[1, 0], G[1, 1], G[1, 2] = -omega[i] ** 2, -c[i], 1.0
-        G[2, 3] = 1.0
-        E = expm(G * dt)
-        A[i] = E[:2, :2]
-        # p(t) = p_n + r (t − t_n), r = (p_{n+1} − p_n)/dt
-        Bp, Br = E[:2, 2], E[:2, 3]
-        B[i, :, 0] = Bp - Br / dt
-        B[i, :, 1] = Br / dt
+    """Per mode: A (k, 2, 2) and B (k, 2, 2) with z⁺ = A z + B @ (p_n, p_{n+1}).
+
+    One batched 4×4 matrix exponential for all modes (cheap enough to redo every frame when
+    the step follows the wall clock).
+    """
+    omega, c = np.asarray(omega, float), np.asarray(c, float)
+    G = np.zeros((len(omega), 4, 4))
+    G[:, 0, 1] = 1.0
+    G[:, 1, 0], G[:, 1, 1], G[:, 1, 2] = -omega**2, -c, 1.0
+    G[:, 2, 3] = 1.0
+    E = expm(G * dt)
+    A = np.ascontiguousarray(E[:, :2, :2])
+    # p(t) = p_n + r (t − t_n), r = (p_{n+1} − p_n)/dt
+    Bp, Br = E[:, :2, 2], E[:, :2, 3]
+    B = np.stack([Bp - Br / dt, Br / dt], axis=-1)
     return A, B
 
 

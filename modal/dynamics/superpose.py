@@ -139,11 +139,14 @@ class ModalStepper:
 
     The load is linear between the previous and the current amplitudes (the exact integrator's
     assumption), so streaming the same samples reproduces :meth:`ModalModel.simulate`.
+    :meth:`advance` takes a step of any length (a live view steps by the wall clock's elapsed
+    time) without reconstructing; ``q`` and ``v`` are the modal state.
     """
 
     def __init__(self, model: ModalModel, dt: float, initial_amplitudes=None):
         self.model = model
-        self.A, self.B = exact_step_matrices(model.basis.omega, model.c, dt)
+        self.dt = float(dt)
+        self.A, self.B = exact_step_matrices(model.basis.omega, model.c, self.dt)
         self.reset(initial_amplitudes)
 
     def reset(self, initial_amplitudes=None) -> None:
@@ -155,11 +158,20 @@ class ModalStepper:
         self.amp_prev = np.atleast_1d(np.asarray(amps, float))
         self.p_prev = self.model.modal_patterns @ self.amp_prev
 
-    def step(self, amplitudes) -> np.ndarray:
+    def advance(self, amplitudes, dt: float | None = None) -> None:
+        """One exact step of length ``dt`` (default the stepper's) to load ``amplitudes``."""
+        if dt is not None and dt != self.dt:
+            if not dt > 0:
+                raise VoxmodalError(f"step length {dt!r}: must be > 0")
+            self.dt = float(dt)
+            self.A, self.B = exact_step_matrices(self.model.basis.omega, self.model.c, self.dt)
         amps = np.atleast_1d(np.asarray(amplitudes, float))
         p = self.model.modal_patterns @ amps
         A, B = self.A, self.B
         q = A[:, 0, 0] * self.q + A[:, 0, 1] * self.v + B[:, 0, 0] * self.p_prev + B[:, 0, 1] * p
         v = A[:, 1, 0] * self.q + A[:, 1, 1] * self.v + B[:, 1, 0] * self.p_prev + B[:, 1, 1] * p
         self.q, self.v, self.p_prev, self.amp_prev = q, v, p, amps
-        return self.model.reconstruct(q[None], amps[None])[0]
+
+    def step(self, amplitudes) -> np.ndarray:
+        self.advance(amplitudes)
+        return self.model.reconstruct(self.q[None], self.amp_prev[None])[0]

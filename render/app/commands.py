@@ -66,7 +66,12 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--dt", "analysis.playback.dt", "frame step, s"),
         ("--frames", "analysis.playback.frames", "frames"),
         ("--format", "output.movie", "movie format"),
-        ("--interactive", None, "a window with a force slider"), *DAMPING, *VIEW]),
+        ("--interactive", None, "a live window: Stern muscle sliders, real time"),
+        ("--web", None, "the live view as a page on localhost (open the printed address)"),
+        ("--port", "analysis.playback.port", "port of --web"),
+        ("--budget-ms", "analysis.playback.budget_ms", "frame budget of the live views: a "
+                                                       "slower frame shows a coarser surface"),
+        *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default
 SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
@@ -74,6 +79,7 @@ SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
+           "--web": dict(action="store_true"),
            "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
                           choices=[p for p in PICTURES if p != "movie"])}
 
@@ -226,7 +232,10 @@ def play_scene(scene: dict, args) -> None:
     # a raised cosine from 0 to the peak force: force/2 · (1 − cos 2πft)
     scene["load"].update(type="sinusoid", magnitude=args.force / 2, offset=args.force / 2,
                          phase_deg=-90.0)
-    scene["analysis"]["playback"]["interactive"] = args.interactive
+    if args.interactive and args.web:
+        raise VoxmodalError("--interactive and --web: give one (a window or a page)")
+    scene["analysis"]["playback"]["live"] = ("window" if args.interactive else
+                                             "web" if args.web else "off")
     scene["output"].update(npz=False, vtu=False)
 
 

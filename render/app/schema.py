@@ -31,6 +31,7 @@ from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
 from fem.segment import threshold_ok
 from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
+from render.live import FRAME_BUDGET_S
 
 from .values import (
     AT_LEAST_ONE,
@@ -117,7 +118,7 @@ SCHEMA: dict = {
         "dynamics": (dict, None, None),     # {duration, dt, n_modes, static_correction}
         "reference": (dict, None, None),    # {method = "newmark" | "paper" | "central"}
         "compare": (dict, None, None),      # {modes = [5, 10, 20]}
-        "playback": (dict, None, None),     # {frames = 90, n_modes = 20, dt = 1/30}
+        "playback": (dict, None, None),     # {frames = 90, n_modes = 20, live = "window"}
     },
     "solver": {
         "options": (dict, None, {}),        # SLEPc/PETSc options without the -modal_ prefix
@@ -154,7 +155,11 @@ SUB_SCHEMAS = {
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),
-                               "interactive": (bool, None, False)},
+                               # live: a window (pyvista) or a page on localhost (trame)
+                               "live": (str, ["off", "window", "web"], "off"),
+                               "port": (int, ("1024–65535", lambda v: 1024 <= v <= 65535),
+                                        8080),
+                               "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S)},
 }
 
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")

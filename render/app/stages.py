@@ -57,12 +57,10 @@ class Runner(ProblemParts):
         self._child_seconds: list[float] = []
         self.keys = scene.keys()
         playback = self.spec["analysis"]["playback"]
-        if playback and playback["interactive"]:
-            from render.backend import has_display
+        if playback and playback["live"] != "off":
+            from .live import check_live
 
-            if not has_display():
-                raise fem.VoxmodalError("analysis.playback.interactive needs a display; "
-                                        "without one, playback writes a movie")
+            check_live(playback)
 
     # -- bookkeeping ------------------------------------------------------------------------
     def record(self, name, status, detail="", seconds=0.0):
@@ -298,9 +296,13 @@ class Runner(ProblemParts):
                                                    "reference"
 
     def _playback(self):
-        from render.playback import play_interactive, play_offscreen, playback_model
+        from render.playback import play_offscreen, playback_model
 
         p = self.spec["analysis"]["playback"]
+        if p["live"] != "off":
+            from .live import run_live
+
+            return run_live(self)
         d = self.spec["damping"]
         m = self.spec["mesh"]
         h = self.get("hierarchy")
@@ -308,9 +310,6 @@ class Runner(ProblemParts):
         model, surface = playback_model(h, m["simulate"], m["show"], basis, self.excitation(),
                                         d["alpha"], d["beta"])
         scale = self.spec["output"]["scale"] or 1.0
-        if p["interactive"]:  # pragma: no cover - needs a display
-            play_interactive(model, surface, p["dt"], scale, 2 * self.spec["load"]["magnitude"])
-            return {}, "ran", "interactive window closed"
         if self.out is None:
             raise fem.VoxmodalError("playback writes a movie: give an output directory")
         path = self.out / f"play.{self.spec['output']['movie']}"

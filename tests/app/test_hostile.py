@@ -97,6 +97,9 @@ BAD_SCENES = [
     ({"analysis": {"compare": {"modes": [0, 5]}}}, r"compare.modes\[0\] = 0: must be ≥ 1"),
     ({"analysis": {"playback": {"frames": 0}}}, r"playback.frames = 0: must be ≥ 2"),
     ({"analysis": {"playback": {"dt": -0.1}}}, r"playback.dt = -0.1: must be > 0"),
+    ({"analysis": {"playback": {"live": "vr"}}}, r"playback.live = 'vr': allowed values"),
+    ({"analysis": {"playback": {"port": 80}}}, r"playback.port = 80: must be 1024–65535"),
+    ({"analysis": {"playback": {"budget_ms": 0}}}, r"playback.budget_ms = 0: must be > 0"),
     ({"analysis": {"spectrum": {}}}, r"unknown key analysis.spectrum"),
     ({"solver": {"method": "magic"}}, r"solver.method = 'magic': allowed values"),
     ({"solver": {"backend": "slepc"}}, r"unknown key solver.backend"),
@@ -212,6 +215,14 @@ CLI_CASES = [
     (["compare", "--sizes", "16", "--lod", "16", "--modes", "0"], r"compare.modes\[0\] = 0"),
     (["play", "--sizes", "16", "--simulate", "16", "--show", "16", "--frames", "1"],
      r"playback.frames = 1: must be ≥ 2"),
+    (["play", "--sizes", "16", "--simulate", "16", "--show", "16", "--interactive", "--web"],
+     r"--interactive and --web: give one"),
+    (["play", "--sizes", "16", "--simulate", "16", "--show", "16", "--interactive"],
+     r"live = 'window' needs a display; without one, use 'web'"),
+    (["play", "--sizes", "16", "--simulate", "16", "--show", "16", "--web", "--port", "99"],
+     r"playback.port = 99: must be 1024–65535"),
+    (["play", "--sizes", "16", "--simulate", "16", "--show", "16", "--budget-ms", "-1"],
+     r"playback.budget_ms = -1.0: must be > 0"),
     (["render", "--sizes", "16", "8", "--simulate", "16", "--show", "8", "--quantity",
       "von_mises"], r"von_mises' needs mesh.show equal to mesh.simulate"),
     (["run", "{broken.toml}"], r"broken.toml: not valid TOML"),
@@ -238,6 +249,22 @@ def test_the_command_line_gives_one_line_and_leaves_nothing(tmp_path, capsys, ar
     assert re.search(message, err[0]), err[0]
     left = {p for p in set(tmp_path.rglob("*")) - before if p.is_file()}
     assert not left, left          # no partial, temporary or half-made output
+
+
+def test_a_live_page_on_a_taken_port_is_refused_before_any_work(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        if port < 1024:
+            pytest.skip("the system gave a privileged port")
+        assert main(["play", "--web", "--port", str(port), "--sizes", "16", "--simulate", "16",
+                     "--show", "16", "--cache-dir", str(tmp_path / "cache")]) == 2
+    err = capsys.readouterr()
+    assert f"analysis.playback.port = {port}: not free on localhost" in err.err
+    assert "[    ran]" not in err.out          # refused before the volume was read
 
 
 # -- caches and output folders ---------------------------------------------------------------

@@ -232,3 +232,24 @@ def test_central_difference_guard_uses_the_damped_limit(bar):
         modal.integrate_direct(system, exc, 1.05 * limit, 4000, "central",
                                omega_max=0.9 * true_max)  # a bound too low lets it through
 
+
+
+def test_stepper_steps_of_any_length_stay_exact(bar):
+    """The live view steps by the wall clock: irregular steps, load linear in time, must land
+    on the uniform simulation's state (the exact integrator has no step-size error)."""
+    mesh, K, M, fixed, load, basis = bar
+    exc = modal.Excitation(load, (modal.Ramp(2.0, 0.0, 1.0),))   # linear on [0, 0.3]
+    times = 1e-3 * np.arange(301)
+    model = modal.ModalModel(basis.truncated(8), exc, 1.0, 1e-4)
+    uniform = model.simulate(times).displacement[-1]
+    steps = np.random.default_rng(3).uniform(0.2, 1.8, 40)
+    steps *= 0.3 / steps.sum()
+    stepper = model.stepper(1e-3)
+    t = 0.0
+    for dt in steps:
+        t += dt
+        stepper.advance(exc.amplitudes(np.array([t]))[0], dt)
+    live = model.reconstruct(stepper.q[None])[0]
+    np.testing.assert_allclose(live, uniform, atol=1e-9 * np.abs(uniform).max())
+    with pytest.raises(VoxmodalError, match="step length -0.1"):
+        stepper.advance([0.0], -0.1)

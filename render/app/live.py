@@ -1,0 +1,67 @@
+"""The scene's live views: ``analysis.playback.live = "window"`` (pyvista) or ``"web"`` (a
+page on localhost, trame). Both play the same :class:`render.live.LiveSession`, built here from
+the scene: the modes of ``mesh.simulate``, the surfaces of every level from ``mesh.show`` up
+to the simulated one (the coarser ones are the fallbacks of a missed frame budget), the
+``[load]``'s muscle and joint-angle range, the ``[damping]``."""
+
+from __future__ import annotations
+
+import importlib.util
+import socket
+
+import fem
+import modal
+from render.live import LiveModel, LiveSession
+
+
+def check_live(playback: dict) -> None:
+    """Refuse, before any work, a live view this machine cannot open."""
+    from render.backend import has_display
+
+    if playback["live"] == "window" and not has_display():
+        raise fem.VoxmodalError("analysis.playback.live = 'window' needs a display; without "
+                                "one, use 'web' (a page on localhost) or a movie ('off')")
+    if playback["live"] == "web":
+        if importlib.util.find_spec("trame") is None:
+            raise fem.VoxmodalError("analysis.playback.live = 'web' needs trame: pip install "
+                                    "trame trame-vtk trame-vuetify")
+        with socket.socket() as probe:
+            try:
+                probe.bind(("127.0.0.1", playback["port"]))
+            except OSError as exc:
+                raise fem.VoxmodalError(f"analysis.playback.port = {playback['port']}: not "
+                                        f"free on localhost ({exc.strerror})") from None
+
+
+def live_session(runner) -> LiveSession:
+    """The live state of the runner's scene (modes computed or cached first)."""
+    spec, p = runner.spec, runner.spec["analysis"]["playback"]
+    m, d, load = spec["mesh"], spec["damping"], spec["load"]
+    h = runner.get("hierarchy")
+    shown = [s for s in h.sizes if m["show"] <= s <= m["simulate"]]
+    model = LiveModel(h, m["simulate"], shown, runner.get("modes").truncated(p["n_modes"]),
+                      runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
+                      modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],
+                      angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])))
+    session = LiveSession(model, budget_s=p["budget_ms"] / 1000)
+    session.controls.angle_deg = float(model.muscle.rest_angle * 180 / 3.141592653589793)
+    session.reset()
+    return session
+
+
+def run_live(runner) -> tuple[dict, str, str]:
+    """Open the scene's live view and play until it is closed (the stage's value, status,
+    detail)."""
+    p = runner.spec["analysis"]["playback"]
+    session = live_session(runner)
+    if p["live"] == "window":  # pragma: no cover - blocks; tests drive LiveWindow themselves
+        from render.window import LiveWindow
+
+        LiveWindow(session, runner.get("segmentation").density,
+                   view=runner.spec["output"]["view"], off_screen=False).show()
+        return {}, "ran", "live window closed"
+    from render.web import serve
+
+    serve(session, port=p["port"], view=runner.spec["output"]["view"],
+          echo=runner.echo)
+    return {}, "ran", "live page served until stopped"

@@ -1,0 +1,337 @@
+"""Live playback: the muscle driven by the Stern force model, stepped by the wall clock.
+
+The display-free part of the desktop window (:mod:`render.window`) and of the browser viewer
+(:mod:`render.web`). Each frame:
+
+1. the controls give the load: the joint angle follows its slider with a time constant
+   (:data:`ANGLE_TIME_CONSTANT_S`), so α̇ is finite; the Stern force P(α, α̇, activation)
+   (paper Eq. 1) plus the external force drives the scene's unit load pattern;
+2. the modal state advances by the wall-clock time since the last frame, in exact steps of
+   :data:`STEP_S` (the load linear between the frames' values; what is left over carries to the
+   next frame, so simulated time trails the clock by less than one step) — simulated time follows
+   the clock, never the frame count;
+3. only the shown level's surface points are reconstructed: one float32 (3n × k) product,
+   written straight into the drawing's point array.
+
+When a frame misses its budget, :class:`LodPolicy` shows the next coarser surface instead of
+slowing simulated time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+import fem
+import modal
+
+from .playback import surface_output
+from .surface import Surface
+
+#: the frame budget: a frame slower than this (on average) shows a coarser surface
+FRAME_BUDGET_S = 1 / 60
+#: how fast the joint follows its slider (s): a first-order lag, so α̇ stays finite
+ANGLE_TIME_CONSTANT_S = 0.15
+#: the modal step of live views (s): fixed, so its exact step matrices are formed once (a
+#: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
+#: software rasterizer's draw by 40% here)
+STEP_S = 1 / 240
+#: the display scale makes the largest force's static displacement this fraction of the body
+DISPLAY_FRACTION = 0.15
+
+
+@dataclass
+class Controls:
+    """What the person sets: activation (0–1), joint angle (°), external force (N), pause."""
+
+    activation: float = 0.0
+    angle_deg: float = 100.0
+    external_n: float = 0.0
+    paused: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class ShownLevel:
+    """One level's surface as the live view shows it: rest points and the modes on them.
+
+    The modes on the points are kept as 16-bit codes times one unit per mode (Φ ≈ codes ·
+    unit, error ≤ 1.5e-5 of each mode's peak): a frame is one pass over them, so half the bytes
+    of float32 is half the frame's memory traffic (10 MB instead of 20 for 50 modes on the 34k
+    points of the phantom's 1x surface) — and less of the rasterizer's cache evicted.
+    """
+
+    size: int
+    surface: Surface
+    rest: np.ndarray        # (n_points, 3) float32
+    codes: np.ndarray       # (3 n_points, k) int16
+    unit: np.ndarray        # (k,) float32: metres per code, per mode
+
+    @classmethod
+    def of(cls, size: int, surface: Surface, Phi: np.ndarray) -> ShownLevel:
+        """Quantize ``Phi`` (3 n_points, k), the modes on the surface points."""
+        peak = np.abs(Phi).max(axis=0)
+        unit = np.where(peak > 0, peak / 32767, 1.0)
+        codes = np.rint(Phi / unit).astype(np.int16)
+        return cls(size, surface, surface.points().astype(np.float32),
+                   np.ascontiguousarray(codes), unit.astype(np.float32))
+
+    @property
+    def n_points(self) -> int:
+        return self.surface.n_points
+
+    @property
+    def Phi(self) -> np.ndarray:
+        """(3 n_points, k) float32: the modes on the points, as the frames use them."""
+        return self.codes * self.unit
+
+
+class LodPolicy:
+    """Which shown level (fine → coarse) a frame time allows.
+
+    Each level's cost is an exponential average of its measured frame times (weight 0.3). After
+    ``patience`` frames in a row over ``budget_s``, the next coarser level is shown; every
+    ``probe`` frames, the next finer level comes back if its predicted cost — its own average
+    when it was shown before, else this level's scaled by the ratio of surface points — is under
+    ``headroom`` × the budget. ``auto = False`` keeps the level the person chose.
+
+    >>> policy = LodPolicy([34000, 8500], budget_s=0.02, patience=2)
+    >>> [policy.observe(0.05) for _ in range(3)]
+    [0, 1, 1]
+    """
+
+    def __init__(self, points: Sequence[int], budget_s: float = FRAME_BUDGET_S,
+                 patience: int = 3, probe: int = 60, headroom: float = 0.7):
+        self.points = list(points)
+        self.budget_s, self.patience, self.probe, self.headroom = budget_s, patience, probe, \
+            headroom
+        self.cost = [None] * len(self.points)
+        self.index, self.auto = 0, True
+        self._over = self._since = 0
+
+    def choose(self, index: int) -> None:
+        """Show level ``index`` (clipped to the levels there are)."""
+        self.index = int(np.clip(index, 0, len(self.points) - 1))
+        self._over = self._since = 0
+
+    def observe(self, seconds: float) -> int:
+        """Record a frame time of the shown level; return the level to show next."""
+        i = self.index
+        self.cost[i] = seconds if self.cost[i] is None else 0.7 * self.cost[i] + 0.3 * seconds
+        self._over = self._over + 1 if self.cost[i] > self.budget_s else 0
+        self._since += 1
+        if not self.auto:
+            return i
+        if self._over >= self.patience and i + 1 < len(self.points):
+            self.choose(i + 1)
+        elif self._since >= self.probe and i > 0:
+            guess = self.cost[i - 1]
+            if guess is None:
+                guess = self.cost[i] * self.points[i - 1] / self.points[i]
+            self._since = 0
+            if guess < self.headroom * self.budget_s:
+                self.choose(i - 1)
+        return self.index
+
+
+class LiveModel:
+    """The reduced model a live view plays: modes of level ``simulated``, shown on the surfaces
+    of ``shown`` (voxel sizes, fine first), loaded through ``pattern`` (1 N in total).
+
+    Parameters
+    ----------
+    h : the hierarchy; ``basis`` holds modes of level ``simulated``
+    simulated : voxel size simulated
+    shown : voxel sizes whose surfaces may be shown (each ≤ ``simulated``), fine to coarse
+    basis : the modes (held body: no rigid modes)
+    pattern : (3 n_nodes,) nodal forces of a unit load on the simulated level
+    alpha, beta : Rayleigh damping
+    muscle : the Stern muscle
+    max_external : the external force slider's range is ± this (N); default the muscle's
+        maximum isometric force
+    scale : display scale; default: the largest force's static displacement is
+        :data:`DISPLAY_FRACTION` of the body
+    angle_range_deg : the joint angle slider's range
+    """
+
+    def __init__(self, h: fem.Hierarchy, simulated: int, shown: Sequence[int],
+                 basis: modal.ModalBasis, pattern: np.ndarray, alpha: float, beta: float,
+                 muscle: modal.SternMuscle | None = None, max_external: float | None = None,
+                 scale: float | None = None, angle_range_deg=(60.0, 140.0)):
+        if basis.n_rigid:
+            raise fem.VoxmodalError("live playback needs a held body (the basis has rigid "
+                                    "modes)")
+        if any(s > simulated for s in shown) or not shown:
+            raise fem.VoxmodalError(f"shown levels {list(shown)}: each must be ≤ the "
+                                    f"simulated {simulated}x")
+        self.simulated, self.basis, self.hierarchy = simulated, basis, h
+        self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
+        self.muscle = muscle or modal.SternMuscle()
+        self.max_external = float(self.muscle.max_isometric_force if max_external is None
+                                  else max_external)
+        excitation = modal.Excitation(np.asarray(pattern, float), (modal.Step(0.0),))
+        self.model = modal.ModalModel(basis, excitation, alpha, beta)
+        self.levels = [self._level(s) for s in sorted(shown)]
+        # static displacement per newton (the modes' share): sets the scale and colour range
+        unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
+        self.peak_per_newton = float(np.linalg.norm(unit.reshape(-1, 3), axis=1).max())
+        self.max_force = self.muscle.eccentric_max * self.muscle.max_isometric_force \
+            + self.max_external
+        size = float(np.ptp(h[simulated].nodes, axis=0).max())
+        peak = self.peak_per_newton * self.max_force
+        self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
+
+    def _level(self, size: int) -> ShownLevel:
+        surface = Surface.of(self.hierarchy[size])
+        out = surface_output(self.hierarchy, self.simulated, size, surface)
+        vectors = self.basis.vectors.reshape(-1, 3, self.basis.n_modes)
+        Phi = np.stack([out @ vectors[:, a, :] for a in range(3)], axis=1)
+        return ShownLevel.of(size, surface, Phi.reshape(-1, self.basis.n_modes))
+
+    def node_displacement(self, size: int, q: np.ndarray) -> np.ndarray:
+        """(n_nodes, 3) displacement of every node of level ``size`` (for volume views)."""
+        P = fem.prolongation_matrix(self.hierarchy, self.simulated, size)[0] \
+            if size != self.simulated else None
+        u = (self.basis.vectors @ q).reshape(-1, 3)
+        return u if P is None else P @ u
+
+
+@numba.njit(cache=True, fastmath=True)
+def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - compiled
+    """points = rest + scale·(codes·q) per point and magnitude = |codes·q| (m), one pass over
+    the codes (``q`` in codes: the modal coordinates times each mode's unit).
+
+    One thread on purpose: a threaded BLAS product leaves its workers spinning after the call,
+    and they take the cores the software rasterizer draws the frame with (measured here: +40%
+    draw time at the 2x surface).
+    """
+    n, k = rest.shape[0], q.shape[0]
+    for i in range(n):
+        m2 = np.float32(0.0)
+        for a in range(3):
+            row = 3 * i + a
+            u = np.float32(0.0)
+            for j in range(k):
+                u += codes[row, j] * q[j]
+            points[i, a] = rest[i, a] + scale * u
+            m2 += u * u
+        if magnitude.shape[0]:
+            magnitude[i] = np.sqrt(m2)
+
+
+@dataclass
+class FrameTimes:
+    """Seconds of the last frame's parts, and the frame rate (an exponential average)."""
+
+    step: float = 0.0
+    reconstruct: float = 0.0
+    update: float = 0.0
+    draw: float = 0.0
+    fps: float = 0.0
+
+    @property
+    def total(self) -> float:
+        return self.step + self.reconstruct + self.update + self.draw
+
+
+@dataclass
+class LiveSession:
+    """The state of one live view: the controls, the modal state, the clock, the shown level.
+
+    ``clock`` is the wall clock (seconds); tests pass their own.
+    """
+
+    model: LiveModel
+    controls: Controls = field(default_factory=Controls)
+    clock: Callable[[], float] = time.perf_counter
+    budget_s: float = FRAME_BUDGET_S
+
+    def __post_init__(self):
+        self.stepper = self.model.model.stepper(STEP_S)
+        self.policy = LodPolicy([lvl.n_points for lvl in self.model.levels], self.budget_s)
+        self.times = FrameTimes()
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to rest: modal state zero, joint at its slider, simulated time 0."""
+        self.stepper.reset()
+        self.angle = np.deg2rad(self.controls.angle_deg)
+        self.angle_rate = 0.0
+        self.sim_time = 0.0
+        self.muscle_force = 0.0
+        self._owed = 0.0   # wall time not yet simulated (less than one step)
+        self._last = self.clock()
+        self._frame_start = None
+
+    @property
+    def level(self) -> ShownLevel:
+        return self.model.levels[self.policy.index]
+
+    @property
+    def force(self) -> float:
+        """The total force on the insertion now (N): muscle + external."""
+        return self.muscle_force + self.controls.external_n
+
+    def advance(self) -> float:
+        """Step the model by the wall-clock time since the last call; returns the simulated
+        time added (whole steps of :data:`STEP_S`)."""
+        now = self.clock()
+        dt, self._last = now - self._last, now
+        if self.controls.paused or dt <= 0:
+            return 0.0
+        target = np.deg2rad(self.controls.angle_deg)
+        new = target + (self.angle - target) * np.exp(-dt / ANGLE_TIME_CONSTANT_S)
+        self.angle_rate, self.angle = (new - self.angle) / dt, new
+        c = self.controls
+        self.muscle_force = float(self.model.muscle.force(self.angle, self.angle_rate,
+                                                          c.activation))
+        self._owed += dt
+        n = int(self._owed / STEP_S + 1e-9)
+        start = float(self.stepper.amp_prev[0])
+        for j in range(1, n + 1):   # the load linear from the last frame's value to this one's
+            self.stepper.advance([start + (self.force - start) * j / n])
+        self._owed -= n * STEP_S
+        self.sim_time += n * STEP_S
+        return n * STEP_S
+
+    def frame(self, points: np.ndarray, magnitude: np.ndarray | None = None) -> ShownLevel:
+        """Advance, then write the deformed points (and |u|, m) of :attr:`level` in place.
+
+        ``points`` (n_points, 3) and ``magnitude`` (n_points,) are the drawing's own arrays
+        for :attr:`level` (float32 views into VTK, say): nothing per frame is allocated but u.
+        """
+        t0 = time.perf_counter()
+        if self._frame_start is not None:  # frames per second of wall time, start to start
+            rate = 1 / max(t0 - self._frame_start, 1e-9)
+            self.times.fps = rate if self.times.fps == 0 else 0.9 * self.times.fps + 0.1 * rate
+        self._frame_start = t0
+        self.advance()
+        t1 = time.perf_counter()
+        lvl = self.level
+        deform(lvl.codes, (self.stepper.q * lvl.unit).astype(np.float32), lvl.rest,
+               np.float32(self.model.scale),
+               points, np.empty(0, np.float32) if magnitude is None else magnitude)
+        self.times.step, self.times.reconstruct = t1 - t0, time.perf_counter() - t1
+        return lvl
+
+    def finish(self, update_s: float, draw_s: float) -> bool:
+        """Record the drawing's costs of the frame; True when the shown level changes."""
+        self.times.update, self.times.draw = update_s, draw_s
+        before = self.policy.index
+        return self.policy.observe(self.times.total) != before
+
+    def readout(self) -> str:
+        """The on-screen text: rates, levels, time and load."""
+        t, lvl, m, c = self.times, self.level, self.model, self.controls
+        mode = "auto" if self.policy.auto else "fixed"
+        return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.basis.n_modes} modes   "
+                f"shown {lvl.size}x ({lvl.n_points:,} points, {mode})\n"
+                f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}   force "
+                f"{self.force:6.1f} N (muscle {self.muscle_force:.1f} + external "
+                f"{c.external_n:.1f})   joint {np.rad2deg(self.angle):5.1f} deg\n"
+                f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
+                f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
+                f"scale {m.scale:.3g}")

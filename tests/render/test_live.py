@@ -1,0 +1,156 @@
+"""The live session without a display: clock-tied stepping, the Stern load, the level policy."""
+
+import numpy as np
+import pytest
+
+from fem import VoxmodalError
+from render.live import ANGLE_TIME_CONSTANT_S, STEP_S, LiveModel, LiveSession, LodPolicy
+
+
+def play(session, seconds, frame_s, level=None):
+    """Run frames of ``frame_s`` wall seconds for ``seconds``; the shown points at the end."""
+    lvl = session.level if level is None else level
+    points = np.empty((lvl.n_points, 3), np.float32)
+    mags = np.empty(lvl.n_points, np.float32)
+    for _ in range(int(round(seconds / frame_s))):
+        session.clock.now += frame_s
+        session.frame(points, mags)
+    return points, mags
+
+
+def modal_static(model: LiveModel, force: float, level) -> np.ndarray:
+    """The kept modes' static displacement of the shown points under ``force`` (N)."""
+    q = force * model.model.modal_patterns[:, 0] / model.basis.eigenvalues
+    return (level.Phi @ q).reshape(-1, 3)
+
+
+def test_simulated_time_follows_the_clock_not_the_frame_count(live_model, clock):
+    fast, slow = LiveSession(live_model, clock=clock), None
+    fast.controls.external_n = 20.0
+    play(fast, 12.0, 1 / 60)
+    clock2 = type(clock)()
+    slow = LiveSession(live_model, clock=clock2)
+    slow.controls.external_n = 20.0
+    play(slow, 12.0, 0.25)
+    assert fast.sim_time == pytest.approx(12.0, abs=STEP_S)
+    assert slow.sim_time == pytest.approx(12.0, abs=STEP_S)
+    # 720 frames or 48: the same physical state (the first step's ramp differs by < 1 frame)
+    np.testing.assert_allclose(fast.stepper.q, slow.stepper.q,
+                               atol=2e-3 * np.abs(slow.stepper.q).max())
+
+
+def test_a_held_force_settles_at_the_static_shape_and_releases_to_rest(live_parts, live_model,
+                                                                      clock):
+    _, _, _, _, direction = live_parts
+    session = LiveSession(live_model, clock=clock)
+    session.policy.auto = False
+    lvl = session.level
+    session.controls.external_n = 30.0
+    points, mags = play(session, 15.0, 0.1)
+    u = (points - lvl.rest) / live_model.scale
+    static = modal_static(live_model, 30.0, lvl)
+    np.testing.assert_allclose(u, static, atol=2e-3 * np.abs(static).max())
+    np.testing.assert_allclose(mags, np.linalg.norm(u, axis=1), rtol=1e-4,
+                               atol=1e-6 * mags.max())
+    assert float((u @ direction).mean()) > 0   # the body moves where the force points
+    session.controls.external_n = 0.0
+    points, _ = play(session, 15.0, 0.1)
+    assert np.abs(points - lvl.rest).max() < 2e-3 * np.abs(static).max() * live_model.scale
+    session.controls.external_n = -30.0   # a push moves it the other way
+    points, _ = play(session, 15.0, 0.1)
+    assert float(((points - lvl.rest) @ direction).mean()) < 0
+
+
+def test_pause_stops_simulated_time_and_reset_returns_to_rest(live_model, clock):
+    session = LiveSession(live_model, clock=clock)
+    session.controls.external_n = 10.0
+    play(session, 1.0, 0.1)
+    q, t = session.stepper.q.copy(), session.sim_time
+    session.controls.paused = True
+    play(session, 1.0, 0.1)
+    assert session.sim_time == t and np.array_equal(session.stepper.q, q)
+    session.reset()
+    assert session.sim_time == 0 and not session.stepper.q.any()
+
+
+def test_stern_sliders_give_the_isometric_force_and_hills_velocity_effect(live_model, clock):
+    session = LiveSession(live_model, clock=clock)
+    muscle = live_model.muscle
+    rest = np.rad2deg(muscle.rest_angle)
+    session.controls.angle_deg = rest
+    session.reset()
+    session.controls.activation = 0.5
+    play(session, 1.0, 0.05)
+    assert session.muscle_force == pytest.approx(0.5 * muscle.max_isometric_force, rel=1e-9)
+    assert "muscle 30.0" in session.readout()
+    # the joint follows the slider with a lag, so the muscle moves at a finite speed
+    for target, compare in ((rest - 30, np.less), (rest + 30, np.greater)):
+        session.controls.angle_deg = target
+        play(session, 0.5 * ANGLE_TIME_CONSTANT_S, 0.01)
+        assert session.angle_rate != 0
+        isometric = muscle.isometric_force(session.angle, 0.5)
+        # closing the joint shortens the muscle (less force than isometric); opening it
+        # lengthens it (more)
+        assert compare(session.muscle_force, isometric)
+        play(session, 20 * ANGLE_TIME_CONSTANT_S, 0.05)
+        assert np.rad2deg(session.angle) == pytest.approx(target, abs=1e-3)
+
+
+def test_frame_writes_the_given_arrays_in_place(live_model, clock):
+    session = LiveSession(live_model, clock=clock)
+    lvl = session.level
+    points = np.zeros((lvl.n_points, 3), np.float32)
+    keep = points
+    session.controls.external_n = 5.0
+    clock.now += 0.3
+    session.frame(points)
+    assert points is keep and np.abs(points - lvl.rest).max() > 0
+
+
+def test_volume_displacement_agrees_with_the_surface(live_model, clock):
+    session = LiveSession(live_model, clock=clock)
+    session.controls.external_n = 5.0
+    play(session, 0.5, 0.1)
+    for lvl in live_model.levels:
+        nodes = live_model.node_displacement(lvl.size, session.stepper.q)
+        surface = (lvl.Phi @ session.stepper.q.astype(np.float32)).reshape(-1, 3)
+        np.testing.assert_allclose(nodes[lvl.surface.nodes], surface,
+                                   atol=1e-4 * np.abs(surface).max())
+
+
+def test_sixteen_bit_modes_stay_within_half_a_code(live_parts):
+    from fem import prolongation_matrix
+    from render.live import ShownLevel
+    from render.surface import Surface
+
+    h, basis = live_parts[0], live_parts[1]
+    surface = Surface.of(h[4])
+    P = prolongation_matrix(h, 8, 4)[0][surface.nodes]
+    Phi = np.stack([P @ basis.vectors.reshape(-1, 3, basis.n_modes)[:, a] for a in range(3)],
+                   axis=1).reshape(-1, basis.n_modes)
+    lvl = ShownLevel.of(4, surface, Phi)
+    assert lvl.codes.dtype == np.int16 and lvl.codes.nbytes == Phi.size * 2
+    err = np.abs(lvl.codes * lvl.unit.astype(float) - Phi).max(axis=0) / np.abs(Phi).max(axis=0)
+    assert err.max() <= 0.5 / 32767 * 1.01   # half a code (and the unit's float32 rounding)
+
+
+def test_level_policy_goes_coarser_on_missed_budgets_and_back_when_there_is_room():
+    policy = LodPolicy([40000, 10000, 2500], budget_s=0.02, patience=3, probe=5)
+    assert [policy.observe(0.05) for _ in range(3)] == [0, 0, 1]   # patience, then coarser
+    assert [policy.observe(0.006) for _ in range(3)] == [1, 1, 1]
+    # its finer level was measured slow (0.05 → its average): it stays coarse
+    assert [policy.observe(0.006) for _ in range(5)][-1] == 1
+    fresh = LodPolicy([40000, 10000], budget_s=0.02, patience=3, probe=5)
+    fresh.choose(1)
+    # never measured: predicted from the point counts, 4 × 0.003 = 0.012 < 0.7 × 0.02
+    assert [fresh.observe(0.003) for _ in range(5)][-1] == 0
+    fixed = LodPolicy([40000, 10000], budget_s=0.02, patience=1)
+    fixed.auto = False
+    assert fixed.observe(1.0) == 0    # a level the person chose stays
+
+
+def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
+    h, basis, pattern, _, _ = live_parts
+    with pytest.raises(VoxmodalError, match=r"shown levels \[4, 16\]: each must be ≤ the "
+                                            r"simulated 8x"):
+        LiveModel(h, 8, [4, 16], basis, pattern, 1.0, 1e-4)

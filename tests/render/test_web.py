@@ -1,0 +1,125 @@
+"""The live page, served by ``voxmodal play --web`` and used in headless Chromium (the Debian
+package, driven by Playwright; nothing leaves localhost)."""
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+VOXMODAL = Path(sys.executable).with_name("voxmodal")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    """``voxmodal play --web`` on the phantom's 8x level (shown at 4x and 8x)."""
+    port = free_port()
+    log = tmp_path_factory.mktemp("web") / "server.log"
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}   # server-side, off-screen
+    with open(log, "w") as out:
+        proc = subprocess.Popen([str(VOXMODAL), "play", "--web", "--port", str(port), "--sizes",
+                                 "8", "4", "--simulate", "8", "--show", "4", "--n-modes", "6",
+                                 "--no-cache"], stdout=out, stderr=subprocess.STDOUT, env=env,
+                                cwd=tmp_path_factory.mktemp("cwd"))
+    deadline = time.time() + 120
+    while "live page: http://localhost" not in log.read_text():
+        if proc.poll() is not None or time.time() > deadline:
+            proc.kill()
+            pytest.fail(f"the live page did not start:\n{log.read_text()}")
+        time.sleep(0.2)
+    yield f"http://127.0.0.1:{port}/", proc, log
+    if proc.poll() is None:
+        proc.kill()
+
+
+@pytest.fixture(scope="module")
+def page(server):
+    if CHROMIUM is None:
+        pytest.fail("chromium is not installed: `make test` installs it (Debian package)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1200, "height": 1000})
+        page.goto(server[0], wait_until="load")
+        page.wait_for_selector("#readout")
+        page.wait_for_function("document.querySelector('#view img, #view canvas') !== null")
+        yield page
+        browser.close()
+
+
+def view_image(page) -> np.ndarray:
+    import imageio.v2 as imageio
+
+    return imageio.imread(page.locator("#view").screenshot())[..., :3]
+
+
+def readout_number(page, label: str) -> float:
+    """A number from the page's readout, e.g. ``external`` → the external force."""
+    text = page.locator("#readout").inner_text()
+    after = text.split(label, 1)[1].split(")")[0].split()
+    return float(after[0].rstrip("N").rstrip("s"))
+
+
+def wait_for(page, predicate, timeout=30.0):
+    deadline = time.time() + timeout
+    while not predicate():
+        if time.time() > deadline:
+            pytest.fail(f"page never got there; readout:\n{page.locator('#readout').inner_text()}")
+        time.sleep(0.2)
+
+
+def test_page_plays_in_real_time_and_a_slider_moves_the_muscle(page):
+    t0 = readout_number(page, "t =")
+    time.sleep(2.0)
+    t1 = readout_number(page, "t =")
+    # simulated time follows the wall clock (the page adds its own delay, not a slowdown)
+    assert 1.0 < t1 - t0 < 3.5
+    rest = view_image(page)
+    muscle_before = (rest < 250).any(axis=2)
+    assert muscle_before.sum() > 1000             # the muscle is drawn
+    track = page.locator(".v-slider:has(input[name='slider-external_n']) .v-slider-track")
+    box = track.bounding_box()
+    page.mouse.click(box["x"] + 0.95 * box["width"], box["y"] + box["height"] / 2)
+    wait_for(page, lambda: readout_number(page, "external") > 40)
+    time.sleep(3.0)                               # a few periods of the first mode
+    moved = view_image(page)
+    changed = np.abs(moved.astype(int) - rest).max(axis=2) > 30
+    muscle = muscle_before | (moved < 250).any(axis=2)
+    assert changed.sum() > 500
+    assert (changed & ~muscle).sum() == 0         # only where the muscle is or was
+    page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + box["height"] / 2)
+    wait_for(page, lambda: abs(readout_number(page, "external")) < 2)
+
+
+def test_buttons_pause_and_switch_the_level(page):
+    page.click("#btn-pause")
+    wait_for(page, lambda: "PAUSED" in page.locator("#readout").inner_text())
+    t = readout_number(page, "t =")
+    time.sleep(1.0)
+    assert readout_number(page, "t =") == t
+    page.click("#btn-pause")
+    shown = page.locator("#readout").inner_text().split("shown ")[1].split("x")[0]
+    page.click("#btn-finer" if shown == "8" else "#btn-coarser")
+    wait_for(page, lambda: page.locator("#readout").inner_text().split("shown ")[1]
+             .split("x")[0] != shown and "fixed" in page.locator("#readout").inner_text())
+
+
+def test_ctrl_c_stops_the_server_cleanly(server, page):
+    _, proc, log = server
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 0
+    assert "Traceback" not in log.read_text()
