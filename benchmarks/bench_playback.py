@@ -38,12 +38,14 @@ def modes_and_load(h, simulated, n_modes):
     return modal.eigenmodes(K, M, n_modes, fixed_dofs=bc.fixed_dofs), bc
 
 
-def live_loop(h, simulated, shown, n_modes, blocks=6, frames=15):
+def live_loop(h, simulated, shown, n_modes, blocks=6, frames=15, off_screen=True):
     """Per-frame cost of the live window's loop against a bare Render() of the same window."""
     basis, bc = modes_and_load(h, simulated, n_modes)
     session = LiveSession(LiveModel(h, simulated, [shown], basis, bc.forces.ravel(), 1.0, 1e-4))
     session.controls.external_n, session.controls.activation = 20.0, 0.5
-    win = LiveWindow(session, None, window_size=(1024, 768), off_screen=True)
+    win = LiveWindow(session, None, window_size=(1024, 768), off_screen=off_screen)
+    if not off_screen:
+        win.plotter.show(interactive_update=True, auto_close=False)
     render = win.plotter.render_window.Render
     for _ in range(5):
         win.tick()
@@ -59,9 +61,11 @@ def live_loop(h, simulated, shown, n_modes, blocks=6, frames=15):
             loop.append(time.perf_counter() - t0)
             t = session.times
             parts.append((t.step, t.reconstruct, t.update, t.draw))
+    kind = type(win.plotter.render_window).__name__
     win.close()
     step, surface, points, draw = np.median(parts, axis=0)
-    row = {"simulated": simulated, "shown": shown, "modes": n_modes,
+    row = {"window": kind,
+           "simulated": simulated, "shown": shown, "modes": n_modes,
            "surface_points": session.level.n_points, "frames": len(loop),
            "bare_render_ms": 1e3 * float(np.median(bare)),
            "loop_ms": 1e3 * float(np.median(loop)),
@@ -87,9 +91,37 @@ def case(h, simulated, shown, n_modes, frames=300, render=True):
     return row
 
 
+def live_cases(h, off_screen=True):
+    return [live_loop(h, 4, 2, 20, off_screen=off_screen),
+            live_loop(h, 2, 1, 50, off_screen=off_screen)]
+
+
+def in_a_window():
+    """The same live cases in a real X window (Xvfb, Mesa's GLX), in a child process."""
+    import json
+    import shutil
+    import subprocess
+
+    if shutil.which("xvfb-run") is None:
+        print("no xvfb-run: the X window cases are skipped", flush=True)
+        return []
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "VTK_DEFAULT_OPENGL_WINDOW"}
+    run = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", sys.executable,
+                          __file__, "--live-window"], capture_output=True, text=True, check=True,
+                         env=env)
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
 def main():
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4, 2, 1))
-    live = [live_loop(h, 4, 2, 20), live_loop(h, 2, 1, 50)]
+    if "--live-window" in sys.argv:   # the child of in_a_window
+        import json
+
+        print(json.dumps(live_cases(h, off_screen=False)))
+        return None
+    live = live_cases(h) + in_a_window()
     save("live", live)
     if "--live" in sys.argv:
         return live

@@ -72,7 +72,7 @@ class LiveWindow:
             actor = p.add_mesh(poly, scalars=SCALARS, cmap="viridis", clim=clim,
                                smooth_shading=False, show_scalar_bar=i == 0,
                                scalar_bar_args={"title": "displacement (m)", "color": "black",
-                                                "vertical": True, "position_x": 0.9,
+                                                "vertical": True, "position_x": 0.82,
                                                 "position_y": 0.3, "height": 0.5})
             ghost = p.add_mesh(lvl.surface.polydata(), color="lightgrey", opacity=0.2)
             # pushed back in depth: near rest the two coincide, and must not z-fight (flicker)
