@@ -26,6 +26,8 @@ from .hierarchy import Hierarchy, build_hierarchy, prolongation_matrix
 from .io import read_volume, voxelize_surface, write_volume
 from .material import MUSCLE, Material
 from .mesh import VoxelMesh
+from .multigrid import Multigrid
+from .operator import ElasticOperator
 from .parallel import distributed_static
 from .phantom import anconeus_phantom, inclusion_phantom
 from .post import displacement_magnitude, principal_strain_max, von_mises, voxel_strains
@@ -36,8 +38,9 @@ from .volume import Volume
 from .vtu import write_vtu
 
 __all__ = [
-    "BoundaryConditions", "Box", "Exact", "Extreme", "HalfSpace", "Hierarchy", "MUSCLE",
-    "Material", "Region", "Segmentation", "Sphere", "StaticResult", "StaticSolver", "Volume",
+    "BoundaryConditions", "Box", "ElasticOperator", "Exact", "Extreme", "HalfSpace",
+    "Hierarchy", "MUSCLE", "Material", "Multigrid", "Region", "Segmentation", "Sphere",
+    "StaticResult", "StaticSolver", "Volume",
     "VoxelMesh", "VoxmodalError", "anconeus_phantom", "assemble", "attachment_conditions",
     "build_hierarchy", "displacement_magnitude", "distributed_static", "inclusion_phantom",
     "line_of_action", "lumped_mass_vector", "principal_strain_max", "prolongation_matrix",

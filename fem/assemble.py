@@ -84,6 +84,15 @@ def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, posi
     return indices, data
 
 
+def level_matrices(mesh: VoxelMesh) -> tuple[np.ndarray, np.ndarray]:
+    """The level's brick matrices (A, B) in world axes: ``Ke = λe A + μe B`` for every brick."""
+    A, B = lame_matrices(mesh.h)
+    if not mesh.axis_aligned:  # every brick turns alike: rotate the two matrices once
+        R = np.kron(np.eye(8), np.asarray(mesh.direction))
+        A, B = R @ A @ R.T, R @ B @ R.T
+    return A, B
+
+
 def stiffness(mesh: VoxelMesh, material: Material,
               node_range: tuple[int, int] | None = None) -> sp.csr_matrix:
     """Global stiffness K (3N × 3N CSR, DOF ``3*node + axis``), symmetric to round-off.
@@ -92,10 +101,7 @@ def stiffness(mesh: VoxelMesh, material: Material,
     (3(n1-n0) × 3N) block with global columns): what one MPI rank owns.
     """
     lam, mu = material.lame(mesh.n_elements)
-    A, B = lame_matrices(mesh.h)
-    if not mesh.axis_aligned:  # every brick turns alike: rotate the two matrices once
-        R = np.kron(np.eye(8), np.asarray(mesh.direction))
-        A, B = R @ A @ R.T, R @ B @ R.T
+    A, B = level_matrices(mesh)
     elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
     neighbour, corner_element = _node_tables(elements, mesh.n_nodes, _SLOT)
     n0, n1 = (0, mesh.n_nodes) if node_range is None else node_range

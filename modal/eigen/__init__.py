@@ -23,6 +23,7 @@ from .parallel import distributed_eigenmodes
 from .solvers import (
     SOLVERS,
     BlockLanczos,
+    GmgLobpcg,
     KrylovSchur,
     Lobpcg,
     Problem,
@@ -34,7 +35,8 @@ from .solvers import (
 from .warmstart import prolong_modes
 
 __all__ = [
-    "CHECK_TOL", "DEFAULT_TOL", "SOLVERS", "BlockLanczos", "KrylovSchur", "Lobpcg", "Problem",
+    "CHECK_TOL", "DEFAULT_TOL", "SOLVERS", "BlockLanczos", "GmgLobpcg", "KrylovSchur",
+    "Lobpcg", "Problem",
     "ScipyEigsh", "SinvertGamg", "SlepcLobpcg", "distributed_eigenmodes", "eigenmodes",
     "prolong_modes", "solver_for",
 ]

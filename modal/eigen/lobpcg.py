@@ -25,6 +25,7 @@ from .checks import RIGID_TOL, roundoff_level
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 8     # iterations without halving its residual after which a column at round-off stops
+RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
 
 
 def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
@@ -60,15 +61,27 @@ def _rayleigh_ritz(K, M, X: np.ndarray):
     return X @ Z, KX @ Z
 
 
+def _restart_guard(lowest: float, worst: float) -> tuple[float, bool]:
+    """(new lowest, restart?): drop the search directions P when the largest wanted residual
+    grew RESTART-fold over its lowest — the three-term basis went ill-conditioned near
+    round-off (seen with a strong multigrid preconditioner at tol 1e-10)."""
+    if worst > RESTART * lowest:
+        return worst, True
+    return min(lowest, worst), False
+
+
 def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
                  precondition, tol: float, max_it: int = 2000, extra: int | None = None,
-                 seed: int = 0, progress=None, history: list | None = None):
+                 seed: int = 0, progress=None, history: list | None = None, operator=None):
     """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
 
     ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column).
+    ``operator``, if given, forms the products K·X (e.g. matrix-free, :mod:`fem.operator`);
+    ``K`` then serves the norms of the convergence test only.
     ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
     """
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    Kx = K if operator is None else operator
     n = K.shape[0]
     m = min(k + (extra if extra is not None else max(4, k // 5)), n // 3)
     if m < k:
@@ -80,9 +93,10 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     if X0 is not None:
         X[:, :min(m, X0.shape[1])] = X0[:, :m]
     X, _ = _svqb(M, X)
-    X, KX = _rayleigh_ritz(K, M, X)
+    X, KX = _rayleigh_ritz(Kx, M, X)
     P = KP = None
     best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
+    lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
     for it in range(1, max_it + 1):
         MX = M @ X
         lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
@@ -106,9 +120,12 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             return lam[:k], X[:, :k], {"iterations": it, "block": m, "n_converged": int(k),
                                        "residual_max": float(res[:k].max())}
         active = ~done
+        lowest, restart = _restart_guard(lowest, float(res[:k].max()))
+        if restart:
+            P = KP = None
         W, _ = _orthogonalize(M, precondition(R[:, active]), [X])
         W, _ = _svqb(M, W)
-        KW = K @ W
+        KW = Kx @ W
         bases, K_bases = [X, W], [KX, KW]
         if P is not None:
             Pa, KPa = _orthogonalize(M, P[:, active], [X, W], KP[:, active], [KX, KW])
@@ -121,6 +138,6 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         Z = Z[:, :m]
         P = S[:, m:] @ Z[m:]                        # the new search directions: W and P parts
         KP = np.hstack(K_bases[1:]) @ Z[m:]
-        X, KX = _rayleigh_ritz(K, M, S @ Z)
+        X, KX = _rayleigh_ritz(Kx, M, S @ Z)
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {res[:k].max():.2e})")

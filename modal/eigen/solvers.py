@@ -149,6 +149,42 @@ class Lobpcg:
         return lam, X, meta
 
 
+@dataclass(frozen=True, eq=False)
+class GmgLobpcg:
+    """voxmodal's LOBPCG with one geometric-multigrid V-cycle per column
+    (:class:`fem.multigrid.Multigrid`, built on the voxel hierarchy with the problem's held
+    nodes and shift): no factor of the fine level, and with a matrix-free multigrid no
+    assembled fine K in the products either.
+
+    >>> import numpy as np, fem, modal
+    >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    >>> K, M = fem.assemble(h[1], fem.Material())
+    >>> mg = fem.Multigrid.of(h, fem.Material(), held)
+    >>> fixed = np.setdiff1d(np.arange(h[1].n_dofs), mg.free[0])
+    >>> gmg = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=GmgLobpcg(mg))
+    >>> ref = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    >>> bool(np.allclose(gmg.eigenvalues, ref.eigenvalues, rtol=1e-8))
+    True
+    """
+
+    multigrid: object
+    name = "lobpcg-gmg"
+
+    def solve(self, p: Problem, k: int, X0: np.ndarray | None):
+        mg = self.multigrid
+        if mg.n != p.K.shape[0] or mg.shift != p.shift:
+            raise VoxmodalError(f"the multigrid has {mg.n} free DOF and shift {mg.shift:g}, "
+                                f"the problem {p.K.shape[0]} and {p.shift:g}: build it with "
+                                "the same held nodes and shift")
+        operator = None if sp.issparse(mg.operator) else mg.operator
+        lam, X, meta = lobpcg_modes(p.K, p.M, k, X0, mg, p.tol, progress=p.progress,
+                                    operator=operator)
+        meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
+                    matrix_free=operator is not None, levels=[lv.size for lv in mg.levels])
+        return lam, X, meta
+
+
 class ScipyEigsh:
     """scipy ``eigsh`` shift-invert (SuperLU): the baseline the benchmarks compare with."""
 
@@ -188,6 +224,9 @@ def describe_solver(meta: dict) -> str:
         return f"block Lanczos on {meta['factor']}"
     if meta.get("method") == "lobpcg":
         return "voxmodal LOBPCG + GAMG"
+    if meta.get("method") == "lobpcg-gmg":
+        free = ", matrix-free" if meta.get("matrix_free") else ""
+        return f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}"
     return str(meta.get("method"))
 
 

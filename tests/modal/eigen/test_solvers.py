@@ -71,3 +71,37 @@ def test_every_registered_name_resolves_to_its_solver():
                for name, solver in SOLVERS.items())
     mine = DenseSolver()
     assert solver_for(mine) is mine
+
+
+def gmg_box(n=8):
+    import fem
+
+    h = fem.build_hierarchy(np.ones((2 * n, n // 2, n // 2), bool), sizes=(4, 2, 1),
+                            spacing=0.005)
+    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    K, M = fem.assemble(h[1], fem.Material())
+    mg = fem.Multigrid.of(h, fem.Material(), held)
+    fixed = np.setdiff1d(np.arange(h[1].n_dofs), mg.free[0])
+    return K, M, mg, fixed
+
+
+def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
+    from modal.eigen import GmgLobpcg
+
+    K, M, mg, fixed = gmg_box()
+    basis = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
+    lam = dense_reference(K, M, fixed)[:6]
+    np.testing.assert_allclose(basis.eigenvalues, lam, rtol=1e-8)
+    assert basis.meta["matrix_free"] and basis.meta["levels"] == [1, 2, 4]
+    assert basis.meta["n_preconditioner_columns"] > 0
+    assert "GMG over levels [1, 2, 4], matrix-free" in modal.eigen.solvers.describe_solver(
+        basis.meta)
+
+
+def test_a_multigrid_for_other_held_nodes_is_refused():
+    from modal.eigen import GmgLobpcg
+
+    K, M, mg, fixed = gmg_box()
+    with pytest.raises(VoxmodalError, match=r"the multigrid has \d+ free DOF and shift 0, "
+                                            r"the problem \d+ and 0: build it with the same"):
+        modal.eigenmodes(K, M, 4, fixed_dofs=fixed[:-3], method=GmgLobpcg(mg))

@@ -1,0 +1,262 @@
+"""Geometric multigrid on the voxel hierarchy: V-cycles for K (or K − σM) on blocks of vectors.
+
+The levels are the hierarchy's own meshes, fine to coarse; the transfer between two is the
+octree's exact trilinear interpolation (:func:`fem.prolongation_matrix`), restricted to the free
+DOFs of both levels (a fine node that interpolates from a held coarse node takes nothing from
+it), and restriction is its transpose. Coarse operators are either *rediscretized* (each
+level's own K, assembled: it is 8× smaller per level) or *Galerkin* (Pᵀ A P from the next finer
+level's; the default — see :meth:`Multigrid.of`). The finest operator may be matrix-free
+(:class:`fem.operator.ElasticOperator`), so the fine K need never be stored. Each level
+smooths with Chebyshev–Jacobi (the eigenvalue bound of
+D⁻¹A from a few power iterations, the interval [0.1, 1.1] × that bound, as PETSc's default);
+the coarsest level is solved with a sparse Cholesky factor.
+
+>>> import numpy as np, fem
+>>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+>>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+>>> mg = Multigrid.of(h, fem.Material(), held)
+>>> b = np.random.default_rng(0).standard_normal((mg.n, 2))
+>>> x, history = mg.solve(b, rtol=1e-8)
+>>> bool(np.linalg.norm(b - mg.operator @ x) <= 1e-8 * np.linalg.norm(b)), len(history) < 40
+(True, True)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .assemble import assemble
+from .errors import VoxmodalError
+from .hierarchy import Hierarchy, prolongation_matrix
+from .material import Material
+from .operator import ElasticOperator, FreeOperator
+from .sparse import submatrix
+
+#: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound)
+CHEBYSHEV_DEGREE = 4
+CHEBYSHEV_INTERVAL = (0.1, 1.1)
+
+
+def free_dofs(n_nodes: int, fixed_nodes) -> np.ndarray:
+    """The DOFs of the nodes not in ``fixed_nodes``."""
+    held = np.zeros(n_nodes, bool)
+    held[np.asarray(fixed_nodes, np.int64)] = True
+    return np.flatnonzero(np.repeat(~held, 3))
+
+
+def spectral_bound(A, d_inv: np.ndarray, iterations: int = 12, seed: int = 0) -> float:
+    """An estimate of the largest eigenvalue of D⁻¹A (power iteration, 10% margin left to the
+    caller's interval)."""
+    x = np.random.default_rng(seed).standard_normal(len(d_inv))
+    lam = 1.0
+    for _ in range(iterations):
+        y = d_inv * (A @ x)
+        lam = float(np.linalg.norm(y) / np.linalg.norm(x))
+        x = y / np.linalg.norm(y)
+    return lam
+
+
+@dataclass(eq=False)
+class Level:
+    """One level of the cycle: its operator on free DOFs, D⁻¹, the spectral bound, and the
+    prolongation from the next coarser level (None on the coarsest)."""
+
+    size: int
+    A: object                       # sparse matrix or matrix-free operator (supports @)
+    d_inv: np.ndarray
+    bound: float
+    P: sp.csr_matrix | None = None  # (n_free here, n_free coarser)
+
+    def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
+        """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero)."""
+        lo, hi = CHEBYSHEV_INTERVAL[0] * self.bound, CHEBYSHEV_INTERVAL[1] * self.bound
+        theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        sigma = theta / delta
+        d = self.d_inv[:, None] if b.ndim == 2 else self.d_inv
+        r = b.copy() if x is None else b - self.A @ x
+        x = np.zeros_like(b) if x is None else x.copy()
+        rho = 1.0 / sigma
+        step = d * r / theta
+        for i in range(CHEBYSHEV_DEGREE):
+            x += step
+            if i + 1 == CHEBYSHEV_DEGREE:
+                break
+            r -= self.A @ step
+            rho_next = 1.0 / (2.0 * sigma - rho)
+            step = rho_next * rho * step + 2.0 * rho_next / delta * d * r
+            rho = rho_next
+        return x
+
+
+class Multigrid:
+    """A V-cycle preconditioner for the finest level's K (− σM) on its free DOFs.
+
+    Build it with :meth:`of`; ``mg(R)`` applies one V-cycle to a block R (what LOBPCG's
+    ``precondition`` takes); :meth:`solve` iterates V-cycles to a tolerance (the convergence
+    factor per cycle is what the tests measure).
+    """
+
+    def __init__(self, levels: list[Level], coarse_solve, free: list[np.ndarray],
+                 shift: float = 0.0):
+        self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, \
+            shift
+        self.n_applied = 0
+
+    @classmethod
+    def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
+           fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
+           matrix_free: bool = True, shift: float = 0.0) -> Multigrid:
+        """The cycle over levels ``sizes`` (default every level of ``h``, fine to coarse).
+
+        Parameters
+        ----------
+        h : the hierarchy
+        material : one Material, or one per voxel size (per-voxel values differ per level)
+        fixed_nodes : voxel size → the held nodes of that level (the same region on each)
+        coarse : "galerkin" (Pᵀ A P, the default) or "rediscretized" (each level's own K).
+            Block-occupancy levels are not nested (a coarse brick covers empty fine voxels,
+            an empty one misses full ones), so a rediscretized coarse K is not the fine
+            operator's coarse part: on the phantom's thin sheet its V-cycle diverges, while on
+            a full box the two coincide. Galerkin is consistent by construction.
+        matrix_free : the finest operator applied brick by brick (no assembled fine K)
+        shift : σ, for K − σ M (lumped M)
+        """
+        from .petsc import cholesky_solver, solve_with
+
+        if coarse not in ("rediscretized", "galerkin"):
+            raise VoxmodalError(f"coarse = {coarse!r}: allowed 'rediscretized', 'galerkin'")
+        sizes = sorted(h.sizes if sizes is None else sizes)
+        mat = (lambda s: material[s]) if isinstance(material, Mapping) else (lambda s: material)
+        free, transfers = cls._transfers(h, sizes, fixed_nodes)
+        levels, A_prev = [], None
+        for i, s in enumerate(sizes):
+            mesh = h[s]
+            if i == 0 and matrix_free:
+                op = FreeOperator(ElasticOperator.of(mesh, mat(s)), free[0])
+                A = op if not shift else _Shifted(op, shift * _mass(mesh, mat(s))[free[0]])
+                if coarse == "galerkin" and len(sizes) > 1:
+                    # Galerkin from a matrix-free level needs its assembled K once
+                    A_prev = _assembled(mesh, mat(s), free[0], shift)
+            elif coarse == "galerkin" and i > 0:
+                P = transfers[i - 1]
+                A = (P.T @ (A_prev @ P)).tocsr()
+            else:
+                A = _assembled(mesh, mat(s), free[i], shift)
+            if sp.issparse(A):
+                A_prev = A
+            d_inv = 1.0 / A.diagonal()
+            P = transfers[i] if i < len(transfers) else None
+            levels.append(Level(s, A, d_inv, spectral_bound(A, d_inv), P))
+        ksp, _ = cholesky_solver(levels[-1].A, prefix="mg_coarse_")
+        return cls(levels, lambda r: solve_with(ksp, r), free, shift)
+
+    @staticmethod
+    def _transfers(h: Hierarchy, sizes, fixed_nodes):
+        """Free DOFs per level and the prolongations between them. A coarse DOF no free fine
+        DOF interpolates from is dropped (held): it would make the Galerkin operator
+        singular and take no residual."""
+        free = [free_dofs(h[sizes[0]].n_nodes, fixed_nodes[sizes[0]])]
+        transfers = []
+        for i in range(len(sizes) - 1):
+            P3 = sp.kron(prolongation_matrix(h, sizes[i + 1], sizes[i])[0], sp.identity(3),
+                         format="csr")
+            candidates = free_dofs(h[sizes[i + 1]].n_nodes, fixed_nodes[sizes[i + 1]])
+            P = P3[free[i]][:, candidates].tocsc()
+            P.eliminate_zeros()
+            used = np.diff(P.indptr) > 0
+            free.append(candidates[used])
+            transfers.append(P[:, used].tocsr())
+        return free, transfers
+
+    @property
+    def n(self) -> int:
+        return len(self.free[0])
+
+    @property
+    def operator(self):
+        """The finest level's operator (what the cycle inverts)."""
+        return self.levels[0].A
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        self.n_applied += 1 if R.ndim == 1 else R.shape[1]
+        return self._cycle(0, R)
+
+    def _cycle(self, i: int, b: np.ndarray) -> np.ndarray:
+        lvl = self.levels[i]
+        if lvl.P is None:
+            return self._coarse_solve(b)
+        x = lvl.smooth(b, None)
+        r = b - lvl.A @ x
+        x += lvl.P @ self._cycle(i + 1, lvl.P.T @ r)
+        return lvl.smooth(b, x)
+
+    def solve(self, b: np.ndarray, rtol: float = 1e-8, max_cycles: int = 200):
+        """V-cycles as a stationary iteration (no Krylov acceleration): ``(x, history)`` with
+        the relative residual after each cycle (so the per-cycle factor shows)."""
+        x = np.zeros_like(b)
+        norm_b = np.linalg.norm(b)
+        history = []
+        for _ in range(max_cycles):
+            r = b - self.operator @ x
+            history.append(float(np.linalg.norm(r) / norm_b))
+            if history[-1] <= rtol:
+                return x, history
+            x += self(r)
+        raise VoxmodalError(f"multigrid: {max_cycles} V-cycles left the relative residual at "
+                            f"{history[-1]:.1e} (> {rtol:.0e})")
+
+
+    def cg(self, b: np.ndarray, rtol: float = 1e-8, max_it: int = 500):
+        """Conjugate gradients preconditioned by one V-cycle: ``(x, iterations)`` for one
+        right-hand side, the relative residual checked at the end."""
+        A = self.operator
+        x = np.zeros_like(b)
+        r = b.copy()
+        z = self(r)
+        p = z.copy()
+        rz = float(r @ z)
+        norm_b = float(np.linalg.norm(b))
+        for it in range(1, max_it + 1):
+            Ap = A @ p
+            alpha = rz / float(p @ Ap)
+            x += alpha * p
+            r -= alpha * Ap
+            if np.linalg.norm(r) <= rtol * norm_b:
+                true = float(np.linalg.norm(b - A @ x)) / norm_b
+                if true <= 2 * rtol:
+                    return x, it
+                r = b - A @ x   # the recurrence drifted: restart from the true residual
+            z = self(r)
+            rz, rz_old = float(r @ z), rz
+            p = z + (rz / rz_old) * p
+        raise VoxmodalError(f"multigrid CG: {max_it} iterations left the relative residual "
+                            f"at {np.linalg.norm(b - A @ x) / norm_b:.1e} (> {rtol:.0e})")
+
+
+class _Shifted:
+    """A − diag(s) for a matrix-free A."""
+
+    def __init__(self, op, shift_diag: np.ndarray):
+        self.op, self.shift_diag, self.shape = op, shift_diag, op.shape
+
+    def __matmul__(self, X):
+        d = self.shift_diag[:, None] if np.ndim(X) == 2 else self.shift_diag
+        return self.op @ X - d * X
+
+    def diagonal(self):
+        return self.op.diagonal() - self.shift_diag
+
+
+def _assembled(mesh, material, free: np.ndarray, shift: float) -> sp.csr_matrix:
+    K, M = assemble(mesh, material)
+    return submatrix(K - shift * M if shift else K, free)
+
+
+def _mass(mesh, material) -> np.ndarray:
+    from .assemble import lumped_mass_vector
+
+    return lumped_mass_vector(mesh, material)

@@ -1,0 +1,81 @@
+"""Geometric multigrid on the voxel hierarchy: a symmetric positive V-cycle whose convergence
+factor does not grow with refinement."""
+
+import numpy as np
+import pytest
+
+import fem
+from fem.multigrid import Multigrid
+
+
+def box(resolution: int):
+    """A 16:4:4 cantilever at ``resolution`` voxels per 4 cm, held at x = 0, with levels down
+    to the same coarsest grid (4 voxels along its length)."""
+    n = resolution
+    sizes = tuple(2**i for i in range(int(np.log2(4 * n // 4)) + 1))[::-1]
+    h = fem.build_hierarchy(np.ones((4 * n, n, n), bool), sizes=sizes, spacing=0.04 / n)
+    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    return h, held
+
+
+def factor_of(history) -> float:
+    """The per-cycle residual reduction, by a slope fit of log residual over the cycles."""
+    tail = np.log(history[3:])
+    return float(np.exp(np.polyfit(np.arange(len(tail)), tail, 1)[0]))
+
+
+def factor(mg: Multigrid) -> float:
+    _, history = mg.solve(np.random.default_rng(0).standard_normal(mg.n), rtol=1e-9)
+    return factor_of(history)
+
+
+@pytest.mark.parametrize("coarse", ["galerkin", "rediscretized"])
+def test_convergence_factor_is_bounded_under_refinement(coarse):
+    factors = []
+    for n in (4, 8, 16):
+        h, held = box(n)
+        factors.append(factor(Multigrid.of(h, fem.Material(), held, coarse=coarse)))
+    assert max(factors) < 0.75
+    assert max(factors) - min(factors) < 0.1       # grid-independent, not degrading
+    assert len(box(16)[0].sizes) == 3 + len(box(4)[0].sizes) - 1   # 2 more levels, same rate
+
+
+def test_vcycle_is_symmetric_positive_definite(phantom_hierarchy):
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (8, 16)}
+    mg = Multigrid.of(h, fem.Material(), held, sizes=[8, 16])
+    X = np.random.default_rng(1).standard_normal((mg.n, 4))
+    Y = mg(X)
+    G = X.T @ Y
+    np.testing.assert_allclose(G, G.T, rtol=1e-10, atol=1e-12 * np.abs(G).max())
+    assert np.linalg.eigvalsh(0.5 * (G + G.T)).min() > 0
+    assert mg.n_applied == 4
+
+
+def test_galerkin_converges_on_the_phantom_and_matches_a_direct_solve(phantom_hierarchy):
+    from fem.sparse import submatrix
+
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (4, 8)}
+    mg = Multigrid.of(h, fem.Material(), held, sizes=[4, 8])
+    b = np.random.default_rng(2).standard_normal(mg.n)
+    _, history = mg.solve(b, rtol=1e-3)     # a thin sheet: slow as a plain iteration …
+    assert factor_of(history) < 0.95
+    x, iterations = mg.cg(b, rtol=1e-8)    # … a good preconditioner
+    K, _ = fem.assemble(h[4], fem.Material())
+    A = submatrix(K, mg.free[0])
+    assert np.linalg.norm(A @ x - b) <= 2e-8 * np.linalg.norm(b)
+    assert iterations < 60
+
+
+def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
+    h = phantom_hierarchy
+    none = {s: np.array([], np.int64) for s in (8, 16)}
+    K, M = fem.assemble(h[8], fem.Material())
+    shift = -1e-3 * K.diagonal().mean() / M.diagonal().mean()      # K − σM: a free body
+    mg = Multigrid.of(h, fem.Material(), none, sizes=[8, 16], shift=shift)
+    b = np.random.default_rng(3).standard_normal(mg.n)
+    x, _ = mg.cg(b, rtol=1e-8)
+    assert np.linalg.norm((K - shift * M) @ x - b) <= 2e-8 * np.linalg.norm(b)
+    with pytest.raises(fem.VoxmodalError, match="coarse = 'algebraic': allowed"):
+        Multigrid.of(h, fem.Material(), none, sizes=[8, 16], coarse="algebraic")

@@ -1,0 +1,57 @@
+"""The matrix-free stiffness against the assembled one."""
+
+import numpy as np
+import pytest
+
+import fem
+from fem.operator import ElasticOperator, FreeOperator
+
+
+def rotated_box():
+    c, s = np.cos(0.4), np.sin(0.4)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    return fem.VoxelMesh.from_mask(np.ones((5, 3, 2), bool), 0.01, direction=R)
+
+
+@pytest.mark.parametrize("columns", [1, 5, 16])
+def test_blocks_equal_the_assembled_product(phantom_hierarchy, columns):
+    mesh = phantom_hierarchy[8]
+    E = np.random.default_rng(1).uniform(5e4, 2e5, mesh.n_elements)   # per-voxel material
+    mat = fem.Material(E=E, nu=0.45)
+    K, _ = fem.assemble(mesh, mat)
+    X = np.random.default_rng(2).standard_normal((mesh.n_dofs, columns)).squeeze()
+    Y = ElasticOperator.of(mesh, mat) @ X
+    np.testing.assert_allclose(Y, K @ X, rtol=0, atol=1e-13 * np.abs(K @ X).max())
+
+
+def test_a_rotated_grid_and_the_diagonal():
+    mesh = rotated_box()
+    K, _ = fem.assemble(mesh, fem.Material())
+    op = ElasticOperator.of(mesh, fem.Material())
+    X = np.random.default_rng(3).standard_normal((mesh.n_dofs, 3))
+    np.testing.assert_allclose(op @ X, K @ X, rtol=0, atol=1e-13 * np.abs(K @ X).max())
+    np.testing.assert_allclose(op.diagonal(), K.diagonal(), rtol=1e-14)
+
+
+def test_colours_share_no_node_so_parallel_sums_are_repeatable(phantom_hierarchy):
+    op = ElasticOperator.of(phantom_hierarchy[4], fem.Material())
+    for c in range(8):
+        nodes = op.elements[op.colour_start[c]:op.colour_start[c + 1]].ravel()
+        assert len(np.unique(nodes)) == len(nodes)
+    X = np.random.default_rng(4).standard_normal((op.n_dofs, 8))
+    first = op @ X
+    assert all(np.array_equal(op @ X, first) for _ in range(10))   # no race, bit for bit
+
+
+def test_free_operator_is_the_held_submatrix(phantom_hierarchy):
+    from fem.sparse import submatrix
+
+    mesh = phantom_hierarchy[8]
+    free = np.arange(30, mesh.n_dofs)
+    K, _ = fem.assemble(mesh, fem.Material())
+    op = FreeOperator(ElasticOperator.of(mesh, fem.Material()), free)
+    x = np.random.default_rng(5).standard_normal(len(free))
+    np.testing.assert_allclose(op @ x, submatrix(K, free) @ x, atol=1e-12 * np.abs(K).max())
+    assert op.diagonal().shape == (len(free),)
+    # the operator stores the connectivity and two numbers per brick, not ~81 entries per DOF
+    assert op.op.nbytes < 0.1 * (K.data.nbytes + K.indices.nbytes)
