@@ -32,7 +32,7 @@ CHECK_TOL = 1e-8
 
 
 def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
-               fixed_dofs=None, max_freq_hz: float | None = None, method="krylovschur",
+               fixed_dofs=None, max_freq_hz: float | None = None, method="auto",
                tol: float = DEFAULT_TOL, check_tol: float = CHECK_TOL,
                shift: float | None = None, options: dict | None = None,
                initial_space: np.ndarray | None = None, coordinates: np.ndarray | None = None,
@@ -50,8 +50,10 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     max_freq_hz : float, optional
         Instead of ``n_modes``: every mode below this frequency.
     method : str or solver object
-        A name from :data:`modal.eigen.SOLVERS` — ``"krylovschur"`` (SLEPc shift-invert with
-        Cholesky, the default), ``"block"`` (block shift-invert Lanczos on the same factor,
+        A name from :data:`modal.eigen.SOLVERS` — ``"auto"`` (the default: Krylov–Schur on
+        small problems, block Lanczos while the factor fits in memory, LOBPCG beyond; the
+        choice and its reason are in ``meta["auto"]``), ``"krylovschur"`` (SLEPc
+        shift-invert with Cholesky), ``"block"`` (block shift-invert Lanczos on the same factor,
         fastest at fine levels), ``"lobpcg"`` (LOBPCG + GAMG, no factor), ``"sinvert-gamg"``,
         ``"slepc-lobpcg"``, ``"scipy"`` (the baseline) — or a solver object such as
         ``modal.eigen.BlockLanczos(block=32)``.
@@ -155,8 +157,9 @@ def _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift
     vectors = np.zeros((n, len(lam)))
     vectors[free] = X
     omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam, 0.0)))
-    meta.update(method=solver.name, tol=tol, check_tol=check_tol, shift=shift,
-                n_requested=n_modes, max_freq_hz=max_freq_hz, n_free_dofs=int(len(free)),
+    meta.update(method=meta.pop("solver_name", solver.name), tol=tol, check_tol=check_tol,
+                shift=shift, n_requested=n_modes, max_freq_hz=max_freq_hz,
+                n_free_dofs=int(len(free)),
                 solve_seconds=solve_s, total_seconds=time.perf_counter() - t0,
                 warm_start=initial_space is not None,
                 residual_floor_max=float(floor.max()) if len(floor) else 0.0,

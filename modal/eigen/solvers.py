@@ -6,7 +6,7 @@ Pass a name (``method="block"``) or an instance with your own settings
 (``method=BlockLanczos(block=32)``), as scikit-fem passes ``solver=``.
 
 >>> sorted(SOLVERS)
-['block', 'krylovschur', 'lobpcg', 'scipy', 'sinvert-gamg', 'slepc-lobpcg']
+['auto', 'block', 'krylovschur', 'lobpcg', 'scipy', 'sinvert-gamg', 'slepc-lobpcg']
 >>> solver_for("block").name
 'block'
 """
@@ -200,8 +200,54 @@ class ScipyEigsh:
         return lam[order], X[:, order], {"n_converged": int(k)}
 
 
+class Auto:
+    """Pick the solver by the problem's size and the memory there is, and say why.
+
+    Krylov–Schur below :data:`AUTO_SMALL` free DOF (one vector per triangular solve is cheap
+    there); block Lanczos while its factor fits in the memory available now, by the CHOLMOD
+    peak measured on the phantom (:data:`FACTOR_GB`, :data:`FACTOR_EXPONENT`: 0.31 GB at 52,665
+    DOF, 3.54 GB at 372,756, and block Lanczos needs ~1.6× the factor alone); beyond, LOBPCG
+    with GAMG (no factor). With a hierarchy at hand, :class:`GmgLobpcg` is the faster
+    factor-free path (3× fewer seconds than GAMG at 4×): pass it explicitly.
+
+    >>> Auto().choose(8_000)[0].name, Auto().choose(300_000, available=16e9)[0].name
+    ('krylovschur', 'block')
+    >>> Auto().choose(3_000_000, available=16e9)[0].name
+    'lobpcg'
+    """
+
+    name = "auto"
+
+    def choose(self, n: int, available: float | None = None):
+        """(solver, reason) for ``n`` free DOF with ``available`` bytes (default: now)."""
+        if n < AUTO_SMALL:
+            return SOLVERS["krylovschur"], f"{n:,} free DOF < {AUTO_SMALL:,}"
+        if available is None:
+            from fem.io import available_memory
+
+            available = available_memory()
+        need = 1.6 * FACTOR_GB * (n / FACTOR_AT) ** FACTOR_EXPONENT * 1e9
+        if need < 0.7 * available:
+            return SOLVERS["block"], (f"the factor fits: ~{need / 1e9:.1f} GB of "
+                                      f"{available / 1e9:.1f} GB available")
+        return SOLVERS["lobpcg"], (f"a factor would need ~{need / 1e9:.1f} GB of "
+                                   f"{available / 1e9:.1f} GB available")
+
+    def solve(self, p: Problem, k: int, X0: np.ndarray | None):
+        solver, reason = self.choose(p.K.shape[0])
+        lam, X, meta = solver.solve(p, k, X0)
+        meta.update(solver_name=solver.name, auto=reason)
+        return lam, X, meta
+
+
+#: Auto: below this many free DOF, Krylov–Schur
+AUTO_SMALL = 20_000
+#: Auto's factor-memory model: FACTOR_GB at FACTOR_AT free DOF, growing as n^FACTOR_EXPONENT
+FACTOR_GB, FACTOR_AT, FACTOR_EXPONENT = 0.306, 52_665, 1.25
+
 SOLVERS = {s.name: s for s in (KrylovSchur(), BlockLanczos(), Lobpcg(), SinvertGamg(),
                                SlepcLobpcg(), ScipyEigsh())}
+SOLVERS["auto"] = Auto()
 
 
 def solver_for(method) -> object:
@@ -217,6 +263,9 @@ def solver_for(method) -> object:
 
 def describe_solver(meta: dict) -> str:
     """One line naming the solver that ran, from a basis's ``meta``."""
+    if "auto" in meta:
+        return f"auto ({meta['auto']}) → " + describe_solver({k: v for k, v in meta.items()
+                                                             if k != "auto"})
     ranks = f" on {meta['ranks']} MPI ranks" if meta.get("ranks", 1) > 1 else ""
     if "eps_type" in meta:
         return f"slepc {meta['eps_type']}/{meta['st_type']}/{meta['factor']}{ranks}"

@@ -122,7 +122,7 @@ SCHEMA: dict = {
     },
     "solver": {
         "options": (dict, None, {}),        # SLEPc/PETSc options without the -modal_ prefix
-        "method": (str, sorted(SOLVERS), "krylovschur"),
+        "method": (str, sorted(SOLVERS), "auto"),
     },
     "output": {
         "dir": (str, None, "out"),          # "" writes no file (tables are still printed)

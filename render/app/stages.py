@@ -211,7 +211,7 @@ class Runner(ProblemParts):
             mesh = self.get("hierarchy")[size]
             fixed = self.fixed_dofs(size)
             if self.parallel:
-                if band or solver["method"] != "krylovschur":
+                if band or solver["method"] not in ("auto", "krylovschur"):
                     raise fem.VoxmodalError("under MPI the eigen-solve is Krylov–Schur for a "
                                             "mode count: drop max_freq_hz / --max-freq and "
                                             "solver.method")

@@ -53,7 +53,7 @@ def test_the_acceptance_rule_is_tol_or_the_roundoff_floor():
 
 
 @pytest.mark.parametrize("request_, message", [
-    ({"method": "lanczos"}, r"unknown eigen method 'lanczos' \(allowed: \['block'"),
+    ({"method": "lanczos"}, r"unknown eigen method 'lanczos' \(allowed: \['auto', 'block'"),
     ({"n_modes": 0}, r"n_modes = 0: expected a whole number ≥ 1"),
     ({"n_modes": 2.5}, r"n_modes = 2.5"),
     ({"n_modes": 10_000}, r"the problem has \d+ free DOF, so at most \d+ modes"),
@@ -105,3 +105,20 @@ def test_a_multigrid_for_other_held_nodes_is_refused():
     with pytest.raises(VoxmodalError, match=r"the multigrid has \d+ free DOF and shift 0, "
                                             r"the problem \d+ and 0: build it with the same"):
         modal.eigenmodes(K, M, 4, fixed_dofs=fixed[:-3], method=GmgLobpcg(mg))
+
+
+def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
+    from modal.eigen.solvers import describe_solver
+
+    _, K, M, fixed = small_beam
+    basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    assert basis.meta["method"] == "krylovschur"
+    assert "free DOF < 20,000" in basis.meta["auto"]
+    assert describe_solver(basis.meta).startswith("auto (") and "slepc krylovschur" in \
+        describe_solver(basis.meta)
+    explicit = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method="krylovschur")
+    np.testing.assert_allclose(basis.eigenvalues, explicit.eigenvalues, rtol=1e-12)
+    # the memory model: a factor that would not fit sends a big problem to LOBPCG
+    auto = SOLVERS["auto"]
+    assert auto.choose(400_000, available=64e9)[0].name == "block"
+    assert auto.choose(400_000, available=4e9)[0].name == "lobpcg"

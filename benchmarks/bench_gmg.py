@@ -1,0 +1,129 @@
+"""Beyond the factor (#16), what is measured so far: the matrix-free K·X against the assembled
+SpMV, the block width of block Lanczos against one CHOLMOD factorization of the same K, and
+LOBPCG with geometric multigrid against LOBPCG with GAMG and block Lanczos — time and peak
+memory, each case in its own process (so each peak is its own).
+
+Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<fine>x.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_gb, save  # noqa: E402
+
+
+def problem(size: int):
+    import fem
+
+    sizes = tuple(s for s in (16, 8, 4, 2, 1) if s >= size)
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=sizes)
+    held = {s: h.region_nodes("origin", s) for s in h.sizes}
+    K, M = fem.assemble(h[size], fem.Material())
+    fixed = np.flatnonzero(np.repeat(np.isin(np.arange(h[size].n_nodes), held[size]), 3))
+    return h, held, K, M, fixed
+
+
+def one_case(size: int, k: int, method: str) -> dict:
+    """Run in a child process: one eigen-solve, its time and the process's peak memory."""
+    import fem
+    import modal
+    from modal.eigen import BlockLanczos, GmgLobpcg
+
+    h, held, K, M, fixed = problem(size)
+    base = peak_rss_gb()
+    t0 = time.perf_counter()
+    if method == "factor":   # one CHOLMOD factorization of the free K, the physical limit
+        from fem.petsc import cholesky_solver
+        from fem.sparse import submatrix
+
+        free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+        ksp, kind = cholesky_solver(submatrix(K, free), prefix="bench_")
+        b, x = ksp.getOperators()[0].createVecs()
+        ksp.solve(b, x)   # the factorization happens at the first solve
+        seconds, meta = time.perf_counter() - t0, {"factor": kind}
+    else:
+        if method.startswith("block"):
+            solver = BlockLanczos(block=int(method[5:] or 16))
+        elif method.startswith("gmg"):
+            coarsest = int(method[3:])
+            solver = GmgLobpcg(fem.Multigrid.of(h, fem.Material(), held,
+                                                sizes=[s for s in h.sizes if s <= coarsest]))
+        else:
+            solver = method
+        basis = modal.eigenmodes(K, M, k, fixed_dofs=fixed, method=solver)
+        seconds = time.perf_counter() - t0
+        meta = {"solver": modal.eigen.solvers.describe_solver(basis.meta),
+                "iterations": basis.meta.get("iterations"),
+                "residual_max": float(basis.meta.get("residual_max", np.nan)),
+                "lambda": basis.eigenvalues.tolist()}
+    return {"size": size, "free_dofs": int(K.shape[0] - len(fixed)), "modes": k,
+            "method": method, "seconds": seconds, "peak_gb": peak_rss_gb(),
+            "peak_over_problem_gb": peak_rss_gb() - base, **meta}
+
+
+def operator_rows(size: int) -> list[dict]:
+    import fem
+    from fem.operator import ElasticOperator
+
+    h, _, K, _, _ = problem(size)
+    op = ElasticOperator.of(h[size], fem.Material())
+    rows = []
+    for m in (1, 16, 64):
+        X = np.random.default_rng(0).standard_normal((K.shape[0], m))
+        op @ X   # compiled and warm
+        times = {}
+        for name, f in (("matrix_free", lambda X=X: op @ X), ("assembled", lambda X=X: K @ X)):
+            best = np.inf
+            for _ in range(3):
+                t0 = time.perf_counter()
+                f()
+                best = min(best, time.perf_counter() - t0)
+            times[name] = best
+        rows.append({"size": size, "columns": m, **{f"{k}_s": v for k, v in times.items()},
+                     "ratio": times["assembled"] / times["matrix_free"],
+                     "operator_mb": op.nbytes / 1e6,
+                     "assembled_mb": (K.data.nbytes + K.indices.nbytes) / 1e6})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def child(size: int, k: int, method: str) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--case", str(size), str(k), method],
+                         capture_output=True, text=True, check=True)
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    print({key: v for key, v in row.items() if key != "lambda"}, flush=True)
+    return row
+
+
+def main():
+    if "--case" in sys.argv:
+        i = sys.argv.index("--case")
+        print(json.dumps(one_case(int(sys.argv[i + 1]), int(sys.argv[i + 2]), sys.argv[i + 3])))
+        return None
+    fine = int(sys.argv[sys.argv.index("--fine") + 1]) if "--fine" in sys.argv else 2
+    rows = {"operator": operator_rows(fine), "eigen": []}
+    cases = [(4, 20, m) for m in ("block", "lobpcg", "gmg8", "gmg16")]
+    cases += [(fine, 50, m) for m in ("factor", "block16", "block32", "block64")]
+    if fine >= 2:
+        cases += [(fine, 50, "gmg4"), (fine, 50, "gmg8")]
+    for size, k, method in cases:
+        rows["eigen"].append(child(size, k, method))
+    for size in {r["size"] for r in rows["eigen"]}:
+        same = [r for r in rows["eigen"] if r["size"] == size and "lambda" in r]
+        ref = np.array(same[0]["lambda"])
+        for r in same:
+            r["max_rel_lambda_diff"] = float(np.abs(np.array(r["lambda"]) / ref - 1).max())
+    save(f"gmg_{fine}x", rows)
+    return rows
+
+
+if __name__ == "__main__":
+    main()
