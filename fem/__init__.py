@@ -19,6 +19,7 @@ A workflow on the bundled phantom's coarsest levels:
 True
 """
 
+from . import hyperelastic  # noqa: F401 - fem.hyperelastic.internal_force(...) etc.
 from .assemble import assemble, lumped_mass_vector, rayleigh_damping
 from .bc import BoundaryConditions, attachment_conditions, line_of_action, select_nodes
 from .errors import VoxmodalError

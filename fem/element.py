@@ -20,7 +20,9 @@ import numpy as np
 
 from .mesh import HEX_CORNERS
 
-_GAUSS = 0.5 + np.array([-1.0, 1.0]) / (2.0 * np.sqrt(3.0))  # 2-point rule on [0, 1]
+#: the 2-point Gauss rule on [0, 1] (each brick integrates on its 2×2×2 product)
+GAUSS_POINTS = 0.5 + np.array([-1.0, 1.0]) / (2.0 * np.sqrt(3.0))
+_GAUSS = GAUSS_POINTS
 
 D_LAMBDA = np.zeros((6, 6))
 D_LAMBDA[:3, :3] = 1.0

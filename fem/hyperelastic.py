@@ -1,0 +1,264 @@
+"""Geometrically nonlinear bricks: total-Lagrangian hex8, 2×2×2 Gauss points, St. Venant–
+Kirchhoff or compressible neo-Hookean, with the consistent tangent — the full reference for
+large deformation.
+
+At a Gauss point of a brick, F = I + Σₐ uₐ ⊗ ∇Nₐ (gradients in the reference configuration)
+and the first Piola stress P = F S gives the internal force fₐ = Σ_q w_q P ∇Nₐ:
+
+* ``"stvk"``:  S = λ tr(E) I + 2μ E,  E = ½(FᵀF − I);
+* ``"neo-hookean"``:  S = μ (I − C⁻¹) + λ ln J C⁻¹,  C = FᵀF, J = det F
+
+(both are linear elasticity with the same λ, μ at small strain). The tangent ∂f/∂u uses
+∂P/∂F = δᵢₖ S_JL + F_iM ℂ_MJNL F_kN with each model's ℂ = ∂S/∂E, assembled like K. Static
+equilibrium is found by load stepping and Newton's method with a backtracking line search
+(:func:`solve_nonlinear`); every step's residual is checked.
+
+>>> import numpy as np, fem
+>>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
+>>> R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])            # a rotation by 90°
+>>> u = mesh.nodes @ R.T - mesh.nodes
+>>> bool(np.abs(internal_force(mesh, fem.Material(), u)).max() < 1e-9)   # objectivity
+True
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from .bc import BoundaryConditions
+from .element import GAUSS_POINTS, shape_gradients
+from .errors import VoxmodalError
+from .material import Material
+from .mesh import VoxelMesh
+
+MODELS = ("stvk", "neo-hookean")
+
+
+def gauss_gradients(mesh: VoxelMesh) -> tuple[np.ndarray, float]:
+    """(8 Gauss points, 8 nodes, 3) reference shape gradients in world axes, and the weight."""
+    R = np.asarray(mesh.direction, float)
+    grads = [shape_gradients(np.array([x, y, z]), mesh.h) @ R.T
+             for x in GAUSS_POINTS for y in GAUSS_POINTS for z in GAUSS_POINTS]
+    return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
+
+
+@numba.njit(cache=True)
+def _stress(H, lam, mu, model):  # pragma: no cover - compiled
+    """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H.
+
+    Everything is formed from H = F − I, never as a difference with I: at strains of 1e-7,
+    ½(FᵀF − I) would keep only 9 digits (and Newton would stall there on small loads)."""
+    eye = np.eye(3)
+    E = 0.5 * (H + H.T + H.T @ H)
+    D = np.zeros((3, 3, 3, 3))
+    if model == 0:
+        S = lam * np.trace(E) * eye + 2.0 * mu * E
+        for i in range(3):
+            for j in range(3):
+                for k in range(3):
+                    for m in range(3):
+                        D[i, j, k, m] = (lam * eye[i, j] * eye[k, m]
+                                         + mu * (eye[i, k] * eye[j, m] + eye[i, m] * eye[j, k]))
+    else:
+        tr = np.trace(H)
+        J_minus_1 = tr + 0.5 * (tr * tr - np.trace(H @ H)) + np.linalg.det(H)
+        if J_minus_1 <= -1.0:
+            S = np.full((3, 3), np.nan)
+            return S, D
+        Ci = np.linalg.inv(eye + 2.0 * E)
+        lnJ = np.log1p(J_minus_1)
+        S = Ci @ (2.0 * mu * E + lam * lnJ * eye)    # = μ(I − C⁻¹) + λ ln J C⁻¹
+        for i in range(3):
+            for j in range(3):
+                for k in range(3):
+                    for m in range(3):
+                        D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
+                                         * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
+    return S, D
+
+
+@numba.njit(cache=True, parallel=True)
+def _element_terms(elements, u, G, w, lam, mu, model, want_tangent):  # pragma: no cover
+    n_e = elements.shape[0]
+    fe = np.zeros((n_e, 24))
+    Ke = np.zeros((n_e if want_tangent else 1, 24, 24))
+    for e in numba.prange(n_e):
+        ue = np.empty((8, 3))
+        for a in range(8):
+            for i in range(3):
+                ue[a, i] = u[elements[e, a], i]
+        for q in range(8):
+            g = G[q]
+            H = ue.T @ g
+            F = np.eye(3) + H
+            S, D = _stress(H, lam[e], mu[e], model)
+            P = F @ S
+            for a in range(8):
+                for i in range(3):
+                    acc = 0.0
+                    for j in range(3):
+                        acc += P[i, j] * g[a, j]
+                    fe[e, 3 * a + i] += w * acc
+            if not want_tangent:
+                continue
+            # A_iJkL = δik S_JL + F_iM ℂ_MJNL F_kN
+            FD = np.zeros((3, 3, 3, 3))   # F_iM ℂ_MJNL F_kN
+            for i in range(3):
+                for J in range(3):
+                    for N in range(3):
+                        for L in range(3):
+                            acc = 0.0
+                            for M in range(3):
+                                acc += F[i, M] * D[M, J, N, L]
+                            FD[i, J, N, L] = acc
+            A = np.zeros((3, 3, 3, 3))
+            for i in range(3):
+                for J in range(3):
+                    for k in range(3):
+                        for L in range(3):
+                            acc = S[J, L] if i == k else 0.0
+                            for N in range(3):
+                                acc += FD[i, J, N, L] * F[k, N]
+                            A[i, J, k, L] = acc
+            for a in range(8):
+                for b in range(8):
+                    for i in range(3):
+                        for k in range(3):
+                            acc = 0.0
+                            for J in range(3):
+                                for L in range(3):
+                                    acc += g[a, J] * A[i, J, k, L] * g[b, L]
+                            Ke[e, 3 * a + i, 3 * b + k] += w * acc
+    return fe, Ke
+
+
+def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
+    if model not in MODELS:
+        raise VoxmodalError(f"model = {model!r}: allowed {list(MODELS)}")
+    lam, mu = material.lame(mesh.n_elements)
+    lam = np.ascontiguousarray(np.broadcast_to(np.asarray(lam, float), (mesh.n_elements,)))
+    mu = np.ascontiguousarray(np.broadcast_to(np.asarray(mu, float), (mesh.n_elements,)))
+    G, w = gauss_gradients(mesh)
+    elements = np.ascontiguousarray(mesh.elements, np.int64)
+    u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
+    fe, Ke = _element_terms(elements, u, G, w, lam, mu, MODELS.index(model), tangent)
+    dofs = (3 * elements[:, :, None] + np.arange(3)).reshape(-1, 24)
+    return dofs, fe, Ke
+
+
+def internal_force(mesh: VoxelMesh, material: Material, u, model: str = "stvk",
+                   magnitude: bool = False):
+    """(n_nodes, 3) internal nodal forces of displacement ``u`` (n_nodes, 3), newtons.
+
+    With ``magnitude``, also the sums of the bricks' |contributions| per DOF: what the sum
+    cancels from, so 64 ε times it is the round-off floor of the force (and of a residual).
+    """
+    dofs, fe, _ = _terms(mesh, material, u, model, False)
+    f = np.bincount(dofs.ravel(), fe.ravel(), minlength=mesh.n_dofs).reshape(-1, 3)
+    if not magnitude:
+        return f
+    return f, np.bincount(dofs.ravel(), np.abs(fe).ravel(), minlength=mesh.n_dofs)
+
+
+def tangent(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> sp.csr_matrix:
+    """The consistent tangent stiffness ∂f/∂u at ``u`` (3N × 3N CSR)."""
+    dofs, _, Ke = _terms(mesh, material, u, model, True)
+    rows = np.repeat(dofs, 24, axis=1).ravel()
+    cols = np.tile(dofs, (1, 24)).ravel()
+    K = sp.csr_matrix((Ke.ravel(), (rows, cols)), shape=(mesh.n_dofs, mesh.n_dofs))
+    return K
+
+
+@dataclass
+class NonlinearResult:
+    """Displacement at each load step, Newton's residual history, and the cost."""
+
+    loads: np.ndarray                       # load factors reached (0 … 1]
+    displacements: list = field(default_factory=list)   # (n_nodes, 3) per load step
+    residuals: list = field(default_factory=list)       # per step: relative residuals
+    seconds: float = 0.0
+
+    @property
+    def displacement(self) -> np.ndarray:
+        return self.displacements[-1]
+
+
+def _floor(mesh, material, u, model, free) -> float:
+    _, magnitude = internal_force(mesh, material, u.reshape(-1, 3), model, magnitude=True)
+    return 64 * np.finfo(float).eps * float(np.linalg.norm(magnitude[free]))
+
+
+def line_search(residual, u, du, free, r, tries: int = 8):
+    """The step length along Newton's ``du``: the full step unless it leaves the residual's
+    component along du above half its start (secant updates on g(α) = du·r(u + α du), the
+    slope of the potential energy along du, clipped to [0.1, 1]); a step that makes the
+    residual non-finite (e.g. an inverted neo-Hookean brick) is halved. The residual norm is
+    not the merit function: the first Newton step of a bending beam raises it 70-fold and then
+    converges quadratically. Returns (step, residual there)."""
+    d = du[free]
+    g0 = float(d @ r)
+    step, g_prev, a_prev = 1.0, g0, 0.0
+    trial = r
+    for _ in range(tries):
+        trial = residual(u + step * du)
+        if not np.all(np.isfinite(trial)):
+            step *= 0.5
+            continue
+        g = float(d @ trial)
+        if abs(g) <= 0.5 * abs(g0):
+            return step, trial
+        secant = step - g * (step - a_prev) / (g - g_prev) if g != g_prev else step
+        a_prev, g_prev = step, g
+        step = float(np.clip(secant, 0.1, 1.0))
+    if not np.all(np.isfinite(trial)):
+        raise VoxmodalError("Newton: every trial step inverts a brick (J ≤ 0): take more "
+                            "load steps")
+    return step, trial
+
+
+def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
+                    model: str = "stvk", steps: int = 10, rtol: float = 1e-9,
+                    max_newton: int = 25) -> NonlinearResult:
+    """Static equilibrium f_int(u) = s·f_ext for s = 1/steps … 1 (dead loads), by Newton's
+    method with a backtracking line search on the residual norm.
+
+    Each step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs, or at the round-off floor of
+    the internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do better); a step
+    that does not get there in ``max_newton`` iterations raises, naming the load factor.
+    """
+    from scipy.sparse.linalg import splu
+
+    t0 = time.perf_counter()
+    f_ext = np.asarray(bc.forces, float).ravel()
+    free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
+    scale = np.linalg.norm(f_ext[free])
+    if scale == 0:
+        raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs")
+    u = np.zeros(mesh.n_dofs)
+    result = NonlinearResult(np.linspace(1 / steps, 1.0, steps))
+    for s in result.loads:
+        def residual(v, s=s):
+            return (s * f_ext - internal_force(mesh, material, v, model).ravel())[free]
+
+        r = residual(u)
+        history = [np.linalg.norm(r) / scale]
+        while history[-1] > max(rtol, _floor(mesh, material, u, model, free) / scale):
+            if len(history) > max_newton:
+                raise VoxmodalError(f"Newton did not converge at load factor {s:.3g} "
+                                    f"(relative residual {history[-1]:.1e} after "
+                                    f"{max_newton} iterations): take more load steps")
+            Kt = tangent(mesh, material, u, model)[free][:, free].tocsc()
+            du = np.zeros(mesh.n_dofs)
+            du[free] = splu(Kt).solve(r)
+            step, r = line_search(residual, u, du, free, r)
+            u = u + step * du
+            history.append(np.linalg.norm(r) / scale)
+        result.displacements.append(u.reshape(-1, 3).copy())
+        result.residuals.append(history)
+    result.seconds = time.perf_counter() - t0
+    return result

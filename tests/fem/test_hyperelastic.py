@@ -1,0 +1,111 @@
+"""The geometrically nonlinear bricks: tangent, objectivity, the linear limit, Newton's
+quadratic convergence and a large-deflection cantilever against the elastica."""
+
+import numpy as np
+import pytest
+
+import fem
+from fem.hyperelastic import MODELS, internal_force, solve_nonlinear, tangent
+
+
+@pytest.fixture(scope="module")
+def block():
+    return fem.VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01), fem.Material()
+
+
+def rotation(axis, angle):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    W = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * W + (1 - np.cos(angle)) * W @ W
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_tangent_is_the_derivative_of_the_force(block, model):
+    mesh, mat = block
+    rng = np.random.default_rng(0)
+    u = 0.002 * rng.standard_normal((mesh.n_nodes, 3))     # strains of ~20%
+    K = tangent(mesh, mat, u, model)
+    d = rng.standard_normal((mesh.n_nodes, 3))
+    eps = 1e-7
+    fd = (internal_force(mesh, mat, u + eps * d, model)
+          - internal_force(mesh, mat, u - eps * d, model)).ravel() / (2 * eps)
+    assert np.abs(K @ d.ravel() - fd).max() < 1e-7 * np.abs(fd).max()
+    assert abs(K - K.T).max() < 1e-12 * abs(K).max()
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("angle", [0.5, np.pi / 2, 3.0])
+def test_a_rigid_motion_of_any_angle_has_no_internal_force(block, model, angle):
+    mesh, mat = block
+    R = rotation((1.0, -2.0, 0.5), angle)
+    u = mesh.nodes @ R.T - mesh.nodes + np.array([0.3, -0.1, 0.2])
+    small = 1e-3 * np.random.default_rng(1).standard_normal((mesh.n_nodes, 3))
+    scale = np.abs(internal_force(mesh, mat, small, model)).max()   # forces at ~10% strain
+    assert np.abs(internal_force(mesh, mat, u, model)).max() < 1e-9 * scale
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_at_small_strain_both_are_linear_elasticity(block, model):
+    mesh, mat = block
+    K, _ = fem.assemble(mesh, mat)
+    K0 = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), model)
+    assert abs(K0 - K).max() < 1e-13 * abs(K).max()
+    d = np.random.default_rng(2).standard_normal(mesh.n_dofs)
+    for eps in (1e-6, 1e-8):    # f(εd)/ε → K d, the difference shrinking like ε
+        err = np.abs(internal_force(mesh, mat, eps * d.reshape(-1, 3), model).ravel() / eps
+                     - K @ d).max() / np.abs(K @ d).max()
+        assert err < 500 * eps
+
+
+def cantilever(n=4, length=0.2, thickness=0.02):
+    mesh = fem.VoxelMesh.from_mask(np.ones((10 * n, n, n), bool), thickness / n)
+    mat = fem.Material(E=1e6, nu=0.0)
+    clamp = np.flatnonzero(mesh.nodes[:, 0] < 1e-9)
+    tip = np.flatnonzero(mesh.nodes[:, 0] > length - 1e-9)
+
+    def load(P):
+        per = np.zeros((len(tip), 3))
+        per[:, 1] = P / len(tip)
+        return fem.BoundaryConditions.empty(mesh).fix(clamp).add_force(tip, per_node=per)
+
+    # the mesh's own bending stiffness, from its linear tip deflection: EI = P L³ / 3δ
+    delta = fem.solve_static(mesh, mat, load(1e-4)).displacement[tip, 1].mean()
+    return mesh, mat, tip, load, 1e-4 * length**3 / (3 * delta)
+
+
+def test_the_load_going_to_zero_recovers_the_linear_solution():
+    mesh, mat, tip, load, _ = cantilever(n=2)
+    for P in (1e-5, 1e-4):
+        bc = load(P)
+        lin = fem.solve_static(mesh, mat, bc).displacement
+        nonlin = solve_nonlinear(mesh, mat, bc, steps=1).displacement
+        rel = np.abs(nonlin - lin).max() / np.abs(lin).max()
+        assert rel < 2e2 * P     # the nonlinear part vanishes with the load
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_large_deflection_cantilever_matches_the_elastica(model):
+    """Mattiasson (1981), tip-loaded cantilever at PL²/EI = 1: tip deflection 0.30172 L and
+    shortening 0.05643 L (the linear theory says 1/3 L and 0). EI is the mesh's own (its
+    linear deflection), so the comparison tests the geometric nonlinearity."""
+    mesh, mat, tip, load, EI = cantilever()
+    length = 0.2
+    res = solve_nonlinear(mesh, mat, load(EI / length**2), model=model, steps=5)
+    v = res.displacement[tip, 1].mean() / length
+    w = -res.displacement[tip, 0].mean() / length
+    assert v == pytest.approx(0.30172, rel=0.01)
+    assert w == pytest.approx(0.05643, rel=0.015)
+    # Newton converges quadratically once close: e_{k+1} ≤ C e_k² on every step
+    for history in res.residuals:
+        assert history[-1] <= 1e-9
+        # (pairs above the round-off floor, ~1e-12 of the load here)
+        close = [(a, b) for a, b in zip(history, history[1:]) if 1e-8 < a < 1e-2 and b > 1e-10]
+        assert close and all(b <= 50 * a**2 for a, b in close), history
+
+
+def test_refusals_name_the_problem(block):
+    mesh, mat = block
+    with pytest.raises(fem.VoxmodalError, match=r"model = 'hooke': allowed \['stvk', "):
+        internal_force(mesh, mat, np.zeros((mesh.n_nodes, 3)), "hooke")
+    with pytest.raises(fem.VoxmodalError, match="the load is zero"):
+        solve_nonlinear(mesh, mat, fem.BoundaryConditions.empty(mesh).fix([0, 1, 2, 3]))
