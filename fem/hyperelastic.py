@@ -174,6 +174,22 @@ def tangent(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> sp.c
     return K
 
 
+def volume_change(mesh: VoxelMesh, u) -> float:
+    """(deformed − undeformed) / undeformed volume of the body displaced by ``u`` (n_nodes, 3):
+    ∫ det(I + ∇u) by the 2×2×2 rule, which is exact for trilinear bricks.
+
+    >>> import numpy as np, fem
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 2, 2), bool), 0.01)
+    >>> round(volume_change(mesh, 0.1 * mesh.nodes), 12)      # 10% stretch each way
+    0.331
+    """
+    G, w = gauss_gradients(mesh)
+    ue = np.asarray(u, float).reshape(-1, 3)[mesh.elements]          # (n_e, 8, 3)
+    H = np.einsum("eai,qaj->eqij", ue, G)
+    J = np.linalg.det(np.eye(3) + H)
+    return float(J.sum() * w / (mesh.n_elements * 8 * w) - 1.0)
+
+
 @dataclass
 class NonlinearResult:
     """Displacement at each load step, Newton's residual history, and the cost."""
@@ -181,6 +197,7 @@ class NonlinearResult:
     loads: np.ndarray                       # load factors reached (0 … 1]
     displacements: list = field(default_factory=list)   # (n_nodes, 3) per load step
     residuals: list = field(default_factory=list)       # per step: relative residuals
+    increments: list = field(default_factory=list)      # per step: ‖Δu‖/‖u‖ per iteration
     seconds: float = 0.0
 
     @property
@@ -193,13 +210,13 @@ def _floor(mesh, material, u, model, free) -> float:
     return 64 * np.finfo(float).eps * float(np.linalg.norm(magnitude[free]))
 
 
-def line_search(residual, u, du, free, r, tries: int = 8):
-    """The step length along Newton's ``du``: the full step unless it leaves the residual's
-    component along du above half its start (secant updates on g(α) = du·r(u + α du), the
-    slope of the potential energy along du, clipped to [0.1, 1]); a step that makes the
-    residual non-finite (e.g. an inverted neo-Hookean brick) is halved. The residual norm is
-    not the merit function: the first Newton step of a bending beam raises it 70-fold and then
-    converges quadratically. Returns (step, residual there)."""
+def line_search(residual, u, du, free, r, tries: int = 8, growth: float = 1e3):
+    """The step length along Newton's ``du``: the full step unless the residual there is not
+    finite (e.g. an inverted neo-Hookean brick: halved) or grew more than ``growth``-fold;
+    then secant updates on g(α) = du·r(u + α du), the slope of the potential energy along du,
+    clipped to [0.1, 1], until |g| halves. The residual norm is a poor merit function here: the
+    first Newton step of a bending beam or of the phantom's sheet raises it 25–70-fold and then
+    converges quadratically, and cutting that step stalls. Returns (step, residual there)."""
     d = du[free]
     g0 = float(d @ r)
     step, g_prev, a_prev = 1.0, g0, 0.0
@@ -210,7 +227,7 @@ def line_search(residual, u, du, free, r, tries: int = 8):
             step *= 0.5
             continue
         g = float(d @ trial)
-        if abs(g) <= 0.5 * abs(g0):
+        if np.linalg.norm(trial) <= growth * np.linalg.norm(r) or abs(g) <= 0.5 * abs(g0):
             return step, trial
         secant = step - g * (step - a_prev) / (g - g_prev) if g != g_prev else step
         a_prev, g_prev = step, g
@@ -223,42 +240,74 @@ def line_search(residual, u, du, free, r, tries: int = 8):
 
 def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                     model: str = "stvk", steps: int = 10, rtol: float = 1e-9,
-                    max_newton: int = 25) -> NonlinearResult:
-    """Static equilibrium f_int(u) = s·f_ext for s = 1/steps … 1 (dead loads), by Newton's
-    method with a backtracking line search on the residual norm.
+                    max_newton: int = 25, max_cuts: int = 12) -> NonlinearResult:
+    """Static equilibrium f_int(u) = s·f_ext up to s = 1 (dead loads) by Newton's method, in
+    ``steps`` equal load increments to start with.
 
-    Each step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs, or at the round-off floor of
-    the internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do better); a step
-    that does not get there in ``max_newton`` iterations raises, naming the load factor.
+    A step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs, or at the round-off floor of the
+    internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do better). A step whose
+    Newton iteration does not get there in ``max_newton`` iterations is retried from the last
+    equilibrium with half the increment (after a quick step the increment grows again); after
+    ``max_cuts`` halvings it raises, naming the load factor reached.
     """
-    from scipy.sparse.linalg import splu
-
     t0 = time.perf_counter()
     f_ext = np.asarray(bc.forces, float).ravel()
     free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
     scale = np.linalg.norm(f_ext[free])
     if scale == 0:
         raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs")
-    u = np.zeros(mesh.n_dofs)
-    result = NonlinearResult(np.linspace(1 / steps, 1.0, steps))
-    for s in result.loads:
-        def residual(v, s=s):
-            return (s * f_ext - internal_force(mesh, material, v, model).ravel())[free]
-
-        r = residual(u)
-        history = [np.linalg.norm(r) / scale]
-        while history[-1] > max(rtol, _floor(mesh, material, u, model, free) / scale):
-            if len(history) > max_newton:
-                raise VoxmodalError(f"Newton did not converge at load factor {s:.3g} "
-                                    f"(relative residual {history[-1]:.1e} after "
-                                    f"{max_newton} iterations): take more load steps")
-            Kt = tangent(mesh, material, u, model)[free][:, free].tocsc()
-            du = np.zeros(mesh.n_dofs)
-            du[free] = splu(Kt).solve(r)
-            step, r = line_search(residual, u, du, free, r)
-            u = u + step * du
-            history.append(np.linalg.norm(r) / scale)
+    u, s, increment, cuts = np.zeros(mesh.n_dofs), 0.0, 1.0 / steps, 0
+    result = NonlinearResult(np.empty(0))
+    loads = []
+    while s < 1.0 - 1e-12:
+        target = min(1.0, s + increment)
+        converged, trial, history, steps_taken = _newton(mesh, material, model, f_ext, free,
+                                                         scale, u, target, rtol, max_newton)
+        if not converged:
+            cuts += 1
+            if cuts > max_cuts:
+                raise VoxmodalError(f"Newton did not converge beyond load factor {s:.3g} "
+                                    f"(relative residual {history[-1]:.1e} with increment "
+                                    f"{increment:.1e}): the reference stops here")
+            increment *= 0.5
+            continue
+        u, s = trial, target
+        loads.append(s)
         result.displacements.append(u.reshape(-1, 3).copy())
         result.residuals.append(history)
+        result.increments.append(steps_taken)
+        if len(history) <= 6:
+            increment *= 1.5
+    result.loads = np.array(loads)
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _newton(mesh, material, model, f_ext, free, scale, u, s, rtol, max_newton):
+    """Newton iterations at load factor ``s`` from ``u``: (converged, u, relative residuals,
+    relative increments)."""
+    from scipy.sparse.linalg import splu
+
+    def residual(v):
+        return (s * f_ext - internal_force(mesh, material, v, model).ravel())[free]
+
+    u = u.copy()
+    r = residual(u)
+    history, increments = [np.linalg.norm(r) / scale], []
+    while history[-1] > max(rtol, _floor(mesh, material, u, model, free) / scale):
+        if len(history) > max_newton or not np.isfinite(history[-1]):
+            return False, u, history, increments
+        Kt = tangent(mesh, material, u, model)[free][:, free].tocsc()
+        du = np.zeros(mesh.n_dofs)
+        try:
+            du[free] = splu(Kt).solve(r)
+        except RuntimeError:   # a singular tangent (a limit point): cut the increment
+            return False, u, history, increments
+        try:
+            step, r = line_search(residual, u, du, free, r)
+        except VoxmodalError:
+            return False, u, history, increments
+        u = u + step * du
+        history.append(np.linalg.norm(r) / scale)
+        increments.append(float(np.linalg.norm(step * du) / max(np.linalg.norm(u), 1e-300)))
+    return True, u, history, increments

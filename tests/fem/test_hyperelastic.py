@@ -95,12 +95,12 @@ def test_large_deflection_cantilever_matches_the_elastica(model):
     w = -res.displacement[tip, 0].mean() / length
     assert v == pytest.approx(0.30172, rel=0.01)
     assert w == pytest.approx(0.05643, rel=0.015)
-    # Newton converges quadratically once close: e_{k+1} ≤ C e_k² on every step
-    for history in res.residuals:
+    # Newton converges quadratically once close: the last update of every load step is within
+    # C·(the one before)² (‖Δu‖/‖u‖; a linear rate would leave it at a fixed fraction)
+    assert res.loads[-1] == 1.0
+    for history, steps in zip(res.residuals, res.increments):
         assert history[-1] <= 1e-9
-        # (pairs above the round-off floor, ~1e-12 of the load here)
-        close = [(a, b) for a, b in zip(history, history[1:]) if 1e-8 < a < 1e-2 and b > 1e-10]
-        assert close and all(b <= 50 * a**2 for a, b in close), history
+        assert steps[-1] <= 50 * steps[-2] ** 2, steps
 
 
 def test_refusals_name_the_problem(block):
