@@ -48,3 +48,49 @@ def test_the_walk_through_runs_and_agrees_with_itself(tmp_path, capsys, monkeypa
     centre = nibabel.affines.apply_affine(img.affine, np.argwhere(np.isin(labels, [1, 2]))
                                           ).mean(axis=0) * 1e-3
     np.testing.assert_allclose(np.asarray(grid.points).mean(axis=0), centre, atol=2e-3)
+
+
+def test_the_live_view_plays_your_own_volume_in_world_coordinates(tmp_path):
+    """The labelled, rotated NIfTI of the walk-through in the live session: the held tendon
+    stays, the pulled end moves along +z (world), settling at the kept modes' static shape."""
+    import tomllib
+
+    from fem.cache import ArrayCache
+    from render.app import Scene
+    from render.app.live import live_session
+    from render.app.stages import Runner
+    from render.window import LiveWindow
+
+    _, scene_file = example(tmp_path)
+    data = tomllib.loads(scene_file.read_text())
+    data["volume"]["source"] = str(scene_file.parent / data["volume"]["source"])
+    data["mesh"] = {"sizes": [4, 2], "simulate": 4, "show": 2}
+    data["analysis"] = {"playback": {"n_modes": 6}}
+    data["output"] = {"dir": ""}
+    runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
+    clock = [0.0]
+    session = live_session(runner)
+    session.clock = lambda: clock[0]
+    session.reset()
+    model = session.model
+    assert [lvl.size for lvl in model.levels] == [2, 4]
+    session.controls.external_n = 0.5 * model.max_external
+    window = LiveWindow(session, None, window_size=(320, 240), off_screen=True)
+    try:
+        for _ in range(40):
+            clock[0] += 0.5
+            window.tick()
+        lvl = session.level
+        points, _ = window.arrays[session.policy.index]
+        u = (points - lvl.rest) / model.scale
+        q = session.controls.external_n * model.model.modal_patterns[:, 0] / \
+            model.basis.eigenvalues
+        static = (lvl.Phi @ q).reshape(-1, 3)
+        np.testing.assert_allclose(u, static, atol=5e-3 * np.abs(static).max())
+        z = lvl.rest[:, 2]
+        top, bottom = z > np.quantile(z, 0.95), z < np.quantile(z, 0.05)
+        assert u[top, 2].mean() > 0.5 * np.abs(u).max()      # pulled along +z …
+        assert np.abs(u[bottom]).max() < 0.2 * np.abs(u).max()   # … held at the other end
+        assert (window.screenshot() < 250).any(axis=2).sum() > 500
+    finally:
+        window.close()
