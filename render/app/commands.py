@@ -236,6 +236,8 @@ def play_scene(scene: dict, args) -> None:
         raise VoxmodalError("--interactive and --web: give one (a window or a page)")
     scene["analysis"]["playback"]["live"] = ("window" if args.interactive else
                                              "web" if args.web else "off")
+    if args.interactive or args.web:
+        args.out = ""   # a live view writes no file (and says no output directory)
     scene["output"].update(npz=False, vtu=False)
 
 
