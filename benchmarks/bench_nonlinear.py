@@ -24,7 +24,10 @@ from common import save  # noqa: E402
 import fem  # noqa: E402
 from fem.hyperelastic import gauss_gradients, solve_nonlinear, volume_change  # noqa: E402
 
+#: the default load, along the line of action (insertion → origin): it compresses the sheet
 FORCES = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
+#: the opposite direction, a pull on the insertion (tension), which stiffens instead
+PULLS = (0.001, 0.01, 0.05, 0.25, 1.0)
 
 
 def max_green_strain(mesh, u) -> float:
@@ -38,9 +41,16 @@ def main():
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
     mesh, mat = h[4], fem.Material()
     fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)
+    rows = sweep(mesh, mat, fixed, loaded, FORCES, 1.0, "push")
+    rows += sweep(mesh, mat, fixed, loaded, PULLS, -1.0, "pull")
+    save("nonlinear", rows)
+    return rows
+
+
+def sweep(mesh, mat, fixed, loaded, forces, sign, direction):
     rows = []
-    for force in FORCES:
-        bc = fem.attachment_conditions(mesh, fixed, loaded, force)
+    for force in forces:
+        bc = fem.attachment_conditions(mesh, fixed, loaded, sign * force)
         t0 = time.perf_counter()
         linear = fem.solve_static(mesh, mat, bc).displacement
         lin_s = time.perf_counter() - t0
@@ -49,8 +59,8 @@ def main():
             try:
                 res = solve_nonlinear(mesh, mat, bc, model=model, steps=4)
             except fem.VoxmodalError as exc:
-                rows.append({"amplitude_n": force, "model": model, "converged": False,
-                             "note": str(exc)})
+                rows.append({"amplitude_n": force, "direction": direction, "model": model,
+                             "converged": False, "note": str(exc)})
                 print(rows[-1], flush=True)
                 continue
             refs[model] = res
@@ -61,13 +71,13 @@ def main():
         for model, u, seconds, steps in [("linear", linear, lin_s, 1)] + [
                 (m, r.displacement, r.seconds, sum(len(x) for x in r.increments))
                 for m, r in refs.items()]:
-            rows.append({"amplitude_n": force, "max_strain": strain, "model": model,
+            rows.append({"amplitude_n": force, "direction": direction, "max_strain": strain,
+                         "model": model,
                          "rel_error": float(np.linalg.norm(u - ref) / np.linalg.norm(ref)),
                          "volume_change": volume_change(mesh, u),
                          "seconds_per_step": seconds / steps, "newton_iterations": steps,
                          "converged": True})
             print(rows[-1], flush=True)
-    save("nonlinear", rows)
     return rows
 
 
