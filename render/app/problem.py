@@ -47,6 +47,23 @@ def load_history(load: dict):
     return lambda t: mag * stern(t)
 
 
+def multigrid_solver(parts, size: int):
+    """``solver.method = "lobpcg-gmg"``: LOBPCG with geometric multigrid over level ``size``
+    and every coarser level of ``mesh.sizes``, each holding the scene's fixed regions."""
+    h = parts.get("hierarchy")
+    levels = sorted(s for s in h.sizes if s >= size)
+    names = parts.spec["boundary"]["fixed"]
+    if len(levels) < 2:
+        raise fem.VoxmodalError(f"solver.method = 'lobpcg-gmg' needs a level coarser than "
+                                f"mesh.simulate = {size} in mesh.sizes {list(h.sizes)}")
+    if not names:
+        raise fem.VoxmodalError("solver.method = 'lobpcg-gmg' needs held nodes "
+                                "(boundary.fixed); a free body: use 'lobpcg' or 'auto'")
+    held = {s: parts.nodes(names, s) for s in levels}
+    mg = fem.Multigrid.of(h, {s: parts.material(s) for s in levels}, held, sizes=levels)
+    return modal.eigen.GmgLobpcg(mg)
+
+
 class ProblemParts:
     """Regions, material, held DOFs and the load of a scene, on any level."""
 

@@ -86,6 +86,8 @@ class Scene:
             sizes |= set(m["sizes"])
         if "volume" in pics:
             sizes.add(1)
+        if self.spec["solver"]["method"] == "lobpcg-gmg" and self.wants()["modes"]:
+            sizes |= {s for s in m["sizes"] if s >= m["simulate"]}   # the multigrid's levels
         return tuple(sorted(sizes, reverse=True))
 
     def static_sizes(self) -> list[int]:

@@ -122,7 +122,8 @@ SCHEMA: dict = {
     },
     "solver": {
         "options": (dict, None, {}),        # SLEPc/PETSc options without the -modal_ prefix
-        "method": (str, sorted(SOLVERS), "auto"),
+        # "lobpcg-gmg": LOBPCG + geometric multigrid over mesh.simulate and the coarser sizes
+        "method": (str, sorted([*SOLVERS, "lobpcg-gmg"]), "auto"),
     },
     "output": {
         "dir": (str, None, "out"),          # "" writes no file (tables are still printed)

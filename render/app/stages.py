@@ -219,10 +219,15 @@ class Runner(ProblemParts):
                                                      options=solver["options"])
             else:
                 K, M = self.get("matrices", size)
+                method = solver["method"]
+                if method == "lobpcg-gmg":
+                    from .problem import multigrid_solver
+
+                    method = multigrid_solver(self, size)
                 with progress_bar("eigenpairs converged", n) as bar:
                     basis = modal.eigenmodes(K, M, n, max_freq_hz=a["max_freq_hz"] if band
                                              else None, fixed_dofs=fixed,
-                                             method=solver["method"], options=solver["options"],
+                                             method=method, options=solver["options"],
                                              coordinates=mesh.nodes,
                                              progress=lambda k: bar.update(k - bar.n))
             free = "" if len(fixed) else " (free body: nothing held)"

@@ -223,3 +223,20 @@ def test_the_reference_reports_its_self_convergence(tmp_path):
     assert float(res.reference["change"]) > 1e-3
     detail = next(r.detail for r in res.stages if r.name == "reference")
     assert "WARNING" in detail and "not converged" in detail
+
+
+def test_a_multigrid_eigen_solve_from_a_scene_builds_the_coarser_levels_it_needs(tmp_path):
+    base = small({"mesh": {"sizes": [16, 8], "simulate": 8, "show": 8},
+                  "analysis": {"modes": {"n": 6}}})
+    gmg = run({**base, "solver": {"method": "lobpcg-gmg"}}, tmp_path / "gmg")
+    ref = run(base, tmp_path / "ref")
+    assert gmg.hierarchy.sizes == (16, 8) and ref.hierarchy.sizes == (8,)
+    np.testing.assert_allclose(gmg.modes.eigenvalues, ref.modes.eigenvalues, rtol=1e-8)
+    assert gmg.modes.meta["levels"] == [8, 16] and gmg.modes.meta["method"] == "lobpcg-gmg"
+    with pytest.raises(VoxmodalError, match=r"'lobpcg-gmg' needs a level coarser than "
+                                            r"mesh.simulate = 8 in mesh.sizes \[8\]"):
+        run(small({"analysis": {"modes": {"n": 4}}, "solver": {"method": "lobpcg-gmg"}}),
+            tmp_path / "one")
+    with pytest.raises(VoxmodalError, match=r"'lobpcg-gmg' needs held nodes"):
+        run({**base, "solver": {"method": "lobpcg-gmg"}, "boundary": {"fixed": []}},
+            tmp_path / "free")
