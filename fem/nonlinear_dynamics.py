@@ -1,0 +1,114 @@
+"""The dynamic nonlinear reference: implicit Newmark (average acceleration, β = ¼, γ = ½) with
+Newton's method on the total-Lagrangian bricks of :mod:`fem.hyperelastic` at every step.
+
+Each step solves R(u) = f(t) − f_int(u) − M a(u) − α M v(u) = 0 for the new displacement, with
+a and v from Newmark's relations, by Newton with the tangent K_t(u) + M/(β Δt²) + αγ/(βΔt) M
+(lumped M, mass-proportional damping α); every step's residual is checked. Undamped, the total
+energy ½vᵀMv + W(u) − fᵀu of a dead load is conserved to O(Δt²) (tested), and at small
+amplitude the steps are the linear Newmark's.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from .assemble import lumped_mass_vector
+from .bc import BoundaryConditions
+from .errors import VoxmodalError
+from .hyperelastic import gauss_gradients, internal_force, tangent
+from .material import Material
+from .mesh import VoxelMesh
+
+BETA, GAMMA = 0.25, 0.5
+
+
+def strain_energy(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> float:
+    """W(u) = ∫ ψ(E) by the 2×2×2 rule: StVK ψ = λ/2 (tr E)² + μ tr(E²); neo-Hookean
+    ψ = μ/2 (tr C − 3) − μ ln J + λ/2 (ln J)²."""
+    G, w = gauss_gradients(mesh)
+    lam, mu = (np.broadcast_to(np.asarray(x, float), (mesh.n_elements,))[:, None]
+               for x in material.lame(mesh.n_elements))
+    H = np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
+    E = 0.5 * (H + np.swapaxes(H, -1, -2) + np.swapaxes(H, -1, -2) @ H)
+    trE = np.trace(E, axis1=-2, axis2=-1)
+    if model == "stvk":
+        psi = 0.5 * lam * trE**2 + mu * np.einsum("eqij,eqij->eq", E, E)
+    else:
+        lnJ = np.log(np.linalg.det(np.eye(3) + H))
+        psi = mu * trE - mu * lnJ + 0.5 * lam * lnJ**2       # tr C − 3 = 2 tr E
+    return float(psi.sum() * w)
+
+
+def _kinematics(x, un, vn, an, dt):
+    """Newmark's acceleration and velocity at the new displacement ``x``."""
+    acc = (x - un - dt * vn) / (BETA * dt**2) - (0.5 / BETA - 1.0) * an
+    return acc, vn + dt * ((1 - GAMMA) * an + GAMMA * acc)
+
+
+def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_newton, k):
+    """One Newmark step by Newton from the predictor: (u, iterations)."""
+    c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)     # d(M a + α M v)/du, per unit mass
+    x = un + dt * vn + dt**2 * (0.5 - BETA) * an        # the predictor
+    for it in range(1, max_newton + 1):
+        acc, vel = _kinematics(x, un, vn, an, dt)
+        inertia = m * (acc + alpha * vel)
+        r = (f - internal_force(mesh, material, x.reshape(-1, 3), model).ravel()
+             - inertia)[free]
+        scale = max(np.linalg.norm(f[free]), np.linalg.norm(inertia[free]), 1e-300)
+        if np.linalg.norm(r) <= rtol * scale:
+            return x, it
+        Kt = tangent(mesh, material, x.reshape(-1, 3), model)[free][:, free]
+        x = x.copy()
+        x[free] += splu((Kt + sp.diags(c * m[free])).tocsc()).solve(r)
+    raise VoxmodalError(f"Newmark step {k} (t = {k * dt:.4g} s): Newton left the relative "
+                        f"residual at {np.linalg.norm(r) / scale:.1e} after {max_newton} "
+                        "iterations: take a smaller dt")
+
+
+@dataclass
+class NonlinearResponse:
+    """Displacements and velocities (T, n_nodes, 3) at ``times``, Newton iterations per step."""
+
+    times: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    iterations: np.ndarray
+    seconds: float
+
+
+def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
+                        history, dt: float, n_steps: int, model: str = "stvk",
+                        alpha: float = 0.0, rtol: float = 1e-9,
+                        max_newton: int = 30) -> NonlinearResponse:
+    """March ``n_steps`` of ``dt`` from rest under the load ``history(t) × bc.forces``.
+
+    Raises when a step's Newton iteration does not reach ``rtol`` (relative to the larger of
+    the load and the inertia force) — take a smaller ``dt``.
+    """
+    if not (dt > 0 and n_steps >= 1):
+        raise VoxmodalError(f"dt = {dt!r}, n_steps = {n_steps!r}: need dt > 0, n_steps ≥ 1")
+    t0 = time.perf_counter()
+    free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
+    m = lumped_mass_vector(mesh, material)
+    f_unit = np.asarray(bc.forces, float).ravel()
+    n = mesh.n_dofs
+    u, v = np.zeros(n), np.zeros(n)
+    a = np.zeros(n)
+    a[free] = (history(0.0) * f_unit[free]) / m[free]
+    out_u, out_v, its = [u.reshape(-1, 3).copy()], [v.reshape(-1, 3).copy()], [0]
+    for k in range(1, n_steps + 1):
+        f = history(k * dt) * f_unit
+        u_new, it = _step(mesh, material, model, free, m, f, u, v, a, dt, alpha, rtol,
+                          max_newton, k)
+        a, v = _kinematics(u_new, u, v, a, dt)
+        u = u_new
+        out_u.append(u.reshape(-1, 3).copy())
+        out_v.append(v.reshape(-1, 3).copy())
+        its.append(it)
+    return NonlinearResponse(dt * np.arange(n_steps + 1), np.array(out_u), np.array(out_v),
+                             np.array(its), time.perf_counter() - t0)
