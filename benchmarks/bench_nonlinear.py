@@ -22,7 +22,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
 import fem  # noqa: E402
-from fem.hyperelastic import gauss_gradients, solve_nonlinear, volume_change  # noqa: E402
+from fem.hyperelastic import (  # noqa: E402
+    displacement_gradients,
+    green_strain,
+    solve_nonlinear,
+    volume_change,
+)
 
 #: the default load, along the line of action (insertion → origin): it compresses the sheet
 FORCES = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
@@ -31,9 +36,7 @@ PULLS = (0.001, 0.01, 0.05, 0.25, 1.0)
 
 
 def max_green_strain(mesh, u) -> float:
-    G, _ = gauss_gradients(mesh)
-    H = np.einsum("eai,qaj->eqij", np.asarray(u).reshape(-1, 3)[mesh.elements], G)
-    E = 0.5 * (H + np.swapaxes(H, -1, -2) + np.swapaxes(H, -1, -2) @ H)
+    E = green_strain(displacement_gradients(mesh, u))
     return float(np.abs(np.linalg.eigvalsh(E)).max())
 
 

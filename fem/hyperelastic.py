@@ -141,8 +141,7 @@ def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
     if model not in MODELS:
         raise VoxmodalError(f"model = {model!r}: allowed {list(MODELS)}")
     lam, mu = material.lame(mesh.n_elements)
-    lam = np.ascontiguousarray(np.broadcast_to(np.asarray(lam, float), (mesh.n_elements,)))
-    mu = np.ascontiguousarray(np.broadcast_to(np.asarray(mu, float), (mesh.n_elements,)))
+    lam, mu = np.ascontiguousarray(lam, float), np.ascontiguousarray(mu, float)
     G, w = gauss_gradients(mesh)
     elements = np.ascontiguousarray(mesh.elements, np.int64)
     u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
@@ -183,11 +182,20 @@ def volume_change(mesh: VoxelMesh, u) -> float:
     >>> round(volume_change(mesh, 0.1 * mesh.nodes), 12)      # 10% stretch each way
     0.331
     """
-    G, w = gauss_gradients(mesh)
-    ue = np.asarray(u, float).reshape(-1, 3)[mesh.elements]          # (n_e, 8, 3)
-    H = np.einsum("eai,qaj->eqij", ue, G)
-    J = np.linalg.det(np.eye(3) + H)
-    return float(J.sum() * w / (mesh.n_elements * 8 * w) - 1.0)
+    J = np.linalg.det(np.eye(3) + displacement_gradients(mesh, u))
+    return float(J.mean() - 1.0)      # every Gauss point carries the same weight
+
+
+def displacement_gradients(mesh: VoxelMesh, u) -> np.ndarray:
+    """(n_e, 8 Gauss points, 3, 3) displacement gradients H = ∇u (reference configuration)."""
+    G, _ = gauss_gradients(mesh)
+    return np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
+
+
+def green_strain(H: np.ndarray) -> np.ndarray:
+    """E = ½(H + Hᵀ + HᵀH) for displacement gradients H (…, 3, 3), formed from H itself."""
+    Ht = np.swapaxes(H, -1, -2)
+    return 0.5 * (H + Ht + Ht @ H)
 
 
 @dataclass

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .assemble import assemble
+from .assemble import assemble, lumped_mass_vector
 from .errors import VoxmodalError
 from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
@@ -137,7 +137,9 @@ class Multigrid:
             mesh = h[s]
             if i == 0 and matrix_free:
                 op = FreeOperator(ElasticOperator.of(mesh, mat(s)), free[0])
-                A = op if not shift else _Shifted(op, shift * _mass(mesh, mat(s))[free[0]])
+                if shift:
+                    op = _Shifted(op, shift * lumped_mass_vector(mesh, mat(s))[free[0]])
+                A = op
                 if coarse == "galerkin" and len(sizes) > 1:
                     # Galerkin from a matrix-free level needs its assembled K once
                     A_prev = _assembled(mesh, mat(s), free[0], shift)
@@ -254,9 +256,3 @@ class _Shifted:
 def _assembled(mesh, material, free: np.ndarray, shift: float) -> sp.csr_matrix:
     K, M = assemble(mesh, material)
     return submatrix(K - shift * M if shift else K, free)
-
-
-def _mass(mesh, material) -> np.ndarray:
-    from .assemble import lumped_mass_vector
-
-    return lumped_mass_vector(mesh, material)

@@ -20,7 +20,13 @@ from scipy.sparse.linalg import splu
 from .assemble import lumped_mass_vector
 from .bc import BoundaryConditions
 from .errors import VoxmodalError
-from .hyperelastic import gauss_gradients, internal_force, tangent
+from .hyperelastic import (
+    displacement_gradients,
+    gauss_gradients,
+    green_strain,
+    internal_force,
+    tangent,
+)
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -30,11 +36,10 @@ BETA, GAMMA = 0.25, 0.5
 def strain_energy(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> float:
     """W(u) = ∫ ψ(E) by the 2×2×2 rule: StVK ψ = λ/2 (tr E)² + μ tr(E²); neo-Hookean
     ψ = μ/2 (tr C − 3) − μ ln J + λ/2 (ln J)²."""
-    G, w = gauss_gradients(mesh)
-    lam, mu = (np.broadcast_to(np.asarray(x, float), (mesh.n_elements,))[:, None]
-               for x in material.lame(mesh.n_elements))
-    H = np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
-    E = 0.5 * (H + np.swapaxes(H, -1, -2) + np.swapaxes(H, -1, -2) @ H)
+    _, w = gauss_gradients(mesh)
+    lam, mu = (x[:, None] for x in material.lame(mesh.n_elements))
+    H = displacement_gradients(mesh, u)
+    E = green_strain(H)
     trE = np.trace(E, axis1=-2, axis2=-1)
     if model == "stvk":
         psi = 0.5 * lam * trE**2 + mu * np.einsum("eqij,eqij->eq", E, E)

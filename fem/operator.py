@@ -89,9 +89,7 @@ class ElasticOperator:
     @classmethod
     def of(cls, mesh: VoxelMesh, material: Material) -> ElasticOperator:
         """The operator of ``mesh`` with ``material`` (scalar or per voxel)."""
-        lam, mu = material.lame(mesh.n_elements)
-        lam = np.broadcast_to(np.asarray(lam, float), (mesh.n_elements,))
-        mu = np.broadcast_to(np.asarray(mu, float), (mesh.n_elements,))
+        lam, mu = material.lame(mesh.n_elements)   # one value per brick
         corner = mesh.lattice[mesh.elements[:, 0]]
         colour = (corner[:, 0] % 2) * 4 + (corner[:, 1] % 2) * 2 + corner[:, 2] % 2
         order = np.argsort(colour, kind="stable")
