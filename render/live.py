@@ -46,10 +46,11 @@ DISPLAY_FRACTION = 0.15
 
 @dataclass
 class Controls:
-    """What the person sets: activation (0–1), joint angle (°), external force (N), pause."""
+    """What the person sets: activation (0–1), joint angle (°; None: the muscle's rest angle),
+    external force (N), pause."""
 
     activation: float = 0.0
-    angle_deg: float = 100.0
+    angle_deg: float | None = None
     external_n: float = 0.0
     paused: bool = False
 
@@ -168,6 +169,7 @@ class LiveModel:
             raise fem.VoxmodalError(f"shown levels {list(shown)}: each must be ≤ the "
                                     f"simulated {simulated}x")
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
+        self._prolongations: dict[int, object] = {}
         self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
         self.muscle = muscle or modal.SternMuscle()
         self.max_external = float(self.muscle.max_isometric_force if max_external is None
@@ -192,11 +194,15 @@ class LiveModel:
         return ShownLevel.of(size, surface, Phi.reshape(-1, self.basis.n_modes))
 
     def node_displacement(self, size: int, q: np.ndarray) -> np.ndarray:
-        """(n_nodes, 3) displacement of every node of level ``size`` (for volume views)."""
-        P = fem.prolongation_matrix(self.hierarchy, self.simulated, size)[0] \
-            if size != self.simulated else None
+        """(n_nodes, 3) displacement of every node of level ``size`` (for volume views, every
+        frame: the prolongation is built once per level)."""
         u = (self.basis.vectors @ q).reshape(-1, 3)
-        return u if P is None else P @ u
+        if size == self.simulated:
+            return u
+        if size not in self._prolongations:
+            self._prolongations[size] = fem.prolongation_matrix(self.hierarchy,
+                                                                self.simulated, size)[0]
+        return self._prolongations[size] @ u
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -250,6 +256,8 @@ class LiveSession:
     budget_s: float = FRAME_BUDGET_S
 
     def __post_init__(self):
+        if self.controls.angle_deg is None:
+            self.controls.angle_deg = float(np.rad2deg(self.model.muscle.rest_angle))
         self.stepper = self.model.model.stepper(STEP_S)
         self.policy = LodPolicy([lvl.n_points for lvl in self.model.levels], self.budget_s)
         self.times = FrameTimes()

@@ -96,7 +96,7 @@ class LiveWindow:
                             "Down": self.coarser, "a": self.auto_level,
                             "t": self.next_style}.items():
             p.add_key_event(key, action)
-        rest = np.vstack([lvl.rest for lvl in model.levels[:1]])
+        rest = model.levels[0].rest   # the finest shown surface frames the camera
         margin = DISPLAY_FRACTION * float(np.ptp(rest, axis=0).max())
         lo, hi = rest.min(axis=0) - margin, rest.max(axis=0) + margin
         draw.frame_camera(p, (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]), view)

@@ -43,10 +43,7 @@ def live_session(runner) -> LiveSession:
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
                       modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])))
-    session = LiveSession(model, budget_s=p["budget_ms"] / 1000)
-    session.controls.angle_deg = float(model.muscle.rest_angle * 180 / 3.141592653589793)
-    session.reset()
-    return session
+    return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
 
 
 def run_live(runner) -> tuple[dict, str, str]:
