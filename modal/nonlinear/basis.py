@@ -1,0 +1,160 @@
+"""The reduced basis of a nonlinear model: linear modes, the load's static shape, and their
+modal derivatives (Barbič & James 2005), mass-orthonormalized.
+
+A St. Venant–Kirchhoff body's internal force is a cubic polynomial in u,
+f(u) = K u + Q(u, u) + C(u, u, u). Its modal derivatives Ψᵢⱼ = K⁻¹ Q(vᵢ, vⱼ) are the second-order
+response to a displacement in span{vᵢ, vⱼ}: the membrane stretch that a bent sheet needs, which
+no linear mode contains. :func:`quadratic_force` takes Q from the exact force by polarization,
+so it serves any model the force does.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+import fem
+from fem.hyperelastic import displacement_gradients, internal_force
+
+#: relative size below which a candidate vector adds nothing new (mass-Gram eigenvalue)
+DEPENDENT = 1e-10
+
+
+def quadratic_force(mesh: fem.VoxelMesh, material: fem.Material, a: np.ndarray,
+                    b: np.ndarray, model: str = "stvk") -> np.ndarray:
+    """Q(a, b): the symmetric bilinear (second-order) part of the internal force, (n_dofs,).
+
+    Exact for St. Venant–Kirchhoff (whose force is a cubic): with g(u) = ½(f(u) + f(−u)) =
+    Q(u, u), Q(a, b) = ¼(g(a + b) − g(a − b)). ``a`` and ``b`` are scaled to unit largest
+    displacement gradient first, where the cancellation loses least.
+
+    >>> import numpy as np, fem
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
+    >>> a = np.random.default_rng(0).normal(size=mesh.n_dofs)
+    >>> bool(np.allclose(quadratic_force(mesh, fem.Material(), a, 2 * a),
+    ...                  2 * quadratic_force(mesh, fem.Material(), a, a)))
+    True
+    """
+    sa, sb = (1.0 / max(np.abs(displacement_gradients(mesh, v)).max(), 1e-300) for v in (a, b))
+    a, b = sa * np.asarray(a, float).ravel(), sb * np.asarray(b, float).ravel()
+
+    def even(u):
+        return 0.5 * (internal_force(mesh, material, u.reshape(-1, 3), model)
+                      + internal_force(mesh, material, -u.reshape(-1, 3), model)).ravel()
+
+    return 0.25 * (even(a + b) - even(a - b)) / (sa * sb)
+
+
+@dataclass(frozen=True, eq=False)
+class NonlinearBasis:
+    """Mass-orthonormal columns U (Uᵀ M U = I) with where each candidate came from.
+
+    Attributes
+    ----------
+    vectors : (n_dofs, r), zero on fixed DOFs
+    labels : the candidates' names before orthonormalization ("mode 0", "load", "d(0,load)")
+    seconds : precomputation cost by part
+    """
+
+    vectors: np.ndarray
+    labels: tuple = ()
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def size(self) -> int:
+        return self.vectors.shape[1]
+
+
+def mass_orthonormal(V: np.ndarray, m: np.ndarray, size: int | None = None) -> np.ndarray:
+    """Columns spanning ``V``'s dominant mass-weighted directions, Uᵀ diag(m) U = I: the
+    mass-PCA of Barbič & James, keeping ``size`` directions (all independent ones if None).
+
+    >>> V = np.array([[1.0, 1.0], [0.0, 1e-14], [0.0, 0.0]])
+    >>> mass_orthonormal(V, np.ones(3)).shape      # the second column adds nothing
+    (3, 1)
+    """
+    gram = V.T @ (m[:, None] * V)
+    vals, vecs = np.linalg.eigh(0.5 * (gram + gram.T))
+    order = np.argsort(vals)[::-1]
+    vals, vecs = vals[order], vecs[:, order]
+    keep = int(np.sum(vals > DEPENDENT * vals[0]))
+    keep = keep if size is None else min(keep, size)
+    return V @ (vecs[:, :keep] / np.sqrt(vals[:keep]))
+
+
+def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
+                    modes: np.ndarray, omega: np.ndarray, derivative_modes: int = 4,
+                    size: int | None = None, model: str = "stvk") -> NonlinearBasis:
+    """Linear modes, the static shape of ``bc``'s load, and the modal derivatives of every pair
+    among the first ``derivative_modes`` modes and that shape, mass-PCA'd to ``size`` columns.
+
+    Parameters
+    ----------
+    modes, omega : (n_dofs, k) mass-normalized modes of ``mesh`` under ``bc``'s fixed DOFs and
+        their ω (rad/s); each is weighted by ω₁/ωᵢ, a derivative Ψᵢⱼ by ω₁²/(ωᵢωⱼ) (the load's
+        shape counts as ω₁), as a unit force excites them.
+    derivative_modes : how many modes enter the derivatives (pairs grow as its square).
+    size : columns kept (None: every independent one).
+
+    Returns
+    -------
+    NonlinearBasis
+
+    Examples
+    --------
+    >>> import numpy as np, fem, modal
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
+    >>> mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
+    >>> bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
+    ...       .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.04), total=(0, 0, -1e-3)))
+    >>> K, M = fem.assemble(mesh, mat)
+    >>> b = modal.eigenmodes(K, M, 4, fixed_dofs=bc.fixed_dofs)
+    >>> nb = nonlinear_basis(mesh, mat, bc, b.vectors, b.omega, derivative_modes=2)
+    >>> U = nb.vectors
+    >>> bool(np.allclose(U.T @ M @ U, np.eye(nb.size), atol=1e-10)), nb.labels[4]
+    (True, 'load')
+    """
+    if not 0 <= derivative_modes <= modes.shape[1]:
+        raise fem.VoxmodalError(f"derivative_modes = {derivative_modes}: allowed 0 … "
+                                f"{modes.shape[1]} (the modes given)")
+    if size is not None and size < 1:
+        raise fem.VoxmodalError(f"size = {size}: need at least 1 column")
+    t0 = time.perf_counter()
+    m = fem.lumped_mass_vector(mesh, material)
+    with fem.StaticSolver(mesh, material, bc) as solver:
+        seconds = {"factor": time.perf_counter() - t0}
+        columns, labels = _candidates(mesh, material, bc, solver, m, modes, omega,
+                                      derivative_modes, model, seconds)
+    U = mass_orthonormal(np.column_stack(columns), m, size)
+    U[bc.fixed_dofs] = 0.0
+    return NonlinearBasis(U, tuple(labels), seconds)
+
+
+def _candidates(mesh, material, bc, solver, m, modes, omega, derivative_modes, model, seconds):
+    """The weighted candidate columns and their names."""
+    load = _solve(solver, bc, bc.forces.ravel())
+    load /= np.sqrt(load @ (m * load))
+    w1 = float(omega[0])
+    columns = [modes[:, i] * w1 / omega[i] for i in range(modes.shape[1])] + [load]
+    labels = [f"mode {i}" for i in range(modes.shape[1])] + ["load"]
+    seeds = [(modes[:, i], w1 / omega[i], str(i)) for i in range(derivative_modes)]
+    seeds.append((load, 1.0, "load"))
+    t0 = time.perf_counter()
+    for i, (a, wa, na) in enumerate(seeds):
+        for b, wb, nb in seeds[i:]:
+            psi = _solve(solver, bc, quadratic_force(mesh, material, a, b, model))
+            columns.append(wa * wb * psi / np.sqrt(max(psi @ (m * psi), 1e-300)))
+            labels.append(f"d({na},{nb})")
+    seconds["derivatives"] = time.perf_counter() - t0
+    return columns, labels
+
+
+def _solve(solver: fem.StaticSolver, bc: fem.BoundaryConditions, rhs: np.ndarray) -> np.ndarray:
+    """K⁻¹ rhs on the free DOFs (residual-checked by the solver); scale-free, so the strain
+    warning meant for physical loads is silenced."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return solver.solve(replace(bc, forces=rhs.reshape(-1, 3).copy())).displacement.ravel()

@@ -1,0 +1,171 @@
+"""Static and dynamic solves of a reduced nonlinear model in its r coordinates: Newton's method
+on the dense r × r tangent, load stepping for statics, implicit Newmark (average acceleration)
+for dynamics — the same schemes as the full reference (:mod:`fem.hyperelastic`,
+:mod:`fem.nonlinear_dynamics`), so their difference is the reduction's alone.
+
+A model is anything with ``force(q)`` and ``tangent(q)`` (:class:`ReducedStVK`, or the linear
+``q ↦ Λ q``); its coordinates are mass-orthonormal, so the reduced mass is the identity.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import fem
+
+BETA, GAMMA = 0.25, 0.5
+
+
+def _newton(model, residual_of, q, rtol, scale, max_newton, shift=0.0):
+    """Solve residual_of(q) = 0 from ``q`` with the tangent model.tangent(q) + shift·I:
+    (q, iterations) or None if it does not reach ``rtol``·scale."""
+    eye = np.eye(model.size)
+    for it in range(max_newton + 1):
+        r = residual_of(q)
+        norm = float(np.linalg.norm(r))
+        if not np.isfinite(norm):
+            return None
+        if norm <= rtol * scale:
+            return q, it
+        if it == max_newton:
+            return None
+        try:
+            q = q + np.linalg.solve(model.tangent(q) + shift * eye, r)
+        except np.linalg.LinAlgError:     # a singular tangent (a limit point): cut the step
+            return None
+    return None
+
+
+@dataclass(frozen=True)
+class ReducedStatic:
+    """Reduced coordinates at load factor 1, the load factors reached, Newton iterations."""
+
+    q: np.ndarray
+    loads: np.ndarray
+    iterations: int
+    seconds: float
+
+
+def solve_reduced_static(model, load: np.ndarray, steps: int = 4, rtol: float = 1e-10,
+                         max_newton: int = 30, max_cuts: int = 20) -> ReducedStatic:
+    """Equilibrium ``model.force(q) = load`` (reduced dead load, e.g. Uᵀ f) by load stepping
+    and Newton: an increment that fails is halved (after a quick one it grows by 1.5); after
+    ``max_cuts`` halvings it raises, naming the load factor reached.
+
+    >>> import numpy as np
+    >>> class Cubic:                       # f(q) = q + q³: a hardening spring
+    ...     size = 1
+    ...     def force(self, q): return q + q**3
+    ...     def tangent(self, q): return np.array([[1 + 3 * q[0]**2]])
+    >>> round(float(solve_reduced_static(Cubic(), np.array([10.0])).q[0]), 8)  # q + q³ = 10
+    2.0
+    """
+    t0 = time.perf_counter()
+    load = np.asarray(load, float)
+    scale = max(float(np.linalg.norm(load)), 1e-300)
+    q, s, increment, cuts, iterations, loads = np.zeros(model.size), 0.0, 1.0 / steps, 0, 0, []
+    while s < 1.0 - 1e-12:
+        target = min(1.0, s + increment)
+        out = _newton(model, lambda x, t=target: t * load - model.force(x), q, rtol, scale,
+                      max_newton)
+        if out is None:
+            cuts += 1
+            if cuts > max_cuts:
+                raise fem.VoxmodalError(f"reduced Newton did not converge beyond load factor "
+                                        f"{s:.3g}: the reduced model stops here")
+            increment *= 0.5
+            continue
+        (q, its), s = out, target
+        iterations += its
+        loads.append(s)
+        if its <= 5:
+            increment *= 1.5
+    return ReducedStatic(q, np.array(loads), iterations, time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class ReducedResponse:
+    """Reduced coordinates and velocities (T, r) at ``times``; Newton iterations per step."""
+
+    times: np.ndarray
+    q: np.ndarray
+    velocity: np.ndarray
+    iterations: np.ndarray
+    seconds: float
+
+    @property
+    def seconds_per_step(self) -> float:
+        return self.seconds / max(len(self.times) - 1, 1)
+
+
+def integrate_reduced(model, load: np.ndarray, history, dt: float, n_steps: int,
+                      alpha: float = 0.0, rtol: float = 1e-10,
+                      max_newton: int = 30) -> ReducedResponse:
+    """March ``n_steps`` of ``dt`` from rest: q̈ + α q̇ + f(q) = history(t)·load (identity mass,
+    mass-proportional damping α), implicit Newmark with Newton per step.
+
+    Raises when a step's Newton iteration fails — take a smaller ``dt``.
+
+    >>> import numpy as np
+    >>> class Spring:                      # f(q) = ω² q, ω = 2π: period 1 s
+    ...     size = 1
+    ...     def force(self, q): return 4 * np.pi**2 * q
+    ...     def tangent(self, q): return np.array([[4 * np.pi**2]])
+    >>> res = integrate_reduced(Spring(), np.array([4 * np.pi**2]), lambda t: 1.0, 1e-3, 500)
+    >>> round(float(res.q[-1, 0]), 4)       # a step load: 1 − cos(ωt) = 2 at t = ½ period
+    2.0
+    """
+    if not (dt > 0 and n_steps >= 1):
+        raise fem.VoxmodalError(f"dt = {dt!r}, n_steps = {n_steps!r}: need dt > 0, n_steps ≥ 1")
+    t0 = time.perf_counter()
+    load = np.asarray(load, float)
+    c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
+    q, v = np.zeros(model.size), np.zeros(model.size)
+    a = history(0.0) * load - model.force(q)
+    out_q, out_v, its = [q], [v], [0]
+    for k in range(1, n_steps + 1):
+        f = history(k * dt) * load
+
+        def kinematics(x, q=q, v=v, a=a):
+            acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
+            return acc, v + dt * ((1 - GAMMA) * a + GAMMA * acc)
+
+        def residual(x, f=f, kinematics=kinematics):
+            acc, vel = kinematics(x)
+            return f - model.force(x) - acc - alpha * vel
+
+        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(model.force(q))), 1e-300)
+        out = _newton(model, residual, q + dt * v + dt**2 * (0.5 - BETA) * a, rtol, scale,
+                      max_newton, shift=c)
+        if out is None:
+            raise fem.VoxmodalError(f"reduced Newmark step {k} (t = {k * dt:.4g} s): Newton "
+                                    "did not converge: take a smaller dt")
+        x, it = out
+        a, v = kinematics(x)
+        q = x
+        out_q.append(q)
+        out_v.append(v)
+        its.append(it)
+    return ReducedResponse(dt * np.arange(n_steps + 1), np.array(out_q), np.array(out_v),
+                           np.array(its), time.perf_counter() - t0)
+
+
+@dataclass(frozen=True, eq=False)
+class LinearModal:
+    """The linear model on mass-normalized modes, f(q) = ω² q, with the solvers' interface
+    (so the linear and nonlinear models march by the same scheme)."""
+
+    omega: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.omega)
+
+    def force(self, q: np.ndarray) -> np.ndarray:
+        return self.omega**2 * np.asarray(q, float)
+
+    def tangent(self, q: np.ndarray) -> np.ndarray:
+        return np.diag(self.omega**2)

@@ -1,0 +1,161 @@
+"""Reduced St. Venant–Kirchhoff: the exact internal force of u = U q as polynomials in q.
+
+At a Gauss point the Green strain of u = U q is E = Σᵢ qᵢ εᵢ + Σ_{i≤j} qᵢqⱼ b̃ᵢⱼ, with εᵢ the
+symmetric gradient of column i and b̃ᵢⱼ = sym(Hᵢᵀ Hⱼ) (halved on the diagonal). The StVK energy
+density ½λ(tr E)² + μ E:E is ½|ζ(E)|² for the linear map ζ(X) = (√(wλ) tr X, √(2wμ) X in
+Voigt form), so over all Gauss points
+
+    W(q) = ½ qᵀ K q + qᵀ A z + ½ zᵀ B z,    z = (qᵢ qⱼ)_{i≤j},
+
+with K = LᵀL, A = LᵀQ, B = QᵀQ for the stacked maps L (of q) and Q (of z): a quartic energy,
+cubic force and quadratic tangent, each evaluated in O(r⁴) with no pass over the mesh. This is
+Barbič & James's precomputation (2005) formed by one matrix product per chunk of bricks.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+import fem
+from fem.hyperelastic import gauss_gradients
+
+#: √2 on the shear terms makes the Voigt dot product the tensor double contraction
+_VOIGT = ((0, 0, 1.0), (1, 1, 1.0), (2, 2, 1.0), (0, 1, np.sqrt(2)), (0, 2, np.sqrt(2)),
+          (1, 2, np.sqrt(2)))
+
+
+def _features(X: np.ndarray, s_lam: np.ndarray, s_mu: np.ndarray) -> np.ndarray:
+    """ζ of symmetric tensors X (n, c, 3, 3) at n Gauss points → (n, 7, c)."""
+    tr = np.trace(X, axis1=-2, axis2=-1) * s_lam[:, None]
+    voigt = [X[:, :, i, j] * (f * s_mu[:, None]) for i, j, f in _VOIGT]
+    return np.stack([tr] + voigt, axis=1)
+
+
+@numba.njit(cache=True, parallel=True)
+def _pair_features(H, s_lam, s_mu, iu, ju, half):  # pragma: no cover - compiled
+    """ζ(b̃_p) for every Gauss point n and pair p = (iu, ju): rows 7n … 7n+6 of (7n, P)."""
+    n, P = H.shape[0], iu.size
+    out = np.empty((7 * n, P))
+    r2 = np.sqrt(2.0)
+    for g in numba.prange(n):
+        for p in range(P):
+            a, b = H[g, iu[p]], H[g, ju[p]]
+            M = np.zeros((3, 3))                       # Hₐᵀ H_b
+            for i in range(3):
+                for j in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        acc += a[k, i] * b[k, j]
+                    M[i, j] = acc
+            c = half[p]
+            out[7 * g, p] = c * s_lam[g] * (M[0, 0] + M[1, 1] + M[2, 2])
+            for v, (i, j) in enumerate(((0, 0), (1, 1), (2, 2))):
+                out[7 * g + 1 + v, p] = c * s_mu[g] * M[i, j]
+            for v, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+                out[7 * g + 4 + v, p] = c * s_mu[g] * r2 * 0.5 * (M[i, j] + M[j, i])
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ReducedStVK:
+    """W, f and ∂f/∂q of the reduced StVK model on the columns of ``basis``.
+
+    Attributes
+    ----------
+    basis : (n_dofs, r) the columns U (mass-orthonormal for the dynamics)
+    stiffness : (r, r) Uᵀ K U
+    cubic : (r, r, r) Â, symmetric in its last two indices: the energy's cubic part is Âqqq
+    quartic : (r, r, r, r) B̂, symmetric in each pair and between pairs: quartic part ½B̂qqqq
+    pairs : (P, P) B, the quartic part on the pair products z = (qᵢqⱼ)_{i≤j}: ½ zᵀ B z
+    seconds : the precomputation's cost
+    """
+
+    basis: np.ndarray
+    stiffness: np.ndarray
+    cubic: np.ndarray
+    quartic: np.ndarray
+    pairs: np.ndarray
+    seconds: float = 0.0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def size(self) -> int:
+        return self.stiffness.shape[0]
+
+    @classmethod
+    def from_basis(cls, mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
+                   chunk: int = 512) -> ReducedStVK:
+        """Precompute the polynomial coefficients of ``mesh``'s StVK energy on ``basis``.
+
+        Examples
+        --------
+        >>> import numpy as np, fem
+        >>> from fem.hyperelastic import internal_force
+        >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
+        >>> U = np.random.default_rng(1).normal(size=(mesh.n_dofs, 3))
+        >>> model = ReducedStVK.from_basis(mesh, fem.Material(), U)
+        >>> q = np.array([0.01, -0.02, 0.005])
+        >>> full = U.T @ internal_force(mesh, fem.Material(), (U @ q).reshape(-1, 3)).ravel()
+        >>> bool(np.allclose(model.force(q), full, rtol=1e-10))
+        True
+        """
+        t0 = time.perf_counter()
+        U = np.asarray(basis, float)
+        r = U.shape[1]
+        iu, ju = np.triu_indices(r)
+        half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
+        G, w = gauss_gradients(mesh)
+        lam, mu = material.lame(mesh.n_elements)
+        Un = U.reshape(mesh.n_nodes, 3, r)
+        K = np.zeros((r, r))
+        A = np.zeros((r, iu.size))
+        B = np.zeros((iu.size, iu.size))
+        for e0 in range(0, mesh.n_elements, chunk):
+            el = mesh.elements[e0:e0 + chunk]
+            H = np.einsum("eaic,qaj->eqcij", Un[el], G).reshape(-1, r, 3, 3)
+            s_lam = np.repeat(np.sqrt(w * lam[e0:e0 + chunk]), 8)
+            s_mu = np.repeat(np.sqrt(2 * w * mu[e0:e0 + chunk]), 8)
+            eps = 0.5 * (H + np.swapaxes(H, -1, -2))
+            L = _features(eps, s_lam, s_mu).reshape(-1, r)
+            Q = _pair_features(np.ascontiguousarray(H), s_lam, s_mu, iu, ju, half)
+            K += L.T @ L
+            A += L.T @ Q
+            B += Q.T @ Q
+        # Â, B̂: the pair index spread over (i, j) symmetrically, off-diagonal pairs halved
+        pair = np.zeros((r, r), int)
+        pair[iu, ju] = pair[ju, iu] = np.arange(iu.size)
+        spread = np.where(np.eye(r, dtype=bool), 1.0, 0.5)
+        cubic = A[:, pair] * spread
+        quartic = B[pair][:, :, pair] * spread[:, :, None, None] * spread
+        return cls(U, 0.5 * (K + K.T), cubic, quartic, 0.5 * (B + B.T), time.perf_counter() - t0,
+                   {"gauss_points": 8 * mesh.n_elements})
+
+    def energy(self, q: np.ndarray) -> float:
+        """W(q), joules."""
+        qq = np.outer(q, q)
+        return float(0.5 * q @ self.stiffness @ q + np.einsum("kij,k,ij->", self.cubic, q, qq)
+                     + 0.5 * np.einsum("ijlm,ij,lm->", self.quartic, qq, qq))
+
+    def force(self, q: np.ndarray) -> np.ndarray:
+        """∂W/∂q = Uᵀ f_int(U q), (r,)."""
+        q = np.asarray(q, float)
+        iu, ju = np.triu_indices(self.size)
+        Aq = self.cubic @ q                              # (k, l): Σᵢ Â_kli qᵢ
+        y = self.pairs @ (q[iu] * q[ju])                 # ∂(½zᵀBz)/∂z: O(P²), not O(r⁴)
+        quartic = (np.bincount(iu, y * q[ju], minlength=self.size)
+                   + np.bincount(ju, y * q[iu], minlength=self.size))
+        return self.stiffness @ q + Aq @ q + 2 * (q @ Aq) + quartic
+
+    def tangent(self, q: np.ndarray) -> np.ndarray:
+        """∂²W/∂q² = Uᵀ K_t(U q) U, (r, r), symmetric."""
+        q = np.asarray(q, float)
+        Aq = self.cubic @ q
+        qA = np.tensordot(q, self.cubic, axes=(0, 0))    # Σ_k q_k Â_kml
+        Bq = self.quartic @ q                            # (l, j, m): Σ_a B̂_ljma q_a
+        T = (self.stiffness + 2 * (Aq + Aq.T + qA) + 2 * (Bq @ q)
+             + 4 * np.einsum("ljm,j->lm", Bq, q))
+        return 0.5 * (T + T.T)

@@ -1,0 +1,79 @@
+"""The reduced solvers: on a complete basis the reduced StVK model is the full model, so its
+static and Newmark solutions must equal the full reference's; the linear model's Newmark
+converges at second order to the exact modal response; failures are refusals."""
+
+import numpy as np
+import pytest
+
+import fem
+from fem.hyperelastic import solve_nonlinear
+from fem.nonlinear_dynamics import integrate_nonlinear
+from modal.nonlinear import (
+    LinearModal,
+    ReducedStVK,
+    integrate_reduced,
+    mass_orthonormal,
+    solve_reduced_static,
+)
+
+
+@pytest.fixture(scope="module")
+def complete():
+    """A soft bar and the complete mass-orthonormal basis of its free DOFs."""
+    mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
+    mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
+    bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
+          .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.04), total=(0, -2e-3, -6e-3)))
+    m = fem.lumped_mass_vector(mesh, mat)
+    V = np.eye(mesh.n_dofs)[:, bc.free_dofs]
+    U = mass_orthonormal(V, m)
+    return mesh, mat, bc, U, ReducedStVK.from_basis(mesh, mat, U)
+
+
+def test_static_on_a_complete_basis_is_the_full_reference(complete):
+    mesh, mat, bc, U, model = complete
+    ref = solve_nonlinear(mesh, mat, bc).displacement
+    assert np.abs(ref).max() > 0.2 * 0.04              # a large deflection (a quarter L)
+    res = solve_reduced_static(model, U.T @ bc.forces.ravel())
+    u = (U @ res.q).reshape(-1, 3)
+    assert np.abs(u - ref).max() < 1e-8 * np.abs(ref).max()
+
+
+def test_newmark_on_a_complete_basis_is_the_full_reference(complete):
+    mesh, mat, bc, U, model = complete
+    history = lambda t: min(t / 0.05, 1.0)             # noqa: E731 - a ramp, then held
+    ref = integrate_nonlinear(mesh, mat, bc, history, 0.01, 20, alpha=2.0)
+    red = integrate_reduced(model, U.T @ bc.forces.ravel(), history, 0.01, 20, alpha=2.0)
+    u = np.einsum("dk,tk->td", U, red.q).reshape(ref.displacement.shape)
+    assert np.abs(u - ref.displacement).max() < 1e-7 * np.abs(ref.displacement).max()
+    assert red.iterations[1:].min() >= 1
+
+
+def test_linear_newmark_converges_at_second_order():
+    omega, zeta = np.array([3.0, 7.0]), 0.0
+    load = np.array([9.0, 49.0])                       # static q = 1 for both
+    t_end = 2.0
+    exact = 1 - np.cos(omega * t_end)                  # undamped step response
+    errors = []
+    for n in (100, 200, 400):
+        res = integrate_reduced(LinearModal(omega), load, lambda t: 1.0, t_end / n, n,
+                                alpha=zeta)
+        errors.append(np.abs(res.q[-1] - exact).max())
+    slopes = np.diff(np.log(errors)) / np.log(0.5)
+    assert np.all(np.abs(slopes - 2) < 0.1)
+
+
+def test_failures_are_refusals():
+    class Saturating:                                   # f(q) = tanh q never reaches 2
+        size = 1
+
+        def force(self, q):
+            return np.tanh(q)
+
+        def tangent(self, q):
+            return np.array([[1 - np.tanh(q[0])**2]])
+
+    with pytest.raises(fem.VoxmodalError, match="beyond load factor"):
+        solve_reduced_static(Saturating(), np.array([2.0]), max_cuts=4)
+    with pytest.raises(fem.VoxmodalError, match="dt = 0"):
+        integrate_reduced(Saturating(), np.array([1.0]), lambda t: 1.0, 0, 5)
