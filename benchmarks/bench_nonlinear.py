@@ -1,86 +1,207 @@
-"""Where the linear model stops being right: static linear solutions against the full
-geometrically nonlinear reference (:mod:`fem.hyperelastic`, St. Venant–Kirchhoff and
-neo-Hookean) on the phantom's 4x level, the force at the insertion along the line of action,
-swept up from the small-strain regime to the largest amplitude the reference converges at.
+"""Where each model stops being right: the linear, modal-warped and reduced St. Venant–Kirchhoff
+models against the full geometrically nonlinear reference (:mod:`fem.hyperelastic`) on the
+phantom's 4x level, the force at the insertion along the line of action ("push", the default:
+it compresses the sheet) and against it ("pull": tension), swept up from the small-strain
+regime to the largest amplitude the reference converges at; static and a sudden (step) force.
 
 Run: ``.venv/bin/python benchmarks/bench_nonlinear.py`` → ``results/nonlinear.json`` with rows
-``amplitude_n, max_strain, model, rel_error, volume_change, seconds_per_step`` (rel_error: the
-relative L2 displacement difference from the StVK reference; max_strain: the largest principal
-Green–Lagrange strain of the reference). The reduced nonlinear models (modal warping, reduced
-StVK) are not built yet; this is the reference they will be measured against.
+``case, direction, amplitude_n, max_strain, model, rel_error, volume_change, seconds_per_step``
+(rel_error: relative L2 displacement difference from the StVK reference — over the whole
+trajectory for the dynamic case; max_strain: the reference's largest principal Green strain;
+seconds_per_step: per Newton iteration (static) or per time step (dynamic)), the
+precomputation rows (``case = "precompute"``), the cost at the 2x playback level
+(``case = "cost-2x"``) and ``results/figures/nonlinear_error.png``.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import save  # noqa: E402
+from common import RESULTS, save  # noqa: E402
 
 import fem  # noqa: E402
-from fem.hyperelastic import (  # noqa: E402
-    displacement_gradients,
-    green_strain,
-    solve_nonlinear,
-    volume_change,
+import modal  # noqa: E402
+from fem.hyperelastic import solve_nonlinear, volume_change  # noqa: E402
+from fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
+from modal.nonlinear import (  # noqa: E402
+    LinearModal,
+    ReducedModels,
+    ReducedStepper,
+    compare_nonlinear,
+    integrate_reduced,
+    max_green_strain,
 )
 
-#: the default load, along the line of action (insertion → origin): it compresses the sheet
-FORCES = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05)
-#: the opposite direction, a pull on the insertion (tension), which stiffens instead
+PUSHES = (0.0005, 0.001, 0.002, 0.005, 0.008, 0.01, 0.02, 0.03)
 PULLS = (0.001, 0.01, 0.05, 0.25, 1.0)
+#: the sudden force: amplitudes, time step, steps (0.4 s ≈ 0.56 of the first period)
+STEP_LOADS = {"push": (0.002, 0.005, 0.01), "pull": (0.01, 0.05, 0.25)}
+DT, N_STEPS, ALPHA = 0.005, 80, 1.0
+N_MODES, DERIVATIVE_MODES = 20, 6
 
 
-def max_green_strain(mesh, u) -> float:
-    E = green_strain(displacement_gradients(mesh, u))
-    return float(np.abs(np.linalg.eigvalsh(E)).max())
+def build(mesh, mat, bc_unit) -> ReducedModels:
+    K, M = fem.assemble(mesh, mat)
+    t0 = time.perf_counter()
+    modes = modal.eigenmodes(K, M, N_MODES, fixed_dofs=bc_unit.fixed_dofs)
+    models = ReducedModels.build(mesh, mat, bc_unit, modes, DERIVATIVE_MODES)
+    models.seconds["modes"] = time.perf_counter() - t0
+    return models
+
+
+def precompute_row(models, level):
+    return {"case": "precompute", "level": level, "columns": models.stvk.size,
+            "modes": models.modes.n_modes, "seconds": models.seconds}
+
+
+def static_sweep(models, forces, sign, direction):
+    """The one comparison (:func:`modal.nonlinear.compare_nonlinear`), plus neo-Hookean."""
+    rows = compare_nonlinear(models, [sign * f for f in forces])
+    for r in rows:
+        r.update(case="static", direction=direction, amplitude_n=abs(r["amplitude_n"]))
+    for force in sorted({r["amplitude_n"] for r in rows if r["converged"]}):
+        bc = replace(models.bc, forces=sign * force * models.bc.forces)
+        ref = next(r for r in rows if r["amplitude_n"] == force and r["model"] == "stvk")
+        u_ref = solve_nonlinear(models.mesh, models.material, bc, steps=4).displacement
+        try:
+            nh = solve_nonlinear(models.mesh, models.material, bc, model="neo-hookean",
+                                 steps=4).displacement
+        except fem.VoxmodalError:
+            continue
+        rows.append({**ref, "model": "neo-hookean", "rel_error": float(
+            np.linalg.norm(nh - u_ref) / np.linalg.norm(u_ref)),
+            "volume_change": volume_change(models.mesh, nh)})
+    for r in rows:
+        print(r, flush=True)
+    return rows
+
+
+def dynamic_case(models, force, sign, direction):
+    """The sudden force: every model's trajectory against the full implicit reference."""
+    mesh, mat = models.mesh, models.material
+    bc = replace(models.bc, forces=sign * force * models.bc.forces)
+    f = bc.forces.ravel()
+    try:
+        ref = integrate_nonlinear(mesh, mat, bc, lambda t: 1.0, DT, N_STEPS, alpha=ALPHA)
+    except fem.VoxmodalError as exc:
+        return [{"case": "dynamic", "amplitude_n": force, "direction": direction,
+                 "model": "stvk", "converged": False, "note": str(exc)}]
+    phi, U = models.modes.vectors, models.stvk.basis
+    lin = integrate_reduced(LinearModal(models.modes.omega), phi.T @ f, lambda t: 1.0, DT,
+                            N_STEPS, alpha=ALPHA)
+    red = integrate_reduced(models.stvk, U.T @ f, lambda t: 1.0, DT, N_STEPS, alpha=ALPHA)
+    t0 = time.perf_counter()
+    warped = np.array([models.warping.displacement(q) for q in lin.q])
+    warp_s = (time.perf_counter() - t0) / N_STEPS + lin.seconds_per_step
+    shape = ref.displacement.shape
+    trajectories = [
+        ("stvk", ref.displacement, ref.seconds / N_STEPS),
+        ("modal", np.einsum("dk,tk->td", phi, lin.q).reshape(shape), lin.seconds_per_step),
+        ("warped", warped, warp_s),
+        ("reduced-stvk", np.einsum("dk,tk->td", U, red.q).reshape(shape),
+         red.seconds_per_step)]
+    strain = max(max_green_strain(mesh, u) for u in ref.displacement[::10])
+    rows = []
+    for model, traj, seconds in trajectories:
+        rows.append({"case": "dynamic", "amplitude_n": force, "direction": direction,
+                     "max_strain": strain, "model": model,
+                     "rel_error": float(np.linalg.norm(traj - ref.displacement)
+                                        / np.linalg.norm(ref.displacement)),
+                     "volume_change": volume_change(mesh, traj[-1]),
+                     "seconds_per_step": seconds, "converged": True,
+                     "newton_per_step": float(np.mean(ref.iterations[1:]))
+                     if model == "stvk" else None})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def cost_at(level, shown, steps=2, frames=480):
+    """At the playback level: precomputation, the full reference's step against the reduced
+    one, and live frames (one 1/240 s reduced step + the shown surface's points) per second."""
+    from render.live import STEP_S, ShownLevel, deform
+    from render.playback import surface_output
+    from render.surface import Surface
+
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level, shown))
+    mesh, mat = h[level], fem.Material()
+    fixed, loaded = h.region_nodes("origin", level), h.region_nodes("insertion", level)
+    models = build(mesh, mat, fem.attachment_conditions(mesh, fixed, loaded, -1.0))
+    f = 0.05 * models.bc.forces.ravel()
+    full = integrate_nonlinear(mesh, mat, replace(models.bc, forces=f.reshape(-1, 3)),
+                               lambda t: 1.0, DT, steps, alpha=ALPHA)
+    U = models.stvk.basis
+    red = integrate_reduced(models.stvk, U.T @ f, lambda t: 1.0, DT, N_STEPS, alpha=ALPHA)
+    surface = Surface.of(h[shown])
+    out = surface_output(h, level, shown, surface)
+    Ur = U.reshape(-1, 3, U.shape[1])
+    lvl = ShownLevel.of(shown, surface, np.stack([out @ Ur[:, a] for a in range(3)], axis=1)
+                        .reshape(-1, U.shape[1]))
+    stepper = ReducedStepper(models.stvk, U.T @ models.bc.forces.ravel(), STEP_S, ALPHA)
+    points = np.empty_like(lvl.rest)
+    amps = 0.05 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # two raised cosines
+    t0 = time.perf_counter()
+    for a in amps:
+        stepper.advance([-a])
+        deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
+               np.float32(1.0), points, np.empty(0, np.float32))
+    live_s = (time.perf_counter() - t0) / frames
+    row = {"case": f"cost-{level}x", "free_dofs": int(models.bc.free_dofs.size),
+           "full_seconds_per_step": full.seconds / steps,
+           "reduced_seconds_per_step": red.seconds_per_step,
+           "ratio": full.seconds / steps / red.seconds_per_step,
+           "shown": shown, "shown_points": int(lvl.n_points),
+           "live_frames_per_s": 1 / live_s, "factorizations": stepper.factorizations}
+    print(row, flush=True)
+    return [precompute_row(models, level), row]
+
+
+def plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharey=True)
+    for (i, case), (j, direction) in ((c, d) for c in enumerate(("static", "dynamic"))
+                                      for d in enumerate(("push", "pull"))):
+        ax = axes[i, j]
+        for model in ("linear", "modal", "warped", "reduced-stvk", "neo-hookean"):
+            pts = sorted((r["amplitude_n"], max(r["rel_error"], 1e-6)) for r in rows
+                         if r.get("case") == case and r.get("direction") == direction
+                         and r.get("model") == model and r.get("converged"))
+            if pts:
+                ax.loglog(*zip(*pts), "o-", label=model)
+        ax.axhline(0.05, color="gray", ls=":", lw=1)
+        ax.set_title(f"{case}, {direction}")
+        ax.set_xlabel("force at the insertion (N)")
+        ax.set_ylabel("relative L2 error vs full StVK")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
 
 
 def main():
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
     mesh, mat = h[4], fem.Material()
     fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)
-    rows = sweep(mesh, mat, fixed, loaded, FORCES, 1.0, "push")
-    rows += sweep(mesh, mat, fixed, loaded, PULLS, -1.0, "pull")
+    # one basis serves both directions: flipping the load flips its shape, not the span
+    models = build(mesh, mat, fem.attachment_conditions(mesh, fixed, loaded, 1.0))
+    rows = [precompute_row(models, 4)]
+    for sign, direction, forces in ((1.0, "push", PUSHES), (-1.0, "pull", PULLS)):
+        rows += static_sweep(models, forces, sign, direction)
+        for force in STEP_LOADS[direction]:
+            rows += dynamic_case(models, force, sign, direction)
+    if "--no-2x" not in sys.argv:
+        rows += cost_at(2, 1)
     save("nonlinear", rows)
-    return rows
-
-
-def sweep(mesh, mat, fixed, loaded, forces, sign, direction):
-    rows = []
-    for force in forces:
-        bc = fem.attachment_conditions(mesh, fixed, loaded, sign * force)
-        t0 = time.perf_counter()
-        linear = fem.solve_static(mesh, mat, bc).displacement
-        lin_s = time.perf_counter() - t0
-        refs = {}
-        for model in ("stvk", "neo-hookean"):
-            try:
-                res = solve_nonlinear(mesh, mat, bc, model=model, steps=4)
-            except fem.VoxmodalError as exc:
-                rows.append({"amplitude_n": force, "direction": direction, "model": model,
-                             "converged": False, "note": str(exc)})
-                print(rows[-1], flush=True)
-                continue
-            refs[model] = res
-        if "stvk" not in refs:
-            break
-        ref = refs["stvk"].displacement
-        strain = max_green_strain(mesh, ref)
-        for model, u, seconds, steps in [("linear", linear, lin_s, 1)] + [
-                (m, r.displacement, r.seconds, sum(len(x) for x in r.increments))
-                for m, r in refs.items()]:
-            rows.append({"amplitude_n": force, "direction": direction, "max_strain": strain,
-                         "model": model,
-                         "rel_error": float(np.linalg.norm(u - ref) / np.linalg.norm(ref)),
-                         "volume_change": volume_change(mesh, u),
-                         "seconds_per_step": seconds / steps, "newton_iterations": steps,
-                         "converged": True})
-            print(rows[-1], flush=True)
+    plot(rows, RESULTS / "figures" / "nonlinear_error.png")
     return rows
 
 

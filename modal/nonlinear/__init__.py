@@ -30,10 +30,12 @@ True
 """
 
 from .basis import NonlinearBasis, mass_orthonormal, nonlinear_basis, quadratic_force
+from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain
 from .solve import (
     LinearModal,
     ReducedResponse,
     ReducedStatic,
+    ReducedStepper,
     integrate_reduced,
     solve_reduced_static,
 )
@@ -41,7 +43,8 @@ from .stvk import ReducedStVK
 from .warping import ModalWarping, rotation_basis, warp
 
 __all__ = [
-    "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedResponse", "ReducedStVK",
-    "ReducedStatic", "integrate_reduced", "mass_orthonormal", "nonlinear_basis",
+    "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedModels",
+    "ReducedResponse", "ReducedStVK", "ReducedStatic", "ReducedStepper", "compare_nonlinear",
+    "integrate_reduced", "mass_orthonormal", "max_green_strain", "nonlinear_basis",
     "quadratic_force", "rotation_basis", "solve_reduced_static", "warp",
 ]

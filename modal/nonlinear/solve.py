@@ -169,3 +169,80 @@ class LinearModal:
 
     def tangent(self, q: np.ndarray) -> np.ndarray:
         return np.diag(self.omega**2)
+
+
+class ReducedStepper:
+    """Step-by-step implicit Newmark of a reduced model for live playback: the same scheme as
+    :func:`integrate_reduced`, with the iteration matrix K_t + c I factored once and reused
+    (modified Newton) until an iteration cuts the residual less than 4-fold, then refactored
+    at the current q.
+
+    The interface of :class:`modal.ModalStepper`: ``advance(amplitudes)`` (the load
+    ``amplitudes[0]`` × ``load`` at the step's end), ``q``, ``amp_prev``, ``reset()``.
+
+    >>> import numpy as np
+    >>> class Spring:
+    ...     size = 1
+    ...     def force(self, q): return 4 * np.pi**2 * q
+    ...     def tangent(self, q): return np.array([[4 * np.pi**2]])
+    >>> s = ReducedStepper(Spring(), np.array([4 * np.pi**2]), 1e-3)
+    >>> for _ in range(500): s.advance([1.0])
+    >>> round(float(s.q[0]), 4)
+    2.0
+    """
+
+    def __init__(self, model, load: np.ndarray, dt: float, alpha: float = 0.0,
+                 rtol: float = 1e-8, max_iterations: int = 30):
+        if not dt > 0:
+            raise fem.VoxmodalError(f"dt = {dt!r}: need dt > 0")
+        self.model, self.load, self.dt, self.alpha = model, np.asarray(load, float), dt, alpha
+        self.rtol, self.max_iterations = rtol, max_iterations
+        self.c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
+        self.factorizations = 0
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.model.size
+        self.q, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.amp_prev = np.zeros(1)
+        self._lu = None
+
+    def _factor(self, q):
+        from scipy.linalg import lu_factor
+
+        self._lu = lu_factor(self.model.tangent(q) + self.c * np.eye(self.model.size))
+        self.factorizations += 1
+
+    def advance(self, amplitudes, dt: float | None = None) -> None:
+        """One step of ``dt`` (the stepper's; another length refactors) to the load
+        ``amplitudes[0]``·load; raises when even a fresh tangent does not converge."""
+        from scipy.linalg import lu_solve
+
+        if dt is not None and dt != self.dt:
+            self.dt, self._lu = dt, None
+            self.c = (1.0 + self.alpha * GAMMA * dt) / (BETA * dt**2)
+        dt, q, v, a = self.dt, self.q, self.v, self.a
+        amps = np.atleast_1d(np.asarray(amplitudes, float))
+        f = amps[0] * self.load
+        x = q + dt * v + dt**2 * (0.5 - BETA) * a
+        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self.model.force(q))),
+                    1e-300)
+        if self._lu is None:
+            self._factor(x)
+        fresh, previous = False, np.inf
+        for _ in range(self.max_iterations):
+            acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
+            vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
+            r = f - self.model.force(x) - acc - self.alpha * vel
+            norm = float(np.linalg.norm(r))
+            if norm <= self.rtol * scale:
+                self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
+                return
+            if norm > 0.25 * previous and not fresh:   # slow: the tangent moved, refactor
+                self._factor(x)
+                fresh = True
+            previous = norm
+            x = x + lu_solve(self._lu, r)
+        self._lu = None
+        raise fem.VoxmodalError(f"the reduced model did not converge at a load of "
+                                f"{amps[0]:.3g} × its pattern: beyond its range")

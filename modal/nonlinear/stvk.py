@@ -129,8 +129,8 @@ class ReducedStVK:
         pair = np.zeros((r, r), int)
         pair[iu, ju] = pair[ju, iu] = np.arange(iu.size)
         spread = np.where(np.eye(r, dtype=bool), 1.0, 0.5)
-        cubic = A[:, pair] * spread
-        quartic = B[pair][:, :, pair] * spread[:, :, None, None] * spread
+        cubic = np.ascontiguousarray(A[:, pair] * spread)       # contiguous: matmul at BLAS
+        quartic = np.ascontiguousarray(B[pair][:, :, pair] * spread[:, :, None, None] * spread)
         return cls(U, 0.5 * (K + K.T), cubic, quartic, 0.5 * (B + B.T), time.perf_counter() - t0,
                    {"gauss_points": 8 * mesh.n_elements})
 

@@ -54,7 +54,15 @@ COMMANDS = {  # name: (help, output help, flags)
                     ("--dt", "analysis.dynamics.dt", "output step and first reference step, s"),
                     ("--modes", "analysis.compare.modes", "mode counts compared"),
                     ("--reference", "analysis.reference.method", "direct integrator"),
-                    *DAMPING]),
+                    *DAMPING,
+                    ("--nonlinear", None, "instead: static linear, modal, warped, reduced StVK "
+                                          "against the full nonlinear reference"),
+                    ("--forces", "analysis.nonlinear.forces", "forces of --nonlinear, N "
+                                                              "(negative: against the load "
+                                                              "direction)"),
+                    ("--models", "analysis.nonlinear.models", "models of --nonlinear"),
+                    ("--nonlinear-reference", "analysis.nonlinear.reference",
+                     "material model of the full reference")]),
     "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [
         *LEVELS, ("--what", None, "pictures"),
         ("--forces", "analysis.static.forces", "total forces, N"),
@@ -79,7 +87,7 @@ SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
-           "--web": dict(action="store_true"),
+           "--web": dict(action="store_true"), "--nonlinear": dict(action="store_true"),
            "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
                           choices=[p for p in PICTURES if p != "movie"])}
 
@@ -242,5 +250,16 @@ def play_scene(scene: dict, args) -> None:
 
 
 
-BUILDERS = {"mesh": mesh_scene, "static": static_scene, "modes": modes_scene,
-            "render": render_scene, "play": play_scene}
+def compare_scene(scene: dict, args) -> None:
+    """voxmodal compare: modal against direct integration, or (--nonlinear) each model's
+    static solution against the full nonlinear reference."""
+    analysis = scene["analysis"]
+    if args.nonlinear:
+        for table in ("compare", "reference", "dynamics"):
+            analysis.pop(table, None)
+    else:
+        analysis.pop("nonlinear", None)
+
+
+BUILDERS = {"compare": compare_scene, "mesh": mesh_scene, "static": static_scene,
+            "modes": modes_scene, "render": render_scene, "play": play_scene}

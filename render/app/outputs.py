@@ -151,6 +151,20 @@ def compare_table(rows: list[dict]) -> str:
                           f"{r['seconds']:.4f}", f"{r['speedup']:.0f}x"] for r in rows])
 
 
+def nonlinear_table(value: dict) -> str:
+    """One row per force and model: error and volume change against the full reference."""
+    rows = [[f"{r['amplitude_n']:.4g}", r["model"],
+             f"{r['max_strain']:.2%}" if "max_strain" in r else "",
+             f"{r['rel_error']:.2e}" if r["converged"] else "stops",
+             f"{r['volume_change']:+.2e}" if r["converged"] else "",
+             f"{1e3 * r['seconds_per_step']:.2f}" if r["converged"] else r["note"][:40]]
+            for r in value["rows"]]
+    return (f"nonlinear comparison at {value['size']}x (reference: full {value['reference']}"
+            f"; reduced StVK on {value['columns']} columns)\n"
+            + format_table(["force N", "model", "max strain", "rel. L2 error", "volume change",
+                            "ms/iteration"], rows))
+
+
 # -- files --------------------------------------------------------------------------------
 def write_json(path: Path, data) -> Path:
     """Write ``data`` as JSON, atomically; a NaN or infinity anywhere is refused."""
@@ -213,6 +227,9 @@ def reports(runner) -> list[Path]:
                                             "seconds": float(ref["seconds"])},
                               "rows": values["compare"]}
         lines.append(compare_table(values["compare"]))
+    if "nonlinear" in values:
+        summary["nonlinear"] = values["nonlinear"]
+        lines.append(nonlinear_table(values["nonlinear"]))
     if "playback" in values:
         summary["playback"] = values["playback"]
     for line in lines:
@@ -236,6 +253,8 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
         files.append(write_json(out / "compare.json", summary["compare"]))
         files.append(plot_error_vs_time(values["compare"], float(values["reference"]["seconds"]),
                                         out / "compare.png"))
+    if "nonlinear" in values:
+        files.append(write_json(out / "nonlinear.json", summary["nonlinear"]))
     if spec["output"]["npz"]:
         files += write_npz(runner)
     if spec["output"]["vtu"]:

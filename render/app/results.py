@@ -12,13 +12,14 @@ from .table import format_table
 
 #: every stage of the pipeline, in the order of the data flow
 STAGES = ("volume", "segmentation", "hierarchy", "matrices", "static", "modes", "dynamics",
-          "reference", "compare", "playback", "pictures")
+          "reference", "compare", "nonlinear", "playback", "pictures")
 #: why a stage did not run, in the stage log
 WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
            "modes": "no modal analysis, dynamics, playback or mode picture asked for",
            "dynamics": "no dynamics or movie asked for",
            "reference": "no direct reference or comparison asked for (modal only)",
            "compare": "no comparison asked for",
+           "nonlinear": "no nonlinear comparison asked for",
            "playback": "no playback asked for",
            "pictures": "no picture asked for"}
 

@@ -58,10 +58,11 @@ class Scene:
         return {
             "static": a["static"] is not None or bool({"static", "volume"} & pics),
             "modes": (a["modes"] is not None or dynamics or reference or "modes" in pics
-                      or a["playback"] is not None),
+                      or a["playback"] is not None or a["nonlinear"] is not None),
             "dynamics": dynamics,
             "reference": reference,
             "compare": a["compare"] is not None,
+            "nonlinear": a["nonlinear"] is not None,
             "playback": a["playback"] is not None,
             "pictures": bool(pics),
         }
@@ -109,6 +110,8 @@ class Scene:
             counts.append(a["playback"]["n_modes"])
         if a["compare"] is not None:
             counts.append(max(a["compare"]["modes"]))
+        if a["nonlinear"] is not None:
+            counts.append(a["nonlinear"]["n_modes"])
         return max(counts) if counts else setting(self.spec, "modes")["n"]
 
     def times(self) -> tuple[float, int]:

@@ -27,10 +27,12 @@ import tomllib
 
 from fem import VoxmodalError
 from fem.hierarchy import DEFAULT_SIZES
+from fem.hyperelastic import MODELS as MATERIAL_MODELS
 from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
 from fem.segment import threshold_ok
 from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
+from modal.nonlinear import MODELS as NONLINEAR_MODELS
 from render.live import FRAME_BUDGET_S
 
 from .values import (
@@ -41,6 +43,7 @@ from .values import (
     POISSON,
     POSITIVE,
     VOXEL_SIZES,
+    check_nonlinear,
     check_scalar,
     region_entry,
     tissue_entry,
@@ -118,6 +121,8 @@ SCHEMA: dict = {
         "dynamics": (dict, None, None),     # {duration, dt, n_modes, static_correction}
         "reference": (dict, None, None),    # {method = "newmark" | "paper" | "central"}
         "compare": (dict, None, None),      # {modes = [5, 10, 20]}
+        # {forces = [...], models = [...]}: static, against the full nonlinear reference
+        "nonlinear": (dict, None, None),
         "playback": (dict, None, None),     # {frames = 90, n_modes = 20, live = "window"}
     },
     "solver": {
@@ -153,6 +158,13 @@ SUB_SCHEMAS = {
                                 "tolerance": (NUM, POSITIVE, 1e-3),
                                 "max_halvings": (int, NON_NEGATIVE, 4)},
     ("analysis", "compare"): {"modes": (list, AT_LEAST_ONE, [5, 10, 20], int)},
+    # forces in N (the load's direction; negative: against it), from small strain upwards
+    ("analysis", "nonlinear"): {"forces": (list, None, [0.001, 0.005, 0.02, 0.05], NUM),
+                                "models": (list, list(NONLINEAR_MODELS),
+                                           list(NONLINEAR_MODELS), str),
+                                "reference": (str, list(MATERIAL_MODELS), "stvk"),
+                                "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                                "derivative_modes": (int, NON_NEGATIVE, 6)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),
@@ -318,6 +330,7 @@ def _check_analyses(scene: dict, data: dict) -> None:
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
     if analysis["compare"] is not None and not analysis["compare"]["modes"]:
         raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
+    check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS)
     for key, value in scene["solver"]["options"].items():
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
             raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "

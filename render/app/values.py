@@ -97,3 +97,19 @@ def tissue_entry(path: str, t) -> dict:
             ranges = {"E": POSITIVE, "nu": POISSON, "rho": POSITIVE}
             check_scalar(f"{path}.{key}", t[key], NUM, ranges[key])
     return dict(t)
+
+
+def check_nonlinear(table: dict | None, models) -> None:
+    """The ``[analysis.nonlinear]`` table (filled), if present: forces nonzero, some models,
+    derivative_modes ≤ n_modes."""
+    if table is None:
+        return
+    if not table["forces"] or 0.0 in table["forces"]:
+        raise VoxmodalError(f"analysis.nonlinear.forces = {table['forces']}: give nonzero "
+                            "forces, N")
+    if not table["models"]:
+        raise VoxmodalError(f"analysis.nonlinear.models = []: give at least one of "
+                            f"{list(models)}")
+    if table["derivative_modes"] > table["n_modes"]:
+        raise VoxmodalError(f"analysis.nonlinear.derivative_modes = "
+                            f"{table['derivative_modes']}: at most n_modes = {table['n_modes']}")

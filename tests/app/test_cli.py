@@ -1,6 +1,7 @@
 import re
 
 import numpy as np
+import pytest
 import pyvista as pv
 from mpi import mpirun, needs_mpirun
 
@@ -71,6 +72,38 @@ def test_compare_writes_errors_that_fall_with_more_modes(tmp_path, capsys):
     assert err[(10, True)] < err[(2, False)]
     assert rec["reference"]["halving_change"] < 1e-3
     assert (tmp_path / "compare.png").stat().st_size > 10_000
+
+
+def test_compare_nonlinear_ranks_the_models_against_the_full_reference(tmp_path, capsys):
+    import json
+
+    args = ["compare", "--nonlinear", "--sizes", "8", "--lod", "8", "--forces", "0.0005",
+            "-0.05", "--no-cache", "--out", str(tmp_path)]
+    assert main(args) == 0
+    rec = json.loads((tmp_path / "nonlinear.json").read_text())
+    err = {(r["amplitude_n"], r["model"]): r["rel_error"] for r in rec["rows"]}
+    assert set(err) == {(f, m) for f in (0.0005, -0.05)
+                        for m in ("stvk", "linear", "modal", "warped", "reduced-stvk")}
+    assert err[(0.0005, "stvk")] == 0.0
+    # small load: every model near the reference (the linear ones by the strain, ~3%)
+    assert max(err[(0.0005, m)] for m in ("linear", "modal", "warped")) < 0.1
+    assert err[(0.0005, "reduced-stvk")] < 1e-5
+    # a pull: tension stiffens the sheet, which only the nonlinear model knows (×2.8 off)
+    assert min(err[(-0.05, m)] for m in ("linear", "modal", "warped")) > 1.0
+    assert err[(-0.05, "reduced-stvk")] < 0.01
+    assert "nonlinear comparison at 8x" in capsys.readouterr().out
+    assert not (tmp_path / "compare.json").exists()     # not the modal-vs-direct comparison
+
+
+def test_compare_nonlinear_refusals_are_one_line(capsys):
+    assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8", "--forces", "0"]) == 2
+    assert "analysis.nonlinear.forces = [0.0]" in capsys.readouterr().err
+    from render.app import Scene
+
+    with pytest.raises(fem.VoxmodalError, match="derivative_modes = 9: at most n_modes = 4"):
+        Scene.from_dict({"analysis": {"nonlinear": {"n_modes": 4, "derivative_modes": 9}}})
+    with pytest.raises(fem.VoxmodalError, match="models"):
+        Scene.from_dict({"analysis": {"nonlinear": {"models": ["rigid"]}}})
 
 
 def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):

@@ -77,3 +77,22 @@ def test_failures_are_refusals():
         solve_reduced_static(Saturating(), np.array([2.0]), max_cuts=4)
     with pytest.raises(fem.VoxmodalError, match="dt = 0"):
         integrate_reduced(Saturating(), np.array([1.0]), lambda t: 1.0, 0, 5)
+
+
+def test_the_live_stepper_follows_the_newmark_integration(complete):
+    """Modified Newton with a reused factor reaches the same steps as full Newton."""
+    from modal.nonlinear import ReducedStepper
+
+    mesh, mat, bc, U, model = complete
+    load = U.T @ bc.forces.ravel()
+    history = lambda t: min(t / 0.05, 1.0)             # noqa: E731
+    ref = integrate_reduced(model, load, history, 0.01, 20, alpha=2.0)
+    stepper = ReducedStepper(model, load, 0.01, alpha=2.0, rtol=1e-10)
+    qs = []
+    for k in range(1, 21):
+        stepper.advance([history(k * 0.01)])
+        qs.append(stepper.q)
+    assert np.abs(np.array(qs) - ref.q[1:]).max() < 1e-8 * np.abs(ref.q).max()
+    assert stepper.factorizations < 20                 # the factor is reused
+    with pytest.raises(fem.VoxmodalError, match="dt = 0"):
+        ReducedStepper(model, load, 0.0)
