@@ -42,6 +42,9 @@ ANGLE_TIME_CONSTANT_S = 0.15
 STEP_S = 1 / 240
 #: the display scale makes the largest force's static displacement this fraction of the body
 DISPLAY_FRACTION = 0.15
+#: a nonlinear live model is refused if its extreme forces squash a brick below this volume
+#: ratio (det F): a StVK equilibrium exists at any force, one with inverted bricks is no body
+MIN_JACOBIAN = 0.2
 
 
 @dataclass
@@ -156,12 +159,15 @@ class LiveModel:
     scale : display scale; default: the largest force's static displacement is
         :data:`DISPLAY_FRACTION` of the body
     angle_range_deg : the joint angle slider's range
+    nonlinear : a :class:`modal.nonlinear.ReducedStVK` of level ``simulated`` to play instead
+        of the linear modes: shown at true scale (scale 1), mass damping α only, refused unless
+        it holds static equilibrium at both ends of the force range
     """
 
     def __init__(self, h: fem.Hierarchy, simulated: int, shown: Sequence[int],
                  basis: modal.ModalBasis, pattern: np.ndarray, alpha: float, beta: float,
                  muscle: modal.SternMuscle | None = None, max_external: float | None = None,
-                 scale: float | None = None, angle_range_deg=(60.0, 140.0)):
+                 scale: float | None = None, angle_range_deg=(60.0, 140.0), nonlinear=None):
         if basis.n_rigid:
             raise fem.VoxmodalError("live playback needs a held body (the basis has rigid "
                                     "modes)")
@@ -169,6 +175,8 @@ class LiveModel:
             raise fem.VoxmodalError(f"shown levels {list(shown)}: each must be ≤ the "
                                     f"simulated {simulated}x")
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
+        self.nonlinear, self.alpha = nonlinear, float(alpha)
+        self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self._prolongations: dict[int, object] = {}
         self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
         self.muscle = muscle or modal.SternMuscle()
@@ -185,18 +193,58 @@ class LiveModel:
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force
         self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
+        if nonlinear is not None:
+            self.scale = 1.0                    # a nonlinear shape does not scale
+            self.reduced_load = nonlinear.basis.T @ np.asarray(pattern, float)
+            self._check_range()
+
+    def _check_range(self) -> None:
+        """Refuse a nonlinear model the sliders' extreme forces would turn inside out: StVK
+        finds an equilibrium at any force, but one with inverted bricks (det F ≤ 0) is not
+        a body any more."""
+        from fem.hyperelastic import displacement_gradients
+        from modal.nonlinear import solve_reduced_static
+
+        mesh = self.hierarchy[self.simulated]
+        for force in (self.max_force, -self.max_external):
+            try:
+                q = solve_reduced_static(self.nonlinear, force * self.reduced_load).q
+                H = displacement_gradients(mesh, self.nonlinear.basis @ q)
+                worst = float(np.linalg.det(np.eye(3) + H).min())
+            except fem.VoxmodalError:
+                worst = -np.inf
+            if not worst > MIN_JACOBIAN:
+                raise fem.VoxmodalError(
+                    f"reduced StVK at the live view's force {force:.4g} N (muscle maximum + "
+                    f"external range) has no valid equilibrium (min det F {worst:.2g} ≤ "
+                    f"{MIN_JACOBIAN}): lower load.muscle.max_isometric_force, or play the "
+                    "linear model")
 
     def _level(self, size: int) -> ShownLevel:
         surface = Surface.of(self.hierarchy[size])
         out = surface_output(self.hierarchy, self.simulated, size, surface)
-        vectors = self.basis.vectors.reshape(-1, 3, self.basis.n_modes)
+        k = self.vectors.shape[1]
+        vectors = self.vectors.reshape(-1, 3, k)
         Phi = np.stack([out @ vectors[:, a, :] for a in range(3)], axis=1)
-        return ShownLevel.of(size, surface, Phi.reshape(-1, self.basis.n_modes))
+        return ShownLevel.of(size, surface, Phi.reshape(-1, k))
+
+    def stepper(self):
+        """The stepper of the live view: exact modal steps, or the reduced StVK's Newmark."""
+        if self.nonlinear is None:
+            return self.model.stepper(STEP_S)
+        from modal.nonlinear import ReducedStepper
+
+        return ReducedStepper(self.nonlinear, self.reduced_load, STEP_S, self.alpha)
+
+    @property
+    def description(self) -> str:
+        return (f"{self.basis.n_modes} modes" if self.nonlinear is None else
+                f"reduced StVK, {self.nonlinear.size} columns")
 
     def node_displacement(self, size: int, q: np.ndarray) -> np.ndarray:
         """(n_nodes, 3) displacement of every node of level ``size`` (for volume views, every
         frame: the prolongation is built once per level)."""
-        u = (self.basis.vectors @ q).reshape(-1, 3)
+        u = (self.vectors @ q).reshape(-1, 3)
         if size == self.simulated:
             return u
         if size not in self._prolongations:
@@ -258,7 +306,7 @@ class LiveSession:
     def __post_init__(self):
         if self.controls.angle_deg is None:
             self.controls.angle_deg = float(np.rad2deg(self.model.muscle.rest_angle))
-        self.stepper = self.model.model.stepper(STEP_S)
+        self.stepper = self.model.stepper()
         self.policy = LodPolicy([lvl.n_points for lvl in self.model.levels], self.budget_s)
         self.times = FrameTimes()
         self.reset()
@@ -266,6 +314,7 @@ class LiveSession:
     def reset(self) -> None:
         """Back to rest: modal state zero, joint at its slider, simulated time 0."""
         self.stepper.reset()
+        self.message = ""
         self.angle = np.deg2rad(self.controls.angle_deg)
         self.angle_rate = 0.0
         self.sim_time = 0.0
@@ -299,8 +348,12 @@ class LiveSession:
         self._owed += dt
         n = int(self._owed / STEP_S + 1e-9)
         start = float(self.stepper.amp_prev[0])
-        for j in range(1, n + 1):   # the load linear from the last frame's value to this one's
-            self.stepper.advance([start + (self.force - start) * j / n])
+        try:
+            for j in range(1, n + 1):   # the load linear from the last frame's value to this
+                self.stepper.advance([start + (self.force - start) * j / n])
+        except fem.VoxmodalError as exc:    # a nonlinear model beyond its range: stop there
+            self.controls.paused, self.message = True, f"{exc}; paused (r: back to rest)"
+            return 0.0
         self._owed -= n * STEP_S
         self.sim_time += n * STEP_S
         return n * STEP_S
@@ -335,11 +388,11 @@ class LiveSession:
         """The on-screen text: rates, levels, time and load."""
         t, lvl, m, c = self.times, self.level, self.model, self.controls
         mode = "auto" if self.policy.auto else "fixed"
-        return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.basis.n_modes} modes   "
+        return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.description}   "
                 f"shown {lvl.size}x ({lvl.n_points:,} points, {mode})\n"
                 f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}   force "
                 f"{self.force:6.1f} N (muscle {self.muscle_force:.1f} + external "
                 f"{c.external_n:.1f})   joint {np.rad2deg(self.angle):5.1f} deg\n"
                 f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
                 f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
-                f"scale {m.scale:.3g}")
+                f"scale {m.scale:.3g}" + (f"\n{self.message}" if self.message else ""))

@@ -13,6 +13,8 @@ import fem
 import modal
 from render.live import LiveModel, LiveSession
 
+from .schema import setting
+
 
 def check_live(playback: dict) -> None:
     """Refuse, before any work, a live view this machine cannot open."""
@@ -39,10 +41,20 @@ def live_session(runner) -> LiveSession:
     m, d, load = spec["mesh"], spec["damping"], spec["load"]
     h = runner.get("hierarchy")
     shown = [s for s in h.sizes if m["show"] <= s <= m["simulate"]]
-    model = LiveModel(h, m["simulate"], shown, runner.get("modes").truncated(p["n_modes"]),
+    basis = runner.get("modes").truncated(p["n_modes"])
+    nonlinear = None
+    if p["model"] == "reduced-stvk":
+        from modal.nonlinear import ReducedModels
+
+        size = m["simulate"]
+        nonlinear = ReducedModels.build(h[size], runner.material(size), runner.unit_load(size),
+                                        basis, setting(spec, "nonlinear")["derivative_modes"]
+                                        ).stvk
+    model = LiveModel(h, m["simulate"], shown, basis,
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
                       modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],
-                      angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])))
+                      angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
+                      nonlinear=nonlinear)
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
 
 

@@ -172,7 +172,9 @@ SUB_SCHEMAS = {
                                "live": (str, ["off", "window", "web"], "off"),
                                "port": (int, ("1024–65535", lambda v: 1024 <= v <= 65535),
                                         8080),
-                               "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S)},
+                               "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S),
+                               # live only: reduced StVK at true scale
+                               "model": (str, ["linear", "reduced-stvk"], "linear")},
 }
 
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")
@@ -330,7 +332,7 @@ def _check_analyses(scene: dict, data: dict) -> None:
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
     if analysis["compare"] is not None and not analysis["compare"]["modes"]:
         raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
-    check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS)
+    check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"])
     for key, value in scene["solver"]["options"].items():
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
             raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "

@@ -99,9 +99,12 @@ def tissue_entry(path: str, t) -> dict:
     return dict(t)
 
 
-def check_nonlinear(table: dict | None, models) -> None:
+def check_nonlinear(table: dict | None, models, playback: dict | None = None) -> None:
     """The ``[analysis.nonlinear]`` table (filled), if present: forces nonzero, some models,
-    derivative_modes ≤ n_modes."""
+    derivative_modes ≤ n_modes; a nonlinear playback model plays only live."""
+    if playback and playback["model"] != "linear" and playback["live"] == "off":
+        raise VoxmodalError(f"analysis.playback.model = {playback['model']!r} plays only in a "
+                            "live view (live = 'window' or 'web'); movies play the linear modes")
     if table is None:
         return
     if not table["forces"] or 0.0 in table["forces"]:

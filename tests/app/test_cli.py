@@ -104,6 +104,12 @@ def test_compare_nonlinear_refusals_are_one_line(capsys):
         Scene.from_dict({"analysis": {"nonlinear": {"n_modes": 4, "derivative_modes": 9}}})
     with pytest.raises(fem.VoxmodalError, match="models"):
         Scene.from_dict({"analysis": {"nonlinear": {"models": ["rigid"]}}})
+    with pytest.raises(fem.VoxmodalError, match="plays only in a live view"):
+        Scene.from_dict({"analysis": {"playback": {"model": "reduced-stvk"}}})
+    # the muscle's default 60 N would invert the phantom's bricks: refused before the window
+    assert main(["play", "--web", "--model", "reduced-stvk", "--simulate", "8", "--show", "8",
+                 "--sizes", "8", "--n-modes", "6", "--port", "8765"]) == 2
+    assert "has no valid equilibrium" in capsys.readouterr().err
 
 
 def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):

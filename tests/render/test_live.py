@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import fem
 from fem import VoxmodalError
 from render.live import ANGLE_TIME_CONSTANT_S, STEP_S, LiveModel, LiveSession, LodPolicy
 
@@ -154,3 +155,31 @@ def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
     with pytest.raises(VoxmodalError, match=r"shown levels \[4, 16\]: each must be ≤ the "
                                             r"simulated 8x"):
         LiveModel(h, 8, [4, 16], basis, pattern, 1.0, 1e-4)
+
+
+def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_parts, clock):
+    """Played with the nonlinear model, a held pull settles at the reduced static solution
+    (another solver: load stepping + Newton), shown at scale 1 — far from the linear shape."""
+    from modal import SternMuscle
+    from modal.nonlinear import ReducedModels, solve_reduced_static
+
+    h, basis, pattern, _, _ = live_parts
+    bc = fem.attachment_conditions(h[8], h.region_nodes("origin", 8),
+                                   h.region_nodes("insertion", 8), 1.0)
+    stvk = ReducedModels.build(h[8], fem.Material(), bc, basis, 4).stvk
+    model = LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0,
+                      SternMuscle(max_isometric_force=0.005), max_external=0.05,
+                      nonlinear=stvk)
+    assert model.scale == 1.0 and "reduced StVK" in LiveSession(model, clock=clock).readout()
+    session = LiveSession(model, clock=clock)
+    session.controls.external_n = -0.05                 # a pull of 50 mN
+    points, _ = play(session, 8.0, 0.1)
+    lvl = session.level
+    q = solve_reduced_static(stvk, -0.05 * model.reduced_load).q
+    static = (lvl.Phi @ q).reshape(-1, 3)
+    np.testing.assert_allclose(points - lvl.rest, static, atol=2e-3 * np.abs(static).max())
+    linear = (LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0).levels[0].Phi
+              @ (-0.05 * basis.vectors.T @ pattern / basis.eigenvalues)).reshape(-1, 3)
+    assert np.linalg.norm(linear - static) > 0.5 * np.linalg.norm(static)
+    with pytest.raises(VoxmodalError, match="has no valid equilibrium"):
+        LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0, nonlinear=stvk)   # 60 N muscle
