@@ -27,7 +27,7 @@ from common import RESULTS, save  # noqa: E402
 
 import fem  # noqa: E402
 import modal  # noqa: E402
-from fem.hyperelastic import solve_nonlinear, volume_change  # noqa: E402
+from fem.hyperelastic import volume_change  # noqa: E402
 from fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
 from modal.nonlinear import (  # noqa: E402
     LinearModal,
@@ -61,23 +61,10 @@ def precompute_row(models, level):
 
 
 def static_sweep(models, forces, sign, direction):
-    """The one comparison (:func:`modal.nonlinear.compare_nonlinear`), plus neo-Hookean."""
+    """The one comparison (:func:`modal.nonlinear.compare_nonlinear`) over ``forces``."""
     rows = compare_nonlinear(models, [sign * f for f in forces])
     for r in rows:
         r.update(case="static", direction=direction, amplitude_n=abs(r["amplitude_n"]))
-    for force in sorted({r["amplitude_n"] for r in rows if r["converged"]}):
-        bc = replace(models.bc, forces=sign * force * models.bc.forces)
-        ref = next(r for r in rows if r["amplitude_n"] == force and r["model"] == "stvk")
-        u_ref = solve_nonlinear(models.mesh, models.material, bc, steps=4).displacement
-        try:
-            nh = solve_nonlinear(models.mesh, models.material, bc, model="neo-hookean",
-                                 steps=4).displacement
-        except fem.VoxmodalError:
-            continue
-        rows.append({**ref, "model": "neo-hookean", "rel_error": float(
-            np.linalg.norm(nh - u_ref) / np.linalg.norm(u_ref)),
-            "volume_change": volume_change(models.mesh, nh)})
-    for r in rows:
         print(r, flush=True)
     return rows
 
@@ -121,7 +108,7 @@ def dynamic_case(models, force, sign, direction):
     return rows
 
 
-def cost_at(level, shown, steps=2, frames=480):
+def cost_at(level, shown, steps=3, frames=480):
     """At the playback level: precomputation, the full reference's step against the reduced
     one, and live frames (one 1/240 s reduced step + the shown surface's points) per second."""
     from render.live import STEP_S, ShownLevel, deform
@@ -132,11 +119,12 @@ def cost_at(level, shown, steps=2, frames=480):
     mesh, mat = h[level], fem.Material()
     fixed, loaded = h.region_nodes("origin", level), h.region_nodes("insertion", level)
     models = build(mesh, mat, fem.attachment_conditions(mesh, fixed, loaded, -1.0))
-    f = 0.05 * models.bc.forces.ravel()
-    full = integrate_nonlinear(mesh, mat, replace(models.bc, forces=f.reshape(-1, 3)),
-                               lambda t: 1.0, DT, steps, alpha=ALPHA)
+    f = 0.01 * models.bc.forces.ravel()            # a 10 mN pull, ramped over 50 ms
+    ramp = lambda t: min(t / 0.05, 1.0)            # noqa: E731
+    full = integrate_nonlinear(mesh, mat, replace(models.bc, forces=f.reshape(-1, 3)), ramp,
+                               DT, steps, alpha=ALPHA)
     U = models.stvk.basis
-    red = integrate_reduced(models.stvk, U.T @ f, lambda t: 1.0, DT, N_STEPS, alpha=ALPHA)
+    red = integrate_reduced(models.stvk, U.T @ f, ramp, DT, N_STEPS, alpha=ALPHA)
     surface = Surface.of(h[shown])
     out = surface_output(h, level, shown, surface)
     Ur = U.reshape(-1, 3, U.shape[1])
@@ -144,10 +132,10 @@ def cost_at(level, shown, steps=2, frames=480):
                         .reshape(-1, U.shape[1]))
     stepper = ReducedStepper(models.stvk, U.T @ models.bc.forces.ravel(), STEP_S, ALPHA)
     points = np.empty_like(lvl.rest)
-    amps = 0.05 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # two raised cosines
+    amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # pulls to 10 mN
     t0 = time.perf_counter()
     for a in amps:
-        stepper.advance([-a])
+        stepper.advance([a])
         deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
                np.float32(1.0), points, np.empty(0, np.float32))
     live_s = (time.perf_counter() - t0) / frames
