@@ -41,7 +41,8 @@ class Results:
 
     The stages' values are attributes: ``.static`` (per voxel size: forces, displacement,
     max_strain, residual), ``.modes`` (a :class:`modal.ModalBasis`), ``.dynamics``,
-    ``.reference``, ``.compare`` (rows), ``.playback`` (frame rates), ``.hierarchy``.
+    ``.reference``, ``.compare`` (rows), ``.nonlinear`` (rows against the full nonlinear
+    reference), ``.playback`` (frame rates), ``.hierarchy``.
     """
 
     scene: dict

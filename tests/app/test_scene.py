@@ -153,6 +153,11 @@ def test_every_example_scene_runs(path, tmp_path):
                   for r in res.compare}
         ks = sorted({k for k, _ in errors})
         assert errors[(ks[-1], True)] < errors[(ks[0], False)]  # more modes, smaller error
+    if "nonlinear" in res.values:     # the nonlinear model beats the linear one at every force
+        rows = {(r["amplitude_n"], r["model"]): r for r in res.nonlinear["rows"]}
+        for force in scene.spec["analysis"]["nonlinear"]["forces"]:
+            assert rows[(force, "reduced-stvk")]["rel_error"] < 0.2 * max(
+                rows[(force, "linear")]["rel_error"], 1e-3)
 
 
 @needs_mpirun
