@@ -52,6 +52,7 @@ figures: $(STAMP)
 	$(VENV)/bin/voxmodal render --what static modes --simulate 4 --show 2 --forces 0 250 500 750 1000 --out $(FIG)
 	$(VENV)/bin/voxmodal render --what volume --simulate 2 --show 1 --out $(FIG)
 	$(PY) benchmarks/live_pictures.py
+	$(PY) benchmarks/nonlinear_pictures.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

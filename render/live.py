@@ -40,6 +40,10 @@ ANGLE_TIME_CONSTANT_S = 0.15
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
 STEP_S = 1 / 240
+#: at most this many steps per frame: a model that steps slower than real time (a large
+#: reduced StVK on a loaded machine) would owe more time every frame and never catch up; the
+#: rest is dropped and the readout says that simulated time runs slow
+MAX_STEPS_PER_FRAME = 96        # 0.4 s: frames down to 2.5 per second keep real time
 #: the display scale makes the largest force's static displacement this fraction of the body
 DISPLAY_FRACTION = 0.15
 #: a nonlinear live model is refused if its extreme forces squash a brick below this volume
@@ -276,6 +280,15 @@ def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - comp
             magnitude[i] = np.sqrt(m2)
 
 
+def newtons(force: float) -> str:
+    """A force for the readout: 0.1 N resolution, millinewtons in three digits.
+
+    >>> newtons(30.0), newtons(0.0052), newtons(0.0)
+    ('30.0', '0.0052', '0.0')
+    """
+    return f"{force:.1f}" if abs(force) >= 0.1 or force == 0 else f"{force:.2g}"
+
+
 @dataclass
 class FrameTimes:
     """Seconds of the last frame's parts, and the frame rate (an exponential average)."""
@@ -318,6 +331,7 @@ class LiveSession:
         self.angle = np.deg2rad(self.controls.angle_deg)
         self.angle_rate = 0.0
         self.sim_time = 0.0
+        self.dropped = 0.0     # wall time not simulated because stepping was too slow
         self.muscle_force = 0.0
         self._owed = 0.0   # wall time not yet simulated (less than one step)
         self._last = self.clock()
@@ -347,6 +361,10 @@ class LiveSession:
                                                           c.activation))
         self._owed += dt
         n = int(self._owed / STEP_S + 1e-9)
+        if n > MAX_STEPS_PER_FRAME:           # slower than real time: drop what is owed
+            self.dropped += (n - MAX_STEPS_PER_FRAME) * STEP_S
+            self._owed -= (n - MAX_STEPS_PER_FRAME) * STEP_S
+            n = MAX_STEPS_PER_FRAME
         start = float(self.stepper.amp_prev[0])
         try:
             for j in range(1, n + 1):   # the load linear from the last frame's value to this
@@ -390,9 +408,10 @@ class LiveSession:
         mode = "auto" if self.policy.auto else "fixed"
         return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.description}   "
                 f"shown {lvl.size}x ({lvl.n_points:,} points, {mode})\n"
-                f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}   force "
-                f"{self.force:6.1f} N (muscle {self.muscle_force:.1f} + external "
-                f"{c.external_n:.1f})   joint {np.rad2deg(self.angle):5.1f} deg\n"
+                f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}"
+                f"{f' ({self.dropped:.1f} s behind the clock)' if self.dropped else ''}   force "
+                f"{newtons(self.force):>6} N (muscle {newtons(self.muscle_force)} + external "
+                f"{newtons(c.external_n)})   joint {np.rad2deg(self.angle):5.1f} deg\n"
                 f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
                 f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
                 f"scale {m.scale:.3g}" + (f"\n{self.message}" if self.message else ""))

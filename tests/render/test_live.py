@@ -183,3 +183,15 @@ def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_
     assert np.linalg.norm(linear - static) > 0.5 * np.linalg.norm(static)
     with pytest.raises(VoxmodalError, match="has no valid equilibrium"):
         LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0, nonlinear=stvk)   # 60 N muscle
+
+
+def test_a_model_slower_than_real_time_drops_time_instead_of_spiralling(live_model, clock):
+    """A frame of 2 s of wall time steps at most MAX_STEPS_PER_FRAME; the rest is dropped and
+    said, so a slow model cannot owe more time every frame."""
+    from render.live import MAX_STEPS_PER_FRAME
+
+    session = LiveSession(live_model, clock=clock)
+    play(session, 10.0, 2.0)                       # five frames of two seconds each
+    assert session.sim_time == pytest.approx(5 * MAX_STEPS_PER_FRAME * STEP_S)
+    assert session.sim_time + session.dropped == pytest.approx(10.0, abs=STEP_S)
+    assert "behind the clock" in session.readout()

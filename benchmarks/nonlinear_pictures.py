@@ -1,0 +1,54 @@
+"""The README's true-scale pictures of large deformation: the phantom's 4x level pulled with
+0.25 N and pushed with 5 mN at the insertion, drawn at scale 1 — the full StVK reference, the
+reduced StVK model and the linear solution, coloured by |u|.
+
+Run: ``.venv/bin/python benchmarks/nonlinear_pictures.py`` (part of ``make figures``); writes
+``benchmarks/results/figures/nonlinear_shapes.png``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import fem
+import modal
+from fem.hyperelastic import solve_nonlinear
+from modal.nonlinear import ReducedModels
+from render.draw import deformed_panels
+from render.surface import Surface
+
+FIGURES = Path(__file__).parent / "results" / "figures"
+CASES = ((-0.25, "pull 0.25 N"), (0.005, "push 5 mN"))
+
+
+def main(path: Path = FIGURES / "nonlinear_shapes.png") -> Path:
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
+    mesh, mat = h[4], fem.Material()
+    fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)
+    bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0)
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 20, fixed_dofs=bc.fixed_dofs)
+    models = ReducedModels.build(mesh, mat, bc, modes, 6)
+    panels, titles = [], []
+    for force, label in CASES:
+        f = force * bc.forces.ravel()
+        ref = solve_nonlinear(mesh, mat, replace(bc, forces=f.reshape(-1, 3))).displacement
+        for name, u in (("full StVK", ref), ("reduced StVK", models.solve("reduced-stvk", f)[0]),
+                        ("linear", models.solve("linear", f)[0])):
+            err = np.linalg.norm(u - ref) / np.linalg.norm(ref)
+            panels.append(u)
+            titles.append(f"{label}: {name}" + (f" ({err:.1%} off)" if name != "full StVK"
+                                                else ""))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    deformed_panels(Surface.of(mesh), panels, titles,
+                    scalars=[np.linalg.norm(u, axis=1) for u in panels], fixed=fixed,
+                    loaded=loaded, path=path, window_size=(2100, 420), view="iso", scale=1.0)
+    print(path)
+    return path
+
+
+if __name__ == "__main__":
+    main()
