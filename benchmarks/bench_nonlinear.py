@@ -10,7 +10,8 @@ Run: ``.venv/bin/python benchmarks/bench_nonlinear.py`` → ``results/nonlinear.
 trajectory for the dynamic case; max_strain: the reference's largest principal Green strain;
 seconds_per_step: per Newton iteration (static) or per time step (dynamic)), the
 precomputation rows (``case = "precompute"``), the cost at the 2x playback level
-(``case = "cost-2x"``) and ``results/figures/nonlinear_error.png``.
+(``case = "cost-2x"``; ``--cost-only`` reruns just those) and
+``results/figures/nonlinear_error.png``.
 """
 
 from __future__ import annotations
@@ -111,7 +112,6 @@ def dynamic_case(models, force, sign, direction):
 def cost_at(level, shown, steps=3, frames=480):
     """At the playback level: precomputation, the full reference's step against the reduced
     one, and live frames (one 1/240 s reduced step + the shown surface's points) per second."""
-    from render.live import STEP_S, ShownLevel, deform
     from render.playback import surface_output
     from render.surface import Surface
 
@@ -127,26 +127,44 @@ def cost_at(level, shown, steps=3, frames=480):
     red = integrate_reduced(models.stvk, U.T @ f, ramp, DT, N_STEPS, alpha=ALPHA)
     surface = Surface.of(h[shown])
     out = surface_output(h, level, shown, surface)
-    Ur = U.reshape(-1, 3, U.shape[1])
-    lvl = ShownLevel.of(shown, surface, np.stack([out @ Ur[:, a] for a in range(3)], axis=1)
-                        .reshape(-1, U.shape[1]))
-    stepper = ReducedStepper(models.stvk, U.T @ models.bc.forces.ravel(), STEP_S, ALPHA)
-    points = np.empty_like(lvl.rest)
-    amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # pulls to 10 mN
-    t0 = time.perf_counter()
-    for a in amps:
-        stepper.advance([a])
-        deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
-               np.float32(1.0), points, np.empty(0, np.float32))
-    live_s = (time.perf_counter() - t0) / frames
+    live = {}
+    for dm in (DERIVATIVE_MODES, 4):     # the live view's stepper, and a smaller basis
+        stvk = models.stvk if dm == DERIVATIVE_MODES else ReducedModels.build(
+            mesh, mat, models.bc, models.modes, dm).stvk
+        live[dm] = live_rate(stvk, out, surface, shown, models.bc, frames)
     row = {"case": f"cost-{level}x", "free_dofs": int(models.bc.free_dofs.size),
            "full_seconds_per_step": full.seconds / steps,
            "reduced_seconds_per_step": red.seconds_per_step,
            "ratio": full.seconds / steps / red.seconds_per_step,
-           "shown": shown, "shown_points": int(lvl.n_points),
-           "live_frames_per_s": 1 / live_s, "factorizations": stepper.factorizations}
+           "shown": shown, "shown_points": int(surface.n_points), "live": live}
     print(row, flush=True)
     return [precompute_row(models, level), row]
+
+
+def live_rate(stvk, out, surface, shown, bc, frames) -> dict:
+    """Frames per second of the live view's loop without drawing: one 1/240 s step of its
+    stepper (float32 table, live tolerance) and the shown surface's points from the codes."""
+    from render.live import LIVE_RTOL, STEP_S, ShownLevel, deform
+
+    U = stvk.basis
+    Ur = U.reshape(-1, 3, U.shape[1])
+    lvl = ShownLevel.of(shown, surface, np.stack([out @ Ur[:, a] for a in range(3)], axis=1)
+                        .reshape(-1, U.shape[1]))
+    stepper = ReducedStepper(stvk.single(), U.T @ bc.forces.ravel(), STEP_S, ALPHA,
+                             rtol=LIVE_RTOL)
+    points = np.empty_like(lvl.rest)
+    amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # pulls to 10 mN
+    step_s = recon_s = 0.0
+    for a in amps:
+        t0 = time.perf_counter()
+        stepper.advance([a])
+        t1 = time.perf_counter()
+        deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
+               np.float32(1.0), points, np.empty(0, np.float32))
+        step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
+    return {"columns": stvk.size, "frames_per_s": frames / (step_s + recon_s),
+            "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames,
+            "factorizations": stepper.factorizations}
 
 
 def plot(rows, path):
@@ -176,6 +194,13 @@ def plot(rows, path):
 
 
 def main():
+    if "--cost-only" in sys.argv:       # rerun the 2x cost rows alone, keep the others
+        import json
+
+        rows = [r for r in json.loads((RESULTS / "nonlinear.json").read_text())
+                if not (r.get("case") == "cost-2x" or r.get("level") == 2)]
+        save("nonlinear", rows + cost_at(2, 1))
+        return rows
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
     mesh, mat = h[4], fem.Material()
     fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)

@@ -3,7 +3,8 @@
 reduced StVK model and the linear solution, coloured by |u|.
 
 Run: ``.venv/bin/python benchmarks/nonlinear_pictures.py`` (part of ``make figures``); writes
-``benchmarks/results/figures/nonlinear_shapes.png``.
+``benchmarks/results/figures/nonlinear_pull.png`` and ``nonlinear_push.png`` (each with its own
+colour range).
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from render.draw import deformed_panels
 from render.surface import Surface
 
 FIGURES = Path(__file__).parent / "results" / "figures"
-CASES = ((-0.25, "pull 0.25 N"), (0.005, "push 5 mN"))
+CASES = ((-0.25, "pull 0.25 N", "nonlinear_pull.png"), (0.005, "push 5 mN", "nonlinear_push.png"))
 
 
-def main(path: Path = FIGURES / "nonlinear_shapes.png") -> Path:
+def main() -> None:
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
     mesh, mat = h[4], fem.Material()
     fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)
@@ -32,22 +33,23 @@ def main(path: Path = FIGURES / "nonlinear_shapes.png") -> Path:
     K, M = fem.assemble(mesh, mat)
     modes = modal.eigenmodes(K, M, 20, fixed_dofs=bc.fixed_dofs)
     models = ReducedModels.build(mesh, mat, bc, modes, 6)
-    panels, titles = [], []
-    for force, label in CASES:
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    for force, label, name in CASES:
+        panels, titles = [], []
         f = force * bc.forces.ravel()
         ref = solve_nonlinear(mesh, mat, replace(bc, forces=f.reshape(-1, 3))).displacement
-        for name, u in (("full StVK", ref), ("reduced StVK", models.solve("reduced-stvk", f)[0]),
-                        ("linear", models.solve("linear", f)[0])):
+        for model, u in (("full StVK", ref),
+                          ("reduced StVK", models.solve("reduced-stvk", f)[0]),
+                          ("linear", models.solve("linear", f)[0])):
             err = np.linalg.norm(u - ref) / np.linalg.norm(ref)
             panels.append(u)
-            titles.append(f"{label}: {name}" + (f" ({err:.1%} off)" if name != "full StVK"
-                                                else ""))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    deformed_panels(Surface.of(mesh), panels, titles,
-                    scalars=[np.linalg.norm(u, axis=1) for u in panels], fixed=fixed,
-                    loaded=loaded, path=path, window_size=(2100, 420), view="iso", scale=1.0)
-    print(path)
-    return path
+            titles.append(f"{label}, scale 1: {model}" + (f" ({err:.1%} off)"
+                                                          if model != "full StVK" else ""))
+        deformed_panels(Surface.of(mesh), panels, titles,
+                        scalars=[np.linalg.norm(u, axis=1) for u in panels], fixed=fixed,
+                        loaded=loaded, path=FIGURES / name, window_size=(1500, 420),
+                        view="iso", scale=1.0)
+        print(FIGURES / name)
 
 
 if __name__ == "__main__":

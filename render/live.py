@@ -29,17 +29,19 @@ import numpy as np
 import fem
 import modal
 
+from .lod import FRAME_BUDGET_S, LodPolicy
 from .playback import surface_output
 from .surface import Surface
 
-#: the frame budget: a frame slower than this (on average) shows a coarser surface
-FRAME_BUDGET_S = 1 / 60
 #: how fast the joint follows its slider (s): a first-order lag, so α̇ stays finite
 ANGLE_TIME_CONSTANT_S = 0.15
 #: the modal step of live views (s): fixed, so its exact step matrices are formed once (a
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
 STEP_S = 1 / 240
+#: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
+#: a picture shows, and each iteration less is a force evaluation less per frame
+LIVE_RTOL = 1e-4
 #: at most this many steps per frame: a model that steps slower than real time (a large
 #: reduced StVK on a loaded machine) would owe more time every frame and never catch up; the
 #: rest is dropped and the readout says that simulated time runs slow
@@ -95,54 +97,6 @@ class ShownLevel:
     def Phi(self) -> np.ndarray:
         """(3 n_points, k) float32: the modes on the points, as the frames use them."""
         return self.codes * self.unit
-
-
-class LodPolicy:
-    """Which shown level (fine → coarse) a frame time allows.
-
-    Each level's cost is an exponential average of its measured frame times (weight 0.3). After
-    ``patience`` frames in a row over ``budget_s``, the next coarser level is shown; every
-    ``probe`` frames, the next finer level comes back if its predicted cost — its own average
-    when it was shown before, else this level's scaled by the ratio of surface points — is under
-    ``headroom`` × the budget. ``auto = False`` keeps the level the person chose.
-
-    >>> policy = LodPolicy([34000, 8500], budget_s=0.02, patience=2)
-    >>> [policy.observe(0.05) for _ in range(3)]
-    [0, 1, 1]
-    """
-
-    def __init__(self, points: Sequence[int], budget_s: float = FRAME_BUDGET_S,
-                 patience: int = 3, probe: int = 60, headroom: float = 0.7):
-        self.points = list(points)
-        self.budget_s, self.patience, self.probe, self.headroom = budget_s, patience, probe, \
-            headroom
-        self.cost = [None] * len(self.points)
-        self.index, self.auto = 0, True
-        self._over = self._since = 0
-
-    def choose(self, index: int) -> None:
-        """Show level ``index`` (clipped to the levels there are)."""
-        self.index = int(np.clip(index, 0, len(self.points) - 1))
-        self._over = self._since = 0
-
-    def observe(self, seconds: float) -> int:
-        """Record a frame time of the shown level; return the level to show next."""
-        i = self.index
-        self.cost[i] = seconds if self.cost[i] is None else 0.7 * self.cost[i] + 0.3 * seconds
-        self._over = self._over + 1 if self.cost[i] > self.budget_s else 0
-        self._since += 1
-        if not self.auto:
-            return i
-        if self._over >= self.patience and i + 1 < len(self.points):
-            self.choose(i + 1)
-        elif self._since >= self.probe and i > 0:
-            guess = self.cost[i - 1]
-            if guess is None:
-                guess = self.cost[i] * self.points[i - 1] / self.points[i]
-            self._since = 0
-            if guess < self.headroom * self.budget_s:
-                self.choose(i - 1)
-        return self.index
 
 
 class LiveModel:
@@ -238,7 +192,8 @@ class LiveModel:
             return self.model.stepper(STEP_S)
         from modal.nonlinear import ReducedStepper
 
-        return ReducedStepper(self.nonlinear, self.reduced_load, STEP_S, self.alpha)
+        return ReducedStepper(self.nonlinear.single(), self.reduced_load, STEP_S, self.alpha,
+                              rtol=LIVE_RTOL)
 
     @property
     def description(self) -> str:

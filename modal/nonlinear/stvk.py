@@ -15,7 +15,7 @@ Barbič & James's precomputation (2005) formed by one matrix product per chunk o
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -134,6 +134,12 @@ class ReducedStVK:
         return cls(U, 0.5 * (K + K.T), cubic, quartic, 0.5 * (B + B.T), time.perf_counter() - t0,
                    {"gauss_points": 8 * mesh.n_elements})
 
+    def single(self) -> ReducedStVK:
+        """This model with its largest table, B, in float32: the force's one O(P²) product
+        reads half the bytes (2.6× faster at r = 48 here) — for live playback, whose
+        iterations stop at a relative residual far above float32's resolution."""
+        return replace(self, pairs=self.pairs.astype(np.float32))
+
     def energy(self, q: np.ndarray) -> float:
         """W(q), joules."""
         qq = np.outer(q, q)
@@ -145,7 +151,8 @@ class ReducedStVK:
         q = np.asarray(q, float)
         iu, ju = np.triu_indices(self.size)
         Aq = self.cubic @ q                              # (k, l): Σᵢ Â_kli qᵢ
-        y = self.pairs @ (q[iu] * q[ju])                 # ∂(½zᵀBz)/∂z: O(P²), not O(r⁴)
+        # ∂(½zᵀBz)/∂z: O(P²), not O(r⁴) (in B's precision: see :meth:`single`)
+        y = self.pairs @ (q[iu] * q[ju]).astype(self.pairs.dtype)
         quartic = (np.bincount(iu, y * q[ju], minlength=self.size)
                    + np.bincount(ju, y * q[iu], minlength=self.size))
         return self.stiffness @ q + Aq @ q + 2 * (q @ Aq) + quartic

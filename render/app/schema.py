@@ -33,7 +33,7 @@ from fem.segment import threshold_ok
 from modal.dynamics import SternMuscle
 from modal.eigen import SOLVERS
 from modal.nonlinear import MODELS as NONLINEAR_MODELS
-from render.live import FRAME_BUDGET_S
+from render.lod import FRAME_BUDGET_S
 
 from .values import (
     AT_LEAST_ONE,

@@ -48,3 +48,12 @@ def test_at_rest_the_tangent_is_the_reduced_linear_stiffness(case):
     assert np.abs(model.tangent(np.zeros(U.shape[1])) - U.T @ K @ U).max() < (
         1e-12 * np.abs(model.stiffness).max())
     assert np.array_equal(model.force(np.zeros(U.shape[1])), np.zeros(U.shape[1]))
+
+
+def test_the_single_precision_table_changes_the_force_only_at_float32_resolution(case):
+    mesh, mat, U, model = case
+    q = 0.05 * np.random.default_rng(6).standard_normal(U.shape[1])
+    single = model.single()
+    assert single.pairs.dtype == np.float32 and model.pairs.dtype == np.float64
+    f, f32 = model.force(q), single.force(q)
+    assert 0 < np.abs(f32 - f).max() < 1e-5 * np.abs(f).max()
