@@ -15,8 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import fem
-
-BETA, GAMMA = 0.25, 0.5
+from fem.nonlinear_dynamics import BETA, GAMMA  # average acceleration, as the full reference
 
 
 def _newton(model, residual_of, q, rtol, scale, max_newton, shift=0.0):
