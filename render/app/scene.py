@@ -148,6 +148,8 @@ class Scene:
         keys["dynamics"] = "dynamics-" + digest(keys["modes"], b, load, damping, dyn, times)
         keys["reference"] = "reference-" + digest(geometry(simulate), b, load, damping, times,
                                                   setting(spec, "reference"))
+        keys["nonlinear"] = "nonlinear-" + digest(keys["modes"], b, load["direction"],
+                                                  spec["analysis"]["nonlinear"])
         return keys
 
     def run(self, cache_dir: str | Path | None = CACHE_DIR, use_cache: bool = True,

@@ -301,21 +301,28 @@ class Runner(ProblemParts):
                                                    "reference"
 
     def _nonlinear(self):
+        import json
+
         from modal.nonlinear import ReducedModels, compare_nonlinear
 
         nl = self.spec["analysis"]["nonlinear"]
         size = self.spec["mesh"]["simulate"]
-        mesh = self.get("hierarchy")[size]
-        basis = self.get("modes").truncated(nl["n_modes"])
-        models = ReducedModels.build(mesh, self.material(size), self.unit_load(size), basis,
-                                     nl["derivative_modes"])
-        rows = compare_nonlinear(models, nl["forces"], nl["models"], nl["reference"])
-        reached = max((r["amplitude_n"] for r in rows if r["converged"]
-                       and r["model"] == nl["reference"]), default=None, key=abs)
-        value = {"size": size, "reference": nl["reference"], "rows": rows,
-                 "columns": models.stvk.size, "precompute_seconds": models.seconds}
-        return value, "ran", (f"{len(nl['models'])} model(s) at {len(nl['forces'])} force(s)"
-                              f" against {nl['reference']}; reference reached {reached} N")
+
+        def compute():
+            mesh = self.get("hierarchy")[size]
+            basis = self.get("modes").truncated(nl["n_modes"])
+            models = ReducedModels.build(mesh, self.material(size), self.unit_load(size),
+                                         basis, nl["derivative_modes"])
+            rows = compare_nonlinear(models, nl["forces"], nl["models"], nl["reference"])
+            reached = max((r["amplitude_n"] for r in rows if r["converged"]
+                           and r["model"] == nl["reference"]), default=None, key=abs)
+            return ({"size": size, "reference": nl["reference"], "rows": rows,
+                     "columns": models.stvk.size, "precompute_seconds": models.seconds},
+                    f"{len(nl['models'])} model(s) at {len(nl['forces'])} force(s) against "
+                    f"{nl['reference']}; reference reached {reached} N")
+
+        return self.cached("nonlinear", compute, lambda v: {"json": np.array(json.dumps(v))},
+                           lambda a: json.loads(str(a["json"])))
 
     def _playback(self):
         from render.playback import play_offscreen, playback_model

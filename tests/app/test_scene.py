@@ -245,3 +245,23 @@ def test_a_multigrid_eigen_solve_from_a_scene_builds_the_coarser_levels_it_needs
     with pytest.raises(VoxmodalError, match=r"'lobpcg-gmg' needs held nodes"):
         run({**base, "solver": {"method": "lobpcg-gmg"}, "boundary": {"fixed": []}},
             tmp_path / "free")
+
+
+def test_the_nonlinear_comparison_is_cached_under_its_inputs(tmp_path):
+    data = {"mesh": {"sizes": [8], "simulate": 8, "show": 8}, "output": {"npz": False},
+            "analysis": {"nonlinear": {"forces": [0.0005, -0.01], "n_modes": 8,
+                                       "derivative_modes": 2}}}
+
+    def run(d):
+        return Scene.from_dict(d).run(cache_dir=tmp_path / "cache", out_dir=None,
+                                      echo=lambda *_: None)
+
+    first, again = run(data), run(data)
+    assert (first.status("nonlinear"), again.status("nonlinear")) == ("ran", "cached")
+    assert again.nonlinear["rows"] == first.nonlinear["rows"]
+    errors = {(r["amplitude_n"], r["model"]): r["rel_error"] for r in again.nonlinear["rows"]}
+    assert errors[(-0.01, "reduced-stvk")] < 0.1 * errors[(-0.01, "linear")]
+    data["analysis"]["nonlinear"]["forces"] = [0.0005]      # another sweep: computed again
+    assert run(data).status("nonlinear") == "ran"
+    data["boundary"] = {"weighting": "area"}                 # another load pattern: again
+    assert run(data).status("nonlinear") == "ran"
