@@ -253,8 +253,8 @@ def test_the_nonlinear_comparison_is_cached_under_its_inputs(tmp_path):
                                        "derivative_modes": 2}}}
 
     def run(d):
-        return Scene.from_dict(d).run(cache_dir=tmp_path / "cache", out_dir=None,
-                                      echo=lambda *_: None)
+        return Scene.from_dict(d).run(cache_dir=tmp_path / "cache", out_dir="",
+                                      echo=lambda *_: None)     # "": no file written
 
     first, again = run(data), run(data)
     assert (first.status("nonlinear"), again.status("nonlinear")) == ("ran", "cached")
