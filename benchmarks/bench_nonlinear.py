@@ -112,9 +112,6 @@ def dynamic_case(models, force, sign, direction):
 def cost_at(level, shown, steps=3, frames=480):
     """At the playback level: precomputation, the full reference's step against the reduced
     one, and live frames (one 1/240 s reduced step + the shown surface's points) per second."""
-    from render.playback import surface_output
-    from render.surface import Surface
-
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level, shown))
     mesh, mat = h[level], fem.Material()
     fixed, loaded = h.region_nodes("origin", level), h.region_nodes("insertion", level)
@@ -125,31 +122,27 @@ def cost_at(level, shown, steps=3, frames=480):
                                DT, steps, alpha=ALPHA)
     U = models.stvk.basis
     red = integrate_reduced(models.stvk, U.T @ f, ramp, DT, N_STEPS, alpha=ALPHA)
-    surface = Surface.of(h[shown])
-    out = surface_output(h, level, shown, surface)
     live = {}
     for dm in (DERIVATIVE_MODES, 4):     # the live view's stepper, and a smaller basis
         stvk = models.stvk if dm == DERIVATIVE_MODES else ReducedModels.build(
             mesh, mat, models.bc, models.modes, dm).stvk
-        live[dm] = live_rate(stvk, out, surface, shown, models.bc, frames)
+        live[dm] = live_rate(stvk, h, level, shown, models.bc, frames)
     row = {"case": f"cost-{level}x", "free_dofs": int(models.bc.free_dofs.size),
            "full_seconds_per_step": full.seconds / steps,
            "reduced_seconds_per_step": red.seconds_per_step,
            "ratio": full.seconds / steps / red.seconds_per_step,
-           "shown": shown, "shown_points": int(surface.n_points), "live": live}
+           "shown": shown, "shown_points": live[DERIVATIVE_MODES]["points"], "live": live}
     print(row, flush=True)
     return [precompute_row(models, level), row]
 
 
-def live_rate(stvk, out, surface, shown, bc, frames) -> dict:
+def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     """Frames per second of the live view's loop without drawing: one 1/240 s step of its
     stepper (float32 table, live tolerance) and the shown surface's points from the codes."""
     from render.live import LIVE_RTOL, STEP_S, ShownLevel, deform
 
     U = stvk.basis
-    Ur = U.reshape(-1, 3, U.shape[1])
-    lvl = ShownLevel.of(shown, surface, np.stack([out @ Ur[:, a] for a in range(3)], axis=1)
-                        .reshape(-1, U.shape[1]))
+    lvl = ShownLevel.of_basis(h, level, shown, U)
     stepper = ReducedStepper(stvk.single(), U.T @ bc.forces.ravel(), STEP_S, ALPHA,
                              rtol=LIVE_RTOL)
     points = np.empty_like(lvl.rest)
@@ -162,7 +155,8 @@ def live_rate(stvk, out, surface, shown, bc, frames) -> dict:
         deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
                np.float32(1.0), points, np.empty(0, np.float32))
         step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
-    return {"columns": stvk.size, "frames_per_s": frames / (step_s + recon_s),
+    return {"columns": stvk.size, "points": int(lvl.n_points),
+            "frames_per_s": frames / (step_s + recon_s),
             "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames,
             "factorizations": stepper.factorizations}
 

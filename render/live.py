@@ -89,6 +89,18 @@ class ShownLevel:
         return cls(size, surface, surface.points().astype(np.float32),
                    np.ascontiguousarray(codes), unit.astype(np.float32))
 
+    @classmethod
+    def of_basis(cls, h: fem.Hierarchy, simulated: int, size: int,
+                 vectors: np.ndarray) -> ShownLevel:
+        """Level ``size``'s surface with the columns ``vectors`` (n_dofs of level
+        ``simulated``, k) carried onto its points by the octree interpolation."""
+        surface = Surface.of(h[size])
+        out = surface_output(h, simulated, size, surface)
+        k = vectors.shape[1]
+        per_axis = vectors.reshape(-1, 3, k)
+        Phi = np.stack([out @ per_axis[:, a, :] for a in range(3)], axis=1)
+        return cls.of(size, surface, Phi.reshape(-1, k))
+
     @property
     def n_points(self) -> int:
         return self.surface.n_points
@@ -142,7 +154,7 @@ class LiveModel:
                                   else max_external)
         excitation = modal.Excitation(np.asarray(pattern, float), (modal.Step(0.0),))
         self.model = modal.ModalModel(basis, excitation, alpha, beta)
-        self.levels = [self._level(s) for s in sorted(shown)]
+        self.levels = [ShownLevel.of_basis(h, simulated, s, self.vectors) for s in sorted(shown)]
         # static displacement per newton (the modes' share): sets the scale and colour range
         unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
         self.peak_per_newton = float(np.linalg.norm(unit.reshape(-1, 3), axis=1).max())
@@ -177,14 +189,6 @@ class LiveModel:
                     f"external range) has no valid equilibrium (min det F {worst:.2g} ≤ "
                     f"{MIN_JACOBIAN}): lower load.muscle.max_isometric_force, or play the "
                     "linear model")
-
-    def _level(self, size: int) -> ShownLevel:
-        surface = Surface.of(self.hierarchy[size])
-        out = surface_output(self.hierarchy, self.simulated, size, surface)
-        k = self.vectors.shape[1]
-        vectors = self.vectors.reshape(-1, 3, k)
-        Phi = np.stack([out @ vectors[:, a, :] for a in range(3)], axis=1)
-        return ShownLevel.of(size, surface, Phi.reshape(-1, k))
 
     def stepper(self):
         """The stepper of the live view: exact modal steps, or the reduced StVK's Newmark."""
