@@ -138,7 +138,9 @@ def cost_at(level, shown, steps=3, frames=480):
 
 def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     """Frames per second of the live view's loop without drawing: one 1/240 s step of its
-    stepper (float32 table, live tolerance) and the shown surface's points from the codes."""
+    stepper (float32 tables, live tolerance, one BLAS thread) and the shown surface's points
+    from the codes."""
+    from fem.threads import blas_threads
     from render.live import LIVE_RTOL, STEP_S, ShownLevel, deform
 
     U = stvk.basis
@@ -150,7 +152,8 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     step_s = recon_s = 0.0
     for a in amps:
         t0 = time.perf_counter()
-        stepper.advance([a])
+        with blas_threads(1):           # as the live view steps
+            stepper.advance([a])
         t1 = time.perf_counter()
         deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
                np.float32(1.0), points, np.empty(0, np.float32))

@@ -28,6 +28,7 @@ import numpy as np
 
 import fem
 import modal
+from fem.threads import blas_threads
 
 from .lod import FRAME_BUDGET_S, LodPolicy
 from .playback import surface_output
@@ -326,8 +327,9 @@ class LiveSession:
             n = MAX_STEPS_PER_FRAME
         start = float(self.stepper.amp_prev[0])
         try:
-            for j in range(1, n + 1):   # the load linear from the last frame's value to this
-                self.stepper.advance([start + (self.force - start) * j / n])
+            with blas_threads(1):       # small products: one thread (see fem.threads)
+                for j in range(1, n + 1):   # the load linear from the last frame's to this
+                    self.stepper.advance([start + (self.force - start) * j / n])
         except fem.VoxmodalError as exc:    # a nonlinear model beyond its range: stop there
             self.controls.paused, self.message = True, f"{exc}; paused (r: back to rest)"
             return 0.0

@@ -16,11 +16,19 @@ import numpy as np
 
 import fem
 from fem.nonlinear_dynamics import BETA, GAMMA  # average acceleration, as the full reference
+from fem.threads import blas_threads
 
 
 def _newton(model, residual_of, q, rtol, scale, max_newton, shift=0.0):
     """Solve residual_of(q) = 0 from ``q`` with the tangent model.tangent(q) + shift·I:
-    (q, iterations) or None if it does not reach ``rtol``·scale."""
+    (q, iterations) or None if it does not reach ``rtol``·scale. On one BLAS thread: its
+    products are small, and a threaded BLAS made a reduced step 5× slower here
+    (:mod:`fem.threads`)."""
+    with blas_threads(1):
+        return _newton_iterations(model, residual_of, q, rtol, scale, max_newton, shift)
+
+
+def _newton_iterations(model, residual_of, q, rtol, scale, max_newton, shift):
     eye = np.eye(model.size)
     for it in range(max_newton + 1):
         r = residual_of(q)
@@ -205,6 +213,7 @@ class ReducedStepper:
         self.q, self.v, self.a = np.zeros(n), np.zeros(n), np.zeros(n)
         self.amp_prev = np.zeros(1)
         self._lu = None
+        self._force_q = np.zeros(n)   # f_int(q), kept from the last converged iteration
 
     def _factor(self, q):
         from scipy.linalg import lu_factor
@@ -224,18 +233,19 @@ class ReducedStepper:
         amps = np.atleast_1d(np.asarray(amplitudes, float))
         f = amps[0] * self.load
         x = q + dt * v + dt**2 * (0.5 - BETA) * a
-        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self.model.force(q))),
-                    1e-300)
+        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)), 1e-300)
         if self._lu is None:
             self._factor(x)
         fresh, previous = False, np.inf
         for _ in range(self.max_iterations):
             acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
             vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
-            r = f - self.model.force(x) - acc - self.alpha * vel
+            force = self.model.force(x)
+            r = f - force - acc - self.alpha * vel
             norm = float(np.linalg.norm(r))
             if norm <= self.rtol * scale:
                 self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
+                self._force_q = force
                 return
             if norm > 0.25 * previous and not fresh:   # slow: the tangent moved, refactor
                 self._factor(x)

@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numba
 import numpy as np
+from scipy.linalg import blas
 
 import fem
 from fem.hyperelastic import gauss_gradients
@@ -86,6 +88,10 @@ class ReducedStVK:
     def size(self) -> int:
         return self.stiffness.shape[0]
 
+    @cached_property
+    def _pair_index(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.triu_indices(self.size)
+
     @classmethod
     def from_basis(cls, mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
                    chunk: int = 512) -> ReducedStVK:
@@ -135,10 +141,12 @@ class ReducedStVK:
                    {"gauss_points": 8 * mesh.n_elements})
 
     def single(self) -> ReducedStVK:
-        """This model with its largest table, B, in float32: the force's one O(P²) product
-        reads half the bytes (2.6× faster at r = 48 here) — for live playback, whose
-        iterations stop at a relative residual far above float32's resolution."""
-        return replace(self, pairs=self.pairs.astype(np.float32))
+        """This model with its two largest tables, B and B̂, in float32: the force's O(P²)
+        product and the tangent's O(r⁴) one read half the bytes — for live playback, whose
+        iterations stop at a relative residual far above float32's resolution (and whose
+        tangent is only the iteration matrix of a modified Newton)."""
+        return replace(self, pairs=self.pairs.astype(np.float32),
+                       quartic=self.quartic.astype(np.float32))
 
     def energy(self, q: np.ndarray) -> float:
         """W(q), joules."""
@@ -149,10 +157,13 @@ class ReducedStVK:
     def force(self, q: np.ndarray) -> np.ndarray:
         """∂W/∂q = Uᵀ f_int(U q), (r,)."""
         q = np.asarray(q, float)
-        iu, ju = np.triu_indices(self.size)
+        iu, ju = self._pair_index
         Aq = self.cubic @ q                              # (k, l): Σᵢ Â_kli qᵢ
-        # ∂(½zᵀBz)/∂z: O(P²), not O(r⁴) (in B's precision: see :meth:`single`)
-        y = self.pairs @ (q[iu] * q[ju]).astype(self.pairs.dtype)
+        # ∂(½zᵀBz)/∂z = B z: O(P²), not O(r⁴), in B's precision (see :meth:`single`); the
+        # symmetric product reads one triangle of B (2.5× faster than gemv at r = 48 here);
+        # B.T is the Fortran-ordered view BLAS takes without a copy, and B is symmetric
+        symv = blas.ssymv if self.pairs.dtype == np.float32 else blas.dsymv
+        y = symv(1.0, self.pairs.T, (q[iu] * q[ju]).astype(self.pairs.dtype))
         quartic = (np.bincount(iu, y * q[ju], minlength=self.size)
                    + np.bincount(ju, y * q[iu], minlength=self.size))
         return self.stiffness @ q + Aq @ q + 2 * (q @ Aq) + quartic
@@ -162,7 +173,11 @@ class ReducedStVK:
         q = np.asarray(q, float)
         Aq = self.cubic @ q
         qA = np.tensordot(q, self.cubic, axes=(0, 0))    # Σ_k q_k Â_kml
-        Bq = self.quartic @ q                            # (l, j, m): Σ_a B̂_ljma q_a
+        # (l, j, m): Σ_a B̂_ljma q_a, in B̂'s precision (see :meth:`single`)
+        # (one matrix-vector product over the flattened table: 2× faster than the stacked one)
+        r = self.size
+        Bq = (self.quartic.reshape(-1, r) @ q.astype(self.quartic.dtype)).reshape(r, r, r)
+        Bq = Bq.astype(float)
         T = (self.stiffness + 2 * (Aq + Aq.T + qA) + 2 * (Bq @ q)
              + 4 * np.einsum("ljm,j->lm", Bq, q))
         return 0.5 * (T + T.T)
