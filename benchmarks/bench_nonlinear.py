@@ -127,6 +127,7 @@ def cost_at(level, shown, steps=3, frames=480):
         stvk = models.stvk if dm == DERIVATIVE_MODES else ReducedModels.build(
             mesh, mat, models.bc, models.modes, dm).stvk
         live[dm] = live_rate(stvk, h, level, shown, models.bc, frames)
+    live["warped"] = warped_rate(models, h, level, shown, frames)
     row = {"case": f"cost-{level}x", "free_dofs": int(models.bc.free_dofs.size),
            "full_seconds_per_step": full.seconds / steps,
            "reduced_seconds_per_step": red.seconds_per_step,
@@ -141,7 +142,8 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     stepper (float32 tables, live tolerance, one BLAS thread) and the shown surface's points
     from the codes."""
     from fem.threads import blas_threads
-    from render.live import LIVE_RTOL, STEP_S, ShownLevel, deform
+    from render.live import LIVE_RTOL, STEP_S
+    from render.shown import ShownLevel
 
     U = stvk.basis
     lvl = ShownLevel.of_basis(h, level, shown, U)
@@ -155,13 +157,40 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
         with blas_threads(1):           # as the live view steps
             stepper.advance([a])
         t1 = time.perf_counter()
-        deform(lvl.codes, (stepper.q * lvl.unit).astype(np.float32), lvl.rest,
-               np.float32(1.0), points, np.empty(0, np.float32))
+        lvl.write(stepper.q, 1.0, points)
         step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
     return {"columns": stvk.size, "points": int(lvl.n_points),
             "frames_per_s": frames / (step_s + recon_s),
             "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames,
             "factorizations": stepper.factorizations}
+
+
+def warped_rate(models, h, level, shown, frames) -> dict:
+    """The same loop for modal warping: the linear modes' exact 1/240 s step and the warped
+    points (modes and rotations on the points, one pass over both)."""
+    from fem.threads import blas_threads
+    from modal.nonlinear import rotation_basis
+    from render.live import STEP_S
+    from render.shown import ShownLevel
+
+    basis = models.modes
+    lvl = ShownLevel.of_basis(h, level, shown, basis.vectors,
+                              rotation_basis(h[level], basis.vectors))
+    excitation = modal.Excitation(models.bc.forces.ravel(), (modal.Step(0.0),))
+    stepper = modal.ModalModel(basis, excitation, ALPHA, 0.0).stepper(STEP_S)
+    points = np.empty_like(lvl.rest)
+    amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2
+    step_s = recon_s = 0.0
+    for a in amps:
+        t0 = time.perf_counter()
+        with blas_threads(1):
+            stepper.advance([a])
+        t1 = time.perf_counter()
+        lvl.write(stepper.q, 1.0, points)
+        step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
+    return {"modes": basis.n_modes, "points": int(lvl.n_points),
+            "frames_per_s": frames / (step_s + recon_s),
+            "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames}
 
 
 def plot(rows, path):

@@ -23,7 +23,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 import fem
@@ -31,8 +30,7 @@ import modal
 from fem.threads import blas_threads
 
 from .lod import FRAME_BUDGET_S, LodPolicy
-from .playback import surface_output
-from .surface import Surface
+from .shown import ShownLevel
 
 #: how fast the joint follows its slider (s): a first-order lag, so α̇ stays finite
 ANGLE_TIME_CONSTANT_S = 0.15
@@ -65,53 +63,6 @@ class Controls:
     paused: bool = False
 
 
-@dataclass(frozen=True, eq=False)
-class ShownLevel:
-    """One level's surface as the live view shows it: rest points and the modes on them.
-
-    The modes on the points are kept as 16-bit codes times one unit per mode (Φ ≈ codes ·
-    unit, error ≤ 1.5e-5 of each mode's peak): a frame is one pass over them, so half the bytes
-    of float32 is half the frame's memory traffic (10 MB instead of 20 for 50 modes on the 34k
-    points of the phantom's 1x surface) — and less of the rasterizer's cache evicted.
-    """
-
-    size: int
-    surface: Surface
-    rest: np.ndarray        # (n_points, 3) float32
-    codes: np.ndarray       # (3 n_points, k) int16
-    unit: np.ndarray        # (k,) float32: metres per code, per mode
-
-    @classmethod
-    def of(cls, size: int, surface: Surface, Phi: np.ndarray) -> ShownLevel:
-        """Quantize ``Phi`` (3 n_points, k), the modes on the surface points."""
-        peak = np.abs(Phi).max(axis=0)
-        unit = np.where(peak > 0, peak / 32767, 1.0)
-        codes = np.rint(Phi / unit).astype(np.int16)
-        return cls(size, surface, surface.points().astype(np.float32),
-                   np.ascontiguousarray(codes), unit.astype(np.float32))
-
-    @classmethod
-    def of_basis(cls, h: fem.Hierarchy, simulated: int, size: int,
-                 vectors: np.ndarray) -> ShownLevel:
-        """Level ``size``'s surface with the columns ``vectors`` (n_dofs of level
-        ``simulated``, k) carried onto its points by the octree interpolation."""
-        surface = Surface.of(h[size])
-        out = surface_output(h, simulated, size, surface)
-        k = vectors.shape[1]
-        per_axis = vectors.reshape(-1, 3, k)
-        Phi = np.stack([out @ per_axis[:, a, :] for a in range(3)], axis=1)
-        return cls.of(size, surface, Phi.reshape(-1, k))
-
-    @property
-    def n_points(self) -> int:
-        return self.surface.n_points
-
-    @property
-    def Phi(self) -> np.ndarray:
-        """(3 n_points, k) float32: the modes on the points, as the frames use them."""
-        return self.codes * self.unit
-
-
 class LiveModel:
     """The reduced model a live view plays: modes of level ``simulated``, shown on the surfaces
     of ``shown`` (voxel sizes, fine first), loaded through ``pattern`` (1 N in total).
@@ -133,21 +84,33 @@ class LiveModel:
     nonlinear : a :class:`modal.nonlinear.ReducedStVK` of level ``simulated`` to play instead
         of the linear modes: shown at true scale (scale 1), mass damping α only, refused unless
         it holds static equilibrium at both ends of the force range
+    warped : play the linear modes with modal warping (u = R̄(Wq)Φq on the shown points,
+        :mod:`modal.nonlinear.warping`): at true scale, refused like ``nonlinear`` when the
+        extreme forces' warped static shapes invert a brick
     """
 
     def __init__(self, h: fem.Hierarchy, simulated: int, shown: Sequence[int],
                  basis: modal.ModalBasis, pattern: np.ndarray, alpha: float, beta: float,
                  muscle: modal.SternMuscle | None = None, max_external: float | None = None,
-                 scale: float | None = None, angle_range_deg=(60.0, 140.0), nonlinear=None):
+                 scale: float | None = None, angle_range_deg=(60.0, 140.0), nonlinear=None,
+                 warped: bool = False):
         if basis.n_rigid:
             raise fem.VoxmodalError("live playback needs a held body (the basis has rigid "
                                     "modes)")
         if any(s > simulated for s in shown) or not shown:
             raise fem.VoxmodalError(f"shown levels {list(shown)}: each must be ≤ the "
                                     f"simulated {simulated}x")
+        if warped and nonlinear is not None:
+            raise fem.VoxmodalError("a live model is warped linear modes or reduced StVK, "
+                                    "not both")
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha = nonlinear, float(alpha)
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
+        self.rotations = None
+        if warped:
+            from modal.nonlinear import rotation_basis
+
+            self.rotations = rotation_basis(h[simulated], basis.vectors)
         self._prolongations: dict[int, object] = {}
         self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
         self.muscle = muscle or modal.SternMuscle()
@@ -155,7 +118,8 @@ class LiveModel:
                                   else max_external)
         excitation = modal.Excitation(np.asarray(pattern, float), (modal.Step(0.0),))
         self.model = modal.ModalModel(basis, excitation, alpha, beta)
-        self.levels = [ShownLevel.of_basis(h, simulated, s, self.vectors) for s in sorted(shown)]
+        self.levels = [ShownLevel.of_basis(h, simulated, s, self.vectors, self.rotations)
+                       for s in sorted(shown)]
         # static displacement per newton (the modes' share): sets the scale and colour range
         unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
         self.peak_per_newton = float(np.linalg.norm(unit.reshape(-1, 3), axis=1).max())
@@ -164,32 +128,43 @@ class LiveModel:
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force
         self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
-        if nonlinear is not None:
+        if nonlinear is not None or warped:
             self.scale = 1.0                    # a nonlinear shape does not scale
-            self.reduced_load = nonlinear.basis.T @ np.asarray(pattern, float)
+            self.reduced_load = self.vectors.T @ np.asarray(pattern, float)
             self._check_range()
 
     def _check_range(self) -> None:
-        """Refuse a nonlinear model the sliders' extreme forces would turn inside out: StVK
-        finds an equilibrium at any force, but one with inverted bricks (det F ≤ 0) is not
-        a body any more."""
+        """Refuse a nonlinear or warped model the sliders' extreme forces would turn inside
+        out: StVK finds an equilibrium at any force and warping turns any displacement, but a
+        shape with inverted bricks (det F ≤ 0) is not a body any more."""
         from fem.hyperelastic import displacement_gradients
-        from modal.nonlinear import solve_reduced_static
 
         mesh = self.hierarchy[self.simulated]
+        kind = "warped modes" if self.nonlinear is None else "reduced StVK"
         for force in (self.max_force, -self.max_external):
             try:
-                q = solve_reduced_static(self.nonlinear, force * self.reduced_load).q
-                H = displacement_gradients(mesh, self.nonlinear.basis @ q)
+                H = displacement_gradients(mesh, self.static_displacement(force).ravel())
                 worst = float(np.linalg.det(np.eye(3) + H).min())
             except fem.VoxmodalError:
                 worst = -np.inf
             if not worst > MIN_JACOBIAN:
                 raise fem.VoxmodalError(
-                    f"reduced StVK at the live view's force {force:.4g} N (muscle maximum + "
-                    f"external range) has no valid equilibrium (min det F {worst:.2g} ≤ "
+                    f"{kind} at the live view's force {force:.4g} N (muscle maximum + "
+                    f"external range) give no valid static shape (min det F {worst:.2g} ≤ "
                     f"{MIN_JACOBIAN}): lower load.muscle.max_isometric_force, or play the "
                     "linear model")
+
+    def static_displacement(self, force: float) -> np.ndarray:
+        """(n_nodes, 3) static displacement of the simulated level under ``force`` (N) on the
+        pattern, as this model plays it (true scale): the modes' static share, warped for a
+        warped model, or the reduced StVK equilibrium (raises if it has none)."""
+        if self.nonlinear is not None:
+            from modal.nonlinear import solve_reduced_static
+
+            q = solve_reduced_static(self.nonlinear, force * self.reduced_load).q
+            return (self.nonlinear.basis @ q).reshape(-1, 3)
+        q = force * self.model.modal_patterns[:, 0] / self.basis.eigenvalues
+        return self.node_displacement(self.simulated, q)
 
     def stepper(self):
         """The stepper of the live view: exact modal steps, or the reduced StVK's Newmark."""
@@ -202,42 +177,24 @@ class LiveModel:
 
     @property
     def description(self) -> str:
-        return (f"{self.basis.n_modes} modes" if self.nonlinear is None else
-                f"reduced StVK, {self.nonlinear.size} columns")
+        if self.nonlinear is not None:
+            return f"reduced StVK, {self.nonlinear.size} columns"
+        return f"{self.basis.n_modes} modes{', warped' if self.rotations is not None else ''}"
 
     def node_displacement(self, size: int, q: np.ndarray) -> np.ndarray:
         """(n_nodes, 3) displacement of every node of level ``size`` (for volume views, every
         frame: the prolongation is built once per level)."""
         u = (self.vectors @ q).reshape(-1, 3)
+        if self.rotations is not None:
+            from modal.nonlinear.warping import warp
+
+            u = warp(np.ascontiguousarray(u), np.ascontiguousarray(self.rotations @ q))
         if size == self.simulated:
             return u
         if size not in self._prolongations:
             self._prolongations[size] = fem.prolongation_matrix(self.hierarchy,
                                                                 self.simulated, size)[0]
         return self._prolongations[size] @ u
-
-
-@numba.njit(cache=True, fastmath=True)
-def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - compiled
-    """points = rest + scale·(codes·q) per point and magnitude = |codes·q| (m), one pass over
-    the codes (``q`` in codes: the modal coordinates times each mode's unit).
-
-    One thread on purpose: a threaded BLAS product leaves its workers spinning after the call,
-    and they take the cores the software rasterizer draws the frame with (measured here: +40%
-    draw time at the 2x surface).
-    """
-    n, k = rest.shape[0], q.shape[0]
-    for i in range(n):
-        m2 = np.float32(0.0)
-        for a in range(3):
-            row = 3 * i + a
-            u = np.float32(0.0)
-            for j in range(k):
-                u += codes[row, j] * q[j]
-            points[i, a] = rest[i, a] + scale * u
-            m2 += u * u
-        if magnitude.shape[0]:
-            magnitude[i] = np.sqrt(m2)
 
 
 def newtons(force: float) -> str:
@@ -351,9 +308,7 @@ class LiveSession:
         self.advance()
         t1 = time.perf_counter()
         lvl = self.level
-        deform(lvl.codes, (self.stepper.q * lvl.unit).astype(np.float32), lvl.rest,
-               np.float32(self.model.scale),
-               points, np.empty(0, np.float32) if magnitude is None else magnitude)
+        lvl.write(self.stepper.q, self.model.scale, points, magnitude)
         self.times.step, self.times.reconstruct = t1 - t0, time.perf_counter() - t1
         return lvl
 

@@ -79,8 +79,8 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--port", "analysis.playback.port", "port of --web"),
         ("--budget-ms", "analysis.playback.budget_ms", "frame budget of the live views: a "
                                                        "slower frame shows a coarser surface"),
-        ("--model", "analysis.playback.model", "model of the live views (reduced-stvk: "
-                                               "large deformation at true scale)"),
+        ("--model", "analysis.playback.model", "model of the live views (reduced-stvk, "
+                                               "warped: large deformation at true scale)"),
         *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default

@@ -54,7 +54,7 @@ def live_session(runner) -> LiveSession:
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
                       modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
-                      nonlinear=nonlinear)
+                      nonlinear=nonlinear, warped=p["model"] == "warped")
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
 
 

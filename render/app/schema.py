@@ -173,8 +173,9 @@ SUB_SCHEMAS = {
                                "port": (int, ("1024–65535", lambda v: 1024 <= v <= 65535),
                                         8080),
                                "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S),
-                               # live only: reduced StVK at true scale
-                               "model": (str, ["linear", "reduced-stvk"], "linear")},
+                               # live only: reduced StVK or warped modes at true scale
+                               "model": (str, ["linear", "warped", "reduced-stvk"],
+                                         "linear")},
 }
 
 PICTURES = ("wireframe", "static", "volume", "modes", "movie")

@@ -109,7 +109,10 @@ def test_compare_nonlinear_refusals_are_one_line(capsys):
     # the muscle's default 60 N would invert the phantom's bricks: refused before the window
     assert main(["play", "--web", "--model", "reduced-stvk", "--simulate", "8", "--show", "8",
                  "--sizes", "8", "--n-modes", "6", "--port", "8765"]) == 2
-    assert "has no valid equilibrium" in capsys.readouterr().err
+    assert "give no valid static shape" in capsys.readouterr().err
+    assert main(["play", "--web", "--model", "warped", "--simulate", "8", "--show", "8",
+                 "--sizes", "8", "--n-modes", "6", "--port", "8765"]) == 2
+    assert "warped modes at the live view's force" in capsys.readouterr().err
 
 
 def test_render_and_play_write_nonblank_pictures(tmp_path, capsys):

@@ -29,5 +29,5 @@ def test_the_block_runs_on_one_thread_and_every_library_gets_its_count_back():
 def test_the_counts_come_back_after_an_error():
     before = counts()
     with pytest.raises(ZeroDivisionError), blas_threads(1):
-        1 / 0
+        raise ZeroDivisionError
     assert counts() == before

@@ -121,7 +121,7 @@ def test_volume_displacement_agrees_with_the_surface(live_model, clock):
 
 def test_sixteen_bit_modes_stay_within_half_a_code(live_parts):
     from fem import prolongation_matrix
-    from render.live import ShownLevel
+    from render.shown import ShownLevel
     from render.surface import Surface
 
     h, basis = live_parts[0], live_parts[1]
@@ -181,7 +181,7 @@ def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_
     linear = (LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0).levels[0].Phi
               @ (-0.05 * basis.vectors.T @ pattern / basis.eigenvalues)).reshape(-1, 3)
     assert np.linalg.norm(linear - static) > 0.5 * np.linalg.norm(static)
-    with pytest.raises(VoxmodalError, match="has no valid equilibrium"):
+    with pytest.raises(VoxmodalError, match="give no valid static shape"):
         LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0, nonlinear=stvk)   # 60 N muscle
 
 
@@ -195,3 +195,31 @@ def test_a_model_slower_than_real_time_drops_time_instead_of_spiralling(live_mod
     assert session.sim_time == pytest.approx(5 * MAX_STEPS_PER_FRAME * STEP_S)
     assert session.sim_time + session.dropped == pytest.approx(10.0, abs=STEP_S)
     assert "behind the clock" in session.readout()
+
+
+def test_the_warped_live_view_settles_at_the_warped_static_shape(live_parts, clock):
+    """Played warped, a held pull settles at the modal static shape turned by modal warping
+    (the float64 node kernel of modal.nonlinear, interpolated onto the points), at scale 1;
+    the float32 point kernel matches it to the codes' resolution."""
+    from modal import SternMuscle
+    from modal.nonlinear import ModalWarping
+    from render.shown import carry
+
+    h, basis, pattern, _, _ = live_parts
+    model = LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0,
+                      SternMuscle(max_isometric_force=0.005), max_external=0.05, warped=True)
+    session = LiveSession(model, clock=clock)
+    assert model.scale == 1.0 and "warped" in session.readout()
+    session.controls.external_n = -0.05
+    points, _ = play(session, 8.0, 0.1)
+    lvl = session.level
+    q = -0.05 * basis.vectors.T @ pattern / basis.eigenvalues
+    nodes = ModalWarping.of(h[8], basis.vectors).displacement(q)
+    expected = carry(h, 8, lvl.surface, 8, nodes.reshape(-1, 1)).reshape(-1, 3)
+    np.testing.assert_allclose(points - lvl.rest, expected, atol=2e-3 * np.abs(expected).max())
+    np.testing.assert_allclose(model.static_displacement(-0.05), nodes, rtol=1e-12)
+    linear = (lvl.Phi @ q).reshape(-1, 3)
+    # the turn is what the test sees: ten times the tolerance above
+    assert np.abs(linear - expected).max() > 10 * 2e-3 * np.abs(expected).max()
+    with pytest.raises(VoxmodalError, match="warped modes .* give no valid static shape"):
+        LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0, warped=True)        # 60 N muscle
