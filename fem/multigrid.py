@@ -33,7 +33,7 @@ from .assemble import assemble, lumped_mass_vector
 from .errors import VoxmodalError
 from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
-from .operator import ElasticOperator, FreeOperator
+from .operator import ElasticOperator
 from .sparse import submatrix
 
 #: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound)
@@ -136,7 +136,7 @@ class Multigrid:
         for i, s in enumerate(sizes):
             mesh = h[s]
             if i == 0 and matrix_free:
-                op = FreeOperator(ElasticOperator.of(mesh, mat(s)), free[0])
+                op = ElasticOperator.of(mesh, mat(s), free=free[0])
                 if shift:
                     op = _Shifted(op, shift * lumped_mass_vector(mesh, mat(s))[free[0]])
                 A = op

@@ -6,9 +6,10 @@ blocks of vectors — one pass over the mesh serves all the columns: the bricks 
 colours (by the parity of their lattice position: two bricks of one colour share no node), and
 for one vector, per colour the element vectors of all its bricks are gathered, multiplied by
 [A; B] in one BLAS-3 product, scaled by λₑ, μₑ and added back (no index repeats within a
-colour); for a block, a numba kernel runs over each colour's bricks in parallel. Memory: the
-(n_e, 8) connectivity and two numbers per brick, against ~81 stored entries per DOF of the
-assembled K.
+colour); for a block, a numba kernel runs over each colour's bricks in parallel. Restricted
+to the free DOFs (``free=``), a held DOF is simply absent from the bricks' DOF map, so the
+submatrix K_ff costs nothing extra. Memory: the (n_e, 24) DOF map (int32) and two numbers per
+brick, against ~81 stored entries per DOF of the assembled K.
 
 >>> import numpy as np
 >>> from fem import Material, VoxelMesh, assemble
@@ -33,52 +34,56 @@ from .mesh import VoxelMesh
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def _apply(elements, colour_start, lam, mu, A, B, X, Y):  # pragma: no cover - compiled
+def _apply(dofs, colour_start, lam, mu, A, B, X, Y):  # pragma: no cover - compiled
     # Plain loops, no BLAS call inside the parallel region: OpenBLAS called from several
-    # threads at once returned corrupted products here (LOBPCG then diverged).
+    # threads at once returned corrupted products here (LOBPCG then diverged). A held DOF
+    # (index -1) is read as zero and not written.
     m = X.shape[1]
     for c in range(8):
         for e in numba.prange(colour_start[c], colour_start[c + 1]):
             le, me = lam[e], mu[e]
-            xe = np.empty((24, m))
+            xe = np.zeros((24, m))
             ye = np.zeros((24, m))
-            for a in range(8):
-                base = 3 * elements[e, a]
-                for r in range(3):
-                    for j in range(m):
-                        xe[3 * a + r, j] = X[base + r, j]
             for i in range(24):
+                d = dofs[e, i]
+                if d >= 0:
+                    for j in range(m):
+                        xe[i, j] = X[d, j]
+            for i in range(24):
+                if dofs[e, i] < 0:
+                    continue
                 for q in range(24):
                     k = le * A[i, q] + me * B[i, q]
                     for j in range(m):
                         ye[i, j] += k * xe[q, j]
-            for a in range(8):
-                base = 3 * elements[e, a]
-                for r in range(3):
+            for i in range(24):
+                d = dofs[e, i]
+                if d >= 0:
                     for j in range(m):
-                        Y[base + r, j] += ye[3 * a + r, j]
+                        Y[d, j] += ye[i, j]
     return Y
 
 
 @numba.njit(cache=True)
-def _diagonal(elements, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
+def _diagonal(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
     d = np.zeros(n_dofs)
-    for e in range(elements.shape[0]):
-        for a in range(8):
-            for r in range(3):
-                i = 3 * a + r
-                d[3 * elements[e, a] + r] += lam[e] * A[i, i] + mu[e] * B[i, i]
+    for e in range(dofs.shape[0]):
+        for i in range(24):
+            if dofs[e, i] >= 0:
+                d[dofs[e, i]] += lam[e] * A[i, i] + mu[e] * B[i, i]
     return d
 
 
 @dataclass(frozen=True, eq=False)
 class ElasticOperator:
-    """K of a voxel level as an operator: ``op @ X`` for a vector or a block (n_dofs, m).
+    """K of a voxel level as an operator: ``op @ X`` for a vector or a block (n_dofs, m) —
+    or, built with ``free``, the submatrix K_ff on those DOFs only (held DOFs are never
+    stored, gathered or scattered).
 
     Bricks are stored sorted by colour (``colour_start`` bounds each of the eight).
     """
 
-    elements: np.ndarray        # (n_e, 8) int64, sorted by colour
+    dofs: np.ndarray            # (n_e, 24) int32: each brick's DOFs (-1: held), by colour
     colour_start: np.ndarray    # (9,)
     lam: np.ndarray             # (n_e,)
     mu: np.ndarray              # (n_e,)
@@ -87,17 +92,24 @@ class ElasticOperator:
     n_dofs: int
 
     @classmethod
-    def of(cls, mesh: VoxelMesh, material: Material) -> ElasticOperator:
-        """The operator of ``mesh`` with ``material`` (scalar or per voxel)."""
+    def of(cls, mesh: VoxelMesh, material: Material, free=None) -> ElasticOperator:
+        """The operator of ``mesh`` with ``material`` (scalar or per voxel); with ``free``
+        (DOF indices), K restricted to them, numbered as in ``free``."""
         lam, mu = material.lame(mesh.n_elements)   # one value per brick
         corner = mesh.lattice[mesh.elements[:, 0]]
         colour = (corner[:, 0] % 2) * 4 + (corner[:, 1] % 2) * 2 + corner[:, 2] % 2
         order = np.argsort(colour, kind="stable")
         start = np.searchsorted(colour[order], np.arange(9))
         A, B = level_matrices(mesh)
-        return cls(np.ascontiguousarray(mesh.elements[order], np.int64), start.astype(np.int64),
+        dofs = (3 * mesh.elements[order, :, None] + np.arange(3)).reshape(-1, 24)
+        n = mesh.n_dofs
+        if free is not None:
+            number = np.full(mesh.n_dofs, -1, np.int64)
+            number[np.asarray(free, np.int64)] = np.arange(len(free))
+            dofs, n = number[dofs], len(free)
+        return cls(np.ascontiguousarray(dofs, np.int32), start.astype(np.int64),
                    np.ascontiguousarray(lam[order]), np.ascontiguousarray(mu[order]),
-                   np.ascontiguousarray(A), np.ascontiguousarray(B), mesh.n_dofs)
+                   np.ascontiguousarray(A), np.ascontiguousarray(B), int(n))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -107,44 +119,29 @@ class ElasticOperator:
         X = np.asarray(X, float)
         block = X.reshape(self.n_dofs, -1)
         m = block.shape[1]
-        Y = np.zeros_like(block)
         if m > 1:   # per brick: (λA + μB) on its (24, m) block
-            block = np.ascontiguousarray(block)
-            return _apply(self.elements, self.colour_start, self.lam, self.mu, self.A, self.B,
-                          block, Y).reshape(X.shape)
+            return _apply(self.dofs, self.colour_start, self.lam, self.mu, self.A, self.B,
+                          np.ascontiguousarray(block), np.zeros_like(block)).reshape(X.shape)
+        # one vector: per colour, all its bricks in one BLAS-3 product; a held DOF reads and
+        # writes the zero slot appended at n_dofs
+        padded = np.zeros(self.n_dofs + 1)
+        padded[:-1] = block[:, 0]
+        Y = np.zeros(self.n_dofs + 1)
         AB = np.vstack([self.A, self.B])                      # (48, 24)
         for c in range(8):
             s0, s1 = self.colour_start[c], self.colour_start[c + 1]
             if s1 == s0:
                 continue
-            dofs = (3 * self.elements[s0:s1, :, None] + np.arange(3)).reshape(s1 - s0, 24)
-            Xe = block[dofs]                                  # (n_c, 24, m)
-            # both brick matrices on every brick of the colour: one BLAS-3 product
-            T = (AB @ Xe.transpose(1, 0, 2).reshape(24, -1)).reshape(2, 24, s1 - s0, m)
-            Ye = (T[0] * self.lam[s0:s1, None] + T[1] * self.mu[s0:s1, None]).transpose(1, 0, 2)
-            Y[dofs] += Ye          # a colour's bricks share no node: no index repeats
-        return Y.reshape(X.shape)
+            dofs = np.where(self.dofs[s0:s1] < 0, self.n_dofs, self.dofs[s0:s1])
+            T = (AB @ padded[dofs].T).reshape(2, 24, s1 - s0)   # both matrices, every brick
+            # a colour's bricks share no DOF: no index repeats but the (discarded) zero slot
+            Y[dofs] += (T[0] * self.lam[s0:s1] + T[1] * self.mu[s0:s1]).T
+        return Y[:-1].reshape(X.shape)
 
     def diagonal(self) -> np.ndarray:
         """diag(K), for Jacobi smoothing."""
-        return _diagonal(self.elements, self.lam, self.mu, self.A, self.B, self.n_dofs)
+        return _diagonal(self.dofs, self.lam, self.mu, self.A, self.B, self.n_dofs)
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.elements, self.lam, self.mu, self.A, self.B))
-
-
-class FreeOperator:
-    """An operator restricted to the free DOFs: ``x ↦ (K [x on free, 0 on fixed])[free]``."""
-
-    def __init__(self, op: ElasticOperator, free: np.ndarray):
-        self.op, self.free = op, np.asarray(free, np.int64)
-        self.shape = (len(self.free), len(self.free))
-
-    def __matmul__(self, X: np.ndarray) -> np.ndarray:
-        full = np.zeros((self.op.n_dofs, *np.shape(X)[1:]))
-        full[self.free] = X
-        return (self.op @ full)[self.free]
-
-    def diagonal(self) -> np.ndarray:
-        return self.op.diagonal()[self.free]
+        return sum(a.nbytes for a in (self.dofs, self.lam, self.mu, self.A, self.B))

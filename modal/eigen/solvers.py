@@ -13,6 +13,7 @@ Pass a name (``method="block"``) or an instance with your own settings
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -169,6 +170,9 @@ class GmgLobpcg:
     """
 
     multigrid: object
+    #: with no start given, start from the modes of the cycle's next coarser level (its
+    #: operator and the Galerkin mass PᵀMP, solved to WARM_TOL), interpolated by P
+    warm_start: bool = True
     name = "lobpcg-gmg"
 
     def solve(self, p: Problem, k: int, X0: np.ndarray | None):
@@ -178,11 +182,29 @@ class GmgLobpcg:
                                 f"the problem {p.K.shape[0]} and {p.shift:g}: build it with "
                                 "the same held nodes and shift")
         operator = None if sp.issparse(mg.operator) else mg.operator
+        warm = {}
+        if X0 is None and self.warm_start and len(mg.levels) > 1:
+            X0, warm = self.coarse_start(p, k)
         lam, X, meta = lobpcg_modes(p.K, p.M, k, X0, mg, p.tol, progress=p.progress,
                                     operator=operator)
         meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
-                    matrix_free=operator is not None, levels=[lv.size for lv in mg.levels])
+                    matrix_free=operator is not None, levels=[lv.size for lv in mg.levels],
+                    **warm)
         return lam, X, meta
+
+    def coarse_start(self, p: Problem, k: int) -> tuple[np.ndarray, dict]:
+        """(X0, meta): the lowest modes of the next coarser level's pencil (A_c + σM_c, M_c)
+        with M_c = PᵀMP, prolonged — the hierarchy's own start for the fine solve."""
+        t0 = time.perf_counter()
+        fine, coarse = self.multigrid.levels[0], self.multigrid.levels[1]
+        P = fine.P
+        Mc = (P.T @ (p.M @ P)).tocsr()
+        Kc = coarse.A + p.shift * Mc if p.shift else coarse.A
+        m = min(k + max(4, k // 5), Kc.shape[0] - 1)   # as many as LOBPCG's block holds
+        coarse_p = Problem(sp.csr_matrix(Kc), Mc, p.shift, WARM_TOL, {}, None)
+        _, Xc, _ = SOLVERS["auto"].solve(coarse_p, m, None)
+        return P @ Xc, {"warm_start_level": coarse.size,
+                        "warm_start_seconds": time.perf_counter() - t0}
 
 
 class ScipyEigsh:
@@ -240,6 +262,8 @@ class Auto:
         return lam, X, meta
 
 
+#: GmgLobpcg's coarse start: its modes need only be a start
+WARM_TOL = 1e-6
 #: Auto: below this many free DOF, Krylov–Schur
 AUTO_SMALL = 20_000
 #: Auto's factor-memory model: FACTOR_GB at FACTOR_AT free DOF, growing as n^FACTOR_EXPONENT

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import fem
-from fem.operator import ElasticOperator, FreeOperator
+from fem.operator import ElasticOperator
 
 
 def rotated_box():
@@ -36,22 +36,26 @@ def test_a_rotated_grid_and_the_diagonal():
 def test_colours_share_no_node_so_parallel_sums_are_repeatable(phantom_hierarchy):
     op = ElasticOperator.of(phantom_hierarchy[4], fem.Material())
     for c in range(8):
-        nodes = op.elements[op.colour_start[c]:op.colour_start[c + 1]].ravel()
-        assert len(np.unique(nodes)) == len(nodes)
+        dofs = op.dofs[op.colour_start[c]:op.colour_start[c + 1]].ravel()
+        assert len(np.unique(dofs)) == len(dofs)
     X = np.random.default_rng(4).standard_normal((op.n_dofs, 8))
     first = op @ X
     assert all(np.array_equal(op @ X, first) for _ in range(10))   # no race, bit for bit
 
 
-def test_free_operator_is_the_held_submatrix(phantom_hierarchy):
+@pytest.mark.parametrize("columns", [1, 6])
+def test_the_free_operator_is_the_held_submatrix(phantom_hierarchy, columns):
     from fem.sparse import submatrix
 
     mesh = phantom_hierarchy[8]
-    free = np.arange(30, mesh.n_dofs)
+    held = np.zeros(mesh.n_dofs, bool)
+    held[:30] = held[100::7] = True                     # whole nodes and single components
+    free = np.flatnonzero(~held)
     K, _ = fem.assemble(mesh, fem.Material())
-    op = FreeOperator(ElasticOperator.of(mesh, fem.Material()), free)
-    x = np.random.default_rng(5).standard_normal(len(free))
-    np.testing.assert_allclose(op @ x, submatrix(K, free) @ x, atol=1e-12 * np.abs(K).max())
-    assert op.diagonal().shape == (len(free),)
-    # the operator stores the connectivity and two numbers per brick, not ~81 entries per DOF
-    assert op.op.nbytes < 0.1 * (K.data.nbytes + K.indices.nbytes)
+    op = ElasticOperator.of(mesh, fem.Material(), free=free)
+    x = np.random.default_rng(5).standard_normal((len(free), columns)).squeeze()
+    Kff = submatrix(K, free)
+    np.testing.assert_allclose(op @ x, Kff @ x, rtol=0, atol=1e-13 * np.abs(Kff @ x).max())
+    np.testing.assert_allclose(op.diagonal(), Kff.diagonal(), rtol=1e-14)
+    # the operator stores the DOF map and two numbers per brick, not ~81 entries per DOF
+    assert op.nbytes < 0.1 * (K.data.nbytes + K.indices.nbytes)

@@ -98,6 +98,28 @@ def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
         basis.meta)
 
 
+def test_the_coarse_start_is_rayleigh_ritz_on_the_coarse_space_and_saves_iterations():
+    """The start is the Galerkin pencil of the next level (PᵀKP, PᵀMP: Rayleigh–Ritz on the
+    prolongation's range, so each of its eigenvalues bounds the fine one from above — min-max);
+    started there, LOBPCG needs fewer iterations than from random vectors, to the same pairs."""
+    from modal.eigen import GmgLobpcg
+    from modal.eigen.solvers import Problem
+
+    K, M, mg, fixed = gmg_box()
+    free = mg.free[0]
+    lam = dense_reference(K, M, fixed)[:6]
+    Kff, Mff = (A.tocsr()[free][:, free] for A in (K, M))
+    X0, meta = GmgLobpcg(mg).coarse_start(Problem(Kff, Mff, 0.0, 1e-8, {}, None), 6)
+    ritz = np.sort(np.einsum("ij,ij->j", X0, Kff @ X0) / np.einsum("ij,ij->j", X0, Mff @ X0))
+    assert np.all(ritz[:6] >= lam * (1 - 1e-9)) and meta["warm_start_level"] == 2
+    warm = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
+    cold = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg, warm_start=False))
+    for basis in (warm, cold):
+        np.testing.assert_allclose(basis.eigenvalues, lam, rtol=1e-8)
+    assert warm.meta["iterations"] < cold.meta["iterations"]
+    assert "warm_start_seconds" in warm.meta and "warm_start_seconds" not in cold.meta
+
+
 def test_a_multigrid_for_other_held_nodes_is_refused():
     from modal.eigen import GmgLobpcg
 
