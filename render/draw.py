@@ -125,7 +125,7 @@ def wireframe_lods(meshes: Sequence[VoxelMesh], path=None, window_size=(1500, 36
 def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], titles: Sequence[str],
                     scalars: Sequence[np.ndarray] | None = None, fixed=None, loaded=None,
                     path=None, window_size=(1500, 380), view="xy", scale: float = 1.0,
-                    scalar_name="|u| (m)") -> np.ndarray:
+                    scalar_name="|u| (m)", columns: int | None = None) -> np.ndarray:
     """One shaded deformed surface per load case, same camera and colour range (Fig. 7/8).
 
     Parameters
@@ -137,19 +137,22 @@ def deformed_panels(surface: Surface, displacements: Sequence[np.ndarray], title
     fixed, loaded : node indices drawn blue / yellow (the paper's colours)
     path : PNG to write (atomically), or None
     scale : display scale of the displacements (state it in the titles)
+    columns : panels per row (default: all in one row), e.g. models × time instants (Fig. 9)
 
     Returns
     -------
     (height, width, 3) uint8 image
     """
-    plotter = make_plotter((1, len(displacements)), window_size)
+    columns = columns or len(displacements)
+    rows = -(-len(displacements) // columns)
+    plotter = make_plotter((rows, columns), window_size)
     pts = np.vstack([surface.points(u, scale) for u in displacements])
     bounds = _bounds(pts)
     clim = None
     if scalars is not None:
         clim = (0.0, float(max(np.max(s) for s in scalars)) or 1.0)
     for i, u in enumerate(displacements):
-        plotter.subplot(0, i)
+        plotter.subplot(i // columns, i % columns)
         add_deformed_surface(plotter, surface, u, None if scalars is None else scalars[i],
                              scalar_name, scale, clim, show_outline=True,
                              show_scalar_bar=i == len(displacements) - 1)
