@@ -3,7 +3,9 @@ SpMV, the block width of block Lanczos against one CHOLMOD factorization of the 
 LOBPCG with geometric multigrid against LOBPCG with GAMG and block Lanczos — time and peak
 memory, each case in its own process (so each peak is its own).
 
-Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<fine>x.json``.
+Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<fine>x.json``;
+``--static`` adds (or reruns) just the static solves to rtol 1e-10 — CHOLMOD, CG + GAMG and
+CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import peak_rss_gb, save  # noqa: E402
+from common import RESULTS, peak_rss_gb, save  # noqa: E402
 
 
 def problem(size: int):
@@ -40,7 +42,9 @@ def one_case(size: int, k: int, method: str) -> dict:
     h, held, K, M, fixed = problem(size)
     base = peak_rss_gb()
     t0 = time.perf_counter()
-    if method == "factor":   # one CHOLMOD factorization of the free K, the physical limit
+    if method.startswith("static-"):
+        seconds, meta = static_case(h, held, K, fixed, size, method[7:])
+    elif method == "factor":   # one CHOLMOD factorization of the free K, the physical limit
         from fem.petsc import cholesky_solver
         from fem.sparse import submatrix
 
@@ -67,6 +71,39 @@ def one_case(size: int, k: int, method: str) -> dict:
     return {"size": size, "free_dofs": int(K.shape[0] - len(fixed)), "modes": k,
             "method": method, "seconds": seconds, "peak_gb": peak_rss_gb(),
             "peak_over_problem_gb": peak_rss_gb() - base, **meta}
+
+
+def static_case(h, held, K, fixed, size, how) -> tuple[float, dict]:
+    """One static solve K_ff x = b (the unit insertion load) to rtol 1e-10: CHOLMOD, CG +
+    GAMG, or CG + PETSc PCMG over the hierarchy (matrix-free finest level); the residual
+    checked against the assembled K_ff."""
+    import fem
+    from fem.pcmg import pcmg_solver
+    from fem.petsc import cg_gamg_solver, cholesky_solver, solve_with
+    from fem.sparse import submatrix
+
+    mesh = h[size]
+    bc = fem.attachment_conditions(mesh, held[size], h.region_nodes("insertion", size), 1.0)
+    free = np.setdiff1d(np.arange(K.shape[0]), fixed)
+    b = bc.forces.ravel()[free]
+    t0 = time.perf_counter()
+    if how == "gmg":
+        coarsest = max(s for s in h.sizes if s <= 8 * size)
+        mg = fem.Multigrid.of(h, fem.Material(), held,
+                              sizes=[s for s in h.sizes if size <= s <= coarsest])
+        ksp = pcmg_solver(mg)
+        Kff = None
+    else:
+        Kff = submatrix(K, free)
+        coords = mesh.nodes[np.setdiff1d(np.arange(mesh.n_nodes), held[size])]
+        ksp, _ = (cholesky_solver(Kff, prefix="bench_") if how == "cholmod"
+                  else cg_gamg_solver(Kff, coords, prefix="bench_"))
+    x = solve_with(ksp, b)
+    seconds, its = time.perf_counter() - t0, ksp.getIterationNumber()
+    ksp.destroy()
+    Kff = submatrix(K, free) if Kff is None else Kff
+    return seconds, {"iterations": its,
+                     "residual": float(np.linalg.norm(Kff @ x - b) / np.linalg.norm(b))}
 
 
 def operator_rows(size: int) -> list[dict]:
@@ -109,6 +146,11 @@ def main():
         print(json.dumps(one_case(int(sys.argv[i + 1]), int(sys.argv[i + 2]), sys.argv[i + 3])))
         return None
     fine = int(sys.argv[sys.argv.index("--fine") + 1]) if "--fine" in sys.argv else 2
+    if "--static" in sys.argv:     # the static solves alone, kept beside the other rows
+        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        rows["static"] = [child(fine, 0, f"static-{m}") for m in ("cholmod", "gamg", "gmg")]
+        save(f"gmg_{fine}x", rows)
+        return rows
     rows = {"operator": operator_rows(fine), "eigen": []}
     cases = [(4, 20, m) for m in ("block", "lobpcg", "gmg8", "gmg16")]
     cases += [(fine, 50, m) for m in ("factor", "block16", "block32", "block64")]
