@@ -16,10 +16,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from bench_nonlinear import ALPHA, DT, N_STEPS
 
 import fem
 import modal
-from bench_nonlinear import ALPHA, DT, N_STEPS
 from fem.hyperelastic import solve_nonlinear
 from fem.nonlinear_dynamics import integrate_nonlinear
 from modal.nonlinear import LinearModal, ReducedModels, integrate_reduced

@@ -1,7 +1,6 @@
 """PETSc's PCMG over the hierarchy's levels, and the matrix-free operator as a MATSHELL."""
 
 import numpy as np
-import pytest
 
 import fem
 from fem.multigrid import Multigrid
