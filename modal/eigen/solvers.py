@@ -202,7 +202,8 @@ class GmgLobpcg:
         Kc = coarse.A + p.shift * Mc if p.shift else coarse.A
         m = min(k + max(4, k // 5), Kc.shape[0] - 1)   # as many as LOBPCG's block holds
         coarse_p = Problem(sp.csr_matrix(Kc), Mc, p.shift, WARM_TOL, {}, None)
-        _, Xc, _ = SOLVERS["auto"].solve(coarse_p, m, None)
+        # Krylov–Schur: the Galerkin mass is not diagonal (block Lanczos needs a lumped one)
+        _, Xc, _ = SOLVERS["krylovschur"].solve(coarse_p, m, None)
         return P @ Xc, {"warm_start_level": coarse.size,
                         "warm_start_seconds": time.perf_counter() - t0}
 
