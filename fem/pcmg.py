@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
-from .petsc import petsc_modules, to_petsc
+from .petsc import option_defaults, petsc_modules, to_petsc
 
 
 class ShellContext:
@@ -94,8 +94,6 @@ def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_ty
     ``mg``'s levels: the finest operator as given (a shell when matrix-free), the coarser ones
     assembled, interpolation = ``mg``'s prolongations. The caller destroys it (PETSc keeps the
     level matrices alive as long as the solver)."""
-    from .petsc import temporary_options
-
     PETSc, _ = petsc_modules()
     levels = mg.levels[::-1]                     # PETSc counts from the coarsest
     mats = [_operator(lv.A) for lv in levels]
@@ -116,9 +114,7 @@ def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_ty
             transfers.append(to_petsc(lv.P, symmetric=False))
             pc.setMGInterpolation(i, transfers[-1])
         (pc.getMGSmoother(i) if i > 0 else pc.getMGCoarseSolve()).setOperators(mats[i])
-    given = PETSc.Options()
-    defaults = {k: v for k, v in DEFAULTS.items() if not given.hasName(prefix + k)}
-    with temporary_options(defaults, prefix, require_used=False):
+    with option_defaults(DEFAULTS, prefix):
         ksp.setFromOptions()
         ksp.setUp()
     for obj in mats + transfers:     # the solver holds its own references

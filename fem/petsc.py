@@ -100,6 +100,18 @@ def temporary_options(options: dict | None, prefix: str = "", require_used: bool
             opts.delValue(key)
 
 
+@contextmanager
+def option_defaults(defaults: dict, prefix: str):
+    """Code defaults under ``prefix`` for one set-up block, each only where the command line
+    (the options database) does not already give it — so ``setFromOptions()`` in the block
+    reads the user's value first, then the default."""
+    PETSc, _ = petsc_modules()
+    given = PETSc.Options()
+    unset = {k: v for k, v in defaults.items() if not given.hasName(prefix + k)}
+    with temporary_options(unset, prefix, require_used=False):
+        yield
+
+
 def option_used(name: str) -> bool:
     """Whether PETSc read option ``name`` (PetscOptionsUsed on the global database)."""
     import ctypes
@@ -171,9 +183,7 @@ class GamgPreconditioner:
         self.pc.setOptionsPrefix(prefix)
         self.pc.setOperators(self.mat)
         self.pc.setType("gamg")
-        given = PETSc.Options()
-        defaults = {k: v for k, v in self.DEFAULTS.items() if not given.hasName(prefix + k)}
-        with temporary_options(defaults, prefix):  # the level smoothers read them in set-up
+        with option_defaults(self.DEFAULTS, prefix):  # the level smoothers read them in set-up
             self.pc.setFromOptions()
             self.pc.setUp()
         self.n_applied = 0
