@@ -106,11 +106,11 @@ class LiveModel:
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha = nonlinear, float(alpha)
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
-        self.rotations = None
+        self.warping = None
         if warped:
-            from modal.nonlinear import rotation_basis
+            from modal.nonlinear import ModalWarping
 
-            self.rotations = rotation_basis(h[simulated], basis.vectors)
+            self.warping = ModalWarping.of(h[simulated], basis.vectors)
         self._prolongations: dict[int, object] = {}
         self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
         self.muscle = muscle or modal.SternMuscle()
@@ -118,7 +118,8 @@ class LiveModel:
                                   else max_external)
         excitation = modal.Excitation(np.asarray(pattern, float), (modal.Step(0.0),))
         self.model = modal.ModalModel(basis, excitation, alpha, beta)
-        self.levels = [ShownLevel.of_basis(h, simulated, s, self.vectors, self.rotations)
+        rotations = None if self.warping is None else self.warping.rotations
+        self.levels = [ShownLevel.of_basis(h, simulated, s, self.vectors, rotations)
                        for s in sorted(shown)]
         # static displacement per newton (the modes' share): sets the scale and colour range
         unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
@@ -179,16 +180,13 @@ class LiveModel:
     def description(self) -> str:
         if self.nonlinear is not None:
             return f"reduced StVK, {self.nonlinear.size} columns"
-        return f"{self.basis.n_modes} modes{', warped' if self.rotations is not None else ''}"
+        return f"{self.basis.n_modes} modes{', warped' if self.warping is not None else ''}"
 
     def node_displacement(self, size: int, q: np.ndarray) -> np.ndarray:
         """(n_nodes, 3) displacement of every node of level ``size`` (for volume views, every
         frame: the prolongation is built once per level)."""
-        u = (self.vectors @ q).reshape(-1, 3)
-        if self.rotations is not None:
-            from modal.nonlinear.warping import warp
-
-            u = warp(np.ascontiguousarray(u), np.ascontiguousarray(self.rotations @ q))
+        u = (self.vectors @ q).reshape(-1, 3) if self.warping is None else \
+            self.warping.displacement(q)
         if size == self.simulated:
             return u
         if size not in self._prolongations:
