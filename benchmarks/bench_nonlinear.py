@@ -11,7 +11,8 @@ trajectory for the dynamic case; max_strain: the reference's largest principal G
 seconds_per_step: per Newton iteration (static) or per time step (dynamic)), the
 precomputation rows (``case = "precompute"``), the cost at the 2x playback level
 (``case = "cost-2x"``; ``--cost-only`` reruns just those) and
-``results/figures/nonlinear_error.png``.
+``results/figures/nonlinear_error.png``. ``--basis``: the live basis's size against its
+accuracy (4 and 6 derivative modes) → ``results/nonlinear_basis.json``.
 """
 
 from __future__ import annotations
@@ -219,7 +220,30 @@ def plot(rows, path):
     fig.savefig(path, dpi=110)
 
 
+def basis_sweep() -> list[dict]:
+    """Accuracy of the live view's basis size: reduced StVK with 4 and 6 derivative modes (35
+    and 48 columns) against the full reference at 4×, where the linear model fails."""
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
+    mesh, mat = h[4], fem.Material()
+    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", 4),
+                                   h.region_nodes("insertion", 4), 1.0)
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, N_MODES, fixed_dofs=bc.fixed_dofs)
+    rows = []
+    for dm in (4, DERIVATIVE_MODES):
+        models = ReducedModels.build(mesh, mat, bc, modes, dm)
+        for r in compare_nonlinear(models, (0.002, 0.005, 0.008, -0.01, -0.05, -0.25),
+                                   compared=("reduced-stvk",)):
+            if r["model"] == "reduced-stvk":
+                rows.append({**r, "derivative_modes": dm, "columns": models.stvk.size})
+                print(rows[-1], flush=True)
+    save("nonlinear_basis", rows)
+    return rows
+
+
 def main():
+    if "--basis" in sys.argv:           # the live basis's size against its accuracy
+        return basis_sweep()
     if "--cost-only" in sys.argv:       # rerun the 2x cost rows alone, keep the others
         import json
 
