@@ -56,10 +56,11 @@ def one_case(size: int, k: int, method: str) -> dict:
     else:
         if method.startswith("block"):
             solver = BlockLanczos(block=int(method[5:] or 16))
-        elif method.startswith("gmg"):
-            coarsest = int(method[3:])
+        elif method.startswith("gmg"):       # gmg<coarsest>[s]: s = the cycle in float32
+            coarsest = int(method[3:].rstrip("s"))
             solver = GmgLobpcg(fem.Multigrid.of(h, fem.Material(), held,
-                                                sizes=[s for s in h.sizes if s <= coarsest]))
+                                                sizes=[s for s in h.sizes if s <= coarsest],
+                                                single=method.endswith("s")))
         else:
             solver = method
         basis = modal.eigenmodes(K, M, k, fixed_dofs=fixed, method=solver)

@@ -71,6 +71,13 @@ class Level:
     bound: float
     P: sp.csr_matrix | None = None  # (n_free here, n_free coarser)
 
+    def single(self) -> Level:
+        """This level in float32: operator, D⁻¹ and prolongation."""
+        f32 = np.float32
+        A = self.A.astype(f32) if sp.issparse(self.A) else self.A.single()
+        return Level(self.size, A, self.d_inv.astype(f32), self.bound,
+                     None if self.P is None else self.P.astype(f32))
+
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
         """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero)."""
         lo, hi = CHEBYSHEV_INTERVAL[0] * self.bound, CHEBYSHEV_INTERVAL[1] * self.bound
@@ -101,15 +108,19 @@ class Multigrid:
     """
 
     def __init__(self, levels: list[Level], coarse_solve, free: list[np.ndarray],
-                 shift: float = 0.0):
+                 shift: float = 0.0, single: bool = False):
         self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, \
             shift
+        self.single = single
+        # the cycle's own copies: float32 ones halve its memory traffic and double the SIMD
+        # lanes; a preconditioner needs no more digits (the products K·X stay in double)
+        self._cycle_levels = [lv.single() for lv in levels] if single else levels
         self.n_applied = 0
 
     @classmethod
     def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
            fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
-           matrix_free: bool = True, shift: float = 0.0) -> Multigrid:
+           matrix_free: bool = True, shift: float = 0.0, single: bool = False) -> Multigrid:
         """The cycle over levels ``sizes`` (default every level of ``h``, fine to coarse).
 
         Parameters
@@ -124,6 +135,8 @@ class Multigrid:
             a full box the two coincide. Galerkin is consistent by construction.
         matrix_free : the finest operator applied brick by brick (no assembled fine K)
         shift : σ, for K − σ M (lumped M)
+        single : run the cycle in float32 (the coarsest solve stays double); :attr:`operator`
+            stays double
         """
         from .petsc import cholesky_solver, solve_with
 
@@ -154,7 +167,7 @@ class Multigrid:
             P = transfers[i] if i < len(transfers) else None
             levels.append(Level(s, A, d_inv, spectral_bound(A, d_inv), P))
         ksp, _ = cholesky_solver(levels[-1].A, prefix="mg_coarse_")
-        return cls(levels, lambda r: solve_with(ksp, r), free, shift)
+        return cls(levels, lambda r: solve_with(ksp, r), free, shift, single)
 
     @staticmethod
     def _transfers(h: Hierarchy, sizes, fixed_nodes):
@@ -185,12 +198,14 @@ class Multigrid:
 
     def __call__(self, R: np.ndarray) -> np.ndarray:
         self.n_applied += 1 if R.ndim == 1 else R.shape[1]
+        if self.single:
+            return self._cycle(0, np.asarray(R, np.float32)).astype(float)
         return self._cycle(0, R)
 
     def _cycle(self, i: int, b: np.ndarray) -> np.ndarray:
-        lvl = self.levels[i]
+        lvl = self._cycle_levels[i]
         if lvl.P is None:
-            return self._coarse_solve(b)
+            return self._coarse_solve(b).astype(b.dtype, copy=False)
         x = lvl.smooth(b, None)
         r = b - lvl.A @ x
         x += lvl.P @ self._cycle(i + 1, lvl.P.T @ r)
@@ -244,6 +259,9 @@ class _Shifted:
 
     def __init__(self, op, shift_diag: np.ndarray):
         self.op, self.shift_diag, self.shape = op, shift_diag, op.shape
+
+    def single(self):
+        return _Shifted(self.op.single(), self.shift_diag.astype(np.float32))
 
     def __matmul__(self, X):
         d = self.shift_diag[:, None] if np.ndim(X) == 2 else self.shift_diag

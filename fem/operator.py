@@ -23,7 +23,7 @@ True
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -42,8 +42,8 @@ def _apply(dofs, colour_start, lam, mu, A, B, X, Y):  # pragma: no cover - compi
     for c in range(8):
         for e in numba.prange(colour_start[c], colour_start[c + 1]):
             le, me = lam[e], mu[e]
-            xe = np.zeros((24, m))
-            ye = np.zeros((24, m))
+            xe = np.zeros((24, m), X.dtype)     # float32 blocks stay float32 (twice the lanes)
+            ye = np.zeros((24, m), X.dtype)
             for i in range(24):
                 d = dofs[e, i]
                 if d >= 0:
@@ -115,8 +115,14 @@ class ElasticOperator:
     def shape(self) -> tuple[int, int]:
         return self.n_dofs, self.n_dofs
 
+    def single(self) -> ElasticOperator:
+        """This operator in float32 (products in float32: for a preconditioner's smoothing)."""
+        f32 = np.float32
+        return replace(self, lam=self.lam.astype(f32), mu=self.mu.astype(f32),
+                       A=self.A.astype(f32), B=self.B.astype(f32))
+
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
-        X = np.asarray(X, float)
+        X = np.asarray(X, self.A.dtype)          # the operator's precision
         block = X.reshape(self.n_dofs, -1)
         m = block.shape[1]
         if m > 1:   # per brick: (λA + μB) on its (24, m) block
@@ -124,9 +130,9 @@ class ElasticOperator:
                           np.ascontiguousarray(block), np.zeros_like(block)).reshape(X.shape)
         # one vector: per colour, all its bricks in one BLAS-3 product; a held DOF reads and
         # writes the zero slot appended at n_dofs
-        padded = np.zeros(self.n_dofs + 1)
+        padded = np.zeros(self.n_dofs + 1, X.dtype)
         padded[:-1] = block[:, 0]
-        Y = np.zeros(self.n_dofs + 1)
+        Y = np.zeros(self.n_dofs + 1, X.dtype)
         AB = np.vstack([self.A, self.B])                      # (48, 24)
         for c in range(8):
             s0, s1 = self.colour_start[c], self.colour_start[c + 1]

@@ -79,3 +79,21 @@ def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
     assert np.linalg.norm((K - shift * M) @ x - b) <= 2e-8 * np.linalg.norm(b)
     with pytest.raises(fem.VoxmodalError, match="coarse = 'algebraic': allowed"):
         Multigrid.of(h, fem.Material(), none, sizes=[8, 16], coarse="algebraic")
+
+
+def test_a_single_precision_cycle_is_the_double_one_to_float32_resolution(phantom_hierarchy):
+    """float32 copies of every level (the coarsest solve stays double): the preconditioned
+    residual agrees with the double cycle's to ~1e-6, CG with it reaches the same solution, and
+    the operator the products use stays double."""
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (4, 8)}
+    double = Multigrid.of(h, fem.Material(), held, sizes=[4, 8])
+    single = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], single=True)
+    R = np.random.default_rng(3).standard_normal((double.n, 3))
+    Z, Z32 = double(R), single(R)
+    assert Z32.dtype == np.float64 and single.operator.A.dtype == np.float64
+    assert 1e-9 < np.abs(Z32 - Z).max() / np.abs(Z).max() < 1e-5
+    b = R[:, 0]
+    x, _ = double.cg(b, rtol=1e-10)
+    x32, _ = single.cg(b, rtol=1e-10)
+    np.testing.assert_allclose(x32, x, rtol=0, atol=1e-8 * np.abs(x).max())
