@@ -68,8 +68,8 @@ def add_deformed_surface(plotter, surface: Surface, displacement=None, scalars=N
                              else color, cmap=cmap, clim=clim, smooth_shading=False,
                              show_scalar_bar=show_scalar_bar and bool(data),
                              # three short labels: long ones ran into each other
-                             scalar_bar_args={"fmt": "%.2g", "n_labels": 3,
-                                              "position_x": 0.2, "width": 0.6})
+                             scalar_bar_args={"fmt": "%.3g", "n_labels": 3,
+                                              "position_x": 0.15, "width": 0.55})
     if show_outline:  # the undeformed body, as a faint ghost
         plotter.add_mesh(surface.polydata(), color="lightgrey", opacity=0.25)
     return actor, poly
