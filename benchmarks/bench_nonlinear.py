@@ -142,7 +142,6 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     """Frames per second of the live view's loop without drawing: one 1/240 s step of its
     stepper (float32 tables, live tolerance, one BLAS thread) and the shown surface's points
     from the codes."""
-    from fem.threads import blas_threads
     from render.live import LIVE_RTOL, STEP_S
     from render.shown import ShownLevel
 
@@ -150,26 +149,13 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     lvl = ShownLevel.of_basis(h, level, shown, U)
     stepper = ReducedStepper(stvk.single(), U.T @ bc.forces.ravel(), STEP_S, ALPHA,
                              rtol=LIVE_RTOL)
-    points = np.empty_like(lvl.rest)
-    amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2   # pulls to 10 mN
-    step_s = recon_s = 0.0
-    for a in amps:
-        t0 = time.perf_counter()
-        with blas_threads(1):           # as the live view steps
-            stepper.advance([a])
-        t1 = time.perf_counter()
-        lvl.write(stepper.q, 1.0, points)
-        step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
-    return {"columns": stvk.size, "points": int(lvl.n_points),
-            "frames_per_s": frames / (step_s + recon_s),
-            "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames,
-            "factorizations": stepper.factorizations}
+    rates = timed_frames(stepper, lvl, frames)
+    return {"columns": stvk.size, **rates, "factorizations": stepper.factorizations}
 
 
 def warped_rate(models, h, level, shown, frames) -> dict:
     """The same loop for modal warping: the linear modes' exact 1/240 s step and the warped
     points (modes and rotations on the points, one pass over both)."""
-    from fem.threads import blas_threads
     from modal.nonlinear import rotation_basis
     from render.live import STEP_S
     from render.shown import ShownLevel
@@ -179,6 +165,14 @@ def warped_rate(models, h, level, shown, frames) -> dict:
                               rotation_basis(h[level], basis.vectors))
     excitation = modal.Excitation(models.bc.forces.ravel(), (modal.Step(0.0),))
     stepper = modal.ModalModel(basis, excitation, ALPHA, 0.0).stepper(STEP_S)
+    return {"modes": basis.n_modes, **timed_frames(stepper, lvl, frames)}
+
+
+def timed_frames(stepper, lvl, frames) -> dict:
+    """The live loop without drawing, timed: per frame one step (on one BLAS thread, as the
+    live view steps) to a load that pulls to 10 mN and back, then the shown points."""
+    from fem.threads import blas_threads
+
     points = np.empty_like(lvl.rest)
     amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2
     step_s = recon_s = 0.0
@@ -189,8 +183,7 @@ def warped_rate(models, h, level, shown, frames) -> dict:
         t1 = time.perf_counter()
         lvl.write(stepper.q, 1.0, points)
         step_s, recon_s = step_s + t1 - t0, recon_s + time.perf_counter() - t1
-    return {"modes": basis.n_modes, "points": int(lvl.n_points),
-            "frames_per_s": frames / (step_s + recon_s),
+    return {"points": int(lvl.n_points), "frames_per_s": frames / (step_s + recon_s),
             "step_ms": 1e3 * step_s / frames, "reconstruct_ms": 1e3 * recon_s / frames}
 
 
