@@ -28,6 +28,11 @@ STALL = 8     # iterations without halving its residual after which a column at 
 RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
 
 
+def guard_columns(k: int) -> int:
+    """The guard vectors LOBPCG's block carries beyond the ``k`` wanted ones."""
+    return max(4, k // 5)
+
+
 def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
     """U made M-orthonormal (and KU transformed alike); dependent columns dropped."""
     G = U.T @ (M @ U)
@@ -83,7 +88,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     K, M = sp.csr_matrix(K), sp.csr_matrix(M)
     Kx = K if operator is None else operator
     n = K.shape[0]
-    m = min(k + (extra if extra is not None else max(4, k // 5)), n // 3)
+    m = min(k + (extra if extra is not None else guard_columns(k)), n // 3)
     if m < k:
         raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
     k_norm = sparse_norm(K, 1)

@@ -25,7 +25,7 @@ from fem.petsc import GamgPreconditioner, set_rigid_near_nullspace, to_petsc
 
 from . import slepc
 from .block import BLOCK, block_lanczos_modes
-from .lobpcg import lobpcg_modes
+from .lobpcg import guard_columns, lobpcg_modes
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,7 +200,7 @@ class GmgLobpcg:
         P = fine.P
         Mc = (P.T @ (p.M @ P)).tocsr()
         Kc = coarse.A + p.shift * Mc if p.shift else coarse.A
-        m = min(k + max(4, k // 5), Kc.shape[0] - 1)   # as many as LOBPCG's block holds
+        m = min(k + guard_columns(k), Kc.shape[0] - 1)   # as many as LOBPCG's block holds
         coarse_p = Problem(sp.csr_matrix(Kc), Mc, p.shift, WARM_TOL, {}, None)
         # Krylov–Schur: the Galerkin mass is not diagonal (block Lanczos needs a lumped one)
         _, Xc, _ = SOLVERS["krylovschur"].solve(coarse_p, m, None)
