@@ -8,22 +8,24 @@ Voigt form), so over all Gauss points
     W(q) = ½ qᵀ K q + qᵀ A z + ½ zᵀ B z,    z = (qᵢ qⱼ)_{i≤j},
 
 with K = LᵀL, A = LᵀQ, B = QᵀQ for the stacked maps L (of q) and Q (of z): a quartic energy,
-cubic force and quadratic tangent, each evaluated in O(r⁴) with no pass over the mesh. This is
-Barbič & James's precomputation (2005) formed by one matrix product per chunk of bricks.
+cubic force and quadratic tangent with no pass over the mesh. This is Barbič & James's
+precomputation (2005) formed by one matrix product per chunk of bricks; the cubic and quartic
+parts are then kept by their unique monomials (:mod:`.polynomial`), whose gradient is two
+multiply-adds per coefficient over a megabyte at r = 48.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from functools import cached_property
 
 import numba
 import numpy as np
-from scipy.linalg import blas
 
 import fem
 from fem.hyperelastic import gauss_gradients
+
+from . import polynomial
 
 #: √2 on the shear terms makes the Voigt dot product the tensor double contraction
 _VOIGT = ((0, 0, 1.0), (1, 1, 1.0), (2, 2, 1.0), (0, 1, np.sqrt(2)), (0, 2, np.sqrt(2)),
@@ -70,9 +72,8 @@ class ReducedStVK:
     ----------
     basis : (n_dofs, r) the columns U (mass-orthonormal for the dynamics)
     stiffness : (r, r) Uᵀ K U
-    cubic : (r, r, r) Â, symmetric in its last two indices: the energy's cubic part is Âqqq
-    quartic : (r, r, r, r) B̂, symmetric in each pair and between pairs: quartic part ½B̂qqqq
-    pairs : (P, P) B, the quartic part on the pair products z = (qᵢqⱼ)_{i≤j}: ½ zᵀ B z
+    cubic : the energy's cubic part by its unique monomials, (C(r+2, 3),) (:mod:`.polynomial`)
+    quartic : the quartic part likewise, (C(r+3, 4),)
     seconds : the precomputation's cost
     """
 
@@ -80,17 +81,12 @@ class ReducedStVK:
     stiffness: np.ndarray
     cubic: np.ndarray
     quartic: np.ndarray
-    pairs: np.ndarray
     seconds: float = 0.0
     meta: dict = field(default_factory=dict)
 
     @property
     def size(self) -> int:
         return self.stiffness.shape[0]
-
-    @cached_property
-    def _pair_index(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.triu_indices(self.size)
 
     @classmethod
     def from_basis(cls, mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
@@ -131,53 +127,29 @@ class ReducedStVK:
             K += L.T @ L
             A += L.T @ Q
             B += Q.T @ Q
-        # Â, B̂: the pair index spread over (i, j) symmetrically, off-diagonal pairs halved
-        pair = np.zeros((r, r), int)
-        pair[iu, ju] = pair[ju, iu] = np.arange(iu.size)
-        spread = np.where(np.eye(r, dtype=bool), 1.0, 0.5)
-        cubic = np.ascontiguousarray(A[:, pair] * spread)       # contiguous: matmul at BLAS
-        quartic = np.ascontiguousarray(B[pair][:, :, pair] * spread[:, :, None, None] * spread)
-        return cls(U, 0.5 * (K + K.T), cubic, quartic, 0.5 * (B + B.T), time.perf_counter() - t0,
+        cubic, quartic = polynomial.from_pair_forms(A, 0.5 * (B + B.T))
+        return cls(U, 0.5 * (K + K.T), cubic, quartic, time.perf_counter() - t0,
                    {"gauss_points": 8 * mesh.n_elements})
 
     def single(self) -> ReducedStVK:
-        """This model with its two largest tables, B and B̂, in float32: the force's O(P²)
-        product and the tangent's O(r⁴) one read half the bytes — for live playback, whose
-        iterations stop at a relative residual far above float32's resolution (and whose
-        tangent is only the iteration matrix of a modified Newton)."""
-        return replace(self, pairs=self.pairs.astype(np.float32),
+        """This model with its cubic and quartic coefficients in float32: force and tangent read
+        half the bytes and run twice the lanes — for live playback, whose iterations stop at a
+        relative residual far above float32's resolution (and whose tangent is only the
+        iteration matrix of a modified Newton)."""
+        return replace(self, cubic=self.cubic.astype(np.float32),
                        quartic=self.quartic.astype(np.float32))
 
     def energy(self, q: np.ndarray) -> float:
         """W(q), joules."""
-        qq = np.outer(q, q)
-        return float(0.5 * q @ self.stiffness @ q + np.einsum("kij,k,ij->", self.cubic, q, qq)
-                     + 0.5 * np.einsum("ijlm,ij,lm->", self.quartic, qq, qq))
+        q = np.asarray(q, float)
+        return float(0.5 * q @ self.stiffness @ q) + polynomial.energy(self.cubic, self.quartic, q)
 
     def force(self, q: np.ndarray) -> np.ndarray:
         """∂W/∂q = Uᵀ f_int(U q), (r,)."""
         q = np.asarray(q, float)
-        iu, ju = self._pair_index
-        Aq = self.cubic @ q                              # (k, l): Σᵢ Â_kli qᵢ
-        # ∂(½zᵀBz)/∂z = B z: O(P²), not O(r⁴), in B's precision (see :meth:`single`); the
-        # symmetric product reads one triangle of B (2.5× faster than gemv at r = 48 here);
-        # B.T is the Fortran-ordered view BLAS takes without a copy, and B is symmetric
-        symv = blas.ssymv if self.pairs.dtype == np.float32 else blas.dsymv
-        y = symv(1.0, self.pairs.T, (q[iu] * q[ju]).astype(self.pairs.dtype))
-        quartic = (np.bincount(iu, y * q[ju], minlength=self.size)
-                   + np.bincount(ju, y * q[iu], minlength=self.size))
-        return self.stiffness @ q + Aq @ q + 2 * (q @ Aq) + quartic
+        return self.stiffness @ q + polynomial.gradient(self.cubic, self.quartic, q)
 
     def tangent(self, q: np.ndarray) -> np.ndarray:
         """∂²W/∂q² = Uᵀ K_t(U q) U, (r, r), symmetric."""
         q = np.asarray(q, float)
-        Aq = self.cubic @ q
-        qA = np.tensordot(q, self.cubic, axes=(0, 0))    # Σ_k q_k Â_kml
-        # (l, j, m): Σ_a B̂_ljma q_a, in B̂'s precision (see :meth:`single`)
-        # (one matrix-vector product over the flattened table: 2× faster than the stacked one)
-        r = self.size
-        Bq = (self.quartic.reshape(-1, r) @ q.astype(self.quartic.dtype)).reshape(r, r, r)
-        Bq = Bq.astype(float)
-        T = (self.stiffness + 2 * (Aq + Aq.T + qA) + 2 * (Bq @ q)
-             + 4 * np.einsum("ljm,j->lm", Bq, q))
-        return 0.5 * (T + T.T)
+        return self.stiffness + polynomial.hessian(self.cubic, self.quartic, q)

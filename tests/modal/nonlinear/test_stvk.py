@@ -54,9 +54,9 @@ def test_the_single_precision_tables_change_force_and_tangent_only_at_float32_re
     mesh, mat, U, model = case
     q = 0.05 * np.random.default_rng(6).standard_normal(U.shape[1])
     single = model.single()
-    assert single.pairs.dtype == np.float32 and model.pairs.dtype == np.float64
+    assert single.quartic.dtype == np.float32 and model.quartic.dtype == np.float64
+    assert single.cubic.dtype == np.float32
     f, f32 = model.force(q), single.force(q)
     assert 0 < np.abs(f32 - f).max() < 1e-5 * np.abs(f).max()
     T, T32 = model.tangent(q), single.tangent(q)
-    assert single.quartic.dtype == np.float32
     assert 0 < np.abs(T32 - T).max() < 1e-5 * np.abs(T).max()
