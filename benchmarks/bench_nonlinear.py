@@ -175,6 +175,9 @@ def timed_frames(stepper, lvl, frames) -> dict:
 
     points = np.empty_like(lvl.rest)
     amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2
+    stepper.advance([0.0])            # untimed: the kernels' first call loads them and starts
+    lvl.write(stepper.q, 1.0, points)  # the thread pool (tens of ms, one frame in 480)
+    stepper.reset()
     step_s = recon_s = 0.0
     for a in amps:
         t0 = time.perf_counter()

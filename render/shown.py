@@ -113,12 +113,14 @@ class ShownLevel:
                    np.float32(scale), points, mag)
 
 
-@numba.njit(cache=True, fastmath=True)
+# Both frame kernels run on every core: one pass over the codes (10 MB at 48 columns on the
+# 1× phantom's surface) is memory-bound, and two cores stream it 1.8× faster here than one.
+@numba.njit(cache=True, fastmath=True, parallel=True)
 def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - compiled
     """points = rest + scale·(codes·q) per point and magnitude = |codes·q| (m), one pass over
     the codes (``q`` in codes: the modal coordinates times each mode's unit)."""
     n, k = rest.shape[0], q.shape[0]
-    for i in range(n):
+    for i in numba.prange(n):
         m2 = np.float32(0.0)
         for a in range(3):
             row = 3 * i + a
@@ -131,23 +133,26 @@ def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - comp
             magnitude[i] = np.sqrt(m2)
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(fastmath=True, inline="always")
+def _two_rows(codes, q, rotation_codes, qw, row):  # pragma: no cover - compiled
+    su = np.float32(0.0)
+    sw = np.float32(0.0)
+    for j in range(q.shape[0]):
+        su += codes[row, j] * q[j]
+        sw += rotation_codes[row, j] * qw[j]
+    return su, sw
+
+
+@numba.njit(cache=True, fastmath=True, parallel=True)
 def deform_warped(codes, q, rotation_codes, qw, rest, scale, points,
                   magnitude):  # pragma: no cover - compiled
     """points = rest + scale·R̄(ω) u with u = codes·q and ω = rotation_codes·qw per point
     (R̄ = ∫₀¹R(sω)ds, as :func:`modal.nonlinear.warping.warp`), magnitude = |R̄ u|."""
-    n, k = rest.shape[0], q.shape[0]
-    u = np.empty(3, np.float32)
-    w = np.empty(3, np.float32)
-    for i in range(n):
-        for a in range(3):
-            row = 3 * i + a
-            su = np.float32(0.0)
-            sw = np.float32(0.0)
-            for j in range(k):
-                su += codes[row, j] * q[j]
-                sw += rotation_codes[row, j] * qw[j]
-            u[a], w[a] = su, sw
+    for i in numba.prange(rest.shape[0]):
+        u0, w0 = _two_rows(codes, q, rotation_codes, qw, 3 * i)
+        u1, w1 = _two_rows(codes, q, rotation_codes, qw, 3 * i + 1)
+        u2, w2 = _two_rows(codes, q, rotation_codes, qw, 3 * i + 2)
+        u, w = (u0, u1, u2), (w0, w1, w2)
         t2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
         if t2 < 1.0:    # θ < 1 rad: the series to θ⁸ (error < 3e-9), no trigonometry
             ca = 0.5 - t2 * (1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 / 3628800)))

@@ -9,6 +9,7 @@ A model is anything with ``force(q)`` and ``tangent(q)`` (:class:`ReducedStVK`, 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -216,15 +217,19 @@ class ReducedStepper:
         self._force_q = np.zeros(n)   # f_int(q), kept from the last converged iteration
 
     def _factor(self, q):
-        from scipy.linalg import lu_factor
+        # LAPACK's getrf/getrs without scipy's wrappers (whose checks cost a fifth of a live
+        # step): a singular or non-finite iteration matrix shows in the residual norm, which
+        # ends the iteration
+        from scipy.linalg.lapack import dgetrf
 
-        self._lu = lu_factor(self.model.tangent(q) + self.c * np.eye(self.model.size))
+        lu, piv, _ = dgetrf(self.model.tangent(q) + self.c * np.eye(self.model.size))
+        self._lu = lu, piv
         self.factorizations += 1
 
     def advance(self, amplitudes, dt: float | None = None) -> None:
         """One step of ``dt`` (the stepper's; another length refactors) to the load
         ``amplitudes[0]``·load; raises when even a fresh tangent does not converge."""
-        from scipy.linalg import lu_solve
+        from scipy.linalg.lapack import dgetrs
 
         if dt is not None and dt != self.dt:
             self.dt, self._lu = dt, None
@@ -242,8 +247,10 @@ class ReducedStepper:
             vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
             force = self.model.force(x)
             r = f - force - acc - self.alpha * vel
-            norm = float(np.linalg.norm(r))
-            if norm <= self.rtol * scale:
+            norm = math.sqrt(float(r @ r))
+            if not norm > self.rtol * scale:
+                if not math.isfinite(norm):
+                    break
                 self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
                 self._force_q = force
                 return
@@ -251,7 +258,7 @@ class ReducedStepper:
                 self._factor(x)
                 fresh = True
             previous = norm
-            x = x + lu_solve(self._lu, r)
+            x = x + dgetrs(*self._lu, r)[0]
         self._lu = None
         raise fem.VoxmodalError(f"the reduced model did not converge at a load of "
                                 f"{amps[0]:.3g} × its pattern: beyond its range")
