@@ -12,7 +12,9 @@ seconds_per_step: per Newton iteration (static) or per time step (dynamic)), the
 precomputation rows (``case = "precompute"``), the cost at the 2x playback level
 (``case = "cost-2x"``; ``--cost-only`` reruns just those) and
 ``results/figures/nonlinear_error.png``. ``--basis``: the live basis's size against its
-accuracy (4 and 6 derivative modes) → ``results/nonlinear_basis.json``.
+accuracy (4 and 6 derivative modes) → ``results/nonlinear_basis.json``. ``--snapshots``: the
+default basis against the same basis with full StVK snapshots at ¼, ½, ¾ of each direction's
+largest force (none of them a compared force) → ``results/nonlinear_snapshots.json``.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from modal.nonlinear import (  # noqa: E402
     compare_nonlinear,
     integrate_reduced,
     max_green_strain,
+    snapshot_loads,
 )
 
 PUSHES = (0.0005, 0.001, 0.002, 0.005, 0.008, 0.01, 0.02, 0.03)
@@ -46,6 +49,7 @@ PULLS = (0.001, 0.01, 0.05, 0.25, 1.0)
 STEP_LOADS = {"push": (0.002, 0.005, 0.01), "pull": (0.01, 0.05, 0.25)}
 DT, N_STEPS, ALPHA = 0.005, 80, 1.0
 N_MODES, DERIVATIVE_MODES = 20, 6
+SNAPSHOTS = 3           # per direction, for --snapshots
 
 
 def build(mesh, mat, bc_unit) -> ReducedModels:
@@ -237,9 +241,49 @@ def basis_sweep() -> list[dict]:
     return rows
 
 
+def snapshot_sweep() -> list[dict]:
+    """Reduced StVK at 4x on the default basis and with full snapshots, against one full
+    reference per force, both directions: where the snap-through defeats the plain basis."""
+    from fem.hyperelastic import solve_nonlinear
+
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
+    mesh, mat = h[4], fem.Material()
+    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", 4),
+                                   h.region_nodes("insertion", 4), 1.0)
+    forces = PUSHES + tuple(-f for f in PULLS)
+    plain = build(mesh, mat, bc)
+    t0 = time.perf_counter()
+    trained = ReducedModels.build(mesh, mat, bc, plain.modes, DERIVATIVE_MODES,
+                                  snapshot_loads(forces, SNAPSHOTS))
+    rows = [{"case": "precompute", "snapshot_loads_n": list(snapshot_loads(forces, SNAPSHOTS)),
+             "columns": {"plain": plain.stvk.size, "snapshots": trained.stvk.size},
+             "seconds": time.perf_counter() - t0, "snapshot_seconds": trained.seconds}]
+    for force in forces:
+        try:
+            ref = solve_nonlinear(mesh, mat, replace(bc, forces=force * bc.forces), steps=4)
+        except fem.VoxmodalError as exc:
+            rows.append({"amplitude_n": force, "converged": False, "note": str(exc)})
+            continue
+        u_ref = ref.displacement
+        row = {"case": "static", "amplitude_n": force, "converged": True,
+               "max_strain": max_green_strain(mesh, u_ref)}
+        for name, models in (("plain", plain), ("snapshots", trained)):
+            try:
+                u, _ = models.solve("reduced-stvk", force * bc.forces.ravel())
+                row[name] = float(np.linalg.norm(u - u_ref) / np.linalg.norm(u_ref))
+            except fem.VoxmodalError as exc:
+                row[name] = str(exc)
+        rows.append(row)
+        print(row, flush=True)
+    save("nonlinear_snapshots", rows)
+    return rows
+
+
 def main():
     if "--basis" in sys.argv:           # the live basis's size against its accuracy
         return basis_sweep()
+    if "--snapshots" in sys.argv:       # full snapshots in the basis: the snap-through
+        return snapshot_sweep()
     if "--cost-only" in sys.argv:       # rerun the 2x cost rows alone, keep the others
         import json
 

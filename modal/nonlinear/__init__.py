@@ -29,8 +29,14 @@ A workflow on a soft cantilever under a large tip load:
 True
 """
 
-from .basis import NonlinearBasis, mass_orthonormal, nonlinear_basis, quadratic_force
-from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain
+from .basis import (
+    NonlinearBasis,
+    mass_orthonormal,
+    nonlinear_basis,
+    quadratic_force,
+    static_snapshots,
+)
+from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain, snapshot_loads
 from .solve import (
     LinearModal,
     ReducedResponse,
@@ -46,5 +52,6 @@ __all__ = [
     "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedModels",
     "ReducedResponse", "ReducedStVK", "ReducedStatic", "ReducedStepper", "compare_nonlinear",
     "integrate_reduced", "mass_orthonormal", "max_green_strain", "nonlinear_basis",
-    "quadratic_force", "rotation_basis", "solve_reduced_static", "warp",
+    "quadratic_force", "rotation_basis", "snapshot_loads", "solve_reduced_static",
+    "static_snapshots", "warp",
 ]

@@ -87,7 +87,8 @@ def mass_orthonormal(V: np.ndarray, m: np.ndarray, size: int | None = None) -> n
 
 def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
                     modes: np.ndarray, omega: np.ndarray, derivative_modes: int = 4,
-                    size: int | None = None, model: str = "stvk") -> NonlinearBasis:
+                    size: int | None = None, model: str = "stvk",
+                    snapshots: np.ndarray | None = None) -> NonlinearBasis:
     """Linear modes, the static shape of ``bc``'s load, and the modal derivatives of every pair
     among the first ``derivative_modes`` modes and that shape, mass-PCA'd to ``size`` columns.
 
@@ -98,6 +99,10 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
         shape counts as ω₁), as a unit force excites them.
     derivative_modes : how many modes enter the derivatives (pairs grow as its square).
     size : columns kept (None: every independent one).
+    snapshots : (n_dofs, s) full nonlinear solutions joining the candidates, each at unit mass
+        norm (:func:`static_snapshots`): past a buckling load the modes and derivatives hold
+        the solution to a fraction of a percent, yet the reduced energy's minimum is tens of
+        percent away; what they miss is small but decides the branch.
 
     Returns
     -------
@@ -122,15 +127,52 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
                                 f"{modes.shape[1]} (the modes given)")
     if size is not None and size < 1:
         raise fem.VoxmodalError(f"size = {size}: need at least 1 column")
+    snapshots = np.zeros((mesh.n_dofs, 0)) if snapshots is None else np.asarray(snapshots)
+    if snapshots.ndim != 2 or snapshots.shape[0] != mesh.n_dofs:
+        raise fem.VoxmodalError(f"snapshots of shape {snapshots.shape}: need ({mesh.n_dofs}, s)")
+    bad = [i for i, u in enumerate(snapshots.T) if not (np.isfinite(u).all() and u.any())]
+    if bad:
+        raise fem.VoxmodalError(f"snapshot {bad[0]}: need a finite, nonzero displacement")
     t0 = time.perf_counter()
     m = fem.lumped_mass_vector(mesh, material)
     with fem.StaticSolver(mesh, material, bc) as solver:
         seconds = {"factor": time.perf_counter() - t0}
         columns, labels = _candidates(mesh, material, bc, solver, m, modes, omega,
                                       derivative_modes, model, seconds)
+    for i, u in enumerate(snapshots.T):       # at unit mass norm, as the other candidates
+        columns.append(u / np.sqrt(u @ (m * u)))
+        labels.append(f"snapshot {i}")
     U = mass_orthonormal(np.column_stack(columns), m, size)
     U[bc.fixed_dofs] = 0.0
     return NonlinearBasis(U, tuple(labels), seconds)
+
+
+def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
+                     loads, model: str = "stvk") -> np.ndarray:
+    """(n_dofs, len(loads)) full nonlinear static solutions under ``loads`` × ``bc``'s load,
+    each solve residual-checked (:func:`fem.hyperelastic.solve_nonlinear`): training shapes
+    for :func:`nonlinear_basis`'s ``snapshots``.
+
+    >>> import numpy as np, fem
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
+    >>> mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
+    >>> bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
+    ...       .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.04), total=(0, 0, -1e-3)))
+    >>> S = static_snapshots(mesh, mat, bc, [0.5, 1.0])
+    >>> S.shape == (mesh.n_dofs, 2), round(float(abs(S[:, 1]).max() / abs(S[:, 0]).max()), 2)
+    (True, 2.0)
+    """
+    from fem.hyperelastic import solve_nonlinear
+
+    columns = []
+    for load in loads:
+        try:
+            res = solve_nonlinear(mesh, material, replace(bc, forces=load * bc.forces),
+                                  model=model)
+        except fem.VoxmodalError as exc:
+            raise fem.VoxmodalError(f"snapshot at {load:.4g} × the load: {exc}") from None
+        columns.append(res.displacement.ravel())
+    return np.column_stack(columns) if columns else np.zeros((mesh.n_dofs, 0))
 
 
 def _candidates(mesh, material, bc, solver, m, modes, omega, derivative_modes, model, seconds):

@@ -19,7 +19,7 @@ from fem.hyperelastic import (
     volume_change,
 )
 
-from .basis import nonlinear_basis
+from .basis import nonlinear_basis, static_snapshots
 from .solve import solve_reduced_static
 from .stvk import ReducedStVK
 from .warping import ModalWarping
@@ -49,11 +49,18 @@ class ReducedModels:
     seconds: dict
 
     @classmethod
-    def build(cls, mesh, material, bc, modes, derivative_modes: int = 6) -> ReducedModels:
+    def build(cls, mesh, material, bc, modes, derivative_modes: int = 6,
+              snapshot_loads=()) -> ReducedModels:
+        """The models; ``snapshot_loads`` (multiples of ``bc``'s load, e.g. from
+        :func:`snapshot_loads`) add the full StVK solutions there to the reduced basis."""
         t0 = time.perf_counter()
         warping = ModalWarping.of(mesh, modes.vectors)
         seconds = {"rotations": time.perf_counter() - t0}
-        nb = nonlinear_basis(mesh, material, bc, modes.vectors, modes.omega, derivative_modes)
+        t0 = time.perf_counter()
+        snapshots = static_snapshots(mesh, material, bc, snapshot_loads)
+        seconds["snapshots"] = time.perf_counter() - t0
+        nb = nonlinear_basis(mesh, material, bc, modes.vectors, modes.omega, derivative_modes,
+                             snapshots=snapshots)
         stvk = ReducedStVK.from_basis(mesh, material, nb.vectors)
         seconds.update(nb.seconds, coefficients=stvk.seconds)
         return cls(mesh, material, bc, modes, warping, stvk, seconds)
@@ -76,6 +83,22 @@ class ReducedModels:
         U = self.stvk.basis
         res = solve_reduced_static(self.stvk, U.T @ f)
         return (U @ res.q).reshape(-1, 3), res.seconds / max(res.iterations, 1)
+
+
+def snapshot_loads(forces, count: int) -> tuple[float, ...]:
+    """Training loads for ``count`` snapshots per direction: i/(count+1) of the largest force
+    of each sign among ``forces``, i = 1 … count — inside the range, none of its ends.
+
+    >>> snapshot_loads([0.005, 0.01, 0.03, -0.5], 3)
+    (0.0075, 0.015, 0.0225, -0.125, -0.25, -0.375)
+    >>> snapshot_loads([0.01], 0)
+    ()
+    """
+    out = []
+    for sign in (1.0, -1.0):
+        largest = max((sign * f for f in forces if sign * f > 0), default=0.0)
+        out += [sign * largest * i / (count + 1) for i in range(1, count + 1) if largest]
+    return tuple(round(f, 12) for f in out)
 
 
 def compare_nonlinear(models: ReducedModels, forces, compared=MODELS,

@@ -61,6 +61,8 @@ COMMANDS = {  # name: (help, output help, flags)
                                                               "(negative: against the load "
                                                               "direction)"),
                     ("--models", "analysis.nonlinear.models", "models of --nonlinear"),
+                    ("--snapshots", "analysis.nonlinear.snapshots",
+                     "full StVK solutions per direction joining the reduced StVK basis"),
                     ("--nonlinear-reference", "analysis.nonlinear.reference",
                      "material model of the full reference")]),
     "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [

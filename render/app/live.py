@@ -44,12 +44,12 @@ def live_session(runner) -> LiveSession:
     basis = runner.get("modes").truncated(p["n_modes"])
     nonlinear = None
     if p["model"] == "reduced-stvk":
-        from modal.nonlinear import ReducedModels
+        from modal.nonlinear import ReducedModels, snapshot_loads
 
-        size = m["simulate"]
+        size, nl = m["simulate"], setting(spec, "nonlinear")
         nonlinear = ReducedModels.build(h[size], runner.material(size), runner.unit_load(size),
-                                        basis, setting(spec, "nonlinear")["derivative_modes"]
-                                        ).stvk
+                                        basis, nl["derivative_modes"],
+                                        snapshot_loads(nl["forces"], nl["snapshots"])).stvk
     model = LiveModel(h, m["simulate"], shown, basis,
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
                       modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],

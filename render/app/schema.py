@@ -158,13 +158,14 @@ SUB_SCHEMAS = {
                                 "tolerance": (NUM, POSITIVE, 1e-3),
                                 "max_halvings": (int, NON_NEGATIVE, 4)},
     ("analysis", "compare"): {"modes": (list, AT_LEAST_ONE, [5, 10, 20], int)},
-    # forces in N (the load's direction; negative: against it), from small strain upwards
+    # forces, N (negative: against the load); snapshots: full StVK shapes in the basis, per sign
     ("analysis", "nonlinear"): {"forces": (list, None, [0.001, 0.005, 0.02, 0.05], NUM),
                                 "models": (list, list(NONLINEAR_MODELS),
                                            list(NONLINEAR_MODELS), str),
                                 "reference": (str, list(MATERIAL_MODELS), "stvk"),
                                 "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
-                                "derivative_modes": (int, NON_NEGATIVE, 6)},
+                                "derivative_modes": (int, NON_NEGATIVE, 6),
+                                "snapshots": (int, NON_NEGATIVE, 0)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),

@@ -303,7 +303,7 @@ class Runner(ProblemParts):
     def _nonlinear(self):
         import json
 
-        from modal.nonlinear import ReducedModels, compare_nonlinear
+        from modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
 
         nl = self.spec["analysis"]["nonlinear"]
         size = self.spec["mesh"]["simulate"]
@@ -311,13 +311,15 @@ class Runner(ProblemParts):
         def compute():
             mesh = self.get("hierarchy")[size]
             basis = self.get("modes").truncated(nl["n_modes"])
+            loads = snapshot_loads(nl["forces"], nl["snapshots"])
             models = ReducedModels.build(mesh, self.material(size), self.unit_load(size),
-                                         basis, nl["derivative_modes"])
+                                         basis, nl["derivative_modes"], loads)
             rows = compare_nonlinear(models, nl["forces"], nl["models"], nl["reference"])
             reached = max((r["amplitude_n"] for r in rows if r["converged"]
                            and r["model"] == nl["reference"]), default=None, key=abs)
             return ({"size": size, "reference": nl["reference"], "rows": rows,
-                     "columns": models.stvk.size, "precompute_seconds": models.seconds},
+                     "columns": models.stvk.size, "snapshot_loads_n": list(loads),
+                     "precompute_seconds": models.seconds},
                     f"{len(nl['models'])} model(s) at {len(nl['forces'])} force(s) against "
                     f"{nl['reference']}; reference reached {reached} N")
 

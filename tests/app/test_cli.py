@@ -93,11 +93,23 @@ def test_compare_nonlinear_ranks_the_models_against_the_full_reference(tmp_path,
     assert err[(-0.05, "reduced-stvk")] < 0.01
     assert "nonlinear comparison at 8x" in capsys.readouterr().out
     assert not (tmp_path / "compare.json").exists()     # not the modal-vs-direct comparison
+    # one full snapshot per direction, halfway (at 8x the basis already holds them: the
+    # error stays as small; the benchmark measures what they do at 4x)
+    assert rec["snapshot_loads_n"] == []
+    assert main(args + ["--snapshots", "1", "--models", "reduced-stvk"]) == 0
+    trained = json.loads((tmp_path / "nonlinear.json").read_text())
+    assert trained["snapshot_loads_n"] == [0.00025, -0.025]
+    pulled = [r["rel_error"] for r in trained["rows"]
+              if r["model"] == "reduced-stvk" and r["amplitude_n"] == -0.05]
+    assert pulled[0] <= 1.01 * err[(-0.05, "reduced-stvk")]
 
 
 def test_compare_nonlinear_refusals_are_one_line(capsys):
     assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8", "--forces", "0"]) == 2
     assert "analysis.nonlinear.forces = [0.0]" in capsys.readouterr().err
+    assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8", "--snapshots",
+                 "-1"]) == 2
+    assert "analysis.nonlinear.snapshots = -1" in capsys.readouterr().err
     from render.app import Scene
 
     with pytest.raises(fem.VoxmodalError, match="derivative_modes = 9: at most n_modes = 4"):

@@ -2,6 +2,8 @@
 force is the second-order term of the force, and the modal derivative of the load is the
 second-order term of the static load path (checked against the full Newton solution)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,23 @@ def test_mass_pca_keeps_the_dominant_directions_and_refuses_bad_arguments(beam):
         nonlinear_basis(mesh, mat, bc, modes, np.ones(2), derivative_modes=3)
     with pytest.raises(fem.VoxmodalError, match="size = 0"):
         nonlinear_basis(mesh, mat, bc, modes, np.ones(2), derivative_modes=1, size=0)
+
+
+def test_snapshots_join_the_basis_and_are_refused_when_unusable(beam):
+    mesh, mat, bc = beam
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs)
+    # at 60 mN the tip bends to 25% strain: the shape is well outside the modes' span
+    u = solve_nonlinear(mesh, mat, replace(bc, forces=60 * bc.forces)).displacement.ravel()
+    nb = nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2, snapshots=u[:, None])
+    U, m = nb.vectors, M.diagonal()
+    assert nb.labels[-1] == "snapshot 0"
+    plain = nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2).vectors
+    missed = np.linalg.norm(plain @ (plain.T @ (m * u)) - u)
+    assert missed > 1e-4 * np.linalg.norm(u)
+    assert np.linalg.norm(U @ (U.T @ (m * u)) - u) < 1e-6 * missed
+    for bad, match in ((np.full((mesh.n_dofs, 1), np.nan), "snapshot 0: need a finite"),
+                       (np.zeros((mesh.n_dofs, 1)), "snapshot 0: need a finite, nonzero"),
+                       (np.ones((5, 1)), r"snapshots of shape \(5, 1\)")):
+        with pytest.raises(fem.VoxmodalError, match=match):
+            nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2, snapshots=bad)
