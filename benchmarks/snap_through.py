@@ -9,6 +9,8 @@ On the phantom's 4x level pushed with 8–30 mN (the full reference snaps betwee
    trust-region minimization of the reduced energy along the load path (load-stepped Newton
    does not pass the enriched model's limit point). Evaluated at the training loads — which
    flatters it.
+What does fix it — full StVK snapshots at loads between the compared ones joining the basis —
+is a feature now (``analysis.nonlinear.snapshots``; ``bench_nonlinear.py --snapshots``).
 
 Run: ``.venv/bin/python benchmarks/snap_through.py`` (≈ 10 minutes) →
 ``results/snap_through.json``.
