@@ -14,7 +14,8 @@ precomputation rows (``case = "precompute"``), the cost at the 2x playback level
 ``results/figures/nonlinear_error.png``. ``--basis``: the live basis's size against its
 accuracy (4 and 6 derivative modes) → ``results/nonlinear_basis.json``. ``--snapshots``: the
 default basis against the same basis with full StVK snapshots at ¼, ½, ¾ of each direction's
-largest force (none of them a compared force) → ``results/nonlinear_snapshots.json``.
+largest force (none of them a compared force), static, and the sudden forces with the trained
+basis → ``results/nonlinear_snapshots.json``.
 """
 
 from __future__ import annotations
@@ -277,6 +278,10 @@ def snapshot_sweep() -> list[dict]:
                 row[name] = str(exc)
         rows.append(row)
         print(row, flush=True)
+    for sign, direction in ((1.0, "push"), (-1.0, "pull")):     # the sudden forces, trained
+        for force in STEP_LOADS[direction]:
+            rows += [{**r, "basis": "snapshots"}
+                     for r in dynamic_case(trained, force, sign, direction)]
     save("nonlinear_snapshots", rows)
     return rows
 

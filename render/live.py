@@ -114,8 +114,8 @@ class LiveModel:
         self._prolongations: dict[int, object] = {}
         self.angle_range_deg = tuple(float(a) for a in angle_range_deg)
         self.muscle = muscle or modal.SternMuscle()
-        self.max_external = float(self.muscle.max_isometric_force if max_external is None
-                                  else max_external)
+        low, self.max_force = force_range(self.muscle, max_external)
+        self.max_external = -low
         excitation = modal.Excitation(np.asarray(pattern, float), (modal.Step(0.0),))
         self.model = modal.ModalModel(basis, excitation, alpha, beta)
         rotations = None if self.warping is None else self.warping.rotations
@@ -124,8 +124,6 @@ class LiveModel:
         # static displacement per newton (the modes' share): sets the scale and colour range
         unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
         self.peak_per_newton = float(np.linalg.norm(unit.reshape(-1, 3), axis=1).max())
-        self.max_force = self.muscle.eccentric_max * self.muscle.max_isometric_force \
-            + self.max_external
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force
         self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
@@ -193,6 +191,20 @@ class LiveModel:
             self._prolongations[size] = fem.prolongation_matrix(self.hierarchy,
                                                                 self.simulated, size)[0]
         return self._prolongations[size] @ u
+
+
+def force_range(muscle: modal.SternMuscle, max_external: float | None = None
+                ) -> tuple[float, float]:
+    """The live view's force range along the load pattern (N): from the external slider's
+    pull, −``max_external`` (default the muscle's maximum isometric force), to the eccentric
+    muscle maximum plus the external slider's push.
+
+    >>> import modal
+    >>> force_range(modal.SternMuscle(max_isometric_force=10.0))
+    (-10.0, 28.0)
+    """
+    external = float(muscle.max_isometric_force if max_external is None else max_external)
+    return -external, muscle.eccentric_max * muscle.max_isometric_force + external
 
 
 def newtons(force: float) -> str:

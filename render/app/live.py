@@ -11,7 +11,7 @@ import socket
 
 import fem
 import modal
-from render.live import LiveModel, LiveSession
+from render.live import LiveModel, LiveSession, force_range
 
 from .schema import setting
 
@@ -42,17 +42,19 @@ def live_session(runner) -> LiveSession:
     h = runner.get("hierarchy")
     shown = [s for s in h.sizes if m["show"] <= s <= m["simulate"]]
     basis = runner.get("modes").truncated(p["n_modes"])
+    muscle = modal.SternMuscle(**load["muscle"])
     nonlinear = None
     if p["model"] == "reduced-stvk":
         from modal.nonlinear import ReducedModels, snapshot_loads
 
         size, nl = m["simulate"], setting(spec, "nonlinear")
+        # snapshots train on the range the sliders play
+        loads = snapshot_loads(force_range(muscle), nl["snapshots"])
         nonlinear = ReducedModels.build(h[size], runner.material(size), runner.unit_load(size),
-                                        basis, nl["derivative_modes"],
-                                        snapshot_loads(nl["forces"], nl["snapshots"])).stvk
+                                        basis, nl["derivative_modes"], loads).stvk
     model = LiveModel(h, m["simulate"], shown, basis,
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
-                      modal.SternMuscle(**load["muscle"]), scale=spec["output"]["scale"],
+                      muscle, scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
                       nonlinear=nonlinear, warped=p["model"] == "warped")
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
