@@ -151,40 +151,98 @@ def _gradient(c3, c4, q, iu, ju, start):  # pragma: no cover - compiled
     return f
 
 
-@numba.njit(cache=True, fastmath=True)
-def _row_jacobian(row, b, q, w):  # pragma: no cover - compiled
-    """w += row · ∂z/∂q for a staircase row over the pairs from (b, b): (r,)."""
-    r = q.size
+def squares(c3: np.ndarray, c4: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of :func:`energy`'s staircases as full symmetric squares, for the Hessian: row
+    a of the cubic and row p = (a, b) of the quartic, each a triangle over the pairs of
+    indices ≥ a (resp. b), become (r−a)² and (r−b)² matrices S with S q[b:] = row · ∂z/∂q; the
+    quartic rows sharing b are stacked, so each b is one contiguous ((b+1)(r−b), r−b) matrix.
+    About twice the quartic's size (1.9 MB in float32 at r = 48), made once per model.
+
+    >>> import numpy as np
+    >>> S3, S4 = squares(np.arange(4.0), np.arange(5.0))     # r = 2
+    >>> S3.tolist()      # row 0: [[2·c000, c001], [c001, 2·c011]]; row 1: [2·c111]
+    [0.0, 1.0, 1.0, 4.0, 6.0]
+    """
+    r = _size_of(c3, c4)
+    i, j, _ = pair_index(r)
+    return _squares(np.asarray(c3), np.asarray(c4), i, j, r)
+
+
+def _size_of(c3, c4) -> int:
+    r = int(round((6 * c3.size) ** (1 / 3)))
+    for guess in range(max(r - 2, 1), r + 3):
+        if sizes(guess) == (c3.size, c4.size):
+            return guess
+    raise ValueError(f"{c3.size} cubic and {c4.size} quartic coefficients are no r's")
+
+
+@numba.njit(cache=True)
+def _spread(k, c, d, base, n, S):  # pragma: no cover - compiled
+    """Coefficient k of z_(c,d) (offsets from the row's first index) into the square S."""
+    if c == d:
+        S[base + c * n + c] = 2 * k
+    else:
+        S[base + c * n + d] = k
+        S[base + d * n + c] = k
+
+
+@numba.njit(cache=True)
+def _squares(c3, c4, iu, ju, r):  # pragma: no cover - compiled
+    n3, n4 = 0, 0
+    for b in range(r):
+        n3 += (r - b) ** 2
+        n4 += (b + 1) * (r - b) ** 2
+    S3, S4 = np.zeros(n3, c3.dtype), np.zeros(n4, c4.dtype)
+    idx, base = 0, 0
+    for a in range(r):
+        n = r - a
+        for c in range(n):
+            for d in range(c, n):
+                _spread(c3[idx], c, d, base, n, S3)
+                idx += 1
+        base += n * n
+    first = np.zeros(r + 1, np.int64)         # where each b's stack begins
+    for b in range(r):
+        first[b + 1] = first[b] + (b + 1) * (r - b) ** 2
     idx = 0
-    for c in range(b, r):
-        n = r - c
-        s = _dot_update(row[idx:idx + n], q[c:], w[c:], q[c])
-        w[c] += s
-        idx += n
+    for p in range(iu.size):
+        a, b = iu[p], ju[p]
+        n = r - b
+        for c in range(n):
+            for d in range(c, n):
+                _spread(c4[idx], c, d, first[b] + a * n * n, n, S4)
+                idx += 1
+    return S3, S4
+
+
+@numba.njit(fastmath=True, inline="always")
+def _dot(x, y):  # pragma: no cover - compiled
+    s = x[0] - x[0]
+    for t in range(x.size):
+        s += x[t] * y[t]
+    return s
 
 
 @numba.njit(cache=True, fastmath=True)
-def _hessian(c3, c4, q, iu, ju, start):  # pragma: no cover - compiled
+def _hessian(c3, c4, S3, S4, q, iu, ju, start):  # pragma: no cover - compiled
     r, P = q.size, iu.size
     _, _, g = _pair_gradient(c3, c4, q, iu, ju, start)
     X = np.zeros((r, r), q.dtype)         # C J + Jᵀ K J; the Hessian is X + Xᵀ + Σ g ∂²z
-    w = np.zeros(r, q.dtype)
-    idx = 0
-    for a in range(r):
-        n = P - start[a]
-        w[:] = 0
-        _row_jacobian(c3[idx:idx + n], a, q, w)
-        X[a] += w
-        idx += n
-    idx = 0
-    for p in range(P):
-        a, b = iu[p], ju[p]
-        n = P - start[b]
-        w[:] = 0
-        _row_jacobian(c4[idx:idx + n], b, q, w)
-        X[a] += q[b] * w                  # row p of J has q_b at a and q_a at b (2q_a if a = b)
-        X[b] += q[a] * w
-        idx += n
+    off = 0
+    for a in range(r):                    # row a of C J: S_a q[a:]
+        n = r - a
+        for j in range(n):
+            X[a, a + j] += _dot(S3[off:off + n], q[a:])
+            off += n
+    off = 0
+    for b in range(r):                    # rows (a, b) of K J, then Jᵀ: row p of J has q_b
+        n = r - b                         # at a and q_a at b (2q_a if a = b)
+        for a in range(b + 1):
+            for j in range(n):
+                w = _dot(S4[off:off + n], q[b:])
+                off += n
+                X[a, b + j] += q[b] * w
+                X[b, b + j] += q[a] * w
     H = X + X.T
     for p in range(P):
         H[iu[p], ju[p]] += g[p]
@@ -229,8 +287,10 @@ def gradient(c3: np.ndarray, c4: np.ndarray, q: np.ndarray) -> np.ndarray:
     return _gradient(c3, c4, *_tables(c3, c4, q)).astype(float)
 
 
-def hessian(c3: np.ndarray, c4: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """∂²/∂q² of :func:`energy`, (r, r) symmetric, float64.
+def hessian(c3: np.ndarray, c4: np.ndarray, q: np.ndarray,
+            square_rows: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """∂²/∂q² of :func:`energy`, (r, r) symmetric, float64; ``square_rows`` from
+    :func:`squares` (made here when not given: pass them when calling repeatedly).
 
     >>> import numpy as np
     >>> c3, c4 = np.zeros(sizes(2)[0]), np.zeros(sizes(2)[1])
@@ -238,4 +298,8 @@ def hessian(c3: np.ndarray, c4: np.ndarray, q: np.ndarray) -> np.ndarray:
     >>> hessian(c3, c4, np.array([1.0, 2.0])).tolist()     # [[4q₁, 4q₀], [4q₀, 36q₁²]]
     [[8.0, 4.0], [4.0, 144.0]]
     """
-    return _hessian(c3, c4, *_tables(c3, c4, q)).astype(float)
+    q, iu, ju, start = _tables(c3, c4, q)
+    S3, S4 = squares(c3, c4) if square_rows is None else square_rows
+    if S3.dtype != c3.dtype or S4.dtype != c4.dtype:
+        raise ValueError(f"square rows in {S3.dtype}, coefficients in {c3.dtype}: one dtype")
+    return _hessian(c3, c4, S3, S4, q, iu, ju, start).astype(float)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -88,6 +89,11 @@ class ReducedStVK:
     def size(self) -> int:
         return self.stiffness.shape[0]
 
+    @cached_property
+    def square_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tangent's tables (:func:`.polynomial.squares`), made on first use."""
+        return polynomial.squares(self.cubic, self.quartic)
+
     @classmethod
     def from_basis(cls, mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
                    chunk: int = 512) -> ReducedStVK:
@@ -152,4 +158,4 @@ class ReducedStVK:
     def tangent(self, q: np.ndarray) -> np.ndarray:
         """∂²W/∂q² = Uᵀ K_t(U q) U, (r, r), symmetric."""
         q = np.asarray(q, float)
-        return self.stiffness + polynomial.hessian(self.cubic, self.quartic, q)
+        return self.stiffness + polynomial.hessian(self.cubic, self.quartic, q, self.square_rows)

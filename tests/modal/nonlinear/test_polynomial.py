@@ -82,3 +82,17 @@ def test_wrong_table_sizes_are_refused_with_the_sizes_allowed():
     c3, c4 = np.zeros(polynomial.sizes(3)[0]), np.zeros(polynomial.sizes(3)[1])
     with pytest.raises(ValueError, match=r"need \(20,\) and \(35,\)"):
         polynomial.gradient(c3, c4, np.zeros(4))
+
+
+def test_the_hessian_from_given_square_rows_equals_the_one_made_inside():
+    r = 9
+    rng = np.random.default_rng(9)
+    c3, c4 = (rng.standard_normal(n) for n in polynomial.sizes(r))
+    q = rng.standard_normal(r)
+    rows = polynomial.squares(c3, c4)
+    assert np.array_equal(polynomial.hessian(c3, c4, q, rows), polynomial.hessian(c3, c4, q))
+    assert rows[1].size == sum((b + 1) * (r - b) ** 2 for b in range(r))
+    with pytest.raises(ValueError, match="one dtype"):
+        polynomial.hessian(c3, c4, q, tuple(a.astype(np.float32) for a in rows))
+    with pytest.raises(ValueError, match="are no r's"):
+        polynomial.squares(c3[:-1], c4)
