@@ -94,6 +94,8 @@ def snapshot_loads(forces, count: int) -> tuple[float, ...]:
     >>> snapshot_loads([0.01], 0)
     ()
     """
+    if count < 0:
+        raise fem.VoxmodalError(f"snapshots = {count}: need 0 or more per direction")
     out = []
     for sign in (1.0, -1.0):
         largest = max((sign * f for f in forces if sign * f > 0), default=0.0)

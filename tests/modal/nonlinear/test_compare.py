@@ -43,6 +43,8 @@ def test_snapshots_between_the_compared_loads_cut_the_reduced_error(cantilever):
 def test_training_loads_stay_inside_each_direction_and_a_failed_one_names_its_load(cantilever):
     assert snapshot_loads([-0.2, 0.01, -0.05], 1) == (0.005, -0.1)
     assert snapshot_loads([0.3], 2) == (0.1, 0.2)
+    with pytest.raises(fem.VoxmodalError, match="snapshots = -1: need 0 or more"):
+        snapshot_loads([0.3], -1)
     mesh, mat, _, modes = cantilever
     # a 10 N axial push crushes the soft bar: StVK's Newton stops early
     push = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
