@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import sys
 from pathlib import Path
 
 _PREFIXES = ("openblas", "scipy_openblas")
@@ -59,12 +60,25 @@ def openblas_libraries() -> list[tuple[str, object, object]]:
     return found
 
 
-_LIBRARIES: list | None = None
+_LIBRARIES: tuple[int, list] | None = None   # (modules imported, libraries)
+
+
+def is_wheel_library(path: str) -> bool:
+    """Whether ``path`` is an OpenBLAS a Python wheel brought (numpy's, scipy's: in a
+    ``*.libs`` folder), not the system's that PETSc's solvers call.
+
+    >>> is_wheel_library("/venv/site-packages/numpy.libs/libopenblas64_p-r0.so")
+    True
+    >>> is_wheel_library("/usr/lib/x86_64-linux-gnu/openblas-pthread/libopenblasp-r0.3.21.so")
+    False
+    """
+    return Path(path).parent.name.endswith(".libs")
 
 
 @contextlib.contextmanager
-def blas_threads(n: int):
-    """Run the block with every loaded OpenBLAS on ``n`` threads, then restore each.
+def blas_threads(n: int, wheels_only: bool = False):
+    """Run the block with every loaded OpenBLAS on ``n`` threads (``wheels_only``: only
+    numpy's and scipy's, leaving the one PETSc's factors use), then restore each.
 
     >>> import numpy as np
     >>> with blas_threads(1):
@@ -73,15 +87,18 @@ def blas_threads(n: int):
     True
     """
     global _LIBRARIES
-    if _LIBRARIES is None:          # found once: by the first frame every BLAS is loaded
-        _LIBRARIES = openblas_libraries()
-    before = [get() for _, get, _ in _LIBRARIES]
-    for (_, _, set_), now in zip(_LIBRARIES, before):
+    # found again only when modules were imported since (PETSc brings its OpenBLAS with
+    # petsc4py): reading the process's maps every live frame would cost more than the frame
+    if _LIBRARIES is None or _LIBRARIES[0] != len(sys.modules):
+        _LIBRARIES = (len(sys.modules), openblas_libraries())
+    chosen = [lib for lib in _LIBRARIES[1] if not wheels_only or is_wheel_library(lib[0])]
+    before = [get() for _, get, _ in chosen]
+    for (_, _, set_), now in zip(chosen, before):
         if now != n:
             set_(n)
     try:
         yield
     finally:
-        for (_, get, set_), was in zip(_LIBRARIES, before):
+        for (_, get, set_), was in zip(chosen, before):
             if get() != was:
                 set_(was)

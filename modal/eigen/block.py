@@ -34,6 +34,7 @@ import scipy.sparse as sp
 
 from fem import VoxmodalError
 from fem.petsc import cholesky_solver, petsc_modules
+from fem.threads import blas_threads
 
 BLOCK = 16             # columns per block solve: 1× phantom, 50 modes: 12 → 49 s, 16 → 47 s,
                        # 20 → 52 s, 32 → 67 s (more columns in all outweigh cheaper ones)
@@ -174,47 +175,51 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
     with clock("factor"):
         solver = BlockSolver(K, M, shift)
     start, steps, restarts = 0, 0, 0  # `start`: first column of the newest block
-    try:
-        while True:
-            cur, nxt = slice(start, start + b), slice(start + b, start + 2 * b)
-            with clock("solves"):
-                np.multiply(D, Q[:, cur], out=rhs)
-                solver.solve_into(rhs, Q[:, nxt])
-                Q[:, nxt] *= D
-            with clock("orthogonalization"):
-                C, R = _orthonormalize(Q[:, nxt], Q[:, :start + b], rng, local=2 * b)
-            T[:start + b, cur] = C
-            T[cur, :start + b] = C.T
-            steps += 1
-            m = start + b
-            with clock("ritz"):
-                theta, Z = la.eigh(T[:m, :m])
-            # largest θ = lowest λ first; copies, as BLAS cannot take the reversed view
-            theta, Z = theta[::-1].copy(), np.asfortranarray(Z[:, ::-1])
-            coupling = R @ Z[cur, :]               # S y − θ y = Q₊ (R z_last)
-            est = np.linalg.norm(coupling[:, :k], axis=0) / np.abs(theta[:k])
-            if progress is not None:
-                progress(int(np.sum(est <= tol)))
-            if m >= k and np.all(est <= tol):
+    # numpy's own OpenBLAS on one thread between the solves: its workers spin for a while
+    # after each orthogonalization and took the cores from the factor's solves (PETSc's, the
+    # system OpenBLAS): 2x phantom 6.3 -> 4.5 s (solves 3.3 -> 2.0 s), 1x 51 -> 48 s
+    with blas_threads(1, wheels_only=True):
+        try:
+            while True:
+                cur, nxt = slice(start, start + b), slice(start + b, start + 2 * b)
+                with clock("solves"):
+                    np.multiply(D, Q[:, cur], out=rhs)
+                    solver.solve_into(rhs, Q[:, nxt])
+                    Q[:, nxt] *= D
+                with clock("orthogonalization"):
+                    C, R = _orthonormalize(Q[:, nxt], Q[:, :start + b], rng, local=2 * b)
+                T[:start + b, cur] = C
+                T[cur, :start + b] = C.T
+                steps += 1
+                m = start + b
                 with clock("ritz"):
-                    Y = Q[:, :m] @ Z[:, :k] + Q[:, nxt] @ (coupling[:, :k] / theta[:k])
-                lam = shift + 1.0 / theta[:k]
-                meta = {"iterations": steps, "restarts": restarts, "block": b,
-                        "basis": m, "n_solves": solver.n_solves, "factor": solver.factor_type,
-                        "n_converged": int(k), "lanczos_estimate_max": float(est.max()),
-                        "seconds": clock.totals}
-                return lam, Y / D, meta
-            if m + 2 * b <= max_dim + b:
-                T[nxt, cur] = R
-                T[cur, nxt] = R.T
-                start += b
-                continue
-            if restarts == max_restarts:
-                break
-            restarts += 1
-            start = _thick_restart(Q, T, Z, theta, coupling, m, b, k, max_dim)
-    finally:
-        solver.close()
+                    theta, Z = la.eigh(T[:m, :m])
+                # largest θ = lowest λ first; copies, as BLAS cannot take the reversed view
+                theta, Z = theta[::-1].copy(), np.asfortranarray(Z[:, ::-1])
+                coupling = R @ Z[cur, :]               # S y − θ y = Q₊ (R z_last)
+                est = np.linalg.norm(coupling[:, :k], axis=0) / np.abs(theta[:k])
+                if progress is not None:
+                    progress(int(np.sum(est <= tol)))
+                if m >= k and np.all(est <= tol):
+                    with clock("ritz"):
+                        Y = Q[:, :m] @ Z[:, :k] + Q[:, nxt] @ (coupling[:, :k] / theta[:k])
+                    lam = shift + 1.0 / theta[:k]
+                    meta = {"iterations": steps, "restarts": restarts, "block": b,
+                            "basis": m, "n_solves": solver.n_solves, "factor": solver.factor_type,
+                            "n_converged": int(k), "lanczos_estimate_max": float(est.max()),
+                            "seconds": clock.totals}
+                    return lam, Y / D, meta
+                if m + 2 * b <= max_dim + b:
+                    T[nxt, cur] = R
+                    T[cur, nxt] = R.T
+                    start += b
+                    continue
+                if restarts == max_restarts:
+                    break
+                restarts += 1
+                start = _thick_restart(Q, T, Z, theta, coupling, m, b, k, max_dim)
+        finally:
+            solver.close()
     raise VoxmodalError(f"block Lanczos: {int(np.sum(est <= tol))} of {k} modes converged "
                         f"after {max_restarts} restarts (largest estimate {est.max():.2e})")
 

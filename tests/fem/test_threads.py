@@ -31,3 +31,27 @@ def test_the_counts_come_back_after_an_error():
     with pytest.raises(ZeroDivisionError), blas_threads(1):
         raise ZeroDivisionError
     assert counts() == before
+
+
+def test_wheels_only_leaves_the_openblas_that_petsc_uses(monkeypatch):
+    from fem import threads
+    from fem.petsc import petsc_modules
+
+    petsc_modules()                            # PETSc's solvers bring the system OpenBLAS
+    monkeypatch.setattr(threads, "_LIBRARIES", None)
+    libs = openblas_libraries()
+    system = [lib for lib in libs if not threads.is_wheel_library(lib[0])]
+    wheels = [lib for lib in libs if threads.is_wheel_library(lib[0])]
+    if not (system and wheels):
+        pytest.skip("needs both a wheel's and the system's OpenBLAS loaded")
+    before = counts()
+    try:
+        for _, _, set_ in libs:
+            set_(2)
+        with blas_threads(1, wheels_only=True):
+            assert [get() for _, get, _ in wheels] == [1] * len(wheels)
+            assert [get() for _, get, _ in system] == [2] * len(system)
+        assert all(get() == 2 for _, get, _ in libs)
+    finally:
+        for (_, _, set_), was in zip(libs, before):
+            set_(was)
