@@ -22,9 +22,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, save  # noqa: E402
 
 SOLVERS = {
-    "slepc-ks-cholmod": {},
-    "slepc-ks-mumps": {"options": {"st_pc_factor_mat_solver_type": "mumps"}},
-    "slepc-ks-warm": {"warm": True},
+    # named, not the default: "auto" picks block Lanczos at these sizes
+    "slepc-ks-cholmod": {"method": "krylovschur"},
+    "slepc-ks-mumps": {"method": "krylovschur",
+                       "options": {"st_pc_factor_mat_solver_type": "mumps"}},
+    "slepc-ks-warm": {"method": "krylovschur", "warm": True},
     "block-lanczos": {"method": "block"},
     "block-lanczos-warm": {"method": "block", "warm": 16},
     "lobpcg-gamg": {"method": "lobpcg", "tol": 1e-9},
