@@ -13,15 +13,6 @@ from fem.hyperelastic import internal_force, solve_nonlinear
 from modal.nonlinear import mass_orthonormal, nonlinear_basis, quadratic_force
 
 
-@pytest.fixture(scope="module")
-def beam():
-    mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 1), bool), 0.01)
-    mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
-    bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
-          .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.06), total=(0, 0, -1e-3)))
-    return mesh, mat, bc
-
-
 def test_the_quadratic_force_is_the_second_order_term(beam):
     mesh, mat, _ = beam
     rng = np.random.default_rng(0)

@@ -11,11 +11,8 @@ from modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
 
 
 @pytest.fixture(scope="module")
-def cantilever():
-    mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 1), bool), 0.01)
-    mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
-    bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
-          .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.06), total=(0, 0, -1e-3)))
+def cantilever(beam):
+    mesh, mat, bc = beam
     K, M = fem.assemble(mesh, mat)
     return mesh, mat, bc, modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs)
 
