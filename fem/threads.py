@@ -6,7 +6,9 @@ spinning after it — they take the cores the software rasterizer draws with, an
 costs more than the split saves (measured on this project's 2-core machine: a live step at 35
 columns 0.39 ms on one thread, 0.98 ms on two; a full-Newton reduced Newmark step 7 ms against
 48 ms). So reduced solves and live views run on one BLAS thread and give the rest back
-afterwards.
+afterwards. Block Lanczos sets only numpy's and scipy's (``wheels_only``) between its factor's
+solves, which run on PETSc's OpenBLAS: the idle spinning of numpy's workers after each
+orthogonalization had taken the cores from those solves.
 
 numpy and scipy each bring their own OpenBLAS (and PETSc may load the system's), so every
 OpenBLAS in the process is set, through its ``openblas_set_num_threads`` (under whichever of
