@@ -15,7 +15,8 @@ precomputation rows (``case = "precompute"``), the cost at the 2x playback level
 accuracy (4 and 6 derivative modes) → ``results/nonlinear_basis.json``. ``--snapshots``: the
 default basis against the same basis with full StVK snapshots at ¼, ½, ¾ of each direction's
 largest force (none of them a compared force), static, and the sudden forces with the trained
-basis → ``results/nonlinear_snapshots.json``.
+basis → ``results/nonlinear_snapshots.json``; ``--live-snapshots``: the live rate at 2× of the
+default basis and of it trained on its live range → ``results/nonlinear_snapshots_live.json``.
 """
 
 from __future__ import annotations
@@ -286,7 +287,30 @@ def snapshot_sweep() -> list[dict]:
     return rows
 
 
+def live_snapshots(level=2, shown=1, frames=480) -> list[dict]:
+    """The live loop of :func:`cost_at` (a pull to 10 mN and back) on the default basis and on
+    it trained with 3 full snapshots of that range (2.5, 5, 7.5 mN), in one run."""
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level, shown))
+    mesh, mat = h[level], fem.Material()
+    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", level),
+                                   h.region_nodes("insertion", level), -1.0)
+    plain = build(mesh, mat, bc)
+    loads = snapshot_loads([0.01], 3)
+    t0 = time.perf_counter()
+    trained = ReducedModels.build(mesh, mat, bc, plain.modes, DERIVATIVE_MODES, loads)
+    seconds = time.perf_counter() - t0
+    row = {"case": f"live-snapshots-{level}x", "snapshot_loads_n": list(loads),
+           "trained_build_seconds": seconds,
+           "plain": live_rate(plain.stvk, h, level, shown, bc, frames),
+           "snapshots": live_rate(trained.stvk, h, level, shown, bc, frames)}
+    print(row, flush=True)
+    save("nonlinear_snapshots_live", [row])
+    return [row]
+
+
 def main():
+    if "--live-snapshots" in sys.argv:  # the live rate of a snapshot-trained basis at 2x
+        return live_snapshots()
     if "--basis" in sys.argv:           # the live basis's size against its accuracy
         return basis_sweep()
     if "--snapshots" in sys.argv:       # full snapshots in the basis: the snap-through
