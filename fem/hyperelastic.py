@@ -248,9 +248,11 @@ def line_search(residual, u, du, free, r, tries: int = 8, growth: float = 1e3):
 
 def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                     model: str = "stvk", steps: int = 10, rtol: float = 1e-9,
-                    max_newton: int = 25, max_cuts: int = 12) -> NonlinearResult:
+                    max_newton: int = 25, max_cuts: int = 12,
+                    stops=()) -> NonlinearResult:
     """Static equilibrium f_int(u) = s·f_ext up to s = 1 (dead loads) by Newton's method, in
-    ``steps`` equal load increments to start with.
+    ``steps`` equal load increments to start with; the steps also land on each load factor in
+    ``stops`` (0 < s < 1), whose equilibria are then among ``displacements`` at ``loads``.
 
     A step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs, or at the round-off floor of the
     internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do better). A step whose
@@ -258,6 +260,9 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     equilibrium with half the increment (after a quick step the increment grows again); after
     ``max_cuts`` halvings it raises, naming the load factor reached.
     """
+    stops = sorted(float(x) for x in stops)
+    if any(not 0 < x < 1 for x in stops):
+        raise VoxmodalError(f"solve_nonlinear: stops {stops}: need load factors in (0, 1)")
     t0 = time.perf_counter()
     f_ext = np.asarray(bc.forces, float).ravel()
     free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
@@ -268,7 +273,7 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     result = NonlinearResult(np.empty(0))
     loads = []
     while s < 1.0 - 1e-12:
-        target = min(1.0, s + increment)
+        target = min([1.0, s + increment] + [x for x in stops if x > s + 1e-12][:1])
         converged, trial, history, steps_taken = _newton(mesh, material, model, f_ext, free,
                                                          scale, u, target, rtol, max_newton)
         if not converged:

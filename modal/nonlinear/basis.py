@@ -150,8 +150,8 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
 def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
                      loads, model: str = "stvk") -> np.ndarray:
     """(n_dofs, len(loads)) full nonlinear static solutions under ``loads`` × ``bc``'s load,
-    each solve residual-checked (:func:`fem.hyperelastic.solve_nonlinear`): training shapes
-    for :func:`nonlinear_basis`'s ``snapshots``.
+    residual-checked (:func:`fem.hyperelastic.solve_nonlinear`): training shapes for
+    :func:`nonlinear_basis`'s ``snapshots``. One load path per direction reaches them all.
 
     >>> import numpy as np, fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
@@ -164,14 +164,23 @@ def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Bounda
     """
     from fem.hyperelastic import solve_nonlinear
 
-    columns = []
-    for load in loads:
+    if any(x == 0 for x in loads):
+        raise fem.VoxmodalError("snapshot at 0 × the load: the rest shape adds nothing")
+    # one load path per direction, to its largest load, stopping at the others on the way
+    found = {}
+    for sign in (1.0, -1.0):
+        path = sorted(x for x in loads if sign * x > 0)
+        if not path:
+            continue
+        largest = path[-1] if sign > 0 else path[0]
         try:
-            res = solve_nonlinear(mesh, material, replace(bc, forces=load * bc.forces),
-                                  model=model)
+            res = solve_nonlinear(mesh, material, replace(bc, forces=largest * bc.forces),
+                                  model=model, stops=[x / largest for x in path if x != largest])
         except fem.VoxmodalError as exc:
-            raise fem.VoxmodalError(f"snapshot at {load:.4g} × the load: {exc}") from None
-        columns.append(res.displacement.ravel())
+            raise fem.VoxmodalError(f"snapshot at {largest:.4g} × the load: {exc}") from None
+        for x in path:                     # the path's steps land on each stop exactly
+            found[x] = res.displacements[int(np.argmin(abs(res.loads - x / largest)))].ravel()
+    columns = [found[x] for x in loads]
     return np.column_stack(columns) if columns else np.zeros((mesh.n_dofs, 0))
 
 

@@ -1,6 +1,8 @@
 """The geometrically nonlinear bricks: tangent, objectivity, the linear limit, Newton's
 quadratic convergence and a large-deflection cantilever against the elastica."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -101,6 +103,19 @@ def test_large_deflection_cantilever_matches_the_elastica(model):
     for history, steps in zip(res.residuals, res.increments):
         assert history[-1] <= 1e-9
         assert steps[-1] <= 50 * steps[-2] ** 2, steps
+
+
+def test_the_load_path_lands_on_its_stops_at_the_equilibria_there():
+    mesh, mat, tip, load, EI = cantilever(n=2)
+    bc = load(EI / 0.2**2)                     # the elastica's load: far from linear
+    res = solve_nonlinear(mesh, mat, bc, steps=2, stops=[0.3, 0.7])
+    assert {0.3, 0.7} <= set(np.round(res.loads, 15)) and res.loads[-1] == 1.0
+    for stop in (0.3, 0.7):
+        on_path = res.displacements[int(np.argmin(abs(res.loads - stop)))]
+        alone = solve_nonlinear(mesh, mat, replace(bc, forces=stop * bc.forces)).displacement
+        assert np.abs(on_path - alone).max() < 1e-6 * np.abs(alone).max()
+    with pytest.raises(fem.VoxmodalError, match=r"stops \[1.5\]: need load factors in \(0, 1\)"):
+        solve_nonlinear(mesh, mat, bc, stops=[1.5])
 
 
 def test_refusals_name_the_problem(block):
