@@ -130,8 +130,8 @@ def cost_at(level, shown, steps=3, frames=480):
     U = models.stvk.basis
     red = integrate_reduced(models.stvk, U.T @ f, ramp, DT, N_STEPS, alpha=ALPHA)
     live = {}
-    # the live view's stepper, a smaller basis, and a larger one (52 columns, near the 54
-    # of the default basis with --snapshots' six shapes)
+    # the live view's stepper, a smaller basis, and a larger one (52 columns, as many as
+    # the default basis trained with --snapshots' six shapes)
     for dm in (DERIVATIVE_MODES, 4, 7):
         stvk = models.stvk if dm == DERIVATIVE_MODES else ReducedModels.build(
             mesh, mat, models.bc, models.modes, dm).stvk
