@@ -54,6 +54,18 @@ N_MODES, DERIVATIVE_MODES = 20, 6
 SNAPSHOTS = 3           # per direction, for --snapshots
 
 
+def phantom(level, shown=None, direction=1.0):
+    """The phantom's hierarchy (levels ``level`` and ``shown``), the mesh and default material
+    at ``level``, and the origin held with a unit load at the insertion along ``direction``
+    (+1: the default push, −1: pull)."""
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level,) if shown is None
+                            else (level, shown))
+    mesh = h[level]
+    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", level),
+                                   h.region_nodes("insertion", level), direction)
+    return h, mesh, fem.Material(), bc
+
+
 def build(mesh, mat, bc_unit) -> ReducedModels:
     K, M = fem.assemble(mesh, mat)
     t0 = time.perf_counter()
@@ -119,10 +131,8 @@ def dynamic_case(models, force, sign, direction):
 def cost_at(level, shown, steps=3, frames=480):
     """At the playback level: precomputation, the full reference's step against the reduced
     one, and live frames (one 1/240 s reduced step + the shown surface's points) per second."""
-    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level, shown))
-    mesh, mat = h[level], fem.Material()
-    fixed, loaded = h.region_nodes("origin", level), h.region_nodes("insertion", level)
-    models = build(mesh, mat, fem.attachment_conditions(mesh, fixed, loaded, -1.0))
+    h, mesh, mat, bc = phantom(level, shown, -1.0)
+    models = build(mesh, mat, bc)
     f = 0.01 * models.bc.forces.ravel()            # a 10 mN pull, ramped over 50 ms
     ramp = lambda t: min(t / 0.05, 1.0)            # noqa: E731
     full = integrate_nonlinear(mesh, mat, replace(models.bc, forces=f.reshape(-1, 3)), ramp,
@@ -227,10 +237,7 @@ def plot(rows, path):
 def basis_sweep() -> list[dict]:
     """Accuracy of the live view's basis size: reduced StVK with 4 and 6 derivative modes (35
     and 48 columns) against the full reference at 4×, where the linear model fails."""
-    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
-    mesh, mat = h[4], fem.Material()
-    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", 4),
-                                   h.region_nodes("insertion", 4), 1.0)
+    _, mesh, mat, bc = phantom(4)
     K, M = fem.assemble(mesh, mat)
     modes = modal.eigenmodes(K, M, N_MODES, fixed_dofs=bc.fixed_dofs)
     rows = []
@@ -250,10 +257,7 @@ def snapshot_sweep() -> list[dict]:
     reference per force, both directions: where the snap-through defeats the plain basis."""
     from fem.hyperelastic import solve_nonlinear
 
-    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
-    mesh, mat = h[4], fem.Material()
-    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", 4),
-                                   h.region_nodes("insertion", 4), 1.0)
+    _, mesh, mat, bc = phantom(4)
     forces = PUSHES + tuple(-f for f in PULLS)
     plain = build(mesh, mat, bc)
     t0 = time.perf_counter()
@@ -290,10 +294,7 @@ def snapshot_sweep() -> list[dict]:
 def live_snapshots(level=2, shown=1, frames=480) -> list[dict]:
     """The live loop of :func:`cost_at` (a pull to 10 mN and back) on the default basis and on
     it trained with 3 full snapshots of that range (2.5, 5, 7.5 mN), in one run."""
-    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(level, shown))
-    mesh, mat = h[level], fem.Material()
-    bc = fem.attachment_conditions(mesh, h.region_nodes("origin", level),
-                                   h.region_nodes("insertion", level), -1.0)
+    h, mesh, mat, bc = phantom(level, shown, -1.0)
     plain = build(mesh, mat, bc)
     loads = snapshot_loads([0.01], 3)
     t0 = time.perf_counter()
@@ -322,11 +323,9 @@ def main():
                 if not (r.get("case") == "cost-2x" or r.get("level") == 2)]
         save("nonlinear", rows + cost_at(2, 1))
         return rows
-    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4,))
-    mesh, mat = h[4], fem.Material()
-    fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)
+    _, mesh, mat, bc = phantom(4)
     # one basis serves both directions: flipping the load flips its shape, not the span
-    models = build(mesh, mat, fem.attachment_conditions(mesh, fixed, loaded, 1.0))
+    models = build(mesh, mat, bc)
     rows = [precompute_row(models, 4)]
     for sign, direction, forces in ((1.0, "push", PUSHES), (-1.0, "pull", PULLS)):
         rows += static_sweep(models, forces, sign, direction)
