@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgetrf, dgetrs
 
 import fem
 from fem.nonlinear_dynamics import BETA, GAMMA  # average acceleration, as the full reference
@@ -220,8 +221,6 @@ class ReducedStepper:
         # LAPACK's getrf/getrs without scipy's wrappers (whose checks cost a fifth of a live
         # step): a singular or non-finite iteration matrix shows in the residual norm, which
         # ends the iteration
-        from scipy.linalg.lapack import dgetrf
-
         lu, piv, _ = dgetrf(self.model.tangent(q) + self.c * np.eye(self.model.size))
         self._lu = lu, piv
         self.factorizations += 1
@@ -229,8 +228,6 @@ class ReducedStepper:
     def advance(self, amplitudes, dt: float | None = None) -> None:
         """One step of ``dt`` (the stepper's; another length refactors) to the load
         ``amplitudes[0]``·load; raises when even a fresh tangent does not converge."""
-        from scipy.linalg.lapack import dgetrs
-
         if dt is not None and dt != self.dt:
             self.dt, self._lu = dt, None
             self.c = (1.0 + self.alpha * GAMMA * dt) / (BETA * dt**2)

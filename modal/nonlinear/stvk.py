@@ -114,7 +114,7 @@ class ReducedStVK:
         t0 = time.perf_counter()
         U = np.asarray(basis, float)
         r = U.shape[1]
-        iu, ju = np.triu_indices(r)
+        iu, ju, _ = polynomial.pair_index(r)     # the pair order the tables assume
         half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
         G, w = gauss_gradients(mesh)
         lam, mu = material.lame(mesh.n_elements)
