@@ -5,7 +5,10 @@ memory, each case in its own process (so each peak is its own).
 
 Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<fine>x.json``;
 ``--static`` adds (or reruns) just the static solves to rtol 1e-10 — CHOLMOD, CG + GAMG and
-CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level).
+CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level), with the
+nodal block-Jacobi and the point-diagonal smoother; ``--eigen block16,gmg8s`` reruns just
+those 50-mode cases at the fine level and merges them in (``gmg<coarsest>[s][j]``: ``s`` the
+cycle in float32, ``j`` the point-diagonal smoother).
 """
 
 from __future__ import annotations
@@ -56,11 +59,13 @@ def one_case(size: int, k: int, method: str) -> dict:
     else:
         if method.startswith("block"):
             solver = BlockLanczos(block=int(method[5:] or 16))
-        elif method.startswith("gmg"):       # gmg<coarsest>[s]: s = the cycle in float32
-            coarsest = int(method[3:].rstrip("s"))
+        elif method.startswith("gmg"):   # gmg<coarsest>[s][j]: s float32 cycle, j diagonal D
+            coarsest = int(method[3:].rstrip("sj"))
             solver = GmgLobpcg(fem.Multigrid.of(h, fem.Material(), held,
                                                 sizes=[s for s in h.sizes if s <= coarsest],
-                                                single=method.endswith("s")))
+                                                single="s" in method[3:],
+                                                smoother="jacobi" if method.endswith("j")
+                                                else "block-jacobi"))
         else:
             solver = method
         basis = modal.eigenmodes(K, M, k, fixed_dofs=fixed, method=solver)
@@ -88,10 +93,11 @@ def static_case(h, held, K, fixed, size, how) -> tuple[float, dict]:
     free = np.setdiff1d(np.arange(K.shape[0]), fixed)
     b = bc.forces.ravel()[free]
     t0 = time.perf_counter()
-    if how == "gmg":
+    if how.startswith("gmg"):     # gmg: nodal block-Jacobi smoothing; gmg-jacobi: diagonal
         coarsest = max(s for s in h.sizes if s <= 8 * size)
         mg = fem.Multigrid.of(h, fem.Material(), held,
-                              sizes=[s for s in h.sizes if size <= s <= coarsest])
+                              sizes=[s for s in h.sizes if size <= s <= coarsest],
+                              smoother="jacobi" if how == "gmg-jacobi" else "block-jacobi")
         ksp = pcmg_solver(mg)
         Kff = None
     else:
@@ -149,7 +155,17 @@ def main():
     fine = int(sys.argv[sys.argv.index("--fine") + 1]) if "--fine" in sys.argv else 2
     if "--static" in sys.argv:     # the static solves alone, kept beside the other rows
         rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
-        rows["static"] = [child(fine, 0, f"static-{m}") for m in ("cholmod", "gamg", "gmg")]
+        rows["static"] = [child(fine, 0, f"static-{m}")
+                          for m in ("cholmod", "gamg", "gmg-jacobi", "gmg")]
+        save(f"gmg_{fine}x", rows)
+        return rows
+    if "--eigen" in sys.argv:      # just these eigen cases at the fine level, rerun and merged
+        methods = sys.argv[sys.argv.index("--eigen") + 1].split(",")
+        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        new = [child(fine, 50, m) for m in methods]
+        rows["eigen"] = [r for r in rows["eigen"] if (r["size"], r["method"]) not in
+                         {(fine, m) for m in methods}] + new
+        _lambda_diffs(rows["eigen"])
         save(f"gmg_{fine}x", rows)
         return rows
     rows = {"operator": operator_rows(fine), "eigen": []}
@@ -159,13 +175,19 @@ def main():
         cases += [(fine, 50, "gmg4"), (fine, 50, "gmg8")]
     for size, k, method in cases:
         rows["eigen"].append(child(size, k, method))
-    for size in {r["size"] for r in rows["eigen"]}:
-        same = [r for r in rows["eigen"] if r["size"] == size and "lambda" in r]
-        ref = np.array(same[0]["lambda"])
-        for r in same:
-            r["max_rel_lambda_diff"] = float(np.abs(np.array(r["lambda"]) / ref - 1).max())
+    _lambda_diffs(rows["eigen"])
     save(f"gmg_{fine}x", rows)
     return rows
+
+
+def _lambda_diffs(rows: list[dict]) -> None:
+    """Each row's largest relative eigenvalue difference from block Lanczos's (the factor
+    path) at its size."""
+    for size in {r["size"] for r in rows}:
+        same = [r for r in rows if r["size"] == size and "lambda" in r]
+        ref = np.array(min(same, key=lambda r: r["method"] not in ("block", "block16"))["lambda"])
+        for r in same:
+            r["max_rel_lambda_diff"] = float(np.abs(np.array(r["lambda"]) / ref - 1).max())
 
 
 if __name__ == "__main__":

@@ -7,9 +7,11 @@ it), and restriction is its transpose. Coarse operators are either *rediscretize
 level's own K, assembled: it is 8× smaller per level) or *Galerkin* (Pᵀ A P from the next finer
 level's; the default — see :meth:`Multigrid.of`). The finest operator may be matrix-free
 (:class:`fem.operator.ElasticOperator`), so the fine K need never be stored. Each level
-smooths with Chebyshev–Jacobi (the eigenvalue bound of
-D⁻¹A from a few power iterations, the interval [0.1, 1.1] × that bound, as PETSc's default);
-the coarsest level is solved with a sparse Cholesky factor.
+smooths with Chebyshev–Jacobi, D being each node's 3×3 diagonal block of the level's operator
+by default (nodal block Jacobi: the three displacements of a node are coupled, strongly so in
+a thin sheet) or its diagonal; the eigenvalue bound of D⁻¹A from a few power iterations, the
+interval [0.1, 1.1] × that bound, as PETSc's default; the coarsest level is solved with a
+sparse Cholesky factor.
 
 >>> import numpy as np, fem
 >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
@@ -26,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -39,6 +42,8 @@ from .sparse import submatrix
 #: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound)
 CHEBYSHEV_DEGREE = 4
 CHEBYSHEV_INTERVAL = (0.1, 1.1)
+#: what the Chebyshev smoother's D may be (the first is the default)
+SMOOTHERS = ("block-jacobi", "jacobi")
 
 
 def free_dofs(n_nodes: int, fixed_nodes) -> np.ndarray:
@@ -48,16 +53,54 @@ def free_dofs(n_nodes: int, fixed_nodes) -> np.ndarray:
     return np.flatnonzero(np.repeat(~held, 3))
 
 
-def spectral_bound(A, d_inv: np.ndarray, iterations: int = 12, seed: int = 0) -> float:
-    """An estimate of the largest eigenvalue of D⁻¹A (power iteration, 10% margin left to the
-    caller's interval)."""
-    x = np.random.default_rng(seed).standard_normal(len(d_inv))
+def spectral_bound(A, jacobi, n: int, iterations: int = 12, seed: int = 0) -> float:
+    """An estimate of the largest eigenvalue of D⁻¹A, ``jacobi`` applying D⁻¹ (power
+    iteration, 10% margin left to the caller's interval)."""
+    x = np.random.default_rng(seed).standard_normal(n)
     lam = 1.0
     for _ in range(iterations):
-        y = d_inv * (A @ x)
+        y = jacobi(A @ x)
         lam = float(np.linalg.norm(y) / np.linalg.norm(x))
         x = y / np.linalg.norm(y)
     return lam
+
+
+def _blocks_kernel(inv, R, out):  # pragma: no cover - compiled
+    for b in numba.prange(inv.shape[0]):
+        for a in range(3):
+            for j in range(R.shape[1]):
+                out[3 * b + a, j] = (inv[b, a, 0] * R[3 * b, j] + inv[b, a, 1] * R[3 * b + 1, j]
+                                     + inv[b, a, 2] * R[3 * b + 2, j])
+    return out
+
+
+# one vector: serially — a parallel region entered from inside a PETSc callback (the PCMG
+# smoother's python PC) cost ~6 ms a call against PETSc's threads (2x static: 7.7 s vs 3.9 s)
+_apply_blocks_serial = numba.njit(cache=True)(_blocks_kernel)
+_apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
+
+
+def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The block-diagonal product: ``inv`` (n/3, 3, 3) on R (n,) or (n, m)."""
+    block = np.ascontiguousarray(R.reshape(len(R), -1))
+    kernel = _apply_blocks_serial if block.shape[1] == 1 else _apply_blocks_parallel
+    return kernel(inv, block, np.empty_like(block)).reshape(R.shape)
+
+
+def jacobi_blocks(A, smoother: str) -> np.ndarray:
+    """D⁻¹ as one 3×3 block per node: the inverse node blocks of A ("block-jacobi") or its
+    inverse diagonal in that shape ("jacobi")."""
+    if smoother == "jacobi":
+        d = A.diagonal().reshape(-1, 3)
+        return np.einsum("bi,ij->bij", 1.0 / d, np.eye(3))
+    if sp.issparse(A):
+        C = sp.coo_matrix(A)
+        same = C.row // 3 == C.col // 3
+        blocks = np.zeros((A.shape[0] // 3, 3, 3))
+        np.add.at(blocks, (C.row[same] // 3, C.row[same] % 3, C.col[same] % 3), C.data[same])
+    else:
+        blocks = A.node_blocks()
+    return np.linalg.inv(blocks)
 
 
 @dataclass(eq=False)
@@ -67,7 +110,7 @@ class Level:
 
     size: int
     A: object                       # sparse matrix or matrix-free operator (supports @)
-    d_inv: np.ndarray
+    jacobi: np.ndarray              # D⁻¹: (n/3, 3, 3), one block per node
     bound: float
     P: sp.csr_matrix | None = None  # (n_free here, n_free coarser)
 
@@ -75,7 +118,7 @@ class Level:
         """This level in float32: operator, D⁻¹ and prolongation."""
         f32 = np.float32
         A = self.A.astype(f32) if sp.issparse(self.A) else self.A.single()
-        return Level(self.size, A, self.d_inv.astype(f32), self.bound,
+        return Level(self.size, A, self.jacobi.astype(f32), self.bound,
                      None if self.P is None else self.P.astype(f32))
 
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
@@ -83,18 +126,17 @@ class Level:
         lo, hi = CHEBYSHEV_INTERVAL[0] * self.bound, CHEBYSHEV_INTERVAL[1] * self.bound
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
-        d = self.d_inv[:, None] if b.ndim == 2 else self.d_inv
         r = b.copy() if x is None else b - self.A @ x
         x = np.zeros_like(b) if x is None else x.copy()
         rho = 1.0 / sigma
-        step = d * r / theta
+        step = apply_blocks(self.jacobi, r) / theta
         for i in range(CHEBYSHEV_DEGREE):
             x += step
             if i + 1 == CHEBYSHEV_DEGREE:
                 break
             r -= self.A @ step
             rho_next = 1.0 / (2.0 * sigma - rho)
-            step = rho_next * rho * step + 2.0 * rho_next / delta * d * r
+            step = rho_next * rho * step + 2.0 * rho_next / delta * apply_blocks(self.jacobi, r)
             rho = rho_next
         return x
 
@@ -108,10 +150,10 @@ class Multigrid:
     """
 
     def __init__(self, levels: list[Level], coarse_solve, free: list[np.ndarray],
-                 shift: float = 0.0, single: bool = False):
+                 shift: float = 0.0, single: bool = False, smoother: str = SMOOTHERS[0]):
         self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, \
             shift
-        self.single = single
+        self.single, self.smoother = single, smoother
         # the cycle's own copies: float32 ones halve its memory traffic and double the SIMD
         # lanes; a preconditioner needs no more digits (the products K·X stay in double)
         self._cycle_levels = [lv.single() for lv in levels] if single else levels
@@ -120,7 +162,8 @@ class Multigrid:
     @classmethod
     def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
            fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
-           matrix_free: bool = True, shift: float = 0.0, single: bool = False) -> Multigrid:
+           matrix_free: bool = True, shift: float = 0.0, single: bool = False,
+           smoother: str = "block-jacobi") -> Multigrid:
         """The cycle over levels ``sizes`` (default every level of ``h``, fine to coarse).
 
         Parameters
@@ -137,11 +180,16 @@ class Multigrid:
         shift : σ, for K − σ M (lumped M)
         single : run the cycle in float32 (the coarsest solve stays double); :attr:`operator`
             stays double
+        smoother : the Chebyshev smoother's D: "block-jacobi" (each node's 3×3 block, the
+            default: on the phantom 2.8× fewer stationary cycles than the point diagonal) or
+            "jacobi" (the diagonal)
         """
         from .petsc import cholesky_solver, solve_with
 
         if coarse not in ("rediscretized", "galerkin"):
             raise VoxmodalError(f"coarse = {coarse!r}: allowed 'rediscretized', 'galerkin'")
+        if smoother not in SMOOTHERS:
+            raise VoxmodalError(f"smoother = {smoother!r}: allowed {', '.join(SMOOTHERS)}")
         sizes = sorted(h.sizes if sizes is None else sizes)
         mat = (lambda s: material[s]) if isinstance(material, Mapping) else (lambda s: material)
         free, transfers = cls._transfers(h, sizes, fixed_nodes)
@@ -163,11 +211,12 @@ class Multigrid:
                 A = _assembled(mesh, mat(s), free[i], shift)
             if sp.issparse(A):
                 A_prev = A
-            d_inv = 1.0 / A.diagonal()
+            inv = jacobi_blocks(A, smoother)
             P = transfers[i] if i < len(transfers) else None
-            levels.append(Level(s, A, d_inv, spectral_bound(A, d_inv), P))
+            bound = spectral_bound(A, lambda r, inv=inv: apply_blocks(inv, r), A.shape[0])
+            levels.append(Level(s, A, inv, bound, P))
         ksp, _ = cholesky_solver(levels[-1].A, prefix="mg_coarse_")
-        return cls(levels, lambda r: solve_with(ksp, r), free, shift, single)
+        return cls(levels, lambda r: solve_with(ksp, r), free, shift, single, smoother)
 
     @staticmethod
     def _transfers(h: Hierarchy, sizes, fixed_nodes):
@@ -269,6 +318,11 @@ class _Shifted:
 
     def diagonal(self):
         return self.op.diagonal() - self.shift_diag
+
+    def node_blocks(self):
+        blocks = self.op.node_blocks()
+        blocks[:, range(3), range(3)] -= self.shift_diag.reshape(-1, 3)
+        return blocks
 
 
 def _assembled(mesh, material, free: np.ndarray, shift: float) -> sp.csr_matrix:

@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 from .assemble import level_matrices
+from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -72,6 +73,23 @@ def _diagonal(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
             if dofs[e, i] >= 0:
                 d[dofs[e, i]] += lam[e] * A[i, i] + mu[e] * B[i, i]
     return d
+
+
+@numba.njit(cache=True)
+def _node_blocks(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
+    # each brick adds its 3×3 node-diagonal blocks to the node's block; the three DOFs of a
+    # free node are numbered 3k, 3k+1, 3k+2 (checked by the caller)
+    out = np.zeros((n_dofs // 3, 3, 3))
+    for e in range(dofs.shape[0]):
+        for a in range(8):
+            d = dofs[e, 3 * a]
+            if d < 0:
+                continue
+            for i in range(3):
+                for j in range(3):
+                    r, c = 3 * a + i, 3 * a + j
+                    out[d // 3, i, j] += lam[e] * A[r, c] + mu[e] * B[r, c]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,6 +165,18 @@ class ElasticOperator:
     def diagonal(self) -> np.ndarray:
         """diag(K), for Jacobi smoothing."""
         return _diagonal(self.dofs, self.lam, self.mu, self.A, self.B, self.n_dofs)
+
+    def node_blocks(self) -> np.ndarray:
+        """The 3×3 diagonal blocks of K, one per node, ``(n_dofs // 3, 3, 3)``: for nodal
+        block-Jacobi smoothing. Needs each free node's three DOFs numbered together."""
+        first = self.dofs[:, 0::3]
+        held = first < 0
+        grouped = (np.all(self.dofs[:, 1::3] == np.where(held, -1, first + 1))
+                   and np.all(self.dofs[:, 2::3] == np.where(held, -1, first + 2))
+                   and np.all(first[~held] % 3 == 0))
+        if not grouped or self.n_dofs % 3:
+            raise VoxmodalError("node blocks need whole free nodes numbered 3k, 3k+1, 3k+2")
+        return _node_blocks(self.dofs, self.lam, self.mu, self.A, self.B, self.n_dofs)
 
     @property
     def nbytes(self) -> int:

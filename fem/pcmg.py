@@ -3,10 +3,13 @@ python-context Mat: ``mult`` and ``getDiagonal``), and ``PCMG`` over the same le
 transfers and coarse operators as :class:`fem.multigrid.Multigrid` — so any PETSc Krylov
 method, and any ``-gmg_*`` option, works with it (e.g. ``-gmg_mg_levels_ksp_max_it 2``).
 
-Defaults as our own cycle: Chebyshev–Jacobi smoothing of degree 4 on the interval
-[0.1, 1.1] × PETSc's estimate of D⁻¹A's largest eigenvalue, the coarsest level factored
-(CHOLMOD when PETSc has it). ``setFromOptions()`` is called last. Serial for now: the shell
-applies all bricks of the level.
+Defaults as our own cycle: Chebyshev smoothing of degree 4 on the interval [0.1, 1.1] ×
+PETSc's estimate of D⁻¹A's largest eigenvalue, D the nodal 3×3 blocks (``pbjacobi`` on the
+assembled levels; on a matrix-free finest level a python PC applying the cycle's own blocks,
+as PETSc's pbjacobi needs an assembled matrix — its options prefix names that level:
+``-gmg_mg_levels_<L>_pc_type``) or, for a cycle built with ``smoother="jacobi"``, the
+diagonal; the coarsest level factored (CHOLMOD when PETSc has it). ``setFromOptions()`` is
+called last. Serial for now: the shell applies all bricks of the level.
 
 >>> import numpy as np, fem
 >>> from fem.multigrid import Multigrid
@@ -28,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
+from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid, apply_blocks
 from .petsc import option_defaults, petsc_modules, to_petsc
 
 
@@ -50,6 +53,16 @@ class ShellContext:
         if self._diagonal is None:
             self._diagonal = np.asarray(self.op.diagonal(), float)
         d.array[:] = self._diagonal
+
+
+class BlockJacobiContext:
+    """The python context of a ``PCPYTHON``: y = D⁻¹ x with one inverse 3×3 block per node."""
+
+    def __init__(self, inverse_blocks: np.ndarray):
+        self.inverse_blocks = inverse_blocks
+
+    def apply(self, pc, x, y) -> None:
+        y.array[:] = apply_blocks(self.inverse_blocks, x.array_r)
 
 
 def as_petsc_shell(op):
@@ -83,7 +96,7 @@ DEFAULTS = {"mg_levels_ksp_type": "chebyshev",
             "mg_levels_ksp_chebyshev_esteig": f"0,{CHEBYSHEV_INTERVAL[0]},0,"
                                               f"{CHEBYSHEV_INTERVAL[1]}",
             "mg_levels_ksp_max_it": str(CHEBYSHEV_DEGREE),
-            "mg_levels_pc_type": "jacobi",
+            "mg_levels_pc_type": "pbjacobi",
             "mg_coarse_ksp_type": "preonly",
             "mg_coarse_pc_type": "cholesky",
             "mg_coarse_pc_factor_mat_solver_type": "cholmod"}
@@ -114,7 +127,16 @@ def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_ty
             transfers.append(to_petsc(lv.P, symmetric=False))
             pc.setMGInterpolation(i, transfers[-1])
         (pc.getMGSmoother(i) if i > 0 else pc.getMGCoarseSolve()).setOperators(mats[i])
-    with option_defaults(DEFAULTS, prefix):
+    defaults = dict(DEFAULTS)
+    if mg.smoother == "jacobi":
+        defaults["mg_levels_pc_type"] = "jacobi"
+    elif len(levels) > 1 and not sp.issparse(levels[-1].A):   # pbjacobi needs it assembled
+        fine = len(levels) - 1
+        defaults[f"mg_levels_{fine}_pc_type"] = "python"
+        fine_pc = pc.getMGSmoother(fine).getPC()
+        fine_pc.setType(PETSc.PC.Type.PYTHON)
+        fine_pc.setPythonContext(BlockJacobiContext(levels[-1].jacobi))
+    with option_defaults(defaults, prefix):
         ksp.setFromOptions()
         ksp.setUp()
     for obj in mats + transfers:     # the solver holds its own references

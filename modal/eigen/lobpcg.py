@@ -33,6 +33,21 @@ def guard_columns(k: int) -> int:
     return max(4, k // 5)
 
 
+class _Mass:
+    """M·X: a lumped (diagonal) mass as a row scaling — no sparse product, no index reads —
+    any other as the sparse matrix."""
+
+    def __init__(self, M: sp.csr_matrix):
+        n = M.shape[0]
+        diagonal = M.nnz == n and np.array_equal(M.indices, np.arange(n)) \
+            and np.array_equal(M.indptr, np.arange(n + 1))
+        self.d = M.data[:, None].copy() if diagonal else None
+        self.M = M
+
+    def __matmul__(self, X: np.ndarray) -> np.ndarray:
+        return self.M @ X if self.d is None else self.d * X
+
+
 def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
     """U made M-orthonormal (and KU transformed alike); dependent columns dropped."""
     G = U.T @ (M @ U)
@@ -47,14 +62,40 @@ def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
 
 
 def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray], KU=None, K_bases=None):
-    """U (and KU) with the components along the M-orthonormal ``bases`` removed, twice."""
+    """U (and KU) with the components along the M-orthonormal ``bases`` removed, twice
+    (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
     for _ in range(2):
-        for j, Bj in enumerate(bases):
-            c = Bj.T @ (M @ U)
-            U = U - Bj @ c
-            if KU is not None:
-                KU = KU - K_bases[j] @ c
+        MU = M @ U
+        coefficients = [Bj.T @ MU for Bj in bases]
+        U = U - sum(Bj @ c for Bj, c in zip(bases, coefficients))
+        if KU is not None:
+            KU = KU - sum(KB @ c for KB, c in zip(K_bases, coefficients))
     return U, KU
+
+
+def _projected(bases: list[np.ndarray], K_bases: list[np.ndarray]) -> np.ndarray:
+    """Sᵀ K S for S = [bases], block by block (upper blocks only: it is symmetric), without
+    forming S or K S."""
+    sizes = np.cumsum([0] + [B.shape[1] for B in bases])
+    H = np.empty((sizes[-1], sizes[-1]))
+    for i, Bi in enumerate(bases):
+        for j in range(i, len(bases)):
+            block = Bi.T @ K_bases[j]
+            if i == j:
+                block = 0.5 * (block + block.T)
+            H[sizes[i]:sizes[i + 1], sizes[j]:sizes[j + 1]] = block
+            H[sizes[j]:sizes[j + 1], sizes[i]:sizes[i + 1]] = block.T
+    return H
+
+
+def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
+    """[parts] @ Z without stacking the parts."""
+    out, row = None, 0
+    for part in parts:
+        term = part @ Z[row:row + part.shape[1]]
+        out = term if out is None else out + term
+        row += part.shape[1]
+    return out
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
@@ -85,14 +126,15 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     ``K`` then serves the norms of the convergence test only.
     ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
     """
-    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
+    K, M_sparse = sp.csr_matrix(K), sp.csr_matrix(M)
+    M = _Mass(M_sparse)
     Kx = K if operator is None else operator
     n = K.shape[0]
     m = min(k + (extra if extra is not None else guard_columns(k)), n // 3)
     if m < k:
         raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
     k_norm = sparse_norm(K, 1)
-    rigid_level = RIGID_TOL * k_norm / sparse_norm(M, 1)
+    rigid_level = RIGID_TOL * k_norm / sparse_norm(M_sparse, 1)
     rng = np.random.default_rng(seed)
     X = rng.standard_normal((n, m))
     if X0 is not None:
@@ -137,12 +179,10 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             Pa, KPa = _svqb(M, Pa, KPa)
             bases.append(Pa)
             K_bases.append(KPa)
-        S = np.hstack(bases)
-        H = S.T @ np.hstack(K_bases)
-        _, Z = la.eigh(0.5 * (H + H.T))
+        _, Z = la.eigh(_projected(bases, K_bases))
         Z = Z[:, :m]
-        P = S[:, m:] @ Z[m:]                        # the new search directions: W and P parts
-        KP = np.hstack(K_bases[1:]) @ Z[m:]
-        X, KX = _rayleigh_ritz(Kx, M, S @ Z)
+        P = _combine(bases[1:], Z[m:])              # the new search directions: W and P parts
+        KP = _combine(K_bases[1:], Z[m:])
+        X, KX = _rayleigh_ritz(Kx, M, X @ Z[:m] + P)
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {res[:k].max():.2e})")

@@ -68,6 +68,22 @@ def test_galerkin_converges_on_the_phantom_and_matches_a_direct_solve(phantom_hi
     assert iterations < 60
 
 
+def test_nodal_block_jacobi_smooths_the_thin_sheet_better_than_the_diagonal(phantom_hierarchy):
+    """The default smoother (each node's 3×3 block) against the point diagonal, same cycle
+    otherwise: a smaller convergence factor per V-cycle and fewer CG iterations."""
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (4, 8)}
+    b = np.random.default_rng(2).standard_normal(h[4].n_dofs - 3 * len(held[4]))
+    result = {}
+    for smoother in ("jacobi", "block-jacobi"):
+        mg = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], smoother=smoother)
+        _, history = mg.solve(b, rtol=1e-5)
+        result[smoother] = factor_of(history), mg.cg(b, rtol=1e-8)[1]
+    assert Multigrid.of(h, fem.Material(), held, sizes=[4, 8]).smoother == "block-jacobi"
+    assert result["block-jacobi"][0] < result["jacobi"][0] - 0.02, result
+    assert result["block-jacobi"][1] < result["jacobi"][1], result
+
+
 def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
     h = phantom_hierarchy
     none = {s: np.array([], np.int64) for s in (8, 16)}
@@ -77,8 +93,17 @@ def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
     b = np.random.default_rng(3).standard_normal(mg.n)
     x, _ = mg.cg(b, rtol=1e-8)
     assert np.linalg.norm((K - shift * M) @ x - b) <= 2e-8 * np.linalg.norm(b)
+    # the shifted node blocks (matrix-free) are those of the assembled K − σM
+    from fem.multigrid import jacobi_blocks
+    from fem.sparse import submatrix
+
+    A = submatrix(K - shift * M, mg.free[0])
+    ref = jacobi_blocks(A, "block-jacobi")
+    np.testing.assert_allclose(mg.levels[0].jacobi, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     with pytest.raises(fem.VoxmodalError, match="coarse = 'algebraic': allowed"):
         Multigrid.of(h, fem.Material(), none, sizes=[8, 16], coarse="algebraic")
+    with pytest.raises(fem.VoxmodalError, match="smoother = 'sor': allowed block-jacobi"):
+        Multigrid.of(h, fem.Material(), none, sizes=[8, 16], smoother="sor")
 
 
 def test_a_single_precision_cycle_is_the_double_one_to_float32_resolution(phantom_hierarchy):

@@ -59,3 +59,29 @@ def test_the_free_operator_is_the_held_submatrix(phantom_hierarchy, columns):
     np.testing.assert_allclose(op.diagonal(), Kff.diagonal(), rtol=1e-14)
     # the operator stores the DOF map and two numbers per brick, not ~81 entries per DOF
     assert op.nbytes < 0.1 * (K.data.nbytes + K.indices.nbytes)
+
+
+def test_node_blocks_are_the_assembled_3x3_diagonal_blocks_of_the_free_stiffness(
+        phantom_hierarchy):
+    from fem.multigrid import free_dofs, jacobi_blocks
+    from fem.sparse import submatrix
+
+    mesh = phantom_hierarchy[8]
+    E = np.random.default_rng(4).uniform(5e4, 2e5, mesh.n_elements)
+    mat = fem.Material(E=E, nu=0.45)
+    free = free_dofs(mesh.n_nodes, phantom_hierarchy.region_nodes("origin", 8))
+    Kff = submatrix(fem.assemble(mesh, mat)[0], free).toarray()
+    blocks = ElasticOperator.of(mesh, mat, free=free).node_blocks()
+    ref = np.array([Kff[3 * b:3 * b + 3, 3 * b:3 * b + 3] for b in range(len(free) // 3)])
+    np.testing.assert_allclose(blocks, ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+    # the sparse path of the smoother's blocks gives the same inverse
+    inv = jacobi_blocks(sp_csr(Kff), "block-jacobi")
+    np.testing.assert_allclose(inv, np.linalg.inv(ref), rtol=1e-10)
+    with pytest.raises(fem.VoxmodalError, match="whole free nodes"):
+        ElasticOperator.of(mesh, mat, free=free[1:]).node_blocks()   # a node split
+
+
+def sp_csr(A):
+    import scipy.sparse as sp
+
+    return sp.csr_matrix(A)

@@ -69,3 +69,8 @@ def test_pcmg_on_the_phantom_equals_a_direct_solve_and_reads_its_options(phantom
     # the same cycle as voxmodal's own (fem.Multigrid.cg): the same iteration count, ±10%
     _, own = mg.cg(b, rtol=1e-10)
     assert abs(its - own) <= 0.1 * own, (its, own)
+    # and with the point-diagonal smoother, PETSc's jacobi against the cycle's own
+    diagonal = Multigrid.of(h, fem.Material(), held, sizes=[4, 8, 16], smoother="jacobi")
+    its_d, _ = cg_iterations(diagonal)
+    _, own_d = diagonal.cg(b, rtol=1e-10)
+    assert abs(its_d - own_d) <= 0.1 * own_d and its_d > its, (its_d, own_d, its)
