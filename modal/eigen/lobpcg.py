@@ -24,7 +24,8 @@ from fem import VoxmodalError
 from .checks import RIGID_TOL, roundoff_level
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
-STALL = 8     # iterations without halving its residual after which a column at round-off stops
+STALL = 4     # iterations without halving its residual after which a column at round-off stops
+#               (8 before: at 2x the same residuals, 48 → 44 iterations, 47 → 44 s)
 RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
 
 
@@ -62,14 +63,16 @@ def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
 
 
 def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray], KU=None, K_bases=None):
-    """U (and KU) with the components along the M-orthonormal ``bases`` removed, twice
-    (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
+    """U (and KU), in place, with the components along the M-orthonormal ``bases`` removed,
+    twice (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
     for _ in range(2):
         MU = M @ U
         coefficients = [Bj.T @ MU for Bj in bases]
-        U = U - sum(Bj @ c for Bj, c in zip(bases, coefficients))
-        if KU is not None:
-            KU = KU - sum(KB @ c for KB, c in zip(K_bases, coefficients))
+        del MU
+        for j, c in enumerate(coefficients):
+            U -= bases[j] @ c
+            if KU is not None:
+                KU -= K_bases[j] @ c
     return U, KU
 
 
@@ -93,9 +96,30 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     out, row = None, 0
     for part in parts:
         term = part @ Z[row:row + part.shape[1]]
-        out = term if out is None else out + term
+        if out is None:
+            out = term
+        else:
+            out += term
         row += part.shape[1]
     return out
+
+
+def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
+    """(λ, R, relative residuals, scale) of the M-orthonormal block X: R = KX − MXΛ, formed
+    in the one new block (memory: LOBPCG's blocks are its peak)."""
+    lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
+    R = M @ X
+    rigid = np.abs(lam) <= rigid_level
+    scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0),
+                     np.abs(lam) * np.linalg.norm(R, axis=0))
+    R *= lam
+    np.subtract(KX, R, out=R)
+    return lam, R, np.linalg.norm(R, axis=0) / scale, scale
+
+
+def _columns(A: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """A's active columns: A itself when all are (no copy)."""
+    return A if active.all() else A[:, active]
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
@@ -145,13 +169,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
     for it in range(1, max_it + 1):
-        MX = M @ X
-        lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
-        R = KX - MX * lam
-        rigid = np.abs(lam) <= rigid_level
-        scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0),
-                         np.abs(lam) * np.linalg.norm(MX, axis=0))
-        res = np.linalg.norm(R, axis=0) / scale
+        lam, R, res, scale = _residuals(M, X, KX, k_norm, rigid_level)
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
         floor = roundoff_level(K, X, factor=1.0) / scale
@@ -170,19 +188,25 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         lowest, restart = _restart_guard(lowest, float(res[:k].max()))
         if restart:
             P = KP = None
-        W, _ = _orthogonalize(M, precondition(R[:, active]), [X])
-        W, _ = _svqb(M, W)
-        KW = Kx @ W
-        bases, K_bases = [X, W], [KX, KW]
-        if P is not None:
-            Pa, KPa = _orthogonalize(M, P[:, active], [X, W], KP[:, active], [KX, KW])
+        W = precondition(_columns(R, active))
+        del R
+        W, _ = _svqb(M, _orthogonalize(M, W, [X])[0])
+        bases, K_bases = [X, W], [KX, Kx @ W]
+        if P is not None:   # P is replaced below: orthogonalized in place
+            Pa, KPa = _orthogonalize(M, _columns(P, active), [X, W], _columns(KP, active),
+                                     K_bases[:2])
             Pa, KPa = _svqb(M, Pa, KPa)
             bases.append(Pa)
             K_bases.append(KPa)
+            del Pa, KPa
         _, Z = la.eigh(_projected(bases, K_bases))
         Z = Z[:, :m]
         P = _combine(bases[1:], Z[m:])              # the new search directions: W and P parts
         KP = _combine(K_bases[1:], Z[m:])
-        X, KX = _rayleigh_ritz(Kx, M, X @ Z[:m] + P)
+        X_new = X @ Z[:m]
+        X_new += P
+        del bases, K_bases, W, X, KX   # the old blocks go before the fresh K·X is formed
+        X, KX = _rayleigh_ritz(Kx, M, X_new)
+        del X_new
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {res[:k].max():.2e})")
