@@ -254,11 +254,13 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     ``steps`` equal load increments to start with; the steps also land on each load factor in
     ``stops`` (0 < s < 1), whose equilibria are then among ``displacements`` at ``loads``.
 
-    A step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs, or at the round-off floor of the
-    internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do better). A step whose
-    Newton iteration does not get there in ``max_newton`` iterations is retried from the last
-    equilibrium with half the increment (after a quick step the increment grows again); after
-    ``max_cuts`` halvings it raises, naming the load factor reached.
+    A step ends when ‖r‖ ≤ ``rtol`` ‖f_ext‖ on the free DOFs — a step onto a stop at ``rtol``
+    times its own load, s‖f_ext‖ (its equilibrium is a result, e.g. a snapshot) — or at the
+    round-off floor of the internal force (64 ε ‖Σ|fₑ|‖: a tiny load on a stiff body cannot do
+    better). A step whose Newton iteration does not get there in ``max_newton`` iterations is
+    retried from the last equilibrium with half the increment (after a quick step the
+    increment grows again); after ``max_cuts`` halvings it raises, naming the load factor
+    reached.
     """
     stops = sorted(float(x) for x in stops)
     if any(not 0 < x < 1 for x in stops):
@@ -274,8 +276,10 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     loads = []
     while s < 1.0 - 1e-12:
         target = min([1.0, s + increment] + [x for x in stops if x > s + 1e-12][:1])
+        step_rtol = rtol * target if target in stops else rtol
         converged, trial, history, steps_taken = _newton(mesh, material, model, f_ext, free,
-                                                         scale, u, target, rtol, max_newton)
+                                                         scale, u, target, step_rtol,
+                                                         max_newton)
         if not converged:
             cuts += 1
             if cuts > max_cuts:

@@ -114,6 +114,8 @@ def test_the_load_path_lands_on_its_stops_at_the_equilibria_there():
         on_path = res.displacements[int(np.argmin(abs(res.loads - stop)))]
         alone = solve_nonlinear(mesh, mat, replace(bc, forces=stop * bc.forces)).displacement
         assert np.abs(on_path - alone).max() < 1e-6 * np.abs(alone).max()
+        # held to rtol of its own load (the residuals are relative to the full load)
+        assert res.residuals[int(np.argmin(abs(res.loads - stop)))][-1] <= 1e-9 * stop
     with pytest.raises(fem.VoxmodalError, match=r"stops \[1.5\]: need load factors in \(0, 1\)"):
         solve_nonlinear(mesh, mat, bc, stops=[1.5])
 
