@@ -122,21 +122,34 @@ class Level:
                      None if self.P is None else self.P.astype(f32))
 
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
-        """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero)."""
+        """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero; else updated in
+        place). Each block is formed in place: at 1x the cycle's blocks are 60 columns of
+        372,756 rows, and LOBPCG's peak memory is the sum of such blocks."""
         lo, hi = CHEBYSHEV_INTERVAL[0] * self.bound, CHEBYSHEV_INTERVAL[1] * self.bound
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
-        r = b.copy() if x is None else b - self.A @ x
-        x = np.zeros_like(b) if x is None else x.copy()
+        if x is None:
+            r = b.copy()
+        else:
+            r = self.A @ x
+            np.subtract(b, r, out=r)
         rho = 1.0 / sigma
-        step = apply_blocks(self.jacobi, r) / theta
+        step = apply_blocks(self.jacobi, r)
+        step /= theta
         for i in range(CHEBYSHEV_DEGREE):
-            x += step
+            if x is None:
+                x = step.copy()
+            else:
+                x += step
             if i + 1 == CHEBYSHEV_DEGREE:
                 break
             r -= self.A @ step
             rho_next = 1.0 / (2.0 * sigma - rho)
-            step = rho_next * rho * step + 2.0 * rho_next / delta * apply_blocks(self.jacobi, r)
+            step *= rho_next * rho
+            z = apply_blocks(self.jacobi, r)
+            z *= 2.0 * rho_next / delta
+            step += z
+            del z
             rho = rho_next
         return x
 
@@ -256,8 +269,11 @@ class Multigrid:
         if lvl.P is None:
             return self._coarse_solve(b).astype(b.dtype, copy=False)
         x = lvl.smooth(b, None)
-        r = b - lvl.A @ x
-        x += lvl.P @ self._cycle(i + 1, lvl.P.T @ r)
+        r = lvl.A @ x
+        np.subtract(b, r, out=r)
+        coarse = lvl.P.T @ r
+        del r
+        x += lvl.P @ self._cycle(i + 1, coarse)
         return lvl.smooth(b, x)
 
     def solve(self, b: np.ndarray, rtol: float = 1e-8, max_cycles: int = 200):
