@@ -176,7 +176,7 @@ class Multigrid:
     def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
            fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
            matrix_free: bool = True, shift: float = 0.0, single: bool = False,
-           smoother: str = "block-jacobi") -> Multigrid:
+           smoother: str = SMOOTHERS[0]) -> Multigrid:
         """The cycle over levels ``sizes`` (default every level of ``h``, fine to coarse).
 
         Parameters
