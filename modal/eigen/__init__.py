@@ -22,6 +22,7 @@ from .modes import CHECK_TOL, DEFAULT_TOL, eigenmodes
 from .parallel import distributed_eigenmodes
 from .solvers import (
     SOLVERS,
+    Auto,
     BlockLanczos,
     GmgLobpcg,
     KrylovSchur,
@@ -35,7 +36,7 @@ from .solvers import (
 from .warmstart import prolong_modes
 
 __all__ = [
-    "CHECK_TOL", "DEFAULT_TOL", "SOLVERS", "BlockLanczos", "GmgLobpcg", "KrylovSchur",
+    "CHECK_TOL", "DEFAULT_TOL", "SOLVERS", "Auto", "BlockLanczos", "GmgLobpcg", "KrylovSchur",
     "Lobpcg", "Problem",
     "ScipyEigsh", "SinvertGamg", "SlepcLobpcg", "distributed_eigenmodes", "eigenmodes",
     "prolong_modes", "solver_for",

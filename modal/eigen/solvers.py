@@ -229,9 +229,10 @@ class Auto:
     Krylov–Schur below :data:`AUTO_SMALL` free DOF (one vector per triangular solve is cheap
     there); block Lanczos while its factor fits in the memory available now, by the CHOLMOD
     peak measured on the phantom (:data:`FACTOR_GB`, :data:`FACTOR_EXPONENT`: 0.31 GB at 52,665
-    DOF, 3.54 GB at 372,756, and block Lanczos needs ~1.6× the factor alone); beyond, LOBPCG
-    with GAMG (no factor). With a hierarchy at hand, :class:`GmgLobpcg` is the faster
-    factor-free path (3× fewer seconds than GAMG at 4×): pass it explicitly.
+    DOF, 3.54 GB at 372,756, and block Lanczos needs ~1.6× the factor alone); beyond, the
+    factor-free path: ``beyond()`` if given (e.g. a :class:`GmgLobpcg` on the problem's
+    hierarchy — a scene passes one when it has the levels; built only when chosen), else
+    LOBPCG with GAMG.
 
     >>> Auto().choose(8_000)[0].name, Auto().choose(300_000, available=16e9)[0].name
     ('krylovschur', 'block')
@@ -241,8 +242,12 @@ class Auto:
 
     name = "auto"
 
+    def __init__(self, beyond=None):
+        self.beyond = beyond   # () -> solver, for the factor-free branch
+
     def choose(self, n: int, available: float | None = None):
-        """(solver, reason) for ``n`` free DOF with ``available`` bytes (default: now)."""
+        """(solver, reason) for ``n`` free DOF with ``available`` bytes (default: now); the
+        factor-free branch names LOBPCG + GAMG (``beyond`` is built by :meth:`solve`)."""
         if n < AUTO_SMALL:
             return SOLVERS["krylovschur"], f"{n:,} free DOF < {AUTO_SMALL:,}"
         if available is None:
@@ -258,6 +263,8 @@ class Auto:
 
     def solve(self, p: Problem, k: int, X0: np.ndarray | None):
         solver, reason = self.choose(p.K.shape[0])
+        if solver is SOLVERS["lobpcg"] and self.beyond is not None:
+            solver = self.beyond()
         lam, X, meta = solver.solve(p, k, X0)
         meta.update(solver_name=solver.name, auto=reason)
         return lam, X, meta

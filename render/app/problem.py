@@ -47,6 +47,30 @@ def load_history(load: dict):
     return lambda t: mag * stern(t)
 
 
+def build_levels(parts, sizes) -> tuple[fem.Hierarchy, tuple[int, ...]]:
+    """``(hierarchy, sizes)``: the scene's segmentation at ``sizes`` — and, when
+    ``solver.method = "auto"`` meets a simulated level beyond a factor (no factor fits the
+    memory available now), at the coarser sizes of ``mesh.sizes`` its multigrid needs too."""
+    m, spec = parts.spec["mesh"], parts.spec
+    h = fem.build_hierarchy(parts.get("segmentation"), sizes, strict=m["strict"])
+    coarser = {s for s in m["sizes"] if s > m["simulate"]} - set(h.sizes)
+    if (spec["solver"]["method"] != "auto" or parts.parallel or not coarser
+            or not parts.scene.wants()["modes"] or not spec["boundary"]["fixed"]
+            or modal.eigen.Auto().choose(h[m["simulate"]].n_dofs)[0].name != "lobpcg"):
+        return h, sizes
+    sizes = tuple(sorted({*sizes, *coarser}, reverse=True))
+    return fem.build_hierarchy(parts.get("segmentation"), sizes, strict=m["strict"]), sizes
+
+
+def auto_solver(parts, size: int):
+    """``solver.method = "auto"``: the factor-free branch on the scene's multigrid when the
+    hierarchy has a coarser level and something is held, else plain ``"auto"``."""
+    h = parts.get("hierarchy")
+    if any(s > size for s in h.sizes) and parts.spec["boundary"]["fixed"]:
+        return modal.eigen.Auto(beyond=lambda: multigrid_solver(parts, size))
+    return "auto"
+
+
 def multigrid_solver(parts, size: int):
     """``solver.method = "lobpcg-gmg"``: LOBPCG with geometric multigrid over level ``size``
     and every coarser level of ``mesh.sizes``, each holding the scene's fixed regions."""

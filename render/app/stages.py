@@ -17,7 +17,7 @@ from fem.atomic import remove_stale_temporaries
 from fem.cache import ArrayCache
 from modal.eigen.solvers import describe_solver
 
-from .problem import ProblemParts, region
+from .problem import ProblemParts, auto_solver, build_levels, multigrid_solver, region
 from .results import (
     STAGES,
     WHY_NOT,
@@ -125,8 +125,7 @@ class Runner(ProblemParts):
                             f"dropped {list(seg.dropped)}")
 
     def _hierarchy(self):
-        sizes = self.scene.sizes_needed()
-        h = fem.build_hierarchy(self.get("segmentation"), sizes, strict=self.spec["mesh"]["strict"])
+        h, sizes = build_levels(self, self.scene.sizes_needed())
         regions = {**h.regions, **{n: region(r) for n, r in self.spec["regions"].items()
                                    if r["type"] not in ("label", "mask")}}
         h = dataclasses.replace(h, regions=regions)
@@ -220,10 +219,8 @@ class Runner(ProblemParts):
             else:
                 K, M = self.get("matrices", size)
                 method = solver["method"]
-                if method == "lobpcg-gmg":
-                    from .problem import multigrid_solver
-
-                    method = multigrid_solver(self, size)
+                if method in ("lobpcg-gmg", "auto"):
+                    method = (multigrid_solver if method != "auto" else auto_solver)(self, size)
                 with progress_bar("eigenpairs converged", n) as bar:
                     basis = modal.eigenmodes(K, M, n, max_freq_hz=a["max_freq_hz"] if band
                                              else None, fixed_dofs=fixed,

@@ -247,6 +247,30 @@ def test_a_multigrid_eigen_solve_from_a_scene_builds_the_coarser_levels_it_needs
             tmp_path / "free")
 
 
+def test_auto_beyond_the_factor_solves_on_the_multigrid_of_the_scenes_levels(tmp_path,
+                                                                            monkeypatch):
+    """With no memory for a factor, "auto" builds the coarser levels of mesh.sizes and solves
+    with LOBPCG + GMG on them (and, with no coarser size, with LOBPCG + GAMG): the factor
+    path's eigenvalues either way, and the choice recorded with its reason."""
+    import fem.io
+    import modal.eigen.solvers as solvers
+
+    base = small({"mesh": {"sizes": [16, 8], "simulate": 8, "show": 8},
+                  "analysis": {"modes": {"n": 6}}})
+    ref = run(base, tmp_path / "ref")
+    monkeypatch.setattr(fem.io, "available_memory", lambda: 1e6)   # 1 MB: no factor fits
+    monkeypatch.setattr(solvers, "AUTO_SMALL", 0)                  # and no "small" level
+    gmg = run(base, tmp_path / "gmg")
+    assert ref.hierarchy.sizes == (8,) and gmg.hierarchy.sizes == (16, 8)
+    assert ref.modes.meta["method"] == "krylovschur"
+    assert gmg.modes.meta["method"] == "lobpcg-gmg" and gmg.modes.meta["levels"] == [8, 16]
+    assert gmg.modes.meta["auto"].startswith("a factor would need")
+    np.testing.assert_allclose(gmg.modes.eigenvalues, ref.modes.eigenvalues, rtol=1e-8)
+    alone = run(small({"analysis": {"modes": {"n": 6}}}), tmp_path / "alone")   # sizes [8]
+    assert alone.modes.meta["method"] == "lobpcg"
+    np.testing.assert_allclose(alone.modes.eigenvalues, ref.modes.eigenvalues, rtol=1e-8)
+
+
 def test_the_nonlinear_comparison_is_cached_under_its_inputs(tmp_path):
     data = {"mesh": {"sizes": [8], "simulate": 8, "show": 8}, "output": {"npz": False},
             "analysis": {"nonlinear": {"forces": [0.0005, -0.01], "n_modes": 8,
