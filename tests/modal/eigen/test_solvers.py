@@ -144,3 +144,22 @@ def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
     auto = SOLVERS["auto"]
     assert auto.choose(400_000, available=64e9)[0].name == "block"
     assert auto.choose(400_000, available=4e9)[0].name == "lobpcg"
+
+
+def test_auto_builds_its_factor_free_solver_only_when_no_factor_fits(small_beam, monkeypatch):
+    """``Auto(beyond=)``: the factory runs only on the factor-free branch, and what it builds
+    solves there (here a dense solver standing in for a multigrid one)."""
+    import fem.io
+    import modal.eigen.solvers as solvers
+
+    _, K, M, fixed = small_beam
+    dense = DenseSolver()
+    auto = modal.eigen.Auto(beyond=lambda: dense)
+    monkeypatch.setattr(solvers, "AUTO_SMALL", 0)
+    fits = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=auto)
+    assert fits.meta["method"] == "block" and dense.calls == []
+    monkeypatch.setattr(fem.io, "available_memory", lambda: 1e3)
+    beyond = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=auto)
+    assert beyond.meta["method"] == "dense" and len(dense.calls) == 1
+    assert beyond.meta["auto"].startswith("a factor would need")
+    np.testing.assert_allclose(beyond.eigenvalues, fits.eigenvalues, rtol=1e-10)
