@@ -39,8 +39,10 @@ from .material import Material
 from .operator import ElasticOperator
 from .sparse import submatrix
 
-#: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound)
-CHEBYSHEV_DEGREE = 4
+#: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound).
+#: 3, not 4, with the block smoother: at 1x static CG 40 iterations in 17.4 s against 36 in
+#: 20.3 s; LOBPCG + GMG at 2x 47 iterations either way, 10% less time
+CHEBYSHEV_DEGREE = 3
 CHEBYSHEV_INTERVAL = (0.1, 1.1)
 #: what the Chebyshev smoother's D may be (the first is the default)
 SMOOTHERS = ("block-jacobi", "jacobi")

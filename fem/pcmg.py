@@ -3,7 +3,7 @@ python-context Mat: ``mult`` and ``getDiagonal``), and ``PCMG`` over the same le
 transfers and coarse operators as :class:`fem.multigrid.Multigrid` — so any PETSc Krylov
 method, and any ``-gmg_*`` option, works with it (e.g. ``-gmg_mg_levels_ksp_max_it 2``).
 
-Defaults as our own cycle: Chebyshev smoothing of degree 4 on the interval [0.1, 1.1] ×
+Defaults as our own cycle: Chebyshev smoothing of degree 3 on the interval [0.1, 1.1] ×
 PETSc's estimate of D⁻¹A's largest eigenvalue, D the nodal 3×3 blocks (``pbjacobi`` on the
 assembled levels; on a matrix-free finest level a python PC applying the cycle's own blocks,
 as PETSc's pbjacobi needs an assembled matrix — its options prefix names that level:
