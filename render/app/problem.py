@@ -84,8 +84,9 @@ def multigrid_solver(parts, size: int):
         raise fem.VoxmodalError("solver.method = 'lobpcg-gmg' needs held nodes "
                                 "(boundary.fixed); a free body: use 'lobpcg' or 'auto'")
     held = {s: parts.nodes(names, s) for s in levels}
-    # the cycle in float32 (the products K·X stay double): at 1x, 50 modes in 398 s against
-    # 479 s and 3.7 GB against 4.3 GB, eigenvalues the same to 1e-11 (bench_gmg.py --eigen)
+    # the cycle in float32 (the products K·X stay double): at 1x, 50 modes in 306 s against
+    # 378 s and 3.1 GB against 3.8 GB in one run, eigenvalues the same to 1e-11
+    # (bench_gmg.py --fine 1 --eigen gmg8s,gmg8)
     mg = fem.Multigrid.of(h, {s: parts.material(s) for s in levels}, held, sizes=levels,
                           single=True)
     return modal.eigen.GmgLobpcg(mg)
