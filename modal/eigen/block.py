@@ -36,6 +36,8 @@ from fem import VoxmodalError
 from fem.petsc import cholesky_solver, petsc_modules
 from fem.threads import blas_threads
 
+from .checks import diagonal_entries
+
 BLOCK = 16             # columns per block solve: 1× phantom, 50 modes: 12 → 49 s, 16 → 47 s,
                        # 20 → 52 s, 32 → 67 s (more columns in all outweigh cheaper ones)
 MEMORY_LIMIT_GB = 2.5  # budget for the Lanczos basis (the factor and matrices come on top)
@@ -159,9 +161,9 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
     """
     n = K.shape[0]
     M = sp.csr_matrix(M)
-    if np.any(M.indices != np.repeat(np.arange(n), np.diff(M.indptr))):
+    if (mass := diagonal_entries(M)) is None:
         raise VoxmodalError("the block solver needs a diagonal (lumped) mass matrix")
-    D = np.sqrt(M.diagonal())[:, None]
+    D = np.sqrt(mass)[:, None]
     b, max_dim = _sizes(n, k, block, X0, max_dim)
     rng = np.random.default_rng(seed)
     Q = np.empty((n, max_dim + b), order="F")

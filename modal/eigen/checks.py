@@ -16,6 +16,14 @@ RIGID_TOL = 1e-11
 ORTHO_TOL = 1e-10
 
 
+def diagonal_entries(M: sp.spmatrix) -> np.ndarray | None:
+    """M's diagonal when every stored entry lies on it (a lumped mass), else None."""
+    M = sp.csr_matrix(M)
+    if np.any(M.indices != np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))):
+        return None
+    return M.diagonal()
+
+
 def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
     """Best eigenpairs of (K, M) in span(X): sorted λ and M-orthonormal vectors.
 

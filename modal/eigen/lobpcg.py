@@ -21,7 +21,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 
-from .checks import RIGID_TOL, roundoff_level
+from .checks import RIGID_TOL, diagonal_entries, roundoff_level
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
@@ -39,10 +39,8 @@ class _Mass:
     any other as the sparse matrix."""
 
     def __init__(self, M: sp.csr_matrix):
-        n = M.shape[0]
-        diagonal = M.nnz == n and np.array_equal(M.indices, np.arange(n)) \
-            and np.array_equal(M.indptr, np.arange(n + 1))
-        self.d = M.data[:, None].copy() if diagonal else None
+        d = diagonal_entries(M)
+        self.d = None if d is None else d[:, None]
         self.M = M
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
