@@ -21,13 +21,62 @@ from .bc import BoundaryConditions
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
-from .petsc import petsc_modules
+from .petsc import option_defaults, petsc_modules
 from .static import RESIDUAL_TOL, unsolvable
+
+#: MUMPS defaults for every distributed factor (any ``-<prefix>mat_mumps_*`` overrides):
+#: METIS ordering — 1× phantom on 2 ranks, factor 22.7 → 20.5 s and a 16-column block solve
+#: 1.26 → 1.00 s against MUMPS's automatic choice
+MUMPS_DEFAULTS = {"mat_mumps_icntl_7": "5"}
 
 
 def world():
     PETSc, _ = petsc_modules()
     return PETSc.COMM_WORLD
+
+
+def allreduce_sum(comm, a: np.ndarray) -> np.ndarray:
+    """The sum of ``a`` over all ranks of ``comm``, on every rank (PETSc scatters: no mpi4py).
+
+    Every rank gets the same bits (the sum is formed once, then broadcast), so decisions taken
+    on reduced values agree across ranks.
+
+    >>> import numpy as np
+    >>> allreduce_sum(world(), np.arange(3.0)).tolist()   # one rank: the array itself
+    [0.0, 1.0, 2.0]
+    """
+    PETSc, _ = petsc_modules()
+    a = np.asarray(a, dtype=float)
+    if comm.getSize() == 1:
+        return a.copy()
+    total = PETSc.Vec().createMPI(a.size, comm=comm)
+    mine = PETSc.Vec().createSeq(a.size, comm=PETSc.COMM_SELF)
+    mine.setArray(np.ascontiguousarray(a).ravel())
+    scatter, _ = PETSc.Scatter.toAll(total)
+    total.set(0.0)
+    # reverse toAll with ADD: every rank's copy summed into the distributed vector
+    scatter.scatter(mine, total, PETSc.InsertMode.ADD_VALUES, PETSc.ScatterMode.REVERSE)
+    scatter.scatter(total, mine, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
+    out = mine.getArray().copy().reshape(a.shape)
+    for obj in (total, mine, scatter, _):
+        obj.destroy()
+    return out
+
+
+def mumps_cholesky(A, prefix: str):
+    """A factored KSP (preonly + MUMPS Cholesky) for the distributed SPD ``A``: the
+    :data:`MUMPS_DEFAULTS` in code, ``setFromOptions()`` last (``-<prefix>mat_mumps_*``)."""
+    PETSc, _ = petsc_modules()
+    ksp = PETSc.KSP().create(A.getComm())
+    ksp.setOperators(A)
+    ksp.setType("preonly")
+    ksp.getPC().setType("cholesky")
+    ksp.getPC().setFactorSolverType("mumps")
+    ksp.setOptionsPrefix(prefix)
+    with option_defaults(MUMPS_DEFAULTS, prefix):
+        ksp.setFromOptions()
+        ksp.setUp()
+    return ksp
 
 
 def node_range(n_nodes: int, size: int, rank: int) -> tuple[int, int]:
@@ -117,13 +166,7 @@ def distributed_static(mesh: VoxelMesh, material: Material,
     f = bc.forces.ravel()[system.free]
     lo, hi = b.getOwnershipRange()
     b.setArray(f[lo:hi])
-    ksp = PETSc.KSP().create(system.comm)
-    ksp.setOperators(system.A)
-    ksp.setType("preonly")
-    ksp.getPC().setType("cholesky")
-    ksp.getPC().setFactorSolverType("mumps")
-    ksp.setOptionsPrefix("static_")
-    ksp.setFromOptions()
+    ksp = mumps_cholesky(system.A, "static_")
     ksp.solve(b, x)
     r = b.duplicate()
     system.A.mult(x, r)

@@ -33,6 +33,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from fem import VoxmodalError
+from fem.parallel import allreduce_sum
 from fem.petsc import cholesky_solver, petsc_modules
 from fem.threads import blas_threads
 
@@ -43,37 +44,76 @@ BLOCK = 16             # columns per block solve: 1× phantom, 50 modes: 12 → 
 MEMORY_LIMIT_GB = 2.5  # budget for the Lanczos basis (the factor and matrices come on top)
 
 
-class BlockSolver:
-    """(K − σM)⁻¹ applied to blocks of columns through one PETSc Cholesky factor."""
+class Rows:
+    """The rows of the Lanczos vectors this process holds: all of them serially; under MPI a
+    contiguous range, with every inner product summed over the ranks (so all ranks take the
+    same decisions on the same numbers)."""
 
-    def __init__(self, K: sp.spmatrix, M: sp.spmatrix, shift: float):
-        A = K if shift == 0.0 else K - shift * M
-        self.ksp, self.factor_type = cholesky_solver(A.tocsr(), prefix="modal_")
-        self.F = self.ksp.getPC().getFactorMatrix()
-        self.n = K.shape[0]
+    def __init__(self, n: int, first: int = 0, n_local: int | None = None, comm=None):
+        self.n, self.first = n, first
+        self.n_local = n if n_local is None else n_local
+        self.comm = comm if comm is not None and comm.getSize() > 1 else None
+
+    def reduce(self, a: np.ndarray) -> np.ndarray:
+        return a if self.comm is None else allreduce_sum(self.comm, a)
+
+    def dot(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Aᵀ B over all rows."""
+        return self.reduce(A.T @ B)
+
+    def norms(self, W: np.ndarray) -> np.ndarray:
+        return np.sqrt(self.reduce(np.einsum("ij,ij->j", W, W)))
+
+    def local(self, full: np.ndarray) -> np.ndarray:
+        """This process's rows of a full (n, ·) array."""
+        return full[self.first:self.first + self.n_local]
+
+    def gather(self, W: np.ndarray) -> np.ndarray:
+        """The full (n, ·) array on every process (only for the rare Householder fallback)."""
+        if self.comm is None:
+            return W
+        full = np.zeros((self.n, W.shape[1]))
+        self.local(full)[:] = W
+        return self.reduce(full)
+
+
+class BlockSolver:
+    """(K − σM)⁻¹ applied to blocks of columns through one factored PETSc KSP (Cholesky):
+    this process's rows of each block, serially all of them."""
+
+    def __init__(self, ksp, rows: Rows):
+        PETSc, _ = petsc_modules()
+        self.ksp, self.rows = ksp, rows
+        self.factor_type = str(ksp.getPC().getFactorSolverType())
+        self.F = ksp.getPC().getFactorMatrix()
+        self.comm = ksp.getComm() if rows.comm is not None else PETSc.COMM_SELF
         self.n_solves = 0
 
+    @classmethod
+    def cholesky(cls, K: sp.spmatrix, M: sp.spmatrix, shift: float) -> BlockSolver:
+        """The serial solver: CHOLMOD (else MUMPS, PETSc) on K − σM, prefix ``-modal_``."""
+        A = K if shift == 0.0 else K - shift * M
+        return cls(cholesky_solver(A.tocsr(), prefix="modal_")[0], Rows(K.shape[0]))
+
     def solve_into(self, B: np.ndarray, out: np.ndarray) -> None:
-        """out[:] = (K − σM)⁻¹ B for Fortran-ordered (n, b) arrays, without copies."""
+        """out[:] = (K − σM)⁻¹ B for Fortran-ordered (rows, b) arrays, without copies."""
         PETSc, _ = petsc_modules()
-        b = B.shape[1]
-        rhs = PETSc.Mat().createDense((self.n, b), array=B.ravel(order="F"),
-                                      comm=PETSc.COMM_SELF)
-        res = PETSc.Mat().createDense((self.n, b), array=out.ravel(order="F"),
-                                      comm=PETSc.COMM_SELF)
+        size = ((self.rows.n_local, self.rows.n), (PETSc.DECIDE, B.shape[1]))
+        rhs = PETSc.Mat().createDense(size, array=B.ravel(order="F"), comm=self.comm)
+        res = PETSc.Mat().createDense(size, array=out.ravel(order="F"), comm=self.comm)
         rhs.assemble()
         res.assemble()
         self.F.matSolve(rhs, res)
         rhs.destroy()
         res.destroy()
-        self.n_solves += b
+        self.n_solves += B.shape[1]
 
     def close(self) -> None:
         self.ksp.getOperators()[0].destroy()
         self.ksp.destroy()
 
 
-def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, local: int = 0):
+def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, rows: Rows, local: int = 0):
     """Make W (in place) orthonormal and orthogonal to Q; return ``(C, R)`` with
     W_before = Q C + W_after R.
 
@@ -85,10 +125,10 @@ def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, local: int = 0):
     """
     C = np.zeros((Q.shape[1], W.shape[1]))
     R = np.eye(W.shape[1])
-    size = float(np.linalg.norm(W, axis=0).max())  # what "vanished" is measured against
+    size = float(rows.norms(W).max())  # what "vanished" is measured against
 
     def project(part: slice) -> None:
-        c = Q[:, part].T @ W
+        c = rows.dot(Q[:, part], W)
         W[:] -= Q[:, part] @ c
         C[part] += c @ R
 
@@ -96,22 +136,22 @@ def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, local: int = 0):
         if local:
             project(slice(max(0, Q.shape[1] - local), Q.shape[1]))
         for _ in range(3):
-            before = np.linalg.norm(W, axis=0)
+            before = rows.norms(W)
             project(slice(0, Q.shape[1]))
-            if np.all(np.linalg.norm(W, axis=0) > 0.7 * before):
+            if np.all(rows.norms(W) > 0.7 * before):
                 break
     for _ in range(2):
-        R = _qr_in_place(W, Q, rng, size) @ R
+        R = _qr_in_place(W, Q, rng, size, rows) @ R
         size = 1.0
     return C, R
 
 
-def _qr_in_place(W: np.ndarray, Q: np.ndarray, rng, size: float) -> np.ndarray:
+def _qr_in_place(W: np.ndarray, Q: np.ndarray, rng, size: float, rows: Rows) -> np.ndarray:
     """W = W' r with W' orthonormal (Cholesky QR; Householder when W is near rank-deficient).
 
     Columns smaller than 1e-10 · ``size`` are lost and replaced by random directions."""
     try:
-        r = la.cholesky(W.T @ W, lower=False)
+        r = la.cholesky(rows.dot(W, W), lower=False)
         if np.min(np.abs(np.diag(r))) < 1e-6 * max(np.max(np.abs(np.diag(r))), size):
             raise la.LinAlgError("near rank-deficient block")
         out = la.blas.dtrsm(1.0, r, W, side=1, lower=0, overwrite_b=1)  # W r⁻¹, in place
@@ -119,16 +159,17 @@ def _qr_in_place(W: np.ndarray, Q: np.ndarray, rng, size: float) -> np.ndarray:
             W[:] = out
         return r
     except la.LinAlgError:
-        q, r = np.linalg.qr(W)
+        q, r = np.linalg.qr(rows.gather(W))
+        q = rows.local(q)
     lost = np.abs(np.diag(r)) < 1e-10 * max(np.abs(np.diag(r)).max(), size, 1e-300)
     if lost.any():
-        q[:, lost] = rng.standard_normal((len(q), int(lost.sum())))
+        q[:, lost] = rows.local(rng.standard_normal((rows.n, int(lost.sum()))))
         r[lost] = 0.0
         for _ in range(2):  # fresh directions, orthogonal to everything so far
             if Q.shape[1]:
-                q[:, lost] -= Q @ (Q.T @ q[:, lost])
-            q[:, lost] -= q[:, ~lost] @ (q[:, ~lost].T @ q[:, lost])
-            q[:, lost] /= np.linalg.norm(q[:, lost], axis=0)
+                q[:, lost] -= Q @ rows.dot(Q, q[:, lost])
+            q[:, lost] -= q[:, ~lost] @ rows.dot(q[:, ~lost], q[:, lost])
+            q[:, lost] /= rows.norms(q[:, lost])
     W[:] = q
     return r
 
@@ -159,23 +200,34 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
     prolonged), and then sets the block width to j when that is wider than ``block``;
     ``progress`` is called after each block with the number of pairs below ``tol``.
     """
-    n = K.shape[0]
     M = sp.csr_matrix(M)
     if (mass := diagonal_entries(M)) is None:
         raise VoxmodalError("the block solver needs a diagonal (lumped) mass matrix")
+    b, max_dim = _sizes(K.shape[0], k, block, X0, max_dim)
+    return lanczos(lambda: BlockSolver.cholesky(K, M, shift), mass, k, shift, tol, b, max_dim,
+                   Rows(K.shape[0]), X0, max_restarts, seed, progress)
+
+
+def lanczos(make_solver, mass: np.ndarray, k: int, shift: float, tol: float, b: int,
+            max_dim: int, rows: Rows, X0: np.ndarray | None = None, max_restarts: int = 20,
+            seed: int = 0, progress=None):
+    """Block Lanczos on ``make_solver()`` (a :class:`BlockSolver`, built and timed here) for
+    this process's ``rows``, ``mass`` their lumped mass: ``(λ, X, meta)`` as
+    :func:`block_lanczos_modes` (which is this on all rows). Under MPI every rank runs it on
+    its rows: the random start is drawn for all rows alike, so the result does not depend on
+    the number of ranks beyond round-off."""
     D = np.sqrt(mass)[:, None]
-    b, max_dim = _sizes(n, k, block, X0, max_dim)
     rng = np.random.default_rng(seed)
-    Q = np.empty((n, max_dim + b), order="F")
+    Q = np.empty((rows.n_local, max_dim + b), order="F")
     T = np.zeros((max_dim + b, max_dim + b))
-    rhs = np.empty((n, b), order="F")
-    Q[:, :b] = rng.standard_normal((n, b))
+    rhs = np.empty((rows.n_local, b), order="F")
+    Q[:, :b] = rows.local(rng.standard_normal((rows.n, b)))
     if X0 is not None:
         Q[:, :X0.shape[1]] = D * X0
-    _orthonormalize(Q[:, :b], Q[:, :0], rng)
+    _orthonormalize(Q[:, :b], Q[:, :0], rng, rows)
     clock = _Clock()
     with clock("factor"):
-        solver = BlockSolver(K, M, shift)
+        solver = make_solver()
     start, steps, restarts = 0, 0, 0  # `start`: first column of the newest block
     # numpy's own OpenBLAS on one thread between the solves: its workers spin for a while
     # after each orthogonalization and took the cores from the factor's solves (PETSc's, the
@@ -189,7 +241,7 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
                     solver.solve_into(rhs, Q[:, nxt])
                     Q[:, nxt] *= D
                 with clock("orthogonalization"):
-                    C, R = _orthonormalize(Q[:, nxt], Q[:, :start + b], rng, local=2 * b)
+                    C, R = _orthonormalize(Q[:, nxt], Q[:, :start + b], rng, rows, local=2 * b)
                 T[:start + b, cur] = C
                 T[cur, :start + b] = C.T
                 steps += 1

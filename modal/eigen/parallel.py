@@ -1,10 +1,15 @@
-"""The eigen-solve under MPI: SLEPc on the distributed K and M of :mod:`fem.parallel`.
+"""The eigen-solve under MPI, on the distributed K and M of :mod:`fem.parallel`.
 
-The SLEPc set-up is the serial one (:mod:`modal.eigen.slepc`) with MUMPS, the parallel direct
-solver, for the shift-invert; every pair is residual-checked with distributed products and
-accepted by the same rule as the serial path (:func:`modal.eigen.checks.accept`); the
-eigenvectors are gathered on rank 0 only (for files and pictures), where their
-M-orthonormality is checked as in the serial path.
+Two methods, both on one MUMPS factor (the parallel direct solver, METIS ordering by default):
+block Lanczos (:mod:`modal.eigen.block`, each rank iterating its own rows of the basis, every
+inner product summed over the ranks; the default) and SLEPc's Krylov–Schur (the serial SLEPc
+set-up, :mod:`modal.eigen.slepc`). Either way the vectors end as this rank's rows of a block,
+which is Rayleigh–Ritz-cleaned and residual-checked with distributed products by the serial
+path's rule (:func:`modal.eigen.checks.accept`), the same decision on every rank; then
+gathered on rank 0 only (for files and pictures).
+
+Measured (1× phantom, 372,756 free DOF, 50 modes, 2 ranks on this 2-core machine;
+``benchmarks/bench_mpi.py``): see ``benchmarks/results/mpi.json``.
 
 Run as ``mpirun -n 2 voxmodal modes ...`` (as root, OpenMPI also needs
 OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1).
@@ -15,19 +20,24 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.linalg as la
 
 import fem
-from fem.parallel import DistributedSystem
+from fem.parallel import DistributedSystem, mumps_cholesky
 
 from ..basis import ModalBasis
 from . import slepc
+from .block import BlockSolver, Rows, _sizes, lanczos
 from .checks import RIGID_TOL, accept, check_orthonormal
 from .modes import CHECK_TOL, DEFAULT_TOL
+
+#: the distributed eigen methods; the first is the default
+METHODS = ("block", "krylovschur")
 
 
 def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_dofs,
                            n_modes: int, tol: float = DEFAULT_TOL, check_tol: float = CHECK_TOL,
-                           options: dict | None = None) -> ModalBasis:
+                           options: dict | None = None, method: str = METHODS[0]) -> ModalBasis:
     """The ``n_modes`` lowest modes on all ranks of PETSc.COMM_WORLD; vectors on rank 0 only.
 
     Parameters
@@ -35,68 +45,134 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
     mesh, material : the level and its material (every rank holds the mesh)
     fixed_dofs : DOFs held at zero (eliminated)
     n_modes : how many modes
-    tol, check_tol, options : as for :func:`modal.eigenmodes`
+    tol, check_tol, options : as for :func:`modal.eigenmodes` (``-modal_*`` PETSc options;
+        the MUMPS factor reads ``-modal_mpi_mat_mumps_*``)
+    method : one of :data:`METHODS`
 
     Returns
     -------
     ModalBasis
         On rank 0 with ``vectors`` (n_dofs, n_modes); elsewhere with an empty ``vectors``.
+
+    Examples
+    --------
+    >>> import numpy as np, fem, modal
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((8, 3, 3), bool), spacing=0.01)
+    >>> fixed = fem.BoundaryConditions.empty(mesh).fix(
+    ...     fem.select_nodes(mesh, plane_axis=0, at=0.0)).fixed_dofs
+    >>> b = distributed_eigenmodes(mesh, fem.Material(), fixed, 4)   # one rank here
+    >>> K, M = fem.assemble(mesh, fem.Material())
+    >>> ref = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
+    >>> bool(np.allclose(b.omega, ref.omega, rtol=1e-9)), b.meta["method"]
+    (True, 'block')
     """
+    if method not in METHODS:
+        raise fem.VoxmodalError(f"distributed eigen method {method!r}: allowed {METHODS}")
     PETSc, _ = slepc.slepc_modules()
     t0 = time.perf_counter()
     system = DistributedSystem(mesh, material, fixed_dofs)
     A, B = system.A, system.B
-    scale = system.mean_mass()  # as in the serial solver: SLEPc's test then matches our check
-    A.scale(1.0 / scale)
-    B.scale(1.0 / scale)
-    eps = slepc.create_eps(A, B, n_modes, tol, comm=system.comm)
-    vecs = []
+    norm_k, norm_m = A.norm(PETSc.NormType.NORM_1), B.norm(PETSc.NormType.NORM_1)
     # as in the serial path: a free body gets a shift just below zero (its rigid modes at 0)
-    shift = 0.0 if len(fixed_dofs) else -1e-7 * A.norm(PETSc.NormType.NORM_1) / B.norm(
-        PETSc.NormType.NORM_1)
+    shift = 0.0 if len(fixed_dofs) else -1e-7 * norm_k / norm_m
+    rows = Rows(system.n_global, system.first, system.n_local, system.comm)
     try:
-        slepc.factor_with(slepc.shift_invert(eps, shift), "mumps")
-        slepc.solve_with_options(eps, options)
-        slepc.require_converged(eps, n_modes, "krylovschur (MPI)")
-        A.scale(scale)
-        B.scale(scale)
-        x, y = A.createVecs()
-        z, w = A.createVecs()
-        vecs = [x, y, z, w]
-        norm_k, norm_m = A.norm(PETSc.NormType.NORM_1), B.norm(PETSc.NormType.NORM_1)
-        lam, res, floor, vectors = (np.empty(n_modes), np.empty(n_modes), np.empty(n_modes),
-                                    [])
-        for i in range(n_modes):
-            lam[i] = eps.getEigenpair(i, x).real
-            B.mult(x, z)
-            x.scale(1.0 / np.sqrt(x.dot(z)))        # M-normalize
-            A.mult(x, y)
-            B.mult(x, z)
-            rigid = abs(lam[i]) <= RIGID_TOL * norm_k / norm_m
-            denom = norm_k * x.norm() if rigid else abs(lam[i]) * z.norm()
-            y.axpy(-lam[i], z)
-            res[i] = y.norm() / denom
-            xa = x.copy()
-            xa.abs()
-            system.absA.mult(xa, w)
-            floor[i] = 64 * np.finfo(float).eps * w.norm() / denom
-            xa.destroy()
-            vectors.append(system.gather(x))
-        accept(res, floor, check_tol)
-        meta = {"method": "krylovschur", "ranks": system.size, "shift": shift,
-                "n_free_dofs": system.n_global, "assemble_seconds": system.assemble_seconds,
-                **slepc.describe(eps, options)}
+        with slepc.temporary_options(options):
+            solve = _block if method == "block" else _krylov_schur
+            Y, meta = solve(system, rows, n_modes, shift, tol, options)
+        lam, X, res = _checked(system, rows, Y, norm_k / norm_m, norm_k, check_tol)
+        vectors = [_gathered(system, x) for x in X.T]
     finally:
-        slepc.destroy(*vecs, eps)
         system.destroy()
-    order = np.argsort(lam)
+    meta.update(method=method, ranks=system.size, shift=shift, n_free_dofs=system.n_global,
+                assemble_seconds=system.assemble_seconds)
     full = np.zeros((0, n_modes))
     if system.rank == 0:
         full = np.zeros((mesh.n_dofs, n_modes))
-        full[system.free] = np.stack([vectors[i] for i in order], axis=1)
-        check_orthonormal(full.T @ (fem.lumped_mass_vector(mesh, material)[:, None] * full),
-                          1e-8)
-    rigid = lam[order] <= RIGID_TOL * norm_k / norm_m
-    omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam[order], 0.0)))
+        full[system.free] = np.stack(vectors, axis=1)
+    rigid = lam <= RIGID_TOL * norm_k / norm_m
+    omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam, 0.0)))
     meta["total_seconds"] = time.perf_counter() - t0
-    return ModalBasis(omega, full, res[order], int(rigid.sum()), meta)
+    return ModalBasis(omega, full, res, int(rigid.sum()), meta)
+
+
+def _block(system, rows: Rows, k: int, shift: float, tol: float, options):
+    """Block Lanczos on this rank's rows: (Y local rows, meta)."""
+    PETSc, _ = slepc.slepc_modules()
+
+    def factor() -> BlockSolver:
+        A = system.A   # the solver's close() drops only its own reference
+        if shift:
+            A = A.copy()
+            A.axpy(-shift, system.B, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        return BlockSolver(mumps_cholesky(A, "modal_mpi_"), rows)
+
+    b, max_dim = _sizes(system.n_global, k, None, None, None)
+    _, Y, meta = lanczos(factor, system.m_local, k, shift, tol, b, max_dim, rows)
+    return Y, meta
+
+
+def _krylov_schur(system, rows: Rows, k: int, shift: float, tol: float, options):
+    """SLEPc Krylov–Schur, shift-and-invert on MUMPS: (Y local rows, meta)."""
+    PETSc, _ = slepc.slepc_modules()
+    A, B = system.A, system.B
+    scale = system.mean_mass()  # as in the serial solver: SLEPc's test then matches our check
+    A.scale(1.0 / scale)
+    B.scale(1.0 / scale)
+    eps = slepc.create_eps(A, B, k, tol, comm=system.comm)
+    x = None
+    try:
+        slepc.factor_with(slepc.shift_invert(eps, shift), "mumps")
+        slepc.solve_with_options(eps, None)
+        its = slepc.require_converged(eps, k, "krylovschur (MPI)")
+        x, _ = A.createVecs()
+        Y = np.empty((rows.n_local, k))
+        for i in range(k):
+            eps.getEigenpair(i, x)
+            Y[:, i] = x.getArray()
+        meta = {**slepc.describe(eps, options), "iterations": its}
+    finally:
+        slepc.destroy(x, eps)
+        A.scale(scale)
+        B.scale(scale)
+    return Y, meta
+
+
+def _checked(system, rows: Rows, Y: np.ndarray, lam_scale: float, norm_k: float,
+             check_tol: float):
+    """(λ, X, residuals): the Rayleigh–Ritz pairs of span(Y), M-orthonormal, each residual
+    checked as in the serial path (:func:`modal.eigen.checks.verify`) — on every rank alike."""
+    KY, MY = _product(system.A, Y), system.m_local[:, None] * Y
+    H, G = rows.dot(Y, KY), rows.dot(Y, MY)
+    lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    X, KX, MX = Y @ Z, KY @ Z, MY @ Z
+    rigid = np.abs(lam) <= RIGID_TOL * lam_scale
+    scale = np.where(rigid, norm_k * rows.norms(X), np.abs(lam) * rows.norms(MX))
+    res = rows.norms(KX - MX * lam) / scale
+    floor = 64 * np.finfo(float).eps * rows.norms(_product(system.absA, np.abs(X))) / scale
+    accept(res, floor, check_tol)
+    check_orthonormal(rows.dot(X, MX), 1e-8)
+    return lam, X, res
+
+
+def _product(A, X: np.ndarray) -> np.ndarray:
+    """A X for the distributed AIJ ``A`` and this rank's rows X of a block."""
+    PETSc, _ = slepc.slepc_modules()
+    n_local, n = A.getLocalSize()[0], A.getSize()[0]
+    X = np.asfortranarray(X)
+    dense = PETSc.Mat().createDense(((n_local, n), (PETSc.DECIDE, X.shape[1])),
+                                    array=X.ravel(order="F"), comm=A.getComm())
+    dense.assemble()
+    out = A.matMult(dense)
+    result = out.getDenseArray().copy()
+    dense.destroy()
+    out.destroy()
+    return result
+
+
+def _gathered(system, x: np.ndarray) -> np.ndarray | None:
+    vec, _ = system.A.createVecs()
+    vec.setArray(x)
+    full = system.gather(vec)
+    vec.destroy()
+    return full

@@ -302,7 +302,7 @@ def describe_solver(meta: dict) -> str:
     if "eps_type" in meta:
         return f"slepc {meta['eps_type']}/{meta['st_type']}/{meta['factor']}{ranks}"
     if meta.get("method") == "block":
-        return f"block Lanczos on {meta['factor']}"
+        return f"block Lanczos on {meta['factor']}{ranks}"
     if meta.get("method") == "lobpcg":
         return "voxmodal LOBPCG + GAMG"
     if meta.get("method") == "lobpcg-gmg":

@@ -15,6 +15,7 @@ import fem
 import modal
 from fem.atomic import remove_stale_temporaries
 from fem.cache import ArrayCache
+from modal.eigen.parallel import METHODS as DISTRIBUTED
 from modal.eigen.solvers import describe_solver
 
 from .problem import ProblemParts, auto_solver, build_levels, multigrid_solver, region
@@ -210,12 +211,14 @@ class Runner(ProblemParts):
             mesh = self.get("hierarchy")[size]
             fixed = self.fixed_dofs(size)
             if self.parallel:
-                if band or solver["method"] not in ("auto", "krylovschur"):
-                    raise fem.VoxmodalError("under MPI the eigen-solve is Krylov–Schur for a "
-                                            "mode count: drop max_freq_hz / --max-freq and "
-                                            "solver.method")
+                allowed = ("auto", *DISTRIBUTED)   # auto: the first distributed method
+                if band or solver["method"] not in allowed:
+                    raise fem.VoxmodalError(f"under MPI the eigen-solve takes a mode count "
+                                            f"(drop max_freq_hz / --max-freq) and "
+                                            f"solver.method in {allowed}")
+                method = DISTRIBUTED[0] if solver["method"] == "auto" else solver["method"]
                 basis = modal.distributed_eigenmodes(mesh, self.material(size), fixed, n,
-                                                     options=solver["options"])
+                                                     options=solver["options"], method=method)
             else:
                 K, M = self.get("matrices", size)
                 method = solver["method"]

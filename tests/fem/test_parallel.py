@@ -34,3 +34,22 @@ def test_node_ranges_cover_every_node_once():
         assert ranges[0][0] == 0 and ranges[-1][1] == 100
         assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
         assert max(b - a for a, b in ranges) - min(b - a for a, b in ranges) <= 1
+
+
+ALLREDUCE = """
+import json
+from fem.parallel import allreduce_sum, world
+rank, size = world().getRank(), world().getSize()
+total = allreduce_sum(world(), (rank + 1.0) * np.arange(6.0).reshape(2, 3))
+twice = allreduce_sum(world(), total)   # n × total only if every rank holds the same total
+if rank == 0:
+    print(json.dumps({"total": total.tolist(), "size": size, "twice": twice.tolist()}))
+"""
+
+
+@needs_mpirun
+def test_allreduce_sums_every_ranks_array_on_every_rank():
+    got = run_snippet(3, ALLREDUCE)
+    n = got["size"]
+    np.testing.assert_array_equal(got["total"], n * (n + 1) / 2 * np.arange(6.0).reshape(2, 3))
+    np.testing.assert_array_equal(got["twice"], n * np.asarray(got["total"]))

@@ -1,4 +1,5 @@
-"""modal.eigen.parallel: the distributed eigen-solve equals the serial one on 1–3 ranks."""
+"""modal.eigen.parallel: the distributed eigen-solve equals the serial one on 1–3 ranks, by
+either method."""
 
 import numpy as np
 import pytest
@@ -9,22 +10,24 @@ import modal
 
 SNIPPET = """
 import json, modal
-b = modal.distributed_eigenmodes(mesh, mat, bc.fixed_dofs, 6)
+b = modal.distributed_eigenmodes(mesh, mat, bc.fixed_dofs, 6, method=METHOD)
 if fem.parallel.world().getRank() == 0:
     print(json.dumps({"omega": b.omega.tolist(), "ranks": b.meta["ranks"],
+                      "method": b.meta["method"], "factor": b.meta["factor"],
                       "residuals": b.residuals.tolist(), "vectors": b.vectors[:, 0].tolist()}))
 """
 
 
 @needs_mpirun
+@pytest.mark.parametrize("method", ["block", "krylovschur"])
 @pytest.mark.parametrize("ranks", [1, 2, 3])
-def test_distributed_modes_equal_serial(ranks):
-    got = run_snippet(ranks, SNIPPET)
+def test_distributed_modes_equal_serial(ranks, method):
+    got = run_snippet(ranks, f"METHOD = {method!r}" + SNIPPET)
     scope: dict = {}
     exec(BAR, scope)
     K, M = fem.assemble(scope["mesh"], scope["mat"])
     basis = modal.eigenmodes(K, M, 6, fixed_dofs=scope["bc"].fixed_dofs)
-    assert got["ranks"] == ranks
+    assert got["ranks"] == ranks and got["method"] == method and got["factor"] == "mumps"
     np.testing.assert_allclose(got["omega"], basis.omega, rtol=1e-9)
     assert max(got["residuals"]) < 1e-8
     # the gathered mode is the serial one up to sign
@@ -34,7 +37,7 @@ def test_distributed_modes_equal_serial(ranks):
 
 FREE = """
 import json, modal
-b = modal.distributed_eigenmodes(mesh, mat, [], 8)
+b = modal.distributed_eigenmodes(mesh, mat, [], 8)   # the default method: block Lanczos
 if fem.parallel.world().getRank() == 0:
     print(json.dumps({"omega": b.omega.tolist(), "n_rigid": b.n_rigid}))
 """
@@ -50,3 +53,35 @@ def test_a_free_body_under_mpi_has_its_six_rigid_modes():
     assert got["n_rigid"] == serial.n_rigid == 6
     np.testing.assert_allclose(got["omega"][6:], serial.omega[6:], rtol=1e-9)
 
+
+
+INVARIANT = """
+import json, scipy.linalg as la
+from fem.parallel import DistributedSystem, mumps_cholesky
+from modal.eigen.block import BlockSolver, Rows, lanczos
+s = DistributedSystem(mesh, mat, bc.fixed_dofs)
+K, M = fem.assemble(mesh, mat)
+Kf, Mf = (A[s.free][:, s.free].toarray() for A in (K, M))
+ref, V = la.eigh(Kf, Mf, subset_by_index=[0, 5])
+rows = Rows(s.n_global, s.first, s.n_local, s.comm)
+lam, _, meta = lanczos(lambda: BlockSolver(mumps_cholesky(s.A, "t_"), rows), s.m_local, 6,
+                       0.0, 1e-10, 4, 60, rows, rows.local(V[:, :4]))
+if fem.parallel.world().getRank() == 0:
+    print(json.dumps({"lam": lam.tolist(), "ref": ref.tolist()}))
+"""
+
+
+@needs_mpirun
+def test_distributed_block_lanczos_survives_an_invariant_krylov_space():
+    # started on 4 exact modes, the first block solve adds nothing new: each rank's rows of
+    # the block vanish together, the Householder fallback runs on the gathered block, and the
+    # refill is drawn for all rows alike
+    got = run_snippet(2, INVARIANT)
+    np.testing.assert_allclose(got["lam"], got["ref"], rtol=1e-10)
+
+
+def test_an_unknown_distributed_method_is_refused_by_name():
+    scope: dict = {}
+    exec(BAR, scope)
+    with pytest.raises(fem.VoxmodalError, match="'lobpcg'.*allowed"):
+        modal.distributed_eigenmodes(scope["mesh"], scope["mat"], [], 4, method="lobpcg")
