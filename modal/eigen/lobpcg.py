@@ -10,6 +10,19 @@ one that cannot break down. Only unconverged columns are iterated (soft locking)
 counts as converged at ``tol``, at the round-off level of its residual, or when it has stalled
 within the round-off allowance of :func:`modal.eigen.checks.verify`. The block carries a few guard
 vectors beyond the wanted ``k`` (faster convergence of the last wanted modes).
+
+Two details decide how fast it converges on the soft, thin phantom (50 modes, GMG cycle):
+
+- Each preconditioned residual is scaled to unit length before it is orthogonalized. The
+  residuals of the lowest (softest) modes are many orders smaller than those of the highest
+  ones, and SVQB's "numerically zero" test is relative to the largest column: unscaled, the
+  lowest mode's direction was dropped three iterations in four and its residual fell in steps
+  (2× level: 46 → 23 iterations, 40 → 28 s).
+- K·P is formed afresh each iteration instead of being carried through the three-term
+  updates: the carried product drifts by ε‖K‖ per iteration, which against the lowest λ (many
+  orders below ‖K‖/‖M‖) stalled the lowest mode near 1e-7 and, with an assembled K at 4×, kept
+  it oscillating for 369 iterations (43 with the fresh product). It costs one operator product
+  per iteration and saves carrying the K·P block.
 """
 
 from __future__ import annotations
@@ -47,8 +60,15 @@ class _Mass:
         return self.M @ X if self.d is None else self.d * X
 
 
-def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
-    """U made M-orthonormal (and KU transformed alike); dependent columns dropped."""
+def _unit_columns(W: np.ndarray) -> np.ndarray:
+    """W with each column scaled to unit length, in place (a zero column stays zero)."""
+    norms = np.sqrt(np.einsum("ij,ij->j", W, W))
+    W *= np.divide(1.0, norms, out=np.zeros_like(norms), where=norms > 0)
+    return W
+
+
+def _svqb(M, U: np.ndarray) -> np.ndarray:
+    """U made M-orthonormal; dependent columns dropped."""
     G = U.T @ (M @ U)
     g = np.diag(G)
     live = g > DROP * max(g.max(), 1e-300)   # a column that is (numerically) zero goes first
@@ -57,21 +77,19 @@ def _svqb(M, U: np.ndarray, KU: np.ndarray | None = None):
     keep = theta > DROP * max(theta.max(), 1e-300)
     T = np.zeros((U.shape[1], int(keep.sum())))
     T[live] = (d[:, None] * V[:, keep]) / np.sqrt(theta[keep])
-    return U @ T, None if KU is None else KU @ T
+    return U @ T
 
 
-def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray], KU=None, K_bases=None):
-    """U (and KU), in place, with the components along the M-orthonormal ``bases`` removed,
-    twice (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
+def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
+    """U, in place, with the components along the M-orthonormal ``bases`` removed, twice
+    (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
     for _ in range(2):
         MU = M @ U
         coefficients = [Bj.T @ MU for Bj in bases]
         del MU
         for j, c in enumerate(coefficients):
             U -= bases[j] @ c
-            if KU is not None:
-                KU -= K_bases[j] @ c
-    return U, KU
+    return U
 
 
 def _projected(bases: list[np.ndarray], K_bases: list[np.ndarray]) -> np.ndarray:
@@ -161,9 +179,9 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     X = rng.standard_normal((n, m))
     if X0 is not None:
         X[:, :min(m, X0.shape[1])] = X0[:, :m]
-    X, _ = _svqb(M, X)
+    X = _svqb(M, X)
     X, KX = _rayleigh_ritz(Kx, M, X)
-    P = KP = None
+    P = None
     best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
     for it in range(1, max_it + 1):
@@ -185,22 +203,20 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         active = ~done
         lowest, restart = _restart_guard(lowest, float(res[:k].max()))
         if restart:
-            P = KP = None
-        W = precondition(_columns(R, active))
+            P = None
+        W = _unit_columns(precondition(_columns(R, active)))
         del R
-        W, _ = _svqb(M, _orthogonalize(M, W, [X])[0])
+        W = _svqb(M, _orthogonalize(M, W, [X]))
         bases, K_bases = [X, W], [KX, Kx @ W]
         if P is not None:   # P is replaced below: orthogonalized in place
-            Pa, KPa = _orthogonalize(M, _columns(P, active), [X, W], _columns(KP, active),
-                                     K_bases[:2])
-            Pa, KPa = _svqb(M, Pa, KPa)
+            Pa = _svqb(M, _orthogonalize(M, _columns(P, active), [X, W]))
+            P = None
             bases.append(Pa)
-            K_bases.append(KPa)
-            del Pa, KPa
+            K_bases.append(Kx @ Pa)   # formed, not carried: see the module's notes
+            del Pa
         _, Z = la.eigh(_projected(bases, K_bases))
         Z = Z[:, :m]
         P = _combine(bases[1:], Z[m:])              # the new search directions: W and P parts
-        KP = _combine(K_bases[1:], Z[m:])
         X_new = X @ Z[:m]
         X_new += P
         del bases, K_bases, W, X, KX   # the old blocks go before the fresh K·X is formed
