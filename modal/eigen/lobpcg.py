@@ -49,7 +49,8 @@ def guard_columns(k: int) -> int:
 
 class _Mass:
     """M·X: a lumped (diagonal) mass as a row scaling — no sparse product, no index reads —
-    any other as the sparse matrix."""
+    any other as the sparse matrix; ``gram(A, B)`` = AᵀMB, for a lumped mass by row chunks
+    (no (n, m) temporary: LOBPCG's peak memory is the sum of its blocks)."""
 
     def __init__(self, M: sp.csr_matrix):
         d = diagonal_entries(M)
@@ -58,6 +59,25 @@ class _Mass:
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         return self.M @ X if self.d is None else self.d * X
+
+    def gram(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        if self.d is None:
+            return A.T @ (self.M @ B)
+        out = np.zeros((A.shape[1], B.shape[1]))
+        for rows in _row_chunks(len(A)):
+            out += A[rows].T @ (self.d[rows] * B[rows])
+        return out
+
+
+def _row_chunks(n: int, size: int = 16384):
+    return (slice(i, min(i + size, n)) for i in range(0, n, size))
+
+
+def _rotate(A: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """A ← A Z in place (Z square), by row chunks."""
+    for rows in _row_chunks(len(A)):
+        A[rows] = A[rows] @ Z
+    return A
 
 
 def _unit_columns(W: np.ndarray) -> np.ndarray:
@@ -69,7 +89,7 @@ def _unit_columns(W: np.ndarray) -> np.ndarray:
 
 def _svqb(M, U: np.ndarray) -> np.ndarray:
     """U made M-orthonormal; dependent columns dropped."""
-    G = U.T @ (M @ U)
+    G = M.gram(U, U)
     g = np.diag(G)
     live = g > DROP * max(g.max(), 1e-300)   # a column that is (numerically) zero goes first
     d = 1.0 / np.sqrt(g[live])
@@ -82,28 +102,35 @@ def _svqb(M, U: np.ndarray) -> np.ndarray:
 
 def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
     """U, in place, with the components along the M-orthonormal ``bases`` removed, twice
-    (block classical Gram–Schmidt: M U formed once per pass for all the bases)."""
+    (block classical Gram–Schmidt)."""
     for _ in range(2):
-        MU = M @ U
-        coefficients = [Bj.T @ MU for Bj in bases]
-        del MU
+        coefficients = [M.gram(Bj, U) for Bj in bases]
         for j, c in enumerate(coefficients):
             U -= bases[j] @ c
     return U
 
 
-def _projected(bases: list[np.ndarray], K_bases: list[np.ndarray]) -> np.ndarray:
-    """Sᵀ K S for S = [bases], block by block (upper blocks only: it is symmetric), without
-    forming S or K S."""
-    sizes = np.cumsum([0] + [B.shape[1] for B in bases])
-    H = np.empty((sizes[-1], sizes[-1]))
-    for i, Bi in enumerate(bases):
-        for j in range(i, len(bases)):
-            block = Bi.T @ K_bases[j]
+def _projected(lam: np.ndarray, R: np.ndarray, blocks: list[np.ndarray], K) -> np.ndarray:
+    """Sᵀ K S for S = [X, blocks] — X the Ritz vectors of its span (values ``lam``, residuals
+    R = KX − MXΛ), each block M-orthogonal to X — with one K product alive at a time: XᵀKX = Λ
+    and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so K X is not needed, and each K B only while the blocks
+    after it are multiplied (upper blocks only: H is symmetric)."""
+    sizes = np.cumsum([0, len(lam)] + [B.shape[1] for B in blocks])
+    H = np.zeros((sizes[-1], sizes[-1]))
+    H[:len(lam), :len(lam)] = np.diag(lam)
+    for i, Bi in enumerate(blocks):
+        own = slice(sizes[i + 1], sizes[i + 2])
+        H[:len(lam), own] = R.T @ Bi
+        H[own, :len(lam)] = H[:len(lam), own].T
+        KB = K @ Bi
+        for j in range(i, len(blocks)):
+            other = slice(sizes[j + 1], sizes[j + 2])
+            block = blocks[j].T @ KB
             if i == j:
                 block = 0.5 * (block + block.T)
-            H[sizes[i]:sizes[i + 1], sizes[j]:sizes[j + 1]] = block
-            H[sizes[j]:sizes[j + 1], sizes[i]:sizes[i + 1]] = block.T
+            H[other, own] = block
+            H[own, other] = block.T
+        del KB
     return H
 
 
@@ -122,14 +149,18 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
 
 def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
     """(λ, R, relative residuals, scale) of the M-orthonormal block X: R = KX − MXΛ, formed
-    in the one new block (memory: LOBPCG's blocks are its peak)."""
+    in KX's memory by column chunks (memory: LOBPCG's blocks are its peak)."""
     lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
-    R = M @ X
+    norm_mx = np.empty(len(lam))
+    for c in range(0, len(lam), 8):
+        cols = slice(c, c + 8)
+        MXc = M @ X[:, cols]
+        norm_mx[cols] = np.linalg.norm(MXc, axis=0)
+        MXc *= lam[cols]
+        KX[:, cols] -= MXc
+    R = KX
     rigid = np.abs(lam) <= rigid_level
-    scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0),
-                     np.abs(lam) * np.linalg.norm(R, axis=0))
-    R *= lam
-    np.subtract(KX, R, out=R)
+    scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0), np.abs(lam) * norm_mx)
     return lam, R, np.linalg.norm(R, axis=0) / scale, scale
 
 
@@ -139,12 +170,13 @@ def _columns(A: np.ndarray, active: np.ndarray) -> np.ndarray:
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
-    """X rotated to the Ritz vectors of its span, exactly M-orthonormal, with K X formed
-    afresh: the residuals must not inherit the drift of the three-term recurrences."""
+    """X rotated (in place) to the Ritz vectors of its span, exactly M-orthonormal, with K X
+    formed afresh: the residuals must not inherit the drift of the three-term recurrences."""
     KX = K @ X
-    G = X.T @ (M @ X)
-    lam, Z = la.eigh(0.5 * (X.T @ KX + KX.T @ X), 0.5 * (G + G.T))
-    return X @ Z, KX @ Z
+    G = M.gram(X, X)
+    H = X.T @ KX
+    _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return _rotate(X, Z), _rotate(KX, Z)
 
 
 def _restart_guard(lowest: float, worst: float) -> tuple[float, bool]:
@@ -186,6 +218,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
     for it in range(1, max_it + 1):
         lam, R, res, scale = _residuals(M, X, KX, k_norm, rigid_level)
+        del KX                         # R took its memory
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
         floor = roundoff_level(K, X, factor=1.0) / scale
@@ -205,21 +238,19 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         if restart:
             P = None
         W = _unit_columns(precondition(_columns(R, active)))
-        del R
         W = _svqb(M, _orthogonalize(M, W, [X]))
-        bases, K_bases = [X, W], [KX, Kx @ W]
-        if P is not None:   # P is replaced below: orthogonalized in place
-            Pa = _svqb(M, _orthogonalize(M, _columns(P, active), [X, W]))
+        blocks = [W]
+        if P is not None:   # P is replaced below
+            blocks.append(_svqb(M, _orthogonalize(M, _columns(P, active), [X, W])))
             P = None
-            bases.append(Pa)
-            K_bases.append(Kx @ Pa)   # formed, not carried: see the module's notes
-            del Pa
-        _, Z = la.eigh(_projected(bases, K_bases))
+        _, Z = la.eigh(_projected(lam, R, blocks, Kx))
+        del R                          # peak: X, R, W, P and one K product (or the cycle's)
         Z = Z[:, :m]
-        P = _combine(bases[1:], Z[m:])              # the new search directions: W and P parts
+        P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
+        del blocks, W
         X_new = X @ Z[:m]
         X_new += P
-        del bases, K_bases, W, X, KX   # the old blocks go before the fresh K·X is formed
+        del X                          # the old blocks go before the fresh K·X is formed
         X, KX = _rayleigh_ritz(Kx, M, X_new)
         del X_new
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
