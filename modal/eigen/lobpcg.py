@@ -73,6 +73,11 @@ def _row_chunks(n: int, size: int = 16384):
     return (slice(i, min(i + size, n)) for i in range(0, n, size))
 
 
+def _norms(A: np.ndarray) -> np.ndarray:
+    """Column 2-norms without an (n, m) temporary."""
+    return np.sqrt(np.einsum("ij,ij->j", A, A))
+
+
 def _rotate(A: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """A ← A Z in place (Z square), by row chunks."""
     for rows in _row_chunks(len(A)):
@@ -82,7 +87,7 @@ def _rotate(A: np.ndarray, Z: np.ndarray) -> np.ndarray:
 
 def _unit_columns(W: np.ndarray) -> np.ndarray:
     """W with each column scaled to unit length, in place (a zero column stays zero)."""
-    norms = np.sqrt(np.einsum("ij,ij->j", W, W))
+    norms = _norms(W)
     W *= np.divide(1.0, norms, out=np.zeros_like(norms), where=norms > 0)
     return W
 
@@ -149,19 +154,18 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
 
 def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
     """(λ, R, relative residuals, scale) of the M-orthonormal block X: R = KX − MXΛ, formed
-    in KX's memory by column chunks (memory: LOBPCG's blocks are its peak)."""
+    in KX's memory by row chunks (memory: LOBPCG's blocks are its peak)."""
     lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
-    norm_mx = np.empty(len(lam))
-    for c in range(0, len(lam), 8):
-        cols = slice(c, c + 8)
-        MXc = M @ X[:, cols]
-        norm_mx[cols] = np.linalg.norm(MXc, axis=0)
-        MXc *= lam[cols]
-        KX[:, cols] -= MXc
-    R = KX
+    square_mx = np.zeros(len(lam))
+    for rows in _row_chunks(len(X)) if M.d is not None else [slice(None)]:
+        MX = M.d[rows] * X[rows] if M.d is not None else M @ X
+        square_mx += np.einsum("ij,ij->j", MX, MX)
+        MX *= lam
+        KX[rows] -= MX
+    norm_mx, R = np.sqrt(square_mx), KX
     rigid = np.abs(lam) <= rigid_level
-    scale = np.where(rigid, k_norm * np.linalg.norm(X, axis=0), np.abs(lam) * norm_mx)
-    return lam, R, np.linalg.norm(R, axis=0) / scale, scale
+    scale = np.where(rigid, k_norm * _norms(X), np.abs(lam) * norm_mx)
+    return lam, R, _norms(R) / scale, scale
 
 
 def _columns(A: np.ndarray, active: np.ndarray) -> np.ndarray:

@@ -55,3 +55,45 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
     with pytest.raises(fem.VoxmodalError):  # SLEPc 3.18's EPSLOBPCG: sygvd breakdown
         modal.eigenmodes(K, M, 10, fixed_dofs=fixed, method="slepc-lobpcg",
                          coordinates=mesh.nodes, options={"eps_max_it": 300})
+
+
+def test_projected_matrix_equals_the_explicit_one(medium_beam):
+    # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X
+    from modal.eigen.lobpcg import (_Mass, _orthogonalize, _projected, _rayleigh_ritz,
+                                    _residuals, _svqb)
+
+    _, K, M, fixed = medium_beam
+    _, Kf, Mf = free_system(K, M, fixed)
+    mass, rng = _Mass(Mf), np.random.default_rng(1)
+    X, KX = _rayleigh_ritz(Kf, mass, _svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
+    X_kept = X.copy()
+    lam, R, _, _ = _residuals(mass, X, KX, 1.0, 0.0)
+    W = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 4)), [X]))
+    P = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W]))
+    S = np.hstack([X_kept, W, P])
+    explicit = S.T @ (Kf @ S)
+    H = _projected(lam, R, [W, P], Kf)
+    assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
+    np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
+
+
+def test_gmg_lobpcg_with_assembled_products_converges_steadily():
+    # with K·P carried through the updates (and the softest mode's preconditioned residual
+    # dropped as "numerically zero" beside the others) this case oscillated near 1e-7 for 369
+    # iterations at 4x; forming K·P afresh and scaling each W column: 44
+    from fem.sparse import submatrix
+    from modal.eigen import GmgLobpcg
+    from modal.eigen.lobpcg import lobpcg_modes
+    from modal.eigen.solvers import Problem
+
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
+    held = {s: h.region_nodes("origin", s) for s in h.sizes}
+    K, M = fem.assemble(h[4], fem.Material())
+    mg = fem.Multigrid.of(h, fem.Material(), held)
+    Kf, Mf = submatrix(K, mg.free[0]), submatrix(M, mg.free[0])
+    X0, _ = GmgLobpcg(mg).coarse_start(Problem(Kf, Mf, 0.0, 1e-10, {}, None), 20)
+    lam, _, meta = lobpcg_modes(Kf, Mf, 20, X0, mg, 1e-10)   # K·X by the assembled Kf
+    fixed = np.setdiff1d(np.arange(h[4].n_dofs), mg.free[0])
+    ref = modal.eigenmodes(K, M, 20, fixed_dofs=fixed, method="block")
+    assert meta["iterations"] < 80
+    np.testing.assert_allclose(lam, ref.eigenvalues, rtol=1e-8)
