@@ -203,7 +203,7 @@ def block_lanczos_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray |
     M = sp.csr_matrix(M)
     if (mass := diagonal_entries(M)) is None:
         raise VoxmodalError("the block solver needs a diagonal (lumped) mass matrix")
-    b, max_dim = _sizes(K.shape[0], k, block, X0, max_dim)
+    b, max_dim = block_sizes(K.shape[0], k, block, X0, max_dim)
     return lanczos(lambda: BlockSolver.cholesky(K, M, shift), mass, k, shift, tol, b, max_dim,
                    Rows(K.shape[0]), X0, max_restarts, seed, progress)
 
@@ -278,7 +278,8 @@ def lanczos(make_solver, mass: np.ndarray, k: int, shift: float, tol: float, b: 
                         f"after {max_restarts} restarts (largest estimate {est.max():.2e})")
 
 
-def _sizes(n: int, k: int, block: int | None, X0, max_dim: int | None) -> tuple[int, int]:
+def block_sizes(n: int, k: int, block: int | None, X0,
+                max_dim: int | None) -> tuple[int, int]:
     """Block width and largest basis for k pairs of an n-DOF problem, within the budget."""
     b = max(block or BLOCK, 0 if X0 is None else X0.shape[1])
     b = min(b, max(1, (n - k) // 3))

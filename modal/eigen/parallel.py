@@ -27,7 +27,7 @@ from fem.parallel import DistributedSystem, mumps_cholesky
 
 from ..basis import ModalBasis
 from . import slepc
-from .block import BlockSolver, Rows, _sizes, lanczos
+from .block import BlockSolver, Rows, block_sizes, lanczos
 from .checks import RIGID_TOL, accept, check_orthonormal
 from .modes import CHECK_TOL, DEFAULT_TOL
 
@@ -107,7 +107,7 @@ def _block(system, rows: Rows, k: int, shift: float, tol: float, options):
             A.axpy(-shift, system.B, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         return BlockSolver(mumps_cholesky(A, "modal_mpi_"), rows)
 
-    b, max_dim = _sizes(system.n_global, k, None, None, None)
+    b, max_dim = block_sizes(system.n_global, k, None, None, None)
     _, Y, meta = lanczos(factor, system.m_local, k, shift, tol, b, max_dim, rows)
     return Y, meta
 

@@ -59,8 +59,14 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
 
 def test_projected_matrix_equals_the_explicit_one(medium_beam):
     # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X
-    from modal.eigen.lobpcg import (_Mass, _orthogonalize, _projected, _rayleigh_ritz,
-                                    _residuals, _svqb)
+    from modal.eigen.lobpcg import (
+        _Mass,
+        _orthogonalize,
+        _projected,
+        _rayleigh_ritz,
+        _residuals,
+        _svqb,
+    )
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
