@@ -17,6 +17,10 @@ pair is below ``tol`` by that estimate; :func:`modal.eigenmodes` then checks the
 When the basis reaches its memory budget, it restarts thick: the best Ritz vectors are kept
 with their coupling to Q₊ (an arrowhead T) and Lanczos goes on from Q₊.
 
+Under MPI (:mod:`modal.eigen.parallel`) the same iteration (:func:`lanczos`) runs on each
+rank's rows of the basis (:class:`Rows`: inner products summed over the ranks) with a MUMPS
+factor.
+
 Measured (1× phantom, 372,756 free DOF, 50 modes, this 2-core machine): 18 blocks of 16, 47 s
 (factor 21 s, block solves 18.5 s, orthogonalization 4.2 s) against 87 s for SLEPc
 Krylov–Schur on the same factor (186 single solves, 55 s). Seeding the first block with the

@@ -8,8 +8,9 @@ which is Rayleigh–Ritz-cleaned and residual-checked with distributed products 
 path's rule (:func:`modal.eigen.checks.accept`), the same decision on every rank; then
 gathered on rank 0 only (for files and pictures).
 
-Measured (1× phantom, 372,756 free DOF, 50 modes, 2 ranks on this 2-core machine;
-``benchmarks/bench_mpi.py``): see ``benchmarks/results/mpi.json``.
+Measured (1× phantom, 372,756 free DOF, 50 modes, this 2-core machine, one run of
+``benchmarks/bench_mpi.py``): block Lanczos 68.1 s on 1 rank, 46.4 s on 2 — level with serial
+block Lanczos on CHOLMOD (49.1 s in the same run) — and Krylov–Schur 165.5 / 100.2 s.
 
 Run as ``mpirun -n 2 voxmodal modes ...`` (as root, OpenMPI also needs
 OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1).
