@@ -145,7 +145,10 @@ class Level:
                 x += step
             if i + 1 == CHEBYSHEV_DEGREE:
                 break
-            r -= self.A @ step
+            if isinstance(self.A, ElasticOperator):
+                self.A.subtract_product(step, r)    # in place: no temporary block
+            else:
+                r -= self.A @ step
             rho_next = 1.0 / (2.0 * sigma - rho)
             step *= rho_next * rho
             z = apply_blocks(self.jacobi, r)

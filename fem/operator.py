@@ -139,6 +139,16 @@ class ElasticOperator:
         return replace(self, lam=self.lam.astype(f32), mu=self.mu.astype(f32),
                        A=self.A.astype(f32), B=self.B.astype(f32))
 
+    def subtract_product(self, X: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out −= K X`` in place for a block (n_dofs, m) of the operator's precision — no
+        temporary block (a multigrid smoother's residual update); else ``out -= self @ X``."""
+        if (X.ndim == 2 and X.shape[1] > 1 and out.dtype == self.A.dtype == X.dtype
+                and out.flags.c_contiguous and out.shape == X.shape):
+            return _apply(self.dofs, self.colour_start, -self.lam, -self.mu, self.A, self.B,
+                          np.ascontiguousarray(X), out)
+        out -= self @ X
+        return out
+
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         X = np.asarray(X, self.A.dtype)          # the operator's precision
         block = X.reshape(self.n_dofs, -1)

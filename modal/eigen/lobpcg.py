@@ -115,17 +115,19 @@ def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
     return U
 
 
-def _projected(lam: np.ndarray, R: np.ndarray, blocks: list[np.ndarray], K) -> np.ndarray:
+def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np.ndarray],
+               K) -> np.ndarray:
     """Sᵀ K S for S = [X, blocks] — X the Ritz vectors of its span (values ``lam``, residuals
-    R = KX − MXΛ), each block M-orthogonal to X — with one K product alive at a time: XᵀKX = Λ
-    and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so K X is not needed, and each K B only while the blocks
-    after it are multiplied (upper blocks only: H is symmetric)."""
+    R = KX − MXΛ), each block B M-orthogonal to X, ``residual_part`` the RᵀB — with one K
+    product alive at a time: XᵀKX = Λ and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so neither K X nor R is
+    needed here, and each K B only while the blocks after it are multiplied (upper blocks
+    only: H is symmetric)."""
     sizes = np.cumsum([0, len(lam)] + [B.shape[1] for B in blocks])
     H = np.zeros((sizes[-1], sizes[-1]))
     H[:len(lam), :len(lam)] = np.diag(lam)
     for i, Bi in enumerate(blocks):
         own = slice(sizes[i + 1], sizes[i + 2])
-        H[:len(lam), own] = R.T @ Bi
+        H[:len(lam), own] = residual_part[i]
         H[own, :len(lam)] = H[:len(lam), own].T
         KB = K @ Bi
         for j in range(i, len(blocks)):
@@ -247,8 +249,9 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         if P is not None:   # P is replaced below
             blocks.append(_svqb(M, _orthogonalize(M, _columns(P, active), [X, W])))
             P = None
-        _, Z = la.eigh(_projected(lam, R, blocks, Kx))
-        del R                          # peak: X, R, W, P and one K product (or the cycle's)
+        residual_part = [R.T @ B for B in blocks]   # XᵀK B = RᵀB: R is spent after this
+        del R                          # peak: X, W, P and one K product (or the cycle's)
+        _, Z = la.eigh(_projected(lam, residual_part, blocks, Kx))
         Z = Z[:, :m]
         P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
         del blocks, W

@@ -85,3 +85,20 @@ def sp_csr(A):
     import scipy.sparse as sp
 
     return sp.csr_matrix(A)
+
+
+@pytest.mark.parametrize("single", [False, True])
+def test_subtract_product_in_place_equals_the_product(single):
+    mesh = fem.VoxelMesh.from_mask(np.ones((5, 3, 2), bool), spacing=0.01)
+    K, _ = fem.assemble(mesh, fem.Material())
+    op = ElasticOperator.of(mesh, fem.Material())
+    op = op.single() if single else op
+    dtype = np.float32 if single else np.float64
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((mesh.n_dofs, 4)).astype(dtype)
+    out = rng.standard_normal((mesh.n_dofs, 4)).astype(dtype)
+    expected = out.astype(float) - K @ X.astype(float)
+    returned = op.subtract_product(X, out)
+    assert returned is out and out.dtype == dtype
+    tol = (1e-5 if single else 1e-12) * np.abs(expected).max()
+    np.testing.assert_allclose(out, expected, rtol=0, atol=tol)

@@ -78,7 +78,7 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
     P = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W]))
     S = np.hstack([X_kept, W, P])
     explicit = S.T @ (Kf @ S)
-    H = _projected(lam, R, [W, P], Kf)
+    H = _projected(lam, [R.T @ W, R.T @ P], [W, P], Kf)
     assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
     np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
 
