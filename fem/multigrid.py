@@ -82,6 +82,25 @@ _apply_blocks_serial = numba.njit(cache=True)(_blocks_kernel)
 _apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
 
 
+@numba.njit(cache=True, parallel=True)
+def _add_blocks_kernel(inv, R, out, scale):  # pragma: no cover - compiled
+    for b in numba.prange(inv.shape[0]):
+        for a in range(3):
+            for j in range(R.shape[1]):
+                out[3 * b + a, j] += scale * (inv[b, a, 0] * R[3 * b, j]
+                                              + inv[b, a, 1] * R[3 * b + 1, j]
+                                              + inv[b, a, 2] * R[3 * b + 2, j])
+    return out
+
+
+def add_blocks(inv: np.ndarray, R: np.ndarray, out: np.ndarray, scale: float) -> np.ndarray:
+    """``out += scale · inv R`` in place (no temporary block for (n, m) arrays of one dtype)."""
+    if R.ndim == 2 and R.shape[1] > 1 and out.dtype == R.dtype and out.flags.c_contiguous:
+        return _add_blocks_kernel(inv, np.ascontiguousarray(R), out, out.dtype.type(scale))
+    out += scale * apply_blocks(inv, R)
+    return out
+
+
 def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
     """The block-diagonal product: ``inv`` (n/3, 3, 3) on R (n,) or (n, m)."""
     block = np.ascontiguousarray(R.reshape(len(R), -1))
@@ -151,10 +170,7 @@ class Level:
                 r -= self.A @ step
             rho_next = 1.0 / (2.0 * sigma - rho)
             step *= rho_next * rho
-            z = apply_blocks(self.jacobi, r)
-            z *= 2.0 * rho_next / delta
-            step += z
-            del z
+            add_blocks(self.jacobi, r, step, 2.0 * rho_next / delta)   # in place
             rho = rho_next
         return x
 

@@ -217,6 +217,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     X = rng.standard_normal((n, m))
     if X0 is not None:
         X[:, :min(m, X0.shape[1])] = X0[:, :m]
+    del X0   # the caller may hand over its only reference: one block less at the peak
     X = _svqb(M, X)
     X, KX = _rayleigh_ritz(Kx, M, X)
     P = None

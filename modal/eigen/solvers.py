@@ -185,7 +185,8 @@ class GmgLobpcg:
         warm = {}
         if X0 is None and self.warm_start and len(mg.levels) > 1:
             X0, warm = self.coarse_start(p, k)
-        lam, X, meta = lobpcg_modes(p.K, p.M, k, X0, mg, p.tol, progress=p.progress,
+        start, X0 = [X0], None   # handed over: lobpcg_modes frees it once copied
+        lam, X, meta = lobpcg_modes(p.K, p.M, k, start.pop(), mg, p.tol, progress=p.progress,
                                     operator=operator)
         meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
                     matrix_free=operator is not None, levels=[lv.size for lv in mg.levels],

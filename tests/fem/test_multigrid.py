@@ -122,3 +122,20 @@ def test_a_single_precision_cycle_is_the_double_one_to_float32_resolution(phanto
     x, _ = double.cg(b, rtol=1e-10)
     x32, _ = single.cg(b, rtol=1e-10)
     np.testing.assert_allclose(x32, x, rtol=0, atol=1e-8 * np.abs(x).max())
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_add_blocks_in_place_equals_the_block_product(dtype):
+    from fem.multigrid import add_blocks, apply_blocks
+
+    rng = np.random.default_rng(4)
+    inv = rng.standard_normal((7, 3, 3)).astype(dtype)
+    R = rng.standard_normal((21, 5)).astype(dtype)
+    out = rng.standard_normal((21, 5)).astype(dtype)
+    expected = out.astype(float) + 0.3 * np.einsum("bij,bjm->bim", inv.astype(float),
+                                                   R.astype(float).reshape(7, 3, 5)).reshape(21, 5)
+    assert add_blocks(inv, R, out, 0.3) is out and out.dtype == dtype
+    np.testing.assert_allclose(out, expected, rtol=1e-5 if dtype == np.float32 else 1e-13)
+    one = rng.standard_normal(21).astype(dtype)   # a vector takes the unfused path
+    np.testing.assert_allclose(add_blocks(inv, R[:, 0], one.copy(), 2.0),
+                               one + 2.0 * apply_blocks(inv, R[:, 0]), rtol=1e-6)
