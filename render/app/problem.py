@@ -11,6 +11,7 @@ import numpy as np
 
 import fem
 import modal
+from modal.eigen.parallel import METHODS as DISTRIBUTED
 
 
 def region(spec: dict) -> fem.Region:
@@ -25,6 +26,22 @@ def region(spec: dict) -> fem.Region:
     else:
         shape = fem.Extreme("xyz".index(spec["axis"]), spec["side"], float(spec.get("depth", 0)))
     return shape if spec.get("grow", False) else fem.Exact(shape)
+
+
+def distributed_method(spec: dict) -> str:
+    """The distributed eigen method a scene asks for under MPI (``auto``: the first of
+    :data:`modal.eigen.parallel.METHODS`); anything else refused in one line.
+
+    >>> distributed_method({"analysis": {"modes": {"max_freq_hz": None}},
+    ...                     "solver": {"method": "auto"}})
+    'block'
+    """
+    modes, method = spec["analysis"]["modes"], spec["solver"]["method"]
+    allowed = ("auto", *DISTRIBUTED)
+    if (modes is not None and modes["max_freq_hz"] is not None) or method not in allowed:
+        raise fem.VoxmodalError(f"under MPI the eigen-solve takes a mode count (drop "
+                                f"max_freq_hz / --max-freq) and solver.method in {allowed}")
+    return DISTRIBUTED[0] if method == "auto" else method
 
 
 def load_history(load: dict):

@@ -15,10 +15,16 @@ import fem
 import modal
 from fem.atomic import remove_stale_temporaries
 from fem.cache import ArrayCache
-from modal.eigen.parallel import METHODS as DISTRIBUTED
 from modal.eigen.solvers import describe_solver
 
-from .problem import ProblemParts, auto_solver, build_levels, multigrid_solver, region
+from .problem import (
+    ProblemParts,
+    auto_solver,
+    build_levels,
+    distributed_method,
+    multigrid_solver,
+    region,
+)
 from .results import (
     STAGES,
     WHY_NOT,
@@ -211,14 +217,9 @@ class Runner(ProblemParts):
             mesh = self.get("hierarchy")[size]
             fixed = self.fixed_dofs(size)
             if self.parallel:
-                allowed = ("auto", *DISTRIBUTED)   # auto: the first distributed method
-                if band or solver["method"] not in allowed:
-                    raise fem.VoxmodalError(f"under MPI the eigen-solve takes a mode count "
-                                            f"(drop max_freq_hz / --max-freq) and "
-                                            f"solver.method in {allowed}")
-                method = DISTRIBUTED[0] if solver["method"] == "auto" else solver["method"]
                 basis = modal.distributed_eigenmodes(mesh, self.material(size), fixed, n,
-                                                     options=solver["options"], method=method)
+                                                     options=solver["options"],
+                                                     method=distributed_method(self.spec))
             else:
                 K, M = self.get("matrices", size)
                 method = solver["method"]
@@ -369,6 +370,8 @@ class Runner(ProblemParts):
     def run(self) -> Results:
         """Run every needed stage, log the rest as skipped, write the reports."""
         need = self.scene.needed_stages()
+        if self.parallel and "modes" in need:
+            distributed_method(self.spec)   # refused before any work
         if self.rank != 0:  # helper ranks take part in the distributed solves only
             for name in ("static", "modes"):
                 if name in need:

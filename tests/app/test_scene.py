@@ -178,6 +178,33 @@ def test_scene_under_mpi_matches_serial(tmp_path):
                                rtol=1e-8)
 
 
+def test_the_distributed_method_a_scene_asks_for():
+    from render.app.problem import distributed_method
+
+    def spec(method, band=None):
+        return {"analysis": {"modes": {"max_freq_hz": band}}, "solver": {"method": method}}
+
+    assert distributed_method(spec("auto")) == "block"
+    assert distributed_method(spec("krylovschur")) == "krylovschur"
+    with pytest.raises(VoxmodalError, match="solver.method in .*'block'"):
+        distributed_method(spec("lobpcg"))
+    with pytest.raises(VoxmodalError, match="max_freq_hz"):
+        distributed_method(spec("auto", band=50.0))
+
+
+@needs_mpirun
+def test_under_mpi_an_unsupported_method_is_refused_before_any_solve(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text('[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n'
+                     '[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 6 }\n'
+                     '[solver]\nmethod = "lobpcg"\n[output]\nnpz = false\n')
+    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "o"),
+                     "--no-cache"])
+    assert out.returncode != 0 and "solver.method in" in out.stderr
+    assert "static" not in out.stdout   # no stage ran, not even the static solve
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
 def test_a_volume_file_edited_in_place_recomputes(tmp_path):
     import fem
 
