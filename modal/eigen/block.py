@@ -86,11 +86,9 @@ class BlockSolver:
     this process's rows of each block, serially all of them."""
 
     def __init__(self, ksp, rows: Rows):
-        PETSc, _ = petsc_modules()
         self.ksp, self.rows = ksp, rows
         self.factor_type = str(ksp.getPC().getFactorSolverType())
         self.F = ksp.getPC().getFactorMatrix()
-        self.comm = ksp.getComm() if rows.comm is not None else PETSc.COMM_SELF
         self.n_solves = 0
 
     @classmethod
@@ -103,8 +101,9 @@ class BlockSolver:
         """out[:] = (K − σM)⁻¹ B for Fortran-ordered (rows, b) arrays, without copies."""
         PETSc, _ = petsc_modules()
         size = ((self.rows.n_local, self.rows.n), (PETSc.DECIDE, B.shape[1]))
-        rhs = PETSc.Mat().createDense(size, array=B.ravel(order="F"), comm=self.comm)
-        res = PETSc.Mat().createDense(size, array=out.ravel(order="F"), comm=self.comm)
+        comm = self.ksp.getComm()   # the factor's: COMM_SELF serially
+        rhs = PETSc.Mat().createDense(size, array=B.ravel(order="F"), comm=comm)
+        res = PETSc.Mat().createDense(size, array=out.ravel(order="F"), comm=comm)
         rhs.assemble()
         res.assemble()
         self.F.matSolve(rhs, res)
