@@ -1,8 +1,9 @@
 """The eigen-solve under MPI, on the distributed K and M of :mod:`fem.parallel`.
 
-Two methods, both on one MUMPS factor (the parallel direct solver, METIS ordering by default):
-block Lanczos (:mod:`modal.eigen.block`, each rank iterating its own rows of the basis, every
-inner product summed over the ranks; the default) and SLEPc's Krylov–Schur (the serial SLEPc
+Two methods, both on one MUMPS factor (the parallel direct solver): block Lanczos
+(:mod:`modal.eigen.block`, each rank iterating its own rows of the basis, every inner product
+summed over the ranks; the default; its factor by :func:`fem.parallel.mumps_cholesky`, METIS
+ordering) and SLEPc's Krylov–Schur (the serial SLEPc
 set-up, :mod:`modal.eigen.slepc`). Either way the vectors end as this rank's rows of a block,
 which is Rayleigh–Ritz-cleaned and residual-checked with distributed products by the serial
 path's rule (:func:`modal.eigen.checks.accept`), the same decision on every rank; then
