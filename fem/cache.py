@@ -22,6 +22,7 @@ True
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -52,6 +53,11 @@ def _update(h, part) -> None:
         h.update(a.view(np.uint8).ravel() if a.dtype != object else repr(a.tolist()).encode())
     elif isinstance(part, bytes):
         h.update(part)
+    elif dataclasses.is_dataclass(part) and not isinstance(part, type):
+        # e.g. a matrix-free operator: its class and every field's content
+        h.update(type(part).__qualname__.encode())
+        for field in dataclasses.fields(part):
+            _update(h, getattr(part, field.name))
     else:
         h.update(json.dumps(part, sort_keys=True, default=_json_default).encode())
 
@@ -67,7 +73,8 @@ def _json_default(value):
 def digest(*parts) -> str:
     """Hex digest (blake2b, 160 bits) of ``parts`` and :data:`CACHE_VERSION`.
 
-    Arrays and sparse matrices count by dtype, shape and bytes; other values by their JSON.
+    Arrays and sparse matrices count by dtype, shape and bytes, dataclass instances (e.g. a
+    :class:`fem.ElasticOperator`) by their class and fields, other values by their JSON.
 
     >>> digest("a", [1, 2]) == digest("a", [1, 2]) != digest("a", [1, 3])
     True

@@ -120,14 +120,44 @@ class ElasticOperator:
         start = np.searchsorted(colour[order], np.arange(9))
         A, B = level_matrices(mesh)
         dofs = (3 * mesh.elements[order, :, None] + np.arange(3)).reshape(-1, 24)
-        n = mesh.n_dofs
-        if free is not None:
-            number = np.full(mesh.n_dofs, -1, np.int64)
-            number[np.asarray(free, np.int64)] = np.arange(len(free))
-            dofs, n = number[dofs], len(free)
-        return cls(np.ascontiguousarray(dofs, np.int32), start.astype(np.int64),
-                   np.ascontiguousarray(lam[order]), np.ascontiguousarray(mu[order]),
-                   np.ascontiguousarray(A), np.ascontiguousarray(B), int(n))
+        op = cls(np.ascontiguousarray(dofs, np.int32), start.astype(np.int64),
+                 np.ascontiguousarray(lam[order]), np.ascontiguousarray(mu[order]),
+                 np.ascontiguousarray(A), np.ascontiguousarray(B), int(mesh.n_dofs))
+        return op if free is None else op.restricted(free)
+
+    def restricted(self, free) -> ElasticOperator:
+        """This operator on the DOFs ``free`` only (K_ff), numbered as in ``free``: the
+        others become held (-1) in the bricks' DOF map.
+
+        >>> import numpy as np
+        >>> from fem import Material, VoxelMesh, assemble
+        >>> mesh = VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
+        >>> K, _ = assemble(mesh, Material())
+        >>> free = np.arange(3, mesh.n_dofs)
+        >>> op = ElasticOperator.of(mesh, Material()).restricted(free)
+        >>> X = np.ones((len(free), 2))
+        >>> bool(np.allclose(op @ X, K[free][:, free] @ X))
+        True
+        """
+        free = np.asarray(free, np.int64)
+        if free.ndim != 1 or np.any((free < 0) | (free >= self.n_dofs)) or \
+                len(np.unique(free)) != len(free):
+            raise VoxmodalError(f"free DOFs: expected distinct indices in [0, {self.n_dofs})")
+        number = np.full(self.n_dofs + 1, -1, np.int64)   # the last slot maps held to held
+        number[free] = np.arange(len(free))
+        dofs = number[np.where(self.dofs < 0, self.n_dofs, self.dofs)]
+        return replace(self, dofs=np.ascontiguousarray(dofs, np.int32), n_dofs=len(free))
+
+    def absolute(self) -> ElasticOperator:
+        """The entrywise bound of |K|: Σₑ Pₑᵀ (|λₑ||A| + |μₑ||B|) Pₑ ≥ |K| entry by entry (no
+        assembled K to take |·| of). It bounds the round-off level ε‖|K||x|‖ and ‖K‖₁ from
+        above — on the phantom by 1.8–2× (tested against the assembled K)."""
+        return replace(self, lam=np.abs(self.lam), mu=np.abs(self.mu), A=np.abs(self.A),
+                       B=np.abs(self.B))
+
+    def one_norm(self) -> float:
+        """An upper bound of ‖K‖₁ (the largest row sum of :meth:`absolute`; K is symmetric)."""
+        return float(np.max(self.absolute() @ np.ones((self.n_dofs, 2)), initial=0.0))
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -29,16 +29,21 @@ def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
 
     Makes near-degenerate pairs (e.g. two equal bending frequencies) exactly M-orthogonal.
     """
-    KX, MX = K @ X, M @ X
-    H = X.T @ KX
-    G = X.T @ MX
+    H = X.T @ (K @ X)   # one product block alive at a time
+    G = X.T @ (M @ X)
     lam, Y = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     return lam, X @ Y
 
 
+def one_norm(K) -> float:
+    """‖K‖₁ of a sparse K; of a matrix-free one (:class:`fem.ElasticOperator`) its bound
+    :meth:`~fem.ElasticOperator.one_norm` (within 2× above on the phantom)."""
+    return float(sparse_norm(K, 1)) if sp.issparse(K) else K.one_norm()
+
+
 def _scale(K, lam, X, MX, rigid) -> np.ndarray:
     """Per-mode normalization: |λ|‖Mφ‖, or ‖K‖‖φ‖ for rigid-body modes (λ ≈ 0)."""
-    return np.where(rigid, sparse_norm(K, 1) * np.linalg.norm(X, axis=0),
+    return np.where(rigid, one_norm(K) * np.linalg.norm(X, axis=0),
                     np.abs(lam) * np.linalg.norm(MX, axis=0))
 
 
@@ -50,7 +55,7 @@ def residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, X: np.ndarray,
 
 
 def rigid_mask(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray) -> np.ndarray:
-    scale = sparse_norm(K, 1) / sparse_norm(M, 1)
+    scale = one_norm(K) / sparse_norm(M, 1)
     return np.abs(lam) <= RIGID_TOL * scale
 
 
@@ -65,9 +70,23 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
     return roundoff_level(K, X) / _scale(K, lam, X, M @ X, rigid)
 
 
-def roundoff_level(K, X, factor: float = 64.0) -> np.ndarray:
-    """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled)."""
-    return factor * np.finfo(float).eps * np.linalg.norm(abs_product(K, X), axis=0)
+def roundoff_level(K, X, factor: float = 64.0, columns: int = 8) -> np.ndarray:
+    """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled).
+
+    Formed ``columns`` at a time (only the norms are kept: at 2.9 M DOF a full |K||X| block
+    would be 1.4 GB). A matrix-free K uses its entrywise bound
+    :meth:`~fem.ElasticOperator.absolute` — a floor up to 2× higher than the assembled K's.
+    """
+    X = np.asarray(X, dtype=float)
+    block = X.reshape(len(X), -1)
+    bound = None if sp.issparse(K) else K.absolute()
+    norms = np.empty(block.shape[1])
+    for j in range(0, block.shape[1], columns):
+        part = block[:, j:j + columns]
+        product = abs_product(K, part) if bound is None else bound @ np.abs(part)
+        norms[j:j + columns] = np.linalg.norm(product.reshape(len(X), -1), axis=0)
+    norms = norms if X.ndim > 1 else norms[0]
+    return factor * np.finfo(float).eps * norms
 
 
 @numba.njit(parallel=True, cache=True)
@@ -98,7 +117,11 @@ def verify(K, M, lam, X, tol: float, ortho_tol: float = ORTHO_TOL):
     rigid = rigid_mask(K, M, lam)
     MX = M @ X  # formed once for the residuals, their floors and the Gram matrix
     scale = _scale(K, lam, X, MX, rigid)
-    res = np.linalg.norm(K @ X - MX * lam, axis=0) / scale
+    R = K @ X
+    for rows in range(0, len(X), 16384):   # R − MXΛ in place (no further block)
+        R[rows:rows + 16384] -= MX[rows:rows + 16384] * lam
+    res = np.linalg.norm(R, axis=0) / scale
+    del R
     floor = roundoff_level(K, X) / scale
     accept(res, floor, tol)
     check_orthonormal(X.T @ MX, ortho_tol)

@@ -34,7 +34,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 
-from .checks import RIGID_TOL, diagonal_entries, roundoff_level
+from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
@@ -200,18 +200,19 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
 
     ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column).
-    ``operator``, if given, forms the products K·X (e.g. matrix-free, :mod:`fem.operator`);
-    ``K`` then serves the norms of the convergence test only.
+    ``K`` is sparse or matrix-free (:class:`fem.ElasticOperator`, whose entrywise bound then
+    serves the norms of the convergence test). ``operator``, if given, forms the products K·X
+    instead of ``K`` (e.g. the multigrid's finest level); ``K`` then serves the norms only.
     ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
     """
-    K, M_sparse = sp.csr_matrix(K), sp.csr_matrix(M)
+    K, M_sparse = sp.csr_matrix(K) if sp.issparse(K) else K, sp.csr_matrix(M)
     M = _Mass(M_sparse)
     Kx = K if operator is None else operator
     n = K.shape[0]
     m = min(k + (extra if extra is not None else guard_columns(k)), n // 3)
     if m < k:
         raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
-    k_norm = sparse_norm(K, 1)
+    k_norm = one_norm(K)
     rigid_level = RIGID_TOL * k_norm / sparse_norm(M_sparse, 1)
     rng = np.random.default_rng(seed)
     X = rng.standard_normal((n, m))

@@ -16,12 +16,12 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
-from fem import VoxmodalError
+from fem import ElasticOperator, VoxmodalError
 from fem.cache import ArrayCache, digest
 from fem.sparse import submatrix
 
 from ..basis import ModalBasis
-from .checks import rayleigh_ritz, verify
+from .checks import one_norm, rayleigh_ritz, verify
 from .solvers import Problem, solver_for
 
 log = logging.getLogger(__name__)
@@ -42,7 +42,10 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     Parameters
     ----------
     K, M : sparse matrices
-        Stiffness and (lumped) mass, full DOF size.
+        Stiffness and (lumped) mass, full DOF size. K may instead be matrix-free
+        (:class:`fem.ElasticOperator`): then no fine K is ever assembled; only a solver that
+        needs none takes it (:class:`modal.eigen.GmgLobpcg`), and the round-off floors of the
+        check use the operator's entrywise bound of |K|.
     n_modes : int, optional
         How many modes; exactly these come back, or an error says why not.
     fixed_dofs : array of int, optional
@@ -94,6 +97,7 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
     (4, True)
     """
     solver = solver_for(method)
+    _check_matrices(K, M, solver)
     if (n_modes is None) == (max_freq_hz is None):
         raise VoxmodalError("give exactly one of n_modes or max_freq_hz")
     whole = isinstance(n_modes, int | np.integer) and not isinstance(n_modes, bool)
@@ -132,11 +136,12 @@ def _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift
     if n_modes is not None and n_modes > len(free) - 1:
         raise VoxmodalError(f"n_modes = {n_modes}: the problem has {len(free)} free DOF, so at "
                             f"most {max(len(free) - 1, 0)} modes can be computed")
-    K, M = sp.csr_matrix(K), sp.csr_matrix(M)
-    Kff, Mff = submatrix(K, free), submatrix(M, free)
+    M = sp.csr_matrix(M)
+    Kff = submatrix(sp.csr_matrix(K), free) if sp.issparse(K) else K.restricted(free)
+    Mff = submatrix(M, free)
     if shift is None:
         # A tiny negative shift keeps K − σM positive definite for free bodies, too.
-        shift = -1e-7 * sparse_norm(Kff, 1) / sparse_norm(Mff, 1) if fixed.sum() == 0 else 0.0
+        shift = -1e-7 * one_norm(Kff) / sparse_norm(Mff, 1) if fixed.sum() == 0 else 0.0
     problem = Problem(Kff, Mff, shift, tol, options or {},
                       free_node_coordinates(coordinates, fixed), progress)
     X0 = None if initial_space is None else np.asarray(initial_space)[free]
@@ -168,6 +173,23 @@ def _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift
              solver.name, len(lam), len(free), meta["total_seconds"],
              meta.get("iterations", "-"), float(res.max()) if len(res) else 0.0)
     return ModalBasis(omega, vectors, res, int(rigid.sum()), meta)
+
+
+def _check_matrices(K, M, solver) -> None:
+    """K sparse or matrix-free (then only for a solver that takes one), M sparse, both square
+    and of one size — before any work."""
+    if not (sp.issparse(K) or isinstance(K, ElasticOperator)):
+        raise VoxmodalError(f"K: expected a sparse matrix or a fem.ElasticOperator, got "
+                            f"{type(K).__name__}")
+    if not sp.issparse(M):
+        raise VoxmodalError(f"M: expected a sparse matrix, got {type(M).__name__}")
+    if K.shape[0] != K.shape[1] or M.shape != K.shape:
+        raise VoxmodalError(f"K is {K.shape[0]}×{K.shape[1]} and M {M.shape[0]}×{M.shape[1]}: "
+                            "expected two square matrices of one size")
+    if not sp.issparse(K) and not getattr(solver, "matrix_free", False):
+        raise VoxmodalError(f"method {solver.name!r} needs an assembled K (a sparse matrix); "
+                            "a matrix-free K (fem.ElasticOperator) works with "
+                            "modal.eigen.GmgLobpcg")
 
 
 def free_node_coordinates(coordinates, fixed: np.ndarray) -> np.ndarray | None:

@@ -32,7 +32,7 @@ from .lobpcg import guard_columns, lobpcg_modes
 class Problem:
     """The free-DOF pencil and what every solver may use."""
 
-    K: sp.csr_matrix
+    K: sp.csr_matrix                     # or a matrix-free fem.ElasticOperator (K_ff)
     M: sp.csr_matrix
     shift: float                         # σ: K − σM is positive definite
     tol: float                           # the solver's own stopping tolerance
@@ -174,6 +174,7 @@ class GmgLobpcg:
     #: operator and the Galerkin mass PᵀMP, solved to WARM_TOL), interpolated by P
     warm_start: bool = True
     name = "lobpcg-gmg"
+    matrix_free = True   # takes a matrix-free K (fem.ElasticOperator): no fine K assembled
 
     def solve(self, p: Problem, k: int, X0: np.ndarray | None):
         mg = self.multigrid

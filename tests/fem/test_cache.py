@@ -26,6 +26,16 @@ def test_digest_follows_content_not_identity():
     assert digest(K) == digest(K.tocoo()) != digest(K2)
 
 
+def test_an_operator_digest_follows_its_fields():
+    import fem
+
+    mesh = fem.VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01)
+    op = fem.ElasticOperator.of(mesh, fem.Material())
+    assert digest(op) == digest(fem.ElasticOperator.of(mesh, fem.Material()))
+    assert digest(op) != digest(fem.ElasticOperator.of(mesh, fem.Material(E=2e5)))
+    assert digest(op) != digest(op.restricted(np.arange(3, mesh.n_dofs)))
+
+
 def test_file_digest_sees_an_in_place_edit(tmp_path):
     path = tmp_path / "volume.raw"
     path.write_bytes(bytes(range(256)) * 4)

@@ -102,3 +102,39 @@ def test_subtract_product_in_place_equals_the_product(single):
     assert returned is out and out.dtype == dtype
     tol = (1e-5 if single else 1e-12) * np.abs(expected).max()
     np.testing.assert_allclose(out, expected, rtol=0, atol=tol)
+
+
+def test_restricting_twice_equals_restricting_once(phantom_hierarchy):
+    from fem.sparse import submatrix
+
+    mesh = phantom_hierarchy[8]
+    K, _ = fem.assemble(mesh, fem.Material())
+    first = np.setdiff1d(np.arange(mesh.n_dofs), np.arange(0, mesh.n_dofs, 11))
+    second = np.setdiff1d(np.arange(len(first)), np.arange(5, len(first), 13))
+    op = ElasticOperator.of(mesh, fem.Material()).restricted(first).restricted(second)
+    Kff = submatrix(K, first[second])
+    X = np.random.default_rng(6).standard_normal((len(second), 3))
+    np.testing.assert_allclose(op @ X, Kff @ X, rtol=0, atol=1e-13 * np.abs(Kff @ X).max())
+    with pytest.raises(fem.VoxmodalError, match=r"free DOFs: expected distinct indices"):
+        op.restricted([0, 0, 1])
+
+
+def test_the_absolute_operator_bounds_the_assembled_absolute_matrix(phantom_hierarchy):
+    """|K| ≤ Σₑ(|λₑ||A| + |μₑ||B|) entrywise, so the bound's products dominate |K||x| in every
+    entry and ‖K‖₁ from above — and on the phantom stay within 2.5× of them (the round-off
+    floors built on them must not turn lenient)."""
+    from scipy.sparse.linalg import norm
+
+    from modal.eigen.checks import abs_product
+
+    mesh = phantom_hierarchy[4]
+    E = np.random.default_rng(7).uniform(5e4, 2e5, mesh.n_elements)
+    mat = fem.Material(E=E, nu=0.45)
+    K, _ = fem.assemble(mesh, mat)
+    op = ElasticOperator.of(mesh, mat)
+    X = np.random.default_rng(8).standard_normal((mesh.n_dofs, 4))
+    exact, bound = abs_product(K, X), op.absolute() @ np.abs(X)
+    assert np.all(bound >= exact * (1 - 1e-12))
+    ratio = np.linalg.norm(bound, axis=0) / np.linalg.norm(exact, axis=0)
+    assert np.all((ratio >= 1) & (ratio < 2.5))
+    assert 1 <= op.one_norm() / norm(K, 1) < 2.5

@@ -73,7 +73,7 @@ def test_every_registered_name_resolves_to_its_solver():
     assert solver_for(mine) is mine
 
 
-def gmg_box(n=8):
+def gmg_box(n=8, mesh=False):
     import fem
 
     h = fem.build_hierarchy(np.ones((2 * n, n // 2, n // 2), bool), sizes=(4, 2, 1),
@@ -82,7 +82,46 @@ def gmg_box(n=8):
     K, M = fem.assemble(h[1], fem.Material())
     mg = fem.Multigrid.of(h, fem.Material(), held)
     fixed = np.setdiff1d(np.arange(h[1].n_dofs), mg.free[0])
-    return K, M, mg, fixed
+    return (K, M, mg, fixed, h[1]) if mesh else (K, M, mg, fixed)
+
+
+def test_a_matrix_free_stiffness_gives_the_assembled_paths_modes():
+    """K as a fem.ElasticOperator: no K assembled on the solve's side; the eigenvalues are
+    dense eigh's and the residuals, recomputed with the assembled K, pass the check."""
+    import fem
+    from fem.sparse import submatrix
+    from modal.eigen import GmgLobpcg
+    from modal.eigen.checks import residuals, rigid_mask
+
+    K, M, mg, fixed, mesh = gmg_box(mesh=True)
+    op = fem.ElasticOperator.of(mesh, fem.Material())
+    basis = modal.eigenmodes(op, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
+    np.testing.assert_allclose(basis.eigenvalues, dense_reference(K, M, fixed)[:6], rtol=1e-8)
+    free = mg.free[0]
+    Kff, Mff = submatrix(K, free), submatrix(M, free)
+    lam, X = basis.eigenvalues, basis.vectors[free]
+    assert residuals(Kff, Mff, lam, X, rigid_mask(Kff, Mff, lam)).max() < 1e-8
+    assert np.all(basis.vectors[fixed] == 0)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("block", r"method 'block' needs an assembled K \(a sparse matrix\); a matrix-free K"),
+    ("auto", r"method 'auto' needs an assembled K"),
+    ("dense", r"K: expected a sparse matrix or a fem.ElasticOperator, got ndarray"),
+    ("size", r"K is \d+×\d+ and M 3×3: expected two square matrices of one size"),
+])
+def test_matrices_a_solver_cannot_take_are_refused_before_any_work(case, message):
+    import scipy.sparse as sp
+
+    import fem
+
+    K, M, mg, fixed, mesh = gmg_box(mesh=True)
+    op = fem.ElasticOperator.of(mesh, fem.Material())
+    K_in, M_in, method = {"block": (op, M, "block"), "auto": (op, M, "auto"),
+                          "dense": (K.toarray(), M, "block"),
+                          "size": (K, sp.identity(3, format="csr"), "block")}[case]
+    with pytest.raises(VoxmodalError, match=message):
+        modal.eigenmodes(K_in, M_in, 4, fixed_dofs=fixed, method=method)
 
 
 def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
