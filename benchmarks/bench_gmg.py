@@ -8,7 +8,8 @@ Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<
 CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level), with the
 nodal block-Jacobi and the point-diagonal smoother; ``--eigen block16,gmg8s`` reruns just
 those 50-mode cases at the fine level and merges them in (``gmg<coarsest>[s][j]``: ``s`` the
-cycle in float32, ``j`` the point-diagonal smoother).
+cycle in float32, ``j`` the point-diagonal smoother; their K is matrix-free and never
+assembled, as :func:`modal.eigenmodes` allows for this path).
 """
 
 from __future__ import annotations
@@ -25,13 +26,21 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, peak_rss_gb, save  # noqa: E402
 
 
-def problem(size: int):
+def problem(size: int, matrix_free: bool = False):
+    """(hierarchy, held nodes per level, K, M, fixed DOFs); ``matrix_free``: K as a
+    :class:`fem.ElasticOperator` and M from the lumped masses — nothing assembled."""
+    import scipy.sparse as sp
+
     import fem
 
     sizes = tuple(s for s in (16, 8, 4, 2, 1) if s >= size)
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=sizes)
     held = {s: h.region_nodes("origin", s) for s in h.sizes}
-    K, M = fem.assemble(h[size], fem.Material())
+    if matrix_free:
+        K = fem.ElasticOperator.of(h[size], fem.Material())
+        M = sp.diags(fem.lumped_mass_vector(h[size], fem.Material()), format="csr")
+    else:
+        K, M = fem.assemble(h[size], fem.Material())
     fixed = np.flatnonzero(np.repeat(np.isin(np.arange(h[size].n_nodes), held[size]), 3))
     return h, held, K, M, fixed
 
@@ -42,7 +51,8 @@ def one_case(size: int, k: int, method: str) -> dict:
     import modal
     from modal.eigen import BlockLanczos, GmgLobpcg
 
-    h, held, K, M, fixed = problem(size)
+    # the GMG path needs no assembled K: its child never forms one (each peak is its own)
+    h, held, K, M, fixed = problem(size, matrix_free=method.startswith("gmg"))
     base = peak_rss_gb()
     t0 = time.perf_counter()
     if method.startswith("static-"):

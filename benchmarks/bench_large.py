@@ -5,21 +5,27 @@ insertion) on the phantom's 4×, 2× and 1× levels with CHOLMOD — recording t
 and on the phantom upsampled 2× per axis (0.2 mm voxels, ~0.9 M voxels, ~2.9 M DOF) with CG +
 GAMG. The factor size is fitted against DOF on log-log axes and extrapolated to the large mesh.
 ``--modes K [--budget S]``: the K lowest modes of the large mesh by LOBPCG + GAMG, warm-started
-from its 2× level (results/large_modes_K.json).
+from its 2× level (results/large_modes_K.json). ``--gmg K``: the K lowest modes of the large
+mesh by LOBPCG + GMG with a matrix-free K, and in the same run (each in its own process, so
+each peak is its own) block Lanczos on the 1× phantom, the goal's yardstick
+(results/large_gmg_K.json).
 """
 
 from __future__ import annotations
 
+import json
 import resource
+import subprocess
 import sys
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import save  # noqa: E402
+from common import peak_rss_gb, save  # noqa: E402
 
 import fem  # noqa: E402
 from fem.sparse import submatrix  # noqa: E402
@@ -111,7 +117,69 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     return row
 
 
+def large_gmg(n_modes: int) -> dict:
+    """The ``n_modes`` lowest modes of the upsampled phantom by LOBPCG + GMG (float32 cycle)
+    with the stiffness matrix-free — no fine K is kept (the Galerkin coarse operator is formed
+    from it once, then it is freed) — warm-started from the next level's Galerkin pencil;
+    every pair residual-checked by :func:`modal.eigenmodes`. Phases and the process's peak
+    memory (the whole process: set-up, multigrid, solve and check)."""
+    import modal
+    from modal.eigen import GmgLobpcg
+
+    t0 = time.perf_counter()
+    sizes = (1, 2, 4, 8, 16)
+    hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=sizes)
+    mat, mesh = fem.Material(), hb[1]
+    held = {s: hb.region_nodes("origin", s) for s in sizes}
+    fixed = fem.BoundaryConditions.empty(mesh).fix(held[1]).fixed_dofs
+    M = sp.diags(fem.lumped_mass_vector(mesh, mat), format="csr")
+    op = fem.ElasticOperator.of(mesh, mat)
+    hierarchy_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    mg = fem.Multigrid.of(hb, mat, held, single=True)
+    multigrid_s, setup_peak = time.perf_counter() - t0, peak_rss_gb()
+    started, seen = time.perf_counter(), [-1]
+
+    def report(n_converged):   # a line per change, to follow a half-hour run
+        if n_converged != seen[0]:
+            seen[0] = n_converged
+            print(f"{time.perf_counter() - started:8.1f} s: {n_converged} converged",
+                  file=sys.stderr, flush=True)
+
+    basis = modal.eigenmodes(op, M, n_modes, fixed_dofs=fixed, method=GmgLobpcg(mg),
+                             progress=report)
+    return {"size": "1 (upsampled 2x per axis)", "method": "gmg16s, matrix-free K",
+            "free_dofs": int(mesh.n_dofs - len(fixed)), "modes": n_modes,
+            "hierarchy_s": hierarchy_s, "multigrid_s": multigrid_s,
+            "warm_start_s": basis.meta.get("warm_start_seconds"),
+            "solve_s": basis.meta["solve_seconds"], "total_s": basis.meta["total_seconds"],
+            "seconds": hierarchy_s + multigrid_s + basis.meta["total_seconds"],
+            "iterations": basis.meta["iterations"], "levels": basis.meta["levels"],
+            "residual_max": float(basis.residuals.max()),
+            "n_at_roundoff_floor": basis.meta["n_at_roundoff_floor"],
+            "freq_hz": basis.freq_hz.tolist(), "setup_peak_gb": setup_peak,
+            "peak_gb": peak_rss_gb()}
+
+
 def main():
+    if "--gmg" in sys.argv:   # 50 modes of the large mesh by GMG, against 1x block Lanczos
+        n_modes = int(sys.argv[sys.argv.index("--gmg") + 1])
+        if "--child" in sys.argv:
+            print(json.dumps(large_gmg(n_modes)))
+            return
+        bench_gmg = Path(__file__).with_name("bench_gmg.py")
+        rows = {}
+        for name, command in (("block_1x", [bench_gmg, "--case", "1", str(n_modes), "block16"]),
+                              ("gmg_large", [__file__, "--gmg", str(n_modes), "--child"])):
+            out = subprocess.run([sys.executable, *map(str, command)], check=True,
+                                 stdout=subprocess.PIPE, text=True)
+            rows[name] = json.loads(out.stdout.strip().splitlines()[-1])
+            rows[name].pop("lambda", None)
+            print(name, {k: v for k, v in rows[name].items() if k != "freq_hz"}, flush=True)
+        rows["time_vs_block_1x"] = rows["gmg_large"]["seconds"] / rows["block_1x"]["seconds"]
+        print({k: v for k, v in rows.items() if k.startswith("time")}, flush=True)
+        save(f"large_gmg_{n_modes}", rows)
+        return
     if "--modes" in sys.argv:  # the eigen-solve on the large mesh only (tens of minutes)
         n_modes = int(sys.argv[sys.argv.index("--modes") + 1])
         row = large_modes(n_modes, float(sys.argv[sys.argv.index("--budget") + 1])

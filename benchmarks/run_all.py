@@ -1,8 +1,9 @@
 """Every benchmark of the project, then the report plots (``make bench``).
 
 Writes ``benchmarks/results/*.json`` and ``scaling.png`` (time against DOF per stage, log-log,
-with fitted exponents), ``memory.png`` (peak memory against DOF) and ``compare.png`` (error
-against run time). Timings are from this machine (2 cores, shared): read them as ratios
+with fitted exponents), ``memory.png`` (peak memory against DOF), ``gmg_scaling.png`` (the
+factor against the matrix-free multigrid up to 2.9 M DOF) and ``compare.png`` (error against
+run time). Timings are from this machine (2 cores, shared): read them as ratios
 between runs made side by side in one process, not as absolute numbers.
 """
 
@@ -59,6 +60,49 @@ def plots() -> None:
         ax.loglog(x, y, marker="o", label=name)
     finish(fig, ax, "peak memory of the process (GB)", "Eigen-solve memory, 50 modes", 7,
            "memory.png")
+    gmg_plot()
+
+
+def gmg_plot() -> None:
+    """``gmg_scaling.png``: 50 modes, time and peak memory against free DOF for block Lanczos
+    (CHOLMOD) and LOBPCG + GMG (float32 cycle, matrix-free K) — the 2× and 1× phantom rows of
+    bench_gmg and the upsampled 2.9 M DOF row of ``bench_large.py --gmg 50`` — with the
+    exponents fitted on the two largest points of each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for f in ("gmg_2x", "gmg_1x") if (RESULTS / f"{f}.json").exists()
+            for r in json.loads((RESULTS / f"{f}.json").read_text())["eigen"]
+            if r["modes"] == 50]
+    series = {"block Lanczos (CHOLMOD)": [r for r in rows if r["method"] == "block16"],
+              "LOBPCG + GMG": [r for r in rows if r["method"].startswith("gmg")
+                               and r["method"].endswith("s")]}
+    if (RESULTS / "large_gmg_50.json").exists():
+        series["LOBPCG + GMG"].append(
+            json.loads((RESULTS / "large_gmg_50.json").read_text())["gmg_large"])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
+    for name, found in series.items():
+        best = {}   # the fastest row per size
+        for r in found:
+            if r["free_dofs"] not in best or r["seconds"] < best[r["free_dofs"]]["seconds"]:
+                best[r["free_dofs"]] = r
+        pts = sorted((n, r["seconds"], r["peak_gb"]) for n, r in best.items())
+        if len(pts) < 2:
+            continue
+        x, t, m = zip(*pts)
+        for ax, y in zip(axes, (t, m)):
+            ax.loglog(x, y, marker="o",
+                      label=f"{name} (∝ n^{fit_exponent(x[-2:], y[-2:]):.2f})")
+    for ax, label in zip(axes, ("seconds", "peak memory of the process (GB)")):
+        ax.set_xlabel("free degrees of freedom")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8)
+    fig.suptitle("50 modes of the phantom: the factor against the matrix-free multigrid")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "gmg_scaling.png")
+    plt.close(fig)
 
 
 def finish(fig, ax, ylabel: str, title: str, legend_size: int, name: str) -> None:

@@ -275,6 +275,11 @@ class Multigrid:
         return len(self.free[0])
 
     @property
+    def dtype(self) -> np.dtype:
+        """The precision the cycle works in (a caller may hand its blocks over in it)."""
+        return np.dtype(np.float32 if self.single else np.float64)
+
+    @property
     def operator(self):
         """The finest level's operator (what the cycle inverts)."""
         return self.levels[0].A

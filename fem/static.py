@@ -15,7 +15,7 @@ from .bc import BoundaryConditions
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
-from .petsc import cg_gamg_solver, cholesky_solver, solve_with
+from .petsc import cg_gamg_solver, cholesky_solver, destroy, solve_with
 from .post import principal_strain_max, voxel_strains
 from .sparse import submatrix
 
@@ -144,8 +144,7 @@ class StaticSolver:
     def close(self) -> None:
         """Free the PETSc factorization."""
         if self.ksp is not None:
-            self.ksp.getOperators()[0].destroy()
-            self.ksp.destroy()
+            destroy(self.ksp.getOperators()[0], self.ksp)   # and the factor's heap
             self.ksp = None
 
     def __enter__(self) -> StaticSolver:

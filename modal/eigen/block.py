@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from fem import VoxmodalError
 from fem.parallel import allreduce_sum
-from fem.petsc import cholesky_solver, petsc_modules
+from fem.petsc import cholesky_solver, destroy, petsc_modules
 from fem.threads import blas_threads
 
 from .checks import diagonal_entries
@@ -112,8 +112,8 @@ class BlockSolver:
         self.n_solves += B.shape[1]
 
     def close(self) -> None:
-        self.ksp.getOperators()[0].destroy()
-        self.ksp.destroy()
+        # the factor too (this object's reference kept it alive), then its heap goes back
+        destroy(self.F, self.ksp.getOperators()[0], self.ksp)
 
 
 def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, rows: Rows, local: int = 0):

@@ -70,7 +70,7 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
     return roundoff_level(K, X) / _scale(K, lam, X, M @ X, rigid)
 
 
-def roundoff_level(K, X, factor: float = 64.0, columns: int = 8) -> np.ndarray:
+def roundoff_level(K, X, factor: float = 64.0, columns: int = 16) -> np.ndarray:
     """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled).
 
     Formed ``columns`` at a time (only the norms are kept: at 2.9 M DOF a full |K||X| block

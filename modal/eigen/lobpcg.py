@@ -92,8 +92,29 @@ def _unit_columns(W: np.ndarray) -> np.ndarray:
     return W
 
 
+def _transform(A: np.ndarray, T: np.ndarray | None = None,
+               keep: np.ndarray | None = None) -> np.ndarray:
+    """A T (or A's ``keep`` columns) in A's own memory — A is LOBPCG's own block, its
+    contents spent: the (n, a') result, a' ≤ A's columns, is C-contiguous on A's buffer. By
+    row chunks: each chunk of the result lands on rows already read (row i of it starts at
+    i·a' ≤ i·a)."""
+    columns = T.shape[1] if T is not None else int(np.count_nonzero(keep))
+    if not A.flags.c_contiguous or columns > A.shape[1]:
+        return A @ T if T is not None else A[:, keep]
+    out = A.reshape(-1)[:len(A) * columns].reshape(len(A), columns)
+    for rows in _row_chunks(len(A)):
+        out[rows] = A[rows] @ T if T is not None else A[rows][:, keep]
+    return out
+
+
+def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
+    """U −= B c by row chunks (no (n, m) temporary)."""
+    for rows in _row_chunks(len(U)):
+        U[rows] -= B[rows] @ c
+
+
 def _svqb(M, U: np.ndarray) -> np.ndarray:
-    """U made M-orthonormal; dependent columns dropped."""
+    """U made M-orthonormal, in U's memory; dependent columns dropped."""
     G = M.gram(U, U)
     g = np.diag(G)
     live = g > DROP * max(g.max(), 1e-300)   # a column that is (numerically) zero goes first
@@ -102,7 +123,7 @@ def _svqb(M, U: np.ndarray) -> np.ndarray:
     keep = theta > DROP * max(theta.max(), 1e-300)
     T = np.zeros((U.shape[1], int(keep.sum())))
     T[live] = (d[:, None] * V[:, keep]) / np.sqrt(theta[keep])
-    return U @ T
+    return _transform(U, T)
 
 
 def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
@@ -111,7 +132,7 @@ def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
     for _ in range(2):
         coefficients = [M.gram(Bj, U) for Bj in bases]
         for j, c in enumerate(coefficients):
-            U -= bases[j] @ c
+            _subtract(U, bases[j], c)
     return U
 
 
@@ -142,15 +163,13 @@ def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np
 
 
 def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
-    """[parts] @ Z without stacking the parts."""
-    out, row = None, 0
-    for part in parts:
-        term = part @ Z[row:row + part.shape[1]]
-        if out is None:
-            out = term
-        else:
-            out += term
-        row += part.shape[1]
+    """[parts] @ Z without stacking the parts, by row chunks (no temporary block)."""
+    out = np.empty((len(parts[0]), Z.shape[1]))
+    bounds = np.cumsum([0] + [part.shape[1] for part in parts])
+    for rows in _row_chunks(len(out)):
+        out[rows] = parts[0][rows] @ Z[:bounds[1]]
+        for i in range(1, len(parts)):
+            out[rows] += parts[i][rows] @ Z[bounds[i]:bounds[i + 1]]
     return out
 
 
@@ -170,9 +189,17 @@ def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: flo
     return lam, R, _norms(R) / scale, scale
 
 
-def _columns(A: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """A's active columns: A itself when all are (no copy)."""
-    return A if active.all() else A[:, active]
+def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
+    """A's active columns in ``dtype`` (default A's), by row chunks: A itself when all are
+    and the type is A's (no copy); a float32 cycle gets float32 columns straight away (no
+    double copy beside R: at 2.9 M DOF that copy put the peak 1.3 GB higher)."""
+    dtype = A.dtype if dtype is None else np.dtype(dtype)
+    if active.all() and dtype == A.dtype:
+        return A
+    out = np.empty((len(A), int(np.count_nonzero(active))), dtype)
+    for rows in _row_chunks(len(A)):
+        out[rows] = A[rows][:, active]
+    return out
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
@@ -199,7 +226,9 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
                  seed: int = 0, progress=None, history: list | None = None, operator=None):
     """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
 
-    ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column).
+    ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column);
+    its ``dtype`` attribute, if any, is the precision it works in (R's columns are handed over
+    in it).
     ``K`` is sparse or matrix-free (:class:`fem.ElasticOperator`, whose entrywise bound then
     serves the norms of the convergence test). ``operator``, if given, forms the products K·X
     instead of ``K`` (e.g. the multigrid's finest level); ``K`` then serves the norms only.
@@ -245,22 +274,22 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         lowest, restart = _restart_guard(lowest, float(res[:k].max()))
         if restart:
             P = None
-        W = _unit_columns(precondition(_columns(R, active)))
+        W = _unit_columns(precondition(_columns(R, active, getattr(precondition, "dtype",
+                                                                   None))))
         W = _svqb(M, _orthogonalize(M, W, [X]))
         blocks = [W]
-        if P is not None:   # P is replaced below
-            blocks.append(_svqb(M, _orthogonalize(M, _columns(P, active), [X, W])))
-            P = None
+        if P is not None:   # P is spent here (compacted, orthogonalized in its memory)
+            P, active_p = None, _transform(P, keep=active)
+            blocks.append(_svqb(M, _orthogonalize(M, active_p, [X, W])))
+            del active_p
         residual_part = [R.T @ B for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
         _, Z = la.eigh(_projected(lam, residual_part, blocks, Kx))
         Z = Z[:, :m]
         P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
         del blocks, W
-        X_new = X @ Z[:m]
-        X_new += P
-        del X                          # the old blocks go before the fresh K·X is formed
-        X, KX = _rayleigh_ritz(Kx, M, X_new)
-        del X_new
+        X = _rotate(X, Z[:m])          # in place: the new X is X Z + P
+        X += P
+        X, KX = _rayleigh_ritz(Kx, M, X)
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {res[:k].max():.2e})")

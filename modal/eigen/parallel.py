@@ -26,6 +26,7 @@ import scipy.linalg as la
 
 import fem
 from fem.parallel import DistributedSystem, mumps_cholesky
+from fem.petsc import destroy
 
 from ..basis import ModalBasis
 from . import slepc
@@ -134,7 +135,7 @@ def _krylov_schur(system, rows: Rows, k: int, shift: float, tol: float, options)
             Y[:, i] = x.getArray()
         meta = {**slepc.describe(eps, options), "iterations": its}
     finally:
-        slepc.destroy(x, eps)
+        destroy(x, eps)
         A.scale(scale)
         B.scale(scale)
     return Y, meta

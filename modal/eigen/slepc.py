@@ -116,7 +116,3 @@ def cholesky_type() -> str:
     return "petsc"
 
 
-def destroy(*objects) -> None:
-    for obj in objects:
-        if obj is not None:
-            obj.destroy()

@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fem import VoxmodalError
-from fem.petsc import GamgPreconditioner, set_rigid_near_nullspace, to_petsc
+from fem.petsc import GamgPreconditioner, destroy, set_rigid_near_nullspace, to_petsc
 
 from . import slepc
 from .block import BLOCK, block_lanczos_modes
@@ -76,7 +76,7 @@ class KrylovSchur:
             meta = {**slepc.describe(eps, p.options),
                     "slepc_backward_error_max": float(errors.max())}
         finally:
-            slepc.destroy(vr, eps, A, B)
+            destroy(vr, eps, A, B)   # and the factor's heap back to the system
         order = np.argsort(lam)
         return lam[order], X[:, order], meta
 

@@ -83,6 +83,37 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
     np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
 
 
+def test_in_place_transforms_equal_the_plain_products():
+    """LOBPCG's blocks are transformed in their own memory (its peak is the sum of its blocks):
+    the result equals A T and A[:, keep] on a copy, and lies on A's buffer, C-contiguous, also
+    when columns are dropped and the rows span several chunks."""
+    from modal.eigen.lobpcg import _combine, _transform
+
+    rng = np.random.default_rng(2)
+    A = rng.standard_normal((40_000, 7))
+    for T, keep in ((rng.standard_normal((7, 7)), None), (rng.standard_normal((7, 4)), None),
+                    (None, np.array([1, 0, 1, 1, 0, 0, 1], bool))):
+        B = A.copy()
+        expected = B @ T if T is not None else B[:, keep]
+        out = _transform(B, T, keep)
+        np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13)
+        assert np.shares_memory(out, B) and out.flags.c_contiguous
+    view = A[:, :5]                                     # not contiguous: a plain product
+    out = _transform(view, np.eye(5)[:, :3])
+    assert not np.shares_memory(out, A)
+    np.testing.assert_array_equal(out, A[:, :3])
+    active = np.array([1, 1, 0, 1, 0, 1, 1], bool)
+    from modal.eigen.lobpcg import _columns
+
+    assert _columns(A, np.ones(7, bool)) is A     # all active, same precision: no copy
+    single = _columns(A, active, np.float32)     # a float32 cycle's input, no double copy
+    assert single.dtype == np.float32
+    np.testing.assert_array_equal(single, A[:, active].astype(np.float32))
+    Z = rng.standard_normal((12, 3))
+    parts = [A, A[:, :5].copy()]
+    np.testing.assert_allclose(_combine(parts, Z), np.hstack(parts) @ Z, rtol=0, atol=1e-12)
+
+
 def test_gmg_lobpcg_with_assembled_products_converges_steadily():
     # with K·P carried through the updates (and the softest mode's preconditioned residual
     # dropped as "numerically zero" beside the others) this case oscillated near 1e-7 for 369
