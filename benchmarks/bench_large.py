@@ -52,11 +52,22 @@ def static_case(h, size, method):
             "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2}
 
 
-def upsampled(base: fem.Volume) -> fem.Volume:
-    """The volume with every voxel split 2×2×2 (half the spacing, same shape)."""
-    data = np.repeat(np.repeat(np.repeat(base.data, 2, 0), 2, 1), 2, 2)
-    return fem.Volume(data, tuple(s / 2 for s in base.spacing), base.origin, base.regions,
-                      "upsampled")
+def upsampled(base: fem.Volume) -> fem.Segmentation:
+    """The phantom's own body (segmented with the default settings) with every voxel split
+    2×2×2: half the spacing, the origin (voxel 0's centre) moved a quarter voxel back along
+    each axis so that the sub-voxels tile their parent — the same body, refined, so its
+    meshes nest in the 1× ones. (Segmenting the repeated image instead smooths it over half
+    the distance and, without its iso-level, thresholds it elsewhere: another body.)"""
+    seg = fem.segment(base)
+
+    def split(a):
+        return np.repeat(np.repeat(np.repeat(a, 2, 0), 2, 1), 2, 2)
+
+    spacing = np.asarray(seg.spacing, float)
+    origin = np.asarray(seg.origin, float) - np.asarray(seg.direction, float) @ (spacing / 4)
+    return fem.Segmentation(split(seg.mask), split(seg.density), seg.threshold,
+                            tuple(spacing / 2), tuple(origin), (), seg.regions, seg.direction,
+                            "the 1x segmentation, split 2x2x2")
 
 
 def large_modes(n_modes: int, budget_s: float) -> dict:
