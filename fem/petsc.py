@@ -58,7 +58,7 @@ def release_heap() -> bool:
     A destroyed factor's many small allocations stay in the process's heap otherwise, where
     numpy's large blocks — mapped separately — cannot reuse them: after 50 modes of the 2×
     phantom by Krylov–Schur 0.39 GB stayed resident, 0.33 GB of it came back here; after the
-    2.8 M-DOF run's coarse start, 1.8 GB — which LOBPCG's blocks, mapped apart, did not reuse.
+    2.8 M-DOF run's coarse start, ~1.7 GB — which LOBPCG's blocks, mapped apart, did not reuse.
     """
     trim = _malloc_trim()
     if trim is None:
