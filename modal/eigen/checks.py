@@ -73,8 +73,8 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
 def roundoff_level(K, X, factor: float = 64.0, columns: int = 16) -> np.ndarray:
     """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled).
 
-    Formed ``columns`` at a time (only the norms are kept: at 2.9 M DOF a full |K||X| block
-    would be 1.4 GB). A matrix-free K uses its entrywise bound
+    Formed ``columns`` at a time (only the norms are kept: at 2.8 M DOF a full |K||X| block
+    would be 1.3 GB). A matrix-free K uses its entrywise bound
     :meth:`~fem.ElasticOperator.absolute` — a floor up to 2× higher than the assembled K's.
     """
     X = np.asarray(X, dtype=float)
