@@ -35,6 +35,12 @@ def rayleigh_ritz(K: sp.spmatrix, M: sp.spmatrix, X: np.ndarray):
     return lam, X @ Y
 
 
+def row_chunks(n: int, size: int = 16384):
+    """Slices of ``size`` rows covering ``n``: blocks updated chunk by chunk need no (n, m)
+    temporary (the eigen-solvers' peak memory is the sum of their blocks)."""
+    return (slice(i, min(i + size, n)) for i in range(0, n, size))
+
+
 def one_norm(K) -> float:
     """‖K‖₁ of a sparse K; of a matrix-free one (:class:`fem.ElasticOperator`) its bound
     :meth:`~fem.ElasticOperator.one_norm` (within 2× above on the phantom)."""
@@ -118,8 +124,8 @@ def verify(K, M, lam, X, tol: float, ortho_tol: float = ORTHO_TOL):
     MX = M @ X  # formed once for the residuals, their floors and the Gram matrix
     scale = _scale(K, lam, X, MX, rigid)
     R = K @ X
-    for rows in range(0, len(X), 16384):   # R − MXΛ in place (no further block)
-        R[rows:rows + 16384] -= MX[rows:rows + 16384] * lam
+    for rows in row_chunks(len(X)):   # R − MXΛ in place (no further block)
+        R[rows] -= MX[rows] * lam
     res = np.linalg.norm(R, axis=0) / scale
     del R
     floor = roundoff_level(K, X) / scale

@@ -34,7 +34,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
 
-from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level
+from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
@@ -64,25 +64,14 @@ class _Mass:
         if self.d is None:
             return A.T @ (self.M @ B)
         out = np.zeros((A.shape[1], B.shape[1]))
-        for rows in _row_chunks(len(A)):
+        for rows in row_chunks(len(A)):
             out += A[rows].T @ (self.d[rows] * B[rows])
         return out
-
-
-def _row_chunks(n: int, size: int = 16384):
-    return (slice(i, min(i + size, n)) for i in range(0, n, size))
 
 
 def _norms(A: np.ndarray) -> np.ndarray:
     """Column 2-norms without an (n, m) temporary."""
     return np.sqrt(np.einsum("ij,ij->j", A, A))
-
-
-def _rotate(A: np.ndarray, Z: np.ndarray) -> np.ndarray:
-    """A ← A Z in place (Z square), by row chunks."""
-    for rows in _row_chunks(len(A)):
-        A[rows] = A[rows] @ Z
-    return A
 
 
 def _unit_columns(W: np.ndarray) -> np.ndarray:
@@ -102,14 +91,14 @@ def _transform(A: np.ndarray, T: np.ndarray | None = None,
     if not A.flags.c_contiguous or columns > A.shape[1]:
         return A @ T if T is not None else A[:, keep]
     out = A.reshape(-1)[:len(A) * columns].reshape(len(A), columns)
-    for rows in _row_chunks(len(A)):
+    for rows in row_chunks(len(A)):
         out[rows] = A[rows] @ T if T is not None else A[rows][:, keep]
     return out
 
 
 def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
     """U −= B c by row chunks (no (n, m) temporary)."""
-    for rows in _row_chunks(len(U)):
+    for rows in row_chunks(len(U)):
         U[rows] -= B[rows] @ c
 
 
@@ -166,7 +155,7 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     """[parts] @ Z without stacking the parts, by row chunks (no temporary block)."""
     out = np.empty((len(parts[0]), Z.shape[1]))
     bounds = np.cumsum([0] + [part.shape[1] for part in parts])
-    for rows in _row_chunks(len(out)):
+    for rows in row_chunks(len(out)):
         out[rows] = parts[0][rows] @ Z[:bounds[1]]
         for i in range(1, len(parts)):
             out[rows] += parts[i][rows] @ Z[bounds[i]:bounds[i + 1]]
@@ -178,7 +167,7 @@ def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: flo
     in KX's memory by row chunks (memory: LOBPCG's blocks are its peak)."""
     lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
     square_mx = np.zeros(len(lam))
-    for rows in _row_chunks(len(X)) if M.d is not None else [slice(None)]:
+    for rows in row_chunks(len(X)) if M.d is not None else [slice(None)]:
         MX = M.d[rows] * X[rows] if M.d is not None else M @ X
         square_mx += np.einsum("ij,ij->j", MX, MX)
         MX *= lam
@@ -192,12 +181,12 @@ def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: flo
 def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
     """A's active columns in ``dtype`` (default A's), by row chunks: A itself when all are
     and the type is A's (no copy); a float32 cycle gets float32 columns straight away (no
-    double copy beside R: at 2.9 M DOF that copy put the peak 1.3 GB higher)."""
+    double copy beside R: at 2.8 M DOF that copy put the peak 1.3 GB higher)."""
     dtype = A.dtype if dtype is None else np.dtype(dtype)
     if active.all() and dtype == A.dtype:
         return A
     out = np.empty((len(A), int(np.count_nonzero(active))), dtype)
-    for rows in _row_chunks(len(A)):
+    for rows in row_chunks(len(A)):
         out[rows] = A[rows][:, active]
     return out
 
@@ -209,7 +198,7 @@ def _rayleigh_ritz(K, M, X: np.ndarray):
     G = M.gram(X, X)
     H = X.T @ KX
     _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    return _rotate(X, Z), _rotate(KX, Z)
+    return _transform(X, Z), _transform(KX, Z)
 
 
 def _restart_guard(lowest: float, worst: float) -> tuple[float, bool]:
@@ -288,7 +277,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         Z = Z[:, :m]
         P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
         del blocks, W
-        X = _rotate(X, Z[:m])          # in place: the new X is X Z + P
+        X = _transform(X, Z[:m])       # in place: the new X is X Z + P
         X += P
         X, KX = _rayleigh_ritz(Kx, M, X)
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
