@@ -74,6 +74,15 @@ def readout_number(page, label: str) -> float:
     return float(after[0].rstrip("N").rstrip("s"))
 
 
+def clock_time(page) -> float:
+    """Simulated time plus the wall time the session dropped (s), from one readout."""
+    text = page.locator("#readout").inner_text()
+    simulated = float(text.split("t =", 1)[1].split()[0])
+    if "behind the clock" not in text:
+        return simulated
+    return simulated + float(text.split(" s behind the clock")[0].rsplit("(", 1)[1])
+
+
 def wait_for(page, predicate, timeout=30.0):
     deadline = time.time() + timeout
     while not predicate():
@@ -82,23 +91,46 @@ def wait_for(page, predicate, timeout=30.0):
         time.sleep(0.2)
 
 
+def view_image_when(page, predicate, timeout=60.0) -> np.ndarray:
+    """The first screenshot of the view that satisfies ``predicate``.
+
+    The server streams its rendering as images, so on a loaded machine the first one (and the
+    one after a change) can arrive seconds later than the page's elements."""
+    deadline = time.time() + timeout
+    while not predicate(image := view_image(page)):
+        if time.time() > deadline:
+            return image
+        time.sleep(0.5)
+    return image
+
+
+def dark(image: np.ndarray) -> np.ndarray:
+    """Where something is drawn on the white background."""
+    return (image < 250).any(axis=2)
+
+
 def test_page_plays_in_real_time_and_a_slider_moves_the_muscle(page):
-    t0 = readout_number(page, "t =")
+    t0 = clock_time(page)
     time.sleep(2.0)
-    t1 = readout_number(page, "t =")
-    # simulated time follows the wall clock (the page adds its own delay, not a slowdown)
+    t1 = clock_time(page)
+    # simulated time follows the wall clock (the page adds its own delay, not a slowdown);
+    # on a machine too loaded to step in real time, the readout states what was dropped
     assert 1.0 < t1 - t0 < 3.5
-    rest = view_image(page)
-    muscle_before = (rest < 250).any(axis=2)
+    rest = view_image_when(page, lambda image: dark(image).sum() > 1000)
+    muscle_before = dark(rest)
     assert muscle_before.sum() > 1000             # the muscle is drawn
     track = page.locator(".v-slider:has(input[name='slider-external_n']) .v-slider-track")
     box = track.bounding_box()
     page.mouse.click(box["x"] + 0.95 * box["width"], box["y"] + box["height"] / 2)
     wait_for(page, lambda: readout_number(page, "external") > 40)
     time.sleep(3.0)                               # a few periods of the first mode
-    moved = view_image(page)
-    changed = np.abs(moved.astype(int) - rest).max(axis=2) > 30
-    muscle = muscle_before | (moved < 250).any(axis=2)
+
+    def changed_from_rest(image):
+        return np.abs(image.astype(int) - rest).max(axis=2) > 30
+
+    moved = view_image_when(page, lambda image: changed_from_rest(image).sum() > 500)
+    changed = changed_from_rest(moved)
+    muscle = muscle_before | dark(moved)
     assert changed.sum() > 500
     assert (changed & ~muscle).sum() == 0         # only where the muscle is or was
     page.mouse.click(box["x"] + 0.5 * box["width"], box["y"] + box["height"] / 2)
