@@ -54,29 +54,51 @@ def _update(h, part) -> None:
     elif isinstance(part, bytes):
         h.update(part)
     elif dataclasses.is_dataclass(part) and not isinstance(part, type):
-        # e.g. a matrix-free operator: its class and every field's content
+        # e.g. a matrix-free operator or a solver: its class and every field's content
         h.update(type(part).__qualname__.encode())
         for field in dataclasses.fields(part):
             _update(h, getattr(part, field.name))
+    elif hasattr(part, "cache_parts"):   # an object that names what its results depend on
+        h.update(type(part).__qualname__.encode())
+        _update(h, part.cache_parts())
+    elif isinstance(part, list | tuple):
+        h.update(f"{type(part).__name__}[{len(part)}]".encode())
+        for item in part:
+            _update(h, item)
+    elif isinstance(part, dict):
+        h.update(f"dict[{len(part)}]".encode())
+        for key in sorted(part, key=str):
+            _update(h, str(key))
+            _update(h, part[key])
     else:
         h.update(json.dumps(part, sort_keys=True, default=_json_default).encode())
 
 
+class NoDigest(TypeError):
+    """A value whose content :func:`digest` cannot cover (e.g. a function): no key for it."""
+
+
 def _json_default(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
     if isinstance(value, np.generic):
         return value.item()
-    return str(value)
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    # a plain object's str is often its address: a key from it would never hit again, or
+    # (worse) hit for other content
+    raise NoDigest(f"{type(value).__qualname__} has no content digest")
 
 
 def digest(*parts) -> str:
     """Hex digest (blake2b, 160 bits) of ``parts`` and :data:`CACHE_VERSION`.
 
     Arrays and sparse matrices count by dtype, shape and bytes, dataclass instances (e.g. a
-    :class:`fem.ElasticOperator`) by their class and fields, other values by their JSON.
+    :class:`fem.ElasticOperator`) by their class and fields, objects with a ``cache_parts()``
+    method by what it returns, lists, tuples and dicts item by item, other values by their
+    JSON. Anything else (a function, a plain object) raises :class:`NoDigest`.
 
     >>> digest("a", [1, 2]) == digest("a", [1, 2]) != digest("a", [1, 3])
+    True
+    >>> digest([np.zeros(2)]) != digest([np.zeros(3)])
     True
     """
     h = hashlib.blake2b(digest_size=20)

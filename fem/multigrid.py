@@ -193,6 +193,13 @@ class Multigrid:
         self._cycle_levels = [lv.single() for lv in levels] if single else levels
         self.n_applied = 0
 
+    def cache_parts(self) -> tuple:
+        """What a result computed with this cycle depends on (:func:`fem.cache.digest`): the
+        levels' operators, transfers and smoother data, the free DOFs and the settings — not
+        the object's address, nor its count of applications."""
+        return (self.levels, self.free, self.shift, self.single, self.smoother,
+                CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL)
+
     @classmethod
     def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
            fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
@@ -345,11 +352,16 @@ class Multigrid:
                             f"at {np.linalg.norm(b - A @ x) / norm_b:.1e} (> {rtol:.0e})")
 
 
+@dataclass(frozen=True, eq=False)
 class _Shifted:
     """A − diag(s) for a matrix-free A."""
 
-    def __init__(self, op, shift_diag: np.ndarray):
-        self.op, self.shift_diag, self.shape = op, shift_diag, op.shape
+    op: ElasticOperator
+    shift_diag: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.op.shape
 
     def single(self):
         return _Shifted(self.op.single(), self.shift_diag.astype(np.float32))

@@ -11,13 +11,14 @@ from __future__ import annotations
 import logging
 import os
 import time
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import ElasticOperator, VoxmodalError
-from fem.cache import ArrayCache, digest
+from fem.cache import ArrayCache, NoDigest, digest
 from fem.sparse import submatrix
 
 from ..basis import ModalBasis
@@ -105,22 +106,29 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
         raise VoxmodalError(f"n_modes = {n_modes!r}: expected a whole number ≥ 1")
     if max_freq_hz is not None and not (np.isfinite(max_freq_hz) and max_freq_hz > 0):
         raise VoxmodalError(f"max_freq_hz = {max_freq_hz!r}: expected a finite number > 0")
+    solve = partial(_solve, K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol,
+                    shift, options, initial_space, coordinates, progress)
     if cache_dir is None:
-        return _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift,
-                      options, initial_space, coordinates, progress)
+        return solve()
+    # the solver by its content (class and settings, a multigrid's operators), never its
+    # address: the key must hit again in the next process
     settings = dict(n_modes=n_modes, max_freq_hz=max_freq_hz, method=solver.name,
-                    solver=repr(solver), tol=tol, check_tol=check_tol, shift=shift,
+                    solver=solver, tol=tol, check_tol=check_tol, shift=shift,
                     options=options or {})
     fixed = np.sort(np.asarray(fixed_dofs if fixed_dofs is not None else [], np.int64))
-    key = "modes-" + digest(K, M, fixed, settings)
+    try:
+        key = "modes-" + digest(K, M, fixed, settings)
+    except NoDigest as exc:   # e.g. Auto(beyond=a function): solved, and said why not cached
+        basis = solve()
+        basis.meta["cache"] = f"off ({exc})"
+        return basis
     cache = ArrayCache(cache_dir)
     arrays = cache.load(key)
     if arrays is not None:
         basis = ModalBasis.from_arrays(arrays)
         basis.meta["cache"] = "hit"
         return basis
-    basis = _solve(K, M, n_modes, fixed_dofs, max_freq_hz, solver, tol, check_tol, shift,
-                   options, initial_space, coordinates, progress)
+    basis = solve()
     basis.meta["cache"] = "miss"
     cache.save(key, basis.arrays())
     return basis

@@ -41,6 +41,7 @@ class Problem:
     progress: Callable[[int], None] | None = None
 
 
+@dataclass(frozen=True)
 class KrylovSchur:
     """SLEPc Krylov–Schur, shift-and-invert with a sparse Cholesky factor (the default)."""
 
@@ -86,6 +87,7 @@ class KrylovSchur:
         slepc.factor_with(slepc.shift_invert(eps, p.shift), slepc.cholesky_type())
 
 
+@dataclass(frozen=True)
 class SinvertGamg(KrylovSchur):
     """Krylov–Schur shift-invert with CG + GAMG inner solves: no factor to store."""
 
@@ -100,6 +102,7 @@ class SinvertGamg(KrylovSchur):
         set_rigid_near_nullspace(A, p.coordinates)
 
 
+@dataclass(frozen=True)
 class SlepcLobpcg(KrylovSchur):
     """SLEPc's EPSLOBPCG with GAMG (breaks down on thin sheets: use :class:`Lobpcg`)."""
 
@@ -131,6 +134,7 @@ class BlockLanczos:
                                        progress=p.progress)
 
 
+@dataclass(frozen=True)
 class Lobpcg:
     """voxmodal's LOBPCG (:mod:`modal.eigen.lobpcg`) with one GAMG V-cycle on K − σM per
     column: no factor at all. ``-modal_lobpcg_pc_*`` options tune GAMG."""
@@ -210,6 +214,7 @@ class GmgLobpcg:
                         "warm_start_seconds": time.perf_counter() - t0}
 
 
+@dataclass(frozen=True)
 class ScipyEigsh:
     """scipy ``eigsh`` shift-invert (SuperLU): the baseline the benchmarks compare with."""
 
@@ -225,6 +230,7 @@ class ScipyEigsh:
         return lam[order], X[:, order], {"n_converged": int(k)}
 
 
+@dataclass(frozen=True)
 class Auto:
     """Pick the solver by the problem's size and the memory there is, and say why.
 
@@ -244,8 +250,7 @@ class Auto:
 
     name = "auto"
 
-    def __init__(self, beyond=None):
-        self.beyond = beyond   # () -> solver, for the factor-free branch
+    beyond: Callable[[], object] | None = None   # builds the factor-free branch's solver
 
     def choose(self, n: int, available: float | None = None):
         """(solver, reason) for ``n`` free DOF with ``available`` bytes (default: now); the

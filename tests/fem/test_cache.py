@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fem.cache import ArrayCache, digest, file_digest, read_arrays, write_arrays
+from fem.cache import ArrayCache, NoDigest, digest, file_digest, read_arrays, write_arrays
 
 
 def test_digest_follows_content_not_identity():
@@ -34,6 +34,28 @@ def test_an_operator_digest_follows_its_fields():
     assert digest(op) == digest(fem.ElasticOperator.of(mesh, fem.Material()))
     assert digest(op) != digest(fem.ElasticOperator.of(mesh, fem.Material(E=2e5)))
     assert digest(op) != digest(op.restricted(np.arange(3, mesh.n_dofs)))
+
+
+def test_a_key_never_comes_from_an_address():
+    """Containers are hashed item by item (an array inside a list by its bytes); an object
+    names its content by ``cache_parts()``, and one that cannot is refused."""
+
+    class Named:
+        def __init__(self, parts):
+            self.parts = parts
+
+        def cache_parts(self):
+            return self.parts
+
+    a = np.zeros(100_000)
+    b = a.copy()
+    b[50_000] = 1.0        # a long array's str elides its middle: the bytes do not
+    assert digest([a]) != digest([b]) and digest({"x": (a,)}) == digest({"x": (a.copy(),)})
+    assert digest(Named([a, 1])) == digest(Named([a.copy(), 1])) != digest(Named([b, 1]))
+    with pytest.raises(NoDigest, match="function has no content digest"):
+        digest({"solver": lambda: None})
+    with pytest.raises(NoDigest, match="object has no content digest"):
+        digest([object()])
 
 
 def test_file_digest_sees_an_in_place_edit(tmp_path):

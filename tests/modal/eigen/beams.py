@@ -23,3 +23,17 @@ def dense_reference(K, M, fixed_dofs):
 def free_system(K, M, fixed):
     free = np.setdiff1d(np.arange(K.shape[0]), fixed)
     return free, submatrix(K, free), submatrix(M, free)
+
+
+def gmg_box(n=8, mesh=False, material=None):
+    """A box held at x = 0 with its multigrid: (K, M, multigrid, fixed DOFs[, finest mesh])."""
+    import fem
+
+    material = Material() if material is None else material
+    h = fem.build_hierarchy(np.ones((2 * n, n // 2, n // 2), bool), sizes=(4, 2, 1),
+                            spacing=0.005)
+    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    K, M = fem.assemble(h[1], material)
+    mg = fem.Multigrid.of(h, material, held)
+    fixed = np.setdiff1d(np.arange(h[1].n_dofs), mg.free[0])
+    return (K, M, mg, fixed, h[1]) if mesh else (K, M, mg, fixed)

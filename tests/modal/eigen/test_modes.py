@@ -2,7 +2,7 @@ import logging
 
 import numpy as np
 import pytest
-from beams import beam, dense_reference, free_system  # noqa: F401
+from beams import beam, dense_reference, free_system, gmg_box  # noqa: F401
 
 import fem
 import modal
@@ -116,6 +116,30 @@ def test_cache_hit_is_identical_and_tampering_is_caught(small_beam, tmp_path, ca
     np.testing.assert_allclose(fresh.omega, first.omega, rtol=1e-12)
     path.write_bytes(b"not a zip file")
     assert modal.eigenmodes(K, M, 4, fixed_dofs=fixed, cache_dir=tmp_path).meta["cache"] == "miss"
+
+
+def test_the_cache_key_is_the_solver_s_content_not_its_address(small_beam, tmp_path):
+    """A fresh solver object with the same settings hits (the next process builds a fresh
+    one); other settings, another multigrid or a solver without a content digest do not."""
+    from modal.eigen import GmgLobpcg
+    from modal.eigen.solvers import Auto, BlockLanczos, KrylovSchur
+
+    _, K, M, fixed = small_beam
+
+    def cached(method, K=K, M=M, fixed=fixed):
+        return modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=method,
+                                cache_dir=tmp_path).meta["cache"]
+
+    assert [cached(KrylovSchur()), cached(KrylovSchur())] == ["miss", "hit"]
+    assert [cached(BlockLanczos(8)), cached(BlockLanczos(8)), cached(BlockLanczos(4))] == \
+        ["miss", "hit", "miss"]
+    Kb, Mb, mg, fixed_b = gmg_box()
+    assert cached(GmgLobpcg(mg), Kb, Mb, fixed_b) == "miss"
+    assert cached(GmgLobpcg(gmg_box()[2]), Kb, Mb, fixed_b) == "hit"     # built again
+    stiffer = gmg_box(material=Material(E=2e5))[2]    # same K given, other cycle: other key
+    assert cached(GmgLobpcg(stiffer), Kb, Mb, fixed_b) == "miss"
+    assert cached(Auto(beyond=lambda: GmgLobpcg(mg))).startswith("off (function has no")
+    assert len(list(tmp_path.glob("modes-*.npz"))) == 5
 
 
 def _stored_checksum(path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import scipy.linalg as la
-from beams import dense_reference
+from beams import dense_reference, gmg_box
 
 import modal
 from fem import VoxmodalError
@@ -71,18 +71,6 @@ def test_every_registered_name_resolves_to_its_solver():
                for name, solver in SOLVERS.items())
     mine = DenseSolver()
     assert solver_for(mine) is mine
-
-
-def gmg_box(n=8, mesh=False):
-    import fem
-
-    h = fem.build_hierarchy(np.ones((2 * n, n // 2, n // 2), bool), sizes=(4, 2, 1),
-                            spacing=0.005)
-    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
-    K, M = fem.assemble(h[1], fem.Material())
-    mg = fem.Multigrid.of(h, fem.Material(), held)
-    fixed = np.setdiff1d(np.arange(h[1].n_dofs), mg.free[0])
-    return (K, M, mg, fixed, h[1]) if mesh else (K, M, mg, fixed)
 
 
 def test_a_matrix_free_stiffness_gives_the_assembled_paths_modes():
