@@ -291,11 +291,18 @@ class Multigrid:
         """The finest level's operator (what the cycle inverts)."""
         return self.levels[0].A
 
-    def __call__(self, R: np.ndarray) -> np.ndarray:
-        self.n_applied += 1 if R.ndim == 1 else R.shape[1]
-        if self.single:
-            return self._cycle(0, np.asarray(R, np.float32)).astype(float)
-        return self._cycle(0, R)
+    def __call__(self, R: np.ndarray, cycles: int = 1) -> np.ndarray:
+        """``cycles`` V-cycles on A X = R from zero (each after the first on the residual
+        left): the preconditioner applied to a vector or a block."""
+        self.n_applied += cycles * (1 if R.ndim == 1 else R.shape[1])
+        b = np.asarray(R, np.float32) if self.single else R
+        x = self._cycle(0, b)
+        for _ in range(cycles - 1):
+            r = self._cycle_levels[0].A @ x
+            np.subtract(b, r, out=r)
+            x += self._cycle(0, r)
+            del r
+        return x.astype(float) if self.single else x
 
     def _cycle(self, i: int, b: np.ndarray) -> np.ndarray:
         lvl = self._cycle_levels[i]

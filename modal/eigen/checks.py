@@ -76,19 +76,22 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
     return roundoff_level(K, X) / _scale(K, lam, X, M @ X, rigid)
 
 
-def roundoff_level(K, X, factor: float = 64.0, columns: int = 16) -> np.ndarray:
+def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
+                   which: np.ndarray | None = None) -> np.ndarray:
     """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled).
 
     Formed ``columns`` at a time (only the norms are kept: at 2.8 M DOF a full |K||X| block
-    would be 1.3 GB). A matrix-free K uses its entrywise bound
+    would be 1.3 GB); ``which`` (column indices) limits it to those columns of X, in that
+    order, without copying the others. A matrix-free K uses its entrywise bound
     :meth:`~fem.ElasticOperator.absolute` — a floor up to 2× higher than the assembled K's.
     """
     X = np.asarray(X, dtype=float)
     block = X.reshape(len(X), -1)
+    which = np.arange(block.shape[1]) if which is None else np.asarray(which, np.int64)
     bound = None if sp.issparse(K) else K.absolute()
-    norms = np.empty(block.shape[1])
-    for j in range(0, block.shape[1], columns):
-        part = block[:, j:j + columns]
+    norms = np.empty(len(which))
+    for j in range(0, len(which), columns):
+        part = block[:, which[j:j + columns]]
         product = abs_product(K, part) if bound is None else bound @ np.abs(part)
         norms[j:j + columns] = np.linalg.norm(product.reshape(len(X), -1), axis=0)
     norms = norms if X.ndim > 1 else norms[0]

@@ -39,6 +39,8 @@ from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_c
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
 #               (8 before: at 2x the same residuals, 48 → 44 iterations, 47 → 44 s)
+NEAR_FLOOR = 1e3   # residual / round-off level below which the level is formed afresh
+#                   (acceptance needs it at 64×; it drifted ≤ 1.3× from start to end at 2x)
 RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
 
 
@@ -201,6 +203,22 @@ def _rayleigh_ritz(K, M, X: np.ndarray):
     return _transform(X, Z), _transform(KX, Z)
 
 
+def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray,
+                     level: np.ndarray | None) -> np.ndarray:
+    """Each column's round-off level ε‖|K||x|‖: all of them the first time (``level`` None),
+    then only where the floor can decide — an unscaled ``residual`` within NEAR_FLOOR of the
+    last level. ‖|K||x|‖ of an M-unit x barely moves as x converges (it is |x| against |K|'s
+    rows, not x's smoothness), and forming it every iteration cost 11% of the solve (2x
+    level, 50 modes)."""
+    if level is None:
+        return roundoff_level(K, X, factor=1.0)
+    near = np.flatnonzero(residual <= NEAR_FLOOR * level)
+    if len(near):
+        level = level.copy()
+        level[near] = roundoff_level(K, X, factor=1.0, which=near)
+    return level
+
+
 def _restart_guard(lowest: float, worst: float) -> tuple[float, bool]:
     """(new lowest, restart?): drop the search directions P when the largest wanted residual
     grew RESTART-fold over its lowest — the three-term basis went ill-conditioned near
@@ -242,12 +260,14 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     P = None
     best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
+    level = None      # each column's round-off level ε‖|K||x|‖ (see _roundoff_levels)
     for it in range(1, max_it + 1):
         lam, R, res, scale = _residuals(M, X, KX, k_norm, rigid_level)
         del KX                         # R took its memory
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
-        floor = roundoff_level(K, X, factor=1.0) / scale
+        level = _roundoff_levels(K, X, res * scale, level)
+        floor = level / scale
         improved = res < 0.5 * best
         best = np.where(improved, res, best)
         stalled = np.where(improved, 0, stalled + 1)

@@ -177,8 +177,26 @@ class GmgLobpcg:
     #: with no start given, start from the modes of the cycle's next coarser level (its
     #: operator and the Galerkin mass PᵀMP, solved to WARM_TOL), interpolated by P
     warm_start: bool = True
+    #: V-cycles per preconditioned column (:data:`GMG_CYCLES`)
+    cycles: int | None = None
     name = "lobpcg-gmg"
     matrix_free = True   # takes a matrix-free K (fem.ElasticOperator): no fine K assembled
+
+    def __post_init__(self):
+        if self.cycles is None:
+            object.__setattr__(self, "cycles", GMG_CYCLES)
+        if isinstance(self.cycles, bool) or not (isinstance(self.cycles, int | np.integer)
+                                                 and self.cycles >= 1):
+            raise VoxmodalError(f"cycles = {self.cycles!r}: expected a whole number ≥ 1")
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The precision of the cycle (LOBPCG hands its columns over in it)."""
+        return self.multigrid.dtype
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        """The preconditioner LOBPCG applies: :attr:`cycles` V-cycles on each column."""
+        return self.multigrid(R, cycles=self.cycles)
 
     def solve(self, p: Problem, k: int, X0: np.ndarray | None):
         mg = self.multigrid
@@ -191,9 +209,10 @@ class GmgLobpcg:
         if X0 is None and self.warm_start and len(mg.levels) > 1:
             X0, warm = self.coarse_start(p, k)
         start, X0 = [X0], None   # handed over: lobpcg_modes frees it once copied
-        lam, X, meta = lobpcg_modes(p.K, p.M, k, start.pop(), mg, p.tol, progress=p.progress,
-                                    operator=operator)
+        lam, X, meta = lobpcg_modes(p.K, p.M, k, start.pop(), self, p.tol,
+                                    progress=p.progress, operator=operator)
         meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
+                    cycles=self.cycles,
                     matrix_free=operator is not None, levels=[lv.size for lv in mg.levels],
                     **warm)
         return lam, X, meta
@@ -279,6 +298,10 @@ class Auto:
 
 #: GmgLobpcg's coarse start: its modes need only be a start
 WARM_TOL = 1e-6
+#: GmgLobpcg's V-cycles per column: 2x level, 50 modes, one run — 1: 34 iterations, 34.9 s;
+#: 2: 25, 32.0 s; 3: 21, 32.5 s (the lowest, thin-sheet bending modes are what a single
+#: cycle resolves worst)
+GMG_CYCLES = 2
 #: Auto: below this many free DOF, Krylov–Schur
 AUTO_SMALL = 20_000
 #: Auto's factor-memory model: FACTOR_GB at FACTOR_AT free DOF, growing as n^FACTOR_EXPONENT

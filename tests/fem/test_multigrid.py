@@ -52,6 +52,31 @@ def test_vcycle_is_symmetric_positive_definite(phantom_hierarchy):
     assert mg.n_applied == 4
 
 
+def test_repeated_cycles_are_the_stationary_iteration_and_contract(phantom_hierarchy):
+    """``mg(R, cycles=3)`` is three V-cycles from zero, each on the residual the last left
+    (composed by hand with the operator), and each one shrinks the error further."""
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (8, 16)}
+    mg = Multigrid.of(h, fem.Material(), held, sizes=[8, 16])
+    A = mg.operator
+    R = np.random.default_rng(4).standard_normal((mg.n, 3))
+    by_hand = mg(R)
+    for _ in range(2):
+        by_hand += mg(R - A @ by_hand)
+    assert mg.n_applied == 9
+    three = mg(R, cycles=3)
+    np.testing.assert_allclose(three, by_hand, rtol=0, atol=1e-12 * np.abs(by_hand).max())
+    assert mg.n_applied == 18
+    exact = np.column_stack([mg.cg(R[:, j], rtol=1e-10)[0] for j in range(3)])
+
+    def energy_error(X):   # the norm a symmetric V-cycle iteration contracts
+        E = X - exact
+        return np.sqrt(np.einsum("ij,ij->j", E, A @ E))
+
+    errors = [energy_error(mg(R, cycles=c)) for c in (1, 2, 3)]
+    assert np.all(errors[2] < 0.9 * errors[1]) and np.all(errors[1] < 0.9 * errors[0])
+
+
 def test_galerkin_converges_on_the_phantom_and_matches_a_direct_solve(phantom_hierarchy):
     from fem.sparse import submatrix
 

@@ -156,6 +156,14 @@ def test_a_multigrid_for_other_held_nodes_is_refused():
         modal.eigenmodes(K, M, 4, fixed_dofs=fixed[:-3], method=GmgLobpcg(mg))
 
 
+@pytest.mark.parametrize("cycles", [0, 1.5, True, "2"])
+def test_a_cycle_count_that_is_not_a_whole_number_is_refused(cycles):
+    from modal.eigen import GmgLobpcg
+
+    with pytest.raises(VoxmodalError, match=r"cycles = .*: expected a whole number ≥ 1"):
+        GmgLobpcg(gmg_box()[2], cycles=cycles)
+
+
 def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
     from modal.eigen.solvers import describe_solver
 
