@@ -37,7 +37,7 @@ def test_an_operator_digest_follows_its_fields():
 
 
 def test_a_key_never_comes_from_an_address():
-    """Containers are hashed item by item (an array inside a list by its bytes); an object
+    """Containers are hashed item by item (a sparse matrix inside a list by its bytes); an object
     names its content by ``cache_parts()``, and one that cannot is refused."""
 
     class Named:
@@ -47,10 +47,13 @@ def test_a_key_never_comes_from_an_address():
         def cache_parts(self):
             return self.parts
 
-    a = np.zeros(100_000)
+    K = sp.random(200, 200, density=0.1, random_state=1, format="csr")
+    K2 = K.copy()
+    K2.data[K.nnz // 2] += 1.0   # a sparse matrix's str elides its middle: its bytes do not
+    assert digest([K]) != digest([K2]) and digest({"x": (K,)}) == digest({"x": (K.copy(),)})
+    a = np.zeros(1000)
     b = a.copy()
-    b[50_000] = 1.0        # a long array's str elides its middle: the bytes do not
-    assert digest([a]) != digest([b]) and digest({"x": (a,)}) == digest({"x": (a.copy(),)})
+    b[500] = 1.0
     assert digest(Named([a, 1])) == digest(Named([a.copy(), 1])) != digest(Named([b, 1]))
     with pytest.raises(NoDigest, match="function has no content digest"):
         digest({"solver": lambda: None})
