@@ -296,19 +296,19 @@ class Multigrid:
         left): the preconditioner applied to a vector or a block."""
         self.n_applied += cycles * (1 if R.ndim == 1 else R.shape[1])
         b = np.asarray(R, np.float32) if self.single else R
-        x = self._cycle(0, b)
-        for _ in range(cycles - 1):
-            r = self._cycle_levels[0].A @ x
-            np.subtract(b, r, out=r)
-            x += self._cycle(0, r)
-            del r
+        x = None
+        for _ in range(cycles):   # from x: x + V(b − A x), the cycle's own blocks only
+            x = self._cycle(0, b, x)
         return x.astype(float) if self.single else x
 
-    def _cycle(self, i: int, b: np.ndarray) -> np.ndarray:
+    def _cycle(self, i: int, b: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """One V-cycle from level i down on A x = b, from ``x`` (updated in place; None:
+        zero). Smoothing is affine in (x, b), so from x it is x + V(b − A x) without a
+        residual block beside the cycle's (at 2.8 M DOF one float32 block is 0.67 GB)."""
         lvl = self._cycle_levels[i]
         if lvl.P is None:
             return self._coarse_solve(b).astype(b.dtype, copy=False)
-        x = lvl.smooth(b, None)
+        x = lvl.smooth(b, x)
         r = lvl.A @ x
         np.subtract(b, r, out=r)
         coarse = lvl.P.T @ r

@@ -91,8 +91,8 @@ def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
     bound = None if sp.issparse(K) else K.absolute()
     norms = np.empty(len(which))
     for j in range(0, len(which), columns):
-        part = block[:, which[j:j + columns]]
-        product = abs_product(K, part) if bound is None else bound @ np.abs(part)
+        part = block[:, which[j:j + columns]]   # a copy: made absolute in its own memory
+        product = abs_product(K, part) if bound is None else bound @ np.abs(part, out=part)
         norms[j:j + columns] = np.linalg.norm(product.reshape(len(X), -1), axis=0)
     norms = norms if X.ndim > 1 else norms[0]
     return factor * np.finfo(float).eps * norms
