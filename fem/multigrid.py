@@ -37,7 +37,7 @@ from .errors import VoxmodalError
 from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
 from .operator import ElasticOperator
-from .sparse import submatrix
+from .sparse import block_product, submatrix
 
 #: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound).
 #: 3, not 4, with the block smoother: at 1x static CG 40 iterations in 17.4 s against 36 in
@@ -135,6 +135,15 @@ class Level:
     bound: float
     P: sp.csr_matrix | None = None  # (n_free here, n_free coarser)
 
+    def __post_init__(self):
+        # restriction as a CSR of its own: its rows run in parallel (block_product); Pᵀ of a
+        # CSR is a CSC, whose product scipy runs on one core
+        self.PT = None if self.P is None else sp.csr_matrix(self.P.T)
+
+    def product(self, X: np.ndarray) -> np.ndarray:
+        """A X (sparse levels on both cores)."""
+        return block_product(self.A, X) if sp.issparse(self.A) else self.A @ X
+
     def single(self) -> Level:
         """This level in float32: operator, D⁻¹ and prolongation."""
         f32 = np.float32
@@ -152,7 +161,7 @@ class Level:
         if x is None:
             r = b.copy()
         else:
-            r = self.A @ x
+            r = self.product(x)
             np.subtract(b, r, out=r)
         rho = 1.0 / sigma
         step = apply_blocks(self.jacobi, r)
@@ -167,7 +176,7 @@ class Level:
             if isinstance(self.A, ElasticOperator):
                 self.A.subtract_product(step, r)    # in place: no temporary block
             else:
-                r -= self.A @ step
+                block_product(self.A, step, r, alpha=-1.0, beta=1.0)
             rho_next = 1.0 / (2.0 * sigma - rho)
             step *= rho_next * rho
             add_blocks(self.jacobi, r, step, 2.0 * rho_next / delta)   # in place
@@ -309,11 +318,11 @@ class Multigrid:
         if lvl.P is None:
             return self._coarse_solve(b).astype(b.dtype, copy=False)
         x = lvl.smooth(b, x)
-        r = lvl.A @ x
+        r = lvl.product(x)
         np.subtract(b, r, out=r)
-        coarse = lvl.P.T @ r
+        coarse = block_product(lvl.PT, r)
         del r
-        x += lvl.P @ self._cycle(i + 1, coarse)
+        block_product(lvl.P, self._cycle(i + 1, coarse), x, beta=1.0)   # x += P e
         return lvl.smooth(b, x)
 
     def solve(self, b: np.ndarray, rtol: float = 1e-8, max_cycles: int = 200):

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
+from scipy.linalg.blas import dgemm
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
@@ -98,10 +99,23 @@ def _transform(A: np.ndarray, T: np.ndarray | None = None,
     return out
 
 
+def _update(out: np.ndarray, A: np.ndarray, C: np.ndarray, alpha: float, beta: float) -> None:
+    """``out = beta·out + alpha·A C`` in out's memory, for a row chunk: one BLAS gemm on the
+    transposes (a C-ordered chunk is an F-ordered matrix's transpose) — no product block
+    beside it and one pass instead of two (at 1x, 60 columns: 50 ms against 124)."""
+    if out.dtype == A.dtype == C.dtype == np.float64 and out.flags.c_contiguous and \
+            A.flags.c_contiguous:
+        result = dgemm(alpha, C, A.T, beta=beta, c=out.T, trans_a=1, overwrite_c=1)
+        if np.shares_memory(result, out):
+            return
+    product = A @ C
+    out[...] = alpha * product + beta * out if beta else alpha * product
+
+
 def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
     """U −= B c by row chunks (no (n, m) temporary)."""
     for rows in row_chunks(len(U)):
-        U[rows] -= B[rows] @ c
+        _update(U[rows], B[rows], np.ascontiguousarray(c), -1.0, 1.0)
 
 
 def _svqb(M, U: np.ndarray) -> np.ndarray:
@@ -157,10 +171,10 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     """[parts] @ Z without stacking the parts, by row chunks (no temporary block)."""
     out = np.empty((len(parts[0]), Z.shape[1]))
     bounds = np.cumsum([0] + [part.shape[1] for part in parts])
+    Z = np.ascontiguousarray(Z)
     for rows in row_chunks(len(out)):
-        out[rows] = parts[0][rows] @ Z[:bounds[1]]
-        for i in range(1, len(parts)):
-            out[rows] += parts[i][rows] @ Z[bounds[i]:bounds[i + 1]]
+        for i, part in enumerate(parts):
+            _update(out[rows], part[rows], Z[bounds[i]:bounds[i + 1]], 1.0, float(i > 0))
     return out
 
 

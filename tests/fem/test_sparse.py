@@ -1,0 +1,61 @@
+"""fem.sparse: the free-DOF submatrix and the parallel CSR × block product, against scipy."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from fem.sparse import block_product, submatrix
+
+
+def random_csr(rows, cols, seed, dtype=np.float64):
+    A = sp.random(rows, cols, density=0.05, random_state=seed, format="csr")
+    return A.astype(dtype)
+
+
+def test_submatrix_is_scipy_s_principal_block():
+    A = random_csr(40, 40, 0)
+    keep = np.sort(np.random.default_rng(1).choice(40, 17, replace=False))
+    np.testing.assert_array_equal(submatrix(A, keep).toarray(), A[keep][:, keep].toarray())
+
+
+@pytest.mark.parametrize("dtype, tol", [(np.float64, 1e-13), (np.float32, 1e-5)])
+@pytest.mark.parametrize("alpha, beta", [(1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)])
+def test_block_product_is_beta_out_plus_alpha_a_x(dtype, tol, alpha, beta):
+    rng = np.random.default_rng(2)
+    A = random_csr(300, 200, 3, dtype)
+    X = rng.standard_normal((200, 7)).astype(dtype)
+    out0 = rng.standard_normal((300, 7)).astype(dtype)
+    expected = beta * out0.astype(float) + alpha * (A.astype(float) @ X.astype(float))
+    out = out0.copy()
+    got = block_product(A, X, out, alpha=alpha, beta=beta)
+    assert got is out and got.dtype == dtype
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(got, expected, rtol=0, atol=tol * scale)
+    fresh = block_product(A, X, alpha=alpha)     # no out: a new block, beta ignored
+    np.testing.assert_allclose(fresh, alpha * (A.astype(float) @ X.astype(float)), rtol=0,
+                               atol=tol * scale)
+
+
+def test_block_product_falls_back_to_scipy_with_the_same_result():
+    A = random_csr(50, 30, 4)
+    x = np.random.default_rng(5).standard_normal(30)
+    np.testing.assert_allclose(block_product(A, x), A @ x, rtol=1e-14)
+    X = np.asfortranarray(np.random.default_rng(6).standard_normal((30, 3)))  # not C-ordered
+    out = np.ones((50, 3))
+    np.testing.assert_allclose(block_product(A.tocsc(), X, out, alpha=2.0, beta=1.0),
+                               1.0 + 2.0 * (A @ X), rtol=1e-13)
+
+
+def test_beta_zero_never_reads_out():
+    """As BLAS: with beta = 0 the old contents (here NaN) do not reach the result."""
+    A = random_csr(20, 20, 8)
+    X = np.random.default_rng(9).standard_normal((20, 4))
+    for matrix in (A, A.tocsc()):     # the parallel kernel and the scipy fallback
+        out = np.full((20, 4), np.nan)
+        np.testing.assert_allclose(block_product(matrix, X, out), A @ X, rtol=1e-13)
+
+
+def test_block_product_refuses_an_out_of_the_wrong_shape():
+    A = random_csr(10, 10, 7)
+    with pytest.raises(ValueError, match="shape"):
+        block_product(A, np.ones((10, 2)), np.ones((9, 2)))
