@@ -4,6 +4,7 @@ LOBPCG with geometric multigrid against LOBPCG with GAMG and block Lanczos — t
 memory, each case in its own process (so each peak is its own).
 
 Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<fine>x.json``;
+``--operator`` reruns just the K·X timings (double and float32 blocks);
 ``--static`` adds (or reruns) just the static solves to rtol 1e-10 — CHOLMOD, CG + GAMG and
 CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level), with the
 nodal block-Jacobi and the point-diagonal smoother; ``--eigen block16,gmg8s`` reruns just
@@ -124,17 +125,27 @@ def static_case(h, held, K, fixed, size, how) -> tuple[float, dict]:
 
 
 def operator_rows(size: int) -> list[dict]:
+    """K·X for blocks of 1, 16, 64 columns: matrix-free against the assembled K (scipy's
+    serial CSR product and :func:`fem.sparse.block_product` on both cores), in double and,
+    as the float32 cycle runs it, in single precision; best of three each."""
     import fem
     from fem.operator import ElasticOperator
+    from fem.sparse import block_product
 
     h, _, K, _, _ = problem(size)
     op = ElasticOperator.of(h[size], fem.Material())
+    op32, K32 = op.single(), K.astype(np.float32)
     rows = []
     for m in (1, 16, 64):
         X = np.random.default_rng(0).standard_normal((K.shape[0], m))
-        op @ X   # compiled and warm
+        X32 = X.astype(np.float32)
+        cases = (("matrix_free", lambda X=X: op @ X), ("assembled", lambda X=X: K @ X),
+                 ("assembled_parallel", lambda X=X: block_product(K, X)),
+                 ("matrix_free_single", lambda X=X32: op32 @ X),
+                 ("assembled_parallel_single", lambda X=X32: block_product(K32, X)))
         times = {}
-        for name, f in (("matrix_free", lambda X=X: op @ X), ("assembled", lambda X=X: K @ X)):
+        for name, f in cases:
+            f()   # compiled and warm
             best = np.inf
             for _ in range(3):
                 t0 = time.perf_counter()
@@ -143,6 +154,7 @@ def operator_rows(size: int) -> list[dict]:
             times[name] = best
         rows.append({"size": size, "columns": m, **{f"{k}_s": v for k, v in times.items()},
                      "ratio": times["assembled"] / times["matrix_free"],
+                     "ratio_parallel": times["assembled_parallel"] / times["matrix_free"],
                      "operator_mb": op.nbytes / 1e6,
                      "assembled_mb": (K.data.nbytes + K.indices.nbytes) / 1e6})
         print(rows[-1], flush=True)
@@ -163,6 +175,11 @@ def main():
         print(json.dumps(one_case(int(sys.argv[i + 1]), int(sys.argv[i + 2]), sys.argv[i + 3])))
         return None
     fine = int(sys.argv[sys.argv.index("--fine") + 1]) if "--fine" in sys.argv else 2
+    if "--operator" in sys.argv:   # the K·X timings alone, kept beside the other rows
+        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        rows["operator"] = operator_rows(fine)
+        save(f"gmg_{fine}x", rows)
+        return rows
     if "--static" in sys.argv:     # the static solves alone, kept beside the other rows
         rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
         rows["static"] = [child(fine, 0, f"static-{m}")

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -135,13 +136,13 @@ class Level:
     bound: float
     P: sp.csr_matrix | None = None  # (n_free here, n_free coarser)
 
-    def __post_init__(self):
-        # restriction as a CSR of its own: its rows run in parallel (block_product); Pᵀ of a
-        # CSR is a CSC, whose product scipy runs on one core
-        self.PT = None if self.P is None else sp.csr_matrix(self.P.T)
+    @cached_property
+    def PT(self) -> sp.csr_matrix | None:
+        """Restriction as a CSR, made at first use (by the levels the cycle runs): its rows
+        run in parallel in block_product; scipy runs Pᵀ (a CSC) on one core."""
+        return None if self.P is None else sp.csr_matrix(self.P.T)
 
-    def product(self, X: np.ndarray) -> np.ndarray:
-        """A X (sparse levels on both cores)."""
+    def product(self, X: np.ndarray) -> np.ndarray:   # A X, sparse levels on both cores
         return block_product(self.A, X) if sp.issparse(self.A) else self.A @ X
 
     def single(self) -> Level:
@@ -194,8 +195,7 @@ class Multigrid:
 
     def __init__(self, levels: list[Level], coarse_solve, free: list[np.ndarray],
                  shift: float = 0.0, single: bool = False, smoother: str = SMOOTHERS[0]):
-        self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, \
-            shift
+        self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, shift
         self.single, self.smoother = single, smoother
         # the cycle's own copies: float32 ones halve its memory traffic and double the SIMD
         # lanes; a preconditioner needs no more digits (the products K·X stay in double)

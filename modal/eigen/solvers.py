@@ -22,6 +22,7 @@ import scipy.sparse as sp
 
 from fem import VoxmodalError
 from fem.petsc import GamgPreconditioner, destroy, set_rigid_near_nullspace, to_petsc
+from fem.threads import blas_threads
 
 from . import slepc
 from .block import BLOCK, block_lanczos_modes
@@ -209,8 +210,12 @@ class GmgLobpcg:
         if X0 is None and self.warm_start and len(mg.levels) > 1:
             X0, warm = self.coarse_start(p, k)
         start, X0 = [X0], None   # handed over: lobpcg_modes frees it once copied
-        lam, X, meta = lobpcg_modes(p.K, p.M, k, start.pop(), self, p.tol,
-                                    progress=p.progress, operator=operator)
+        # numpy's and scipy's OpenBLAS on one thread: their workers spin for a while after
+        # each block product and took the cores from the numba kernels that follow (2x, 50
+        # modes: 35.7 / 36.4 s → 30.4 s with the same iterations, in one sitting)
+        with blas_threads(1, wheels_only=True):
+            lam, X, meta = lobpcg_modes(p.K, p.M, k, start.pop(), self, p.tol,
+                                        progress=p.progress, operator=operator)
         meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
                     cycles=self.cycles,
                     matrix_free=operator is not None, levels=[lv.size for lv in mg.levels],
@@ -337,7 +342,9 @@ def describe_solver(meta: dict) -> str:
         return "voxmodal LOBPCG + GAMG"
     if meta.get("method") == "lobpcg-gmg":
         free = ", matrix-free" if meta.get("matrix_free") else ""
-        return f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}"
+        cycles = meta.get("cycles", 1)
+        per_column = f", {cycles} V-cycle{'s' if cycles != 1 else ''} per column"
+        return f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}{per_column}"
     return str(meta.get("method"))
 
 

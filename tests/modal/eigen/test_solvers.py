@@ -121,8 +121,9 @@ def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
     np.testing.assert_allclose(basis.eigenvalues, lam, rtol=1e-8)
     assert basis.meta["matrix_free"] and basis.meta["levels"] == [1, 2, 4]
     assert basis.meta["n_preconditioner_columns"] > 0
-    assert "GMG over levels [1, 2, 4], matrix-free" in modal.eigen.solvers.describe_solver(
-        basis.meta)
+    assert "GMG over levels [1, 2, 4], matrix-free, 2 V-cycles per column" in \
+        modal.eigen.solvers.describe_solver(basis.meta)
+    assert basis.meta["cycles"] == modal.eigen.solvers.GMG_CYCLES == 2
 
 
 def test_the_coarse_start_is_rayleigh_ritz_on_the_coarse_space_and_saves_iterations():
