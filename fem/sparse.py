@@ -99,11 +99,7 @@ def block_product(A: sp.spmatrix, X: np.ndarray, out: np.ndarray | None = None,
         product = A @ X
         if out is None:
             return alpha * product if alpha != 1.0 else product
-        if beta == 0:
-            out[...] = 0
-        else:
-            out *= beta
-        out += alpha * product
+        out[...] = alpha * product + beta * out if beta else alpha * product
         return out
     if out is None:
         out, beta = np.empty((A.shape[0], X.shape[1]), X.dtype), 0.0

@@ -114,8 +114,9 @@ def _update(out: np.ndarray, A: np.ndarray, C: np.ndarray, alpha: float, beta: f
 
 def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
     """U −= B c by row chunks (no (n, m) temporary)."""
+    c = np.ascontiguousarray(c)
     for rows in row_chunks(len(U)):
-        _update(U[rows], B[rows], np.ascontiguousarray(c), -1.0, 1.0)
+        _update(U[rows], B[rows], c, -1.0, 1.0)
 
 
 def _svqb(M, U: np.ndarray) -> np.ndarray:
