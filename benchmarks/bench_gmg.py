@@ -8,9 +8,11 @@ Run: ``.venv/bin/python benchmarks/bench_gmg.py [--fine 1]`` → ``results/gmg_<
 ``--static`` adds (or reruns) just the static solves to rtol 1e-10 — CHOLMOD, CG + GAMG and
 CG + PETSc PCMG over the hierarchy (:mod:`fem.pcmg`, matrix-free finest level), with the
 nodal block-Jacobi and the point-diagonal smoother; ``--eigen block16,gmg8s`` reruns just
-those 50-mode cases at the fine level and merges them in (``gmg<coarsest>[s][j]``: ``s`` the
-cycle in float32, ``j`` the point-diagonal smoother; their K is matrix-free and never
-assembled, as :func:`modal.eigenmodes` allows for this path).
+those 50-mode cases at the fine level and merges them in (``gmg<coarsest>[s][j][a]``: ``s``
+the cycle in float32, ``j`` the point-diagonal smoother, ``a`` the cycle's finest level on the
+assembled K, ``k`` the assembled K in LOBPCG's products as well (the multigrid's
+``matrix_free=False``); the K given to :func:`modal.eigenmodes` is matrix-free, as it allows
+for this path: it serves the norms only).
 """
 
 from __future__ import annotations
@@ -70,13 +72,15 @@ def one_case(size: int, k: int, method: str) -> dict:
     else:
         if method.startswith("block"):
             solver = BlockLanczos(block=int(method[5:] or 16))
-        elif method.startswith("gmg"):   # gmg<coarsest>[s][j]: s float32 cycle, j diagonal D
-            coarsest = int(method[3:].rstrip("sj"))
+        elif method.startswith("gmg"):   # gmg<coarsest>[s][j][a]: see the module's docstring
+            coarsest, flags = int(method[3:].rstrip("sjak")), method[3:]
             solver = GmgLobpcg(fem.Multigrid.of(h, fem.Material(), held,
                                                 sizes=[s for s in h.sizes if s <= coarsest],
-                                                single="s" in method[3:],
-                                                smoother="jacobi" if method.endswith("j")
-                                                else "block-jacobi"))
+                                                single="s" in flags,
+                                                smoother="jacobi" if "j" in flags
+                                                else "block-jacobi",
+                                                assembled_cycle="a" in flags,
+                                                matrix_free="k" not in flags))
         else:
             solver = method
         basis = modal.eigenmodes(K, M, k, fixed_dofs=fixed, method=solver)

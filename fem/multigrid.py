@@ -29,7 +29,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -37,6 +36,7 @@ from .assemble import assemble, lumped_mass_vector
 from .errors import VoxmodalError
 from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
+from .nodeblocks import add_blocks, apply_blocks, jacobi_blocks
 from .operator import ElasticOperator
 from .sparse import block_product, submatrix
 
@@ -68,63 +68,6 @@ def spectral_bound(A, jacobi, n: int, iterations: int = 12, seed: int = 0) -> fl
     return lam
 
 
-def _blocks_kernel(inv, R, out):  # pragma: no cover - compiled
-    for b in numba.prange(inv.shape[0]):
-        for a in range(3):
-            for j in range(R.shape[1]):
-                out[3 * b + a, j] = (inv[b, a, 0] * R[3 * b, j] + inv[b, a, 1] * R[3 * b + 1, j]
-                                     + inv[b, a, 2] * R[3 * b + 2, j])
-    return out
-
-
-# one vector: serially — a parallel region entered from inside a PETSc callback (the PCMG
-# smoother's python PC) cost ~6 ms a call against PETSc's threads (2x static: 7.7 s vs 3.9 s)
-_apply_blocks_serial = numba.njit(cache=True)(_blocks_kernel)
-_apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
-
-
-@numba.njit(cache=True, parallel=True)
-def _add_blocks_kernel(inv, R, out, scale):  # pragma: no cover - compiled
-    for b in numba.prange(inv.shape[0]):
-        for a in range(3):
-            for j in range(R.shape[1]):
-                out[3 * b + a, j] += scale * (inv[b, a, 0] * R[3 * b, j]
-                                              + inv[b, a, 1] * R[3 * b + 1, j]
-                                              + inv[b, a, 2] * R[3 * b + 2, j])
-    return out
-
-
-def add_blocks(inv: np.ndarray, R: np.ndarray, out: np.ndarray, scale: float) -> np.ndarray:
-    """``out += scale · inv R`` in place (no temporary block for (n, m) arrays of one dtype)."""
-    if R.ndim == 2 and R.shape[1] > 1 and out.dtype == R.dtype and out.flags.c_contiguous:
-        return _add_blocks_kernel(inv, np.ascontiguousarray(R), out, out.dtype.type(scale))
-    out += scale * apply_blocks(inv, R)
-    return out
-
-
-def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """The block-diagonal product: ``inv`` (n/3, 3, 3) on R (n,) or (n, m)."""
-    block = np.ascontiguousarray(R.reshape(len(R), -1))
-    kernel = _apply_blocks_serial if block.shape[1] == 1 else _apply_blocks_parallel
-    return kernel(inv, block, np.empty_like(block)).reshape(R.shape)
-
-
-def jacobi_blocks(A, smoother: str) -> np.ndarray:
-    """D⁻¹ as one 3×3 block per node: the inverse node blocks of A ("block-jacobi") or its
-    inverse diagonal in that shape ("jacobi")."""
-    if smoother == "jacobi":
-        d = A.diagonal().reshape(-1, 3)
-        return np.einsum("bi,ij->bij", 1.0 / d, np.eye(3))
-    if sp.issparse(A):
-        C = sp.coo_matrix(A)
-        same = C.row // 3 == C.col // 3
-        blocks = np.zeros((A.shape[0] // 3, 3, 3))
-        np.add.at(blocks, (C.row[same] // 3, C.row[same] % 3, C.col[same] % 3), C.data[same])
-    else:
-        blocks = A.node_blocks()
-    return np.linalg.inv(blocks)
-
-
 @dataclass(eq=False)
 class Level:
     """One level of the cycle: its operator on free DOFs, D⁻¹, the spectral bound, and the
@@ -145,12 +88,20 @@ class Level:
     def product(self, X: np.ndarray) -> np.ndarray:   # A X, sparse levels on both cores
         return block_product(self.A, X) if sp.issparse(self.A) else self.A @ X
 
-    def single(self) -> Level:
-        """This level in float32: operator, D⁻¹ and prolongation."""
-        f32 = np.float32
-        A = self.A.astype(f32) if sp.issparse(self.A) else self.A.single()
-        return Level(self.size, A, self.jacobi.astype(f32), self.bound,
-                     None if self.P is None else self.P.astype(f32))
+    def for_cycle(self, single: bool) -> Level:
+        """The cycle's copy of this level: a sparse operator as 3×3 node blocks (BSR: one
+        column index per 9 values, and each row of X read once for a node's three rows —
+        1.9× the CSR product at 1x, 60 float32 columns), and with ``single`` all in
+        float32. The coarsest level is solved, not multiplied: it stays as it is."""
+        if self.P is None:
+            return self
+        dtype = np.float32 if single else self.jacobi.dtype
+        if sp.issparse(self.A):
+            A = nodal(self.A, dtype)
+        else:
+            A = self.A.single() if single else self.A
+        return Level(self.size, A, self.jacobi.astype(dtype), self.bound,
+                     self.P.astype(dtype))
 
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
         """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero; else updated in
@@ -194,12 +145,19 @@ class Multigrid:
     """
 
     def __init__(self, levels: list[Level], coarse_solve, free: list[np.ndarray],
-                 shift: float = 0.0, single: bool = False, smoother: str = SMOOTHERS[0]):
+                 shift: float = 0.0, single: bool = False, smoother: str = SMOOTHERS[0],
+                 cycle_fine=None):
         self.levels, self._coarse_solve, self.free, self.shift = levels, coarse_solve, free, shift
         self.single, self.smoother = single, smoother
+        self.assembled_cycle = cycle_fine is not None
+        cycle = list(levels)
+        if cycle_fine is not None:   # the cycle's own fine operator (an assembled K)
+            fine = levels[0]
+            cycle[0] = Level(fine.size, cycle_fine, fine.jacobi, fine.bound, fine.P)
         # the cycle's own copies: float32 ones halve its memory traffic and double the SIMD
         # lanes; a preconditioner needs no more digits (the products K·X stay in double)
-        self._cycle_levels = [lv.single() for lv in levels] if single else levels
+        self._cycle_levels = [lv.for_cycle(single) for lv in cycle]
+        del cycle, cycle_fine   # a double assembled K given for a float32 cycle: dropped
         self.n_applied = 0
 
     def cache_parts(self) -> tuple:
@@ -207,13 +165,13 @@ class Multigrid:
         levels' operators, transfers and smoother data, the free DOFs and the settings — not
         the object's address, nor its count of applications."""
         return (self.levels, self.free, self.shift, self.single, self.smoother,
-                CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL)
+                self.assembled_cycle, CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL)
 
     @classmethod
     def of(cls, h: Hierarchy, material: Material | Mapping[int, Material],
            fixed_nodes: Mapping[int, np.ndarray], sizes=None, coarse: str = "galerkin",
            matrix_free: bool = True, shift: float = 0.0, single: bool = False,
-           smoother: str = SMOOTHERS[0]) -> Multigrid:
+           smoother: str = SMOOTHERS[0], assembled_cycle: bool = False) -> Multigrid:
         """The cycle over levels ``sizes`` (default every level of ``h``, fine to coarse).
 
         Parameters
@@ -226,7 +184,12 @@ class Multigrid:
             an empty one misses full ones), so a rediscretized coarse K is not the fine
             operator's coarse part: on the phantom's thin sheet its V-cycle diverges, while on
             a full box the two coincide. Galerkin is consistent by construction.
-        matrix_free : the finest operator applied brick by brick (no assembled fine K)
+        matrix_free : the finest operator applied brick by brick (no assembled fine K kept);
+            else the assembled K as 3×3 node blocks (:func:`nodal`): 3.1× faster products at
+            1x, for ~620 bytes per free DOF
+        assembled_cycle : with ``matrix_free``, the cycle's finest level on the assembled K
+            (node blocks, the cycle's precision: ~330 bytes per free DOF in float32), the
+            products K·X still matrix-free; without, the cycle uses the operator itself
         shift : σ, for K − σ M (lumped M)
         single : run the cycle in float32 (the coarsest solve stays double); :attr:`operator`
             stays double
@@ -243,30 +206,25 @@ class Multigrid:
         sizes = sorted(h.sizes if sizes is None else sizes)
         mat = (lambda s: material[s]) if isinstance(material, Mapping) else (lambda s: material)
         free, transfers = cls._transfers(h, sizes, fixed_nodes)
-        levels, A_prev = [], None
+        levels, A_prev, cycle_fine = [], None, None
         for i, s in enumerate(sizes):
-            mesh = h[s]
-            if i == 0 and matrix_free:
-                op = ElasticOperator.of(mesh, mat(s), free=free[0])
-                if shift:
-                    op = _Shifted(op, shift * lumped_mass_vector(mesh, mat(s))[free[0]])
-                A = op
-                if coarse == "galerkin" and len(sizes) > 1:
-                    # Galerkin from a matrix-free level needs its assembled K once
-                    A_prev = _assembled(mesh, mat(s), free[0], shift)
-            elif coarse == "galerkin" and i > 0:
+            if i == 0:   # Galerkin from a matrix-free level needs its assembled K once
+                A, A_prev = _finest(h[s], mat(s), free[0], shift, matrix_free, assembled=(
+                    assembled_cycle or (coarse == "galerkin" and len(sizes) > 1)))
+                cycle_fine = A_prev if assembled_cycle and matrix_free else None
+            elif coarse == "galerkin":
                 P = transfers[i - 1]
-                A = (P.T @ (A_prev @ P)).tocsr()
+                A = A_prev = (P.T @ (A_prev @ P)).tocsr()
             else:
-                A = _assembled(mesh, mat(s), free[i], shift)
-            if sp.issparse(A):
-                A_prev = A
+                A = A_prev = _assembled(h[s], mat(s), free[i], shift)
             inv = jacobi_blocks(A, smoother)
             P = transfers[i] if i < len(transfers) else None
             bound = spectral_bound(A, lambda r, inv=inv: apply_blocks(inv, r), A.shape[0])
             levels.append(Level(s, A, inv, bound, P))
-        ksp, _ = cholesky_solver(levels[-1].A, prefix="mg_coarse_")
-        return cls(levels, lambda r: solve_with(ksp, r), free, shift, single, smoother)
+        del A_prev, A
+        ksp, _ = cholesky_solver(sp.csr_matrix(levels[-1].A), prefix="mg_coarse_")
+        return cls(levels, lambda r: solve_with(ksp, r), free, shift, single, smoother,
+                   cycle_fine)
 
     @staticmethod
     def _transfers(h: Hierarchy, sizes, fixed_nodes):
@@ -299,6 +257,12 @@ class Multigrid:
     def operator(self):
         """The finest level's operator (what the cycle inverts)."""
         return self.levels[0].A
+
+    @property
+    def cycle_operator(self):
+        """The finest operator the cycle smooths with: :attr:`operator`, or its assembled
+        copy (``assembled_cycle``), in the cycle's precision."""
+        return self._cycle_levels[0].A
 
     def __call__(self, R: np.ndarray, cycles: int = 1) -> np.ndarray:
         """``cycles`` V-cycles on A X = R from zero (each after the first on the residual
@@ -393,6 +357,26 @@ class _Shifted:
         blocks = self.op.node_blocks()
         blocks[:, range(3), range(3)] -= self.shift_diag.reshape(-1, 3)
         return blocks
+
+
+def nodal(A: sp.spmatrix, dtype=None) -> sp.bsr_matrix:
+    """A sparse operator on 3-DOF nodes as 3×3 blocks (BSR), in ``dtype`` (default A's): what
+    :func:`fem.sparse.block_product` multiplies fastest, in ~0.7× the CSR's bytes in double."""
+    B = sp.bsr_matrix(A, blocksize=(3, 3))
+    return B if dtype is None or B.dtype == dtype else B.astype(dtype)
+
+
+def _finest(mesh, material, free, shift: float, matrix_free: bool, assembled: bool):
+    """(operator, assembled K or None) of the finest level: matrix-free, with its assembled K
+    only if ``assembled`` (for the Galerkin product or an assembled cycle), or that K itself
+    as node blocks (the products K·X on both cores, 3.1× the matrix-free ones at 1x)."""
+    if not matrix_free:
+        K = _assembled(mesh, material, free, shift)
+        return nodal(K), K
+    op = ElasticOperator.of(mesh, material, free=free)
+    if shift:
+        op = _Shifted(op, shift * lumped_mass_vector(mesh, material)[free])
+    return op, (_assembled(mesh, material, free, shift) if assembled else None)
 
 
 def _assembled(mesh, material, free: np.ndarray, shift: float) -> sp.csr_matrix:

@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid, apply_blocks
+from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
+from .nodeblocks import apply_blocks
 from .petsc import option_defaults, petsc_modules, to_petsc
 
 

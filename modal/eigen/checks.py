@@ -109,11 +109,28 @@ def _abs_product(indptr, indices, data, X):
     return out
 
 
+@numba.njit(parallel=True, cache=True)
+def _abs_node_product(indptr, indices, data, X):
+    out = np.zeros((3 * (len(indptr) - 1), X.shape[1]))
+    for b in numba.prange(len(indptr) - 1):
+        for p in range(indptr[b], indptr[b + 1]):
+            c = 3 * indices[p]
+            for a in range(3):
+                d0, d1, d2 = abs(data[p, a, 0]), abs(data[p, a, 1]), abs(data[p, a, 2])
+                for j in range(X.shape[1]):
+                    out[3 * b + a, j] += (d0 * abs(X[c, j]) + d1 * abs(X[c + 1, j])
+                                          + d2 * abs(X[c + 2, j]))
+    return out
+
+
 def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
-    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB)."""
-    K = sp.csr_matrix(K)
+    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB); K
+    in CSR, or in 3×3 node blocks (BSR, the multigrid's assembled operator) as it is."""
+    nodal = sp.isspmatrix_bsr(K) and K.blocksize == (3, 3)
+    K = K if nodal else sp.csr_matrix(K)
     X = np.asarray(X, dtype=float)
-    out = _abs_product(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
+    kernel = _abs_node_product if nodal else _abs_product
+    out = kernel(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
     return out.reshape(X.shape)
 
 

@@ -30,12 +30,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
-from scipy.linalg.blas import dgemm
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
+from fem.sparse import block_product
 
 from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
+from .dense import inner, update
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
@@ -64,12 +65,7 @@ class _Mass:
         return self.M @ X if self.d is None else self.d * X
 
     def gram(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        if self.d is None:
-            return A.T @ (self.M @ B)
-        out = np.zeros((A.shape[1], B.shape[1]))
-        for rows in row_chunks(len(A)):
-            out += A[rows].T @ (self.d[rows] * B[rows])
-        return out
+        return A.T @ (self.M @ B) if self.d is None else inner(A, B, self.d)
 
 
 def _norms(A: np.ndarray) -> np.ndarray:
@@ -87,36 +83,24 @@ def _unit_columns(W: np.ndarray) -> np.ndarray:
 def _transform(A: np.ndarray, T: np.ndarray | None = None,
                keep: np.ndarray | None = None) -> np.ndarray:
     """A T (or A's ``keep`` columns) in A's own memory — A is LOBPCG's own block, its
-    contents spent: the (n, a') result, a' ≤ A's columns, is C-contiguous on A's buffer. By
-    row chunks: each chunk of the result lands on rows already read (row i of it starts at
-    i·a' ≤ i·a)."""
+    contents spent: the (n, a') result, a' ≤ A's columns, is C-contiguous on A's buffer. A
+    square T: row chunks on both cores (:func:`modal.eigen.dense.update`, each chunk read
+    whole before it is written). Else by row chunks in order: each chunk of the result lands
+    on rows already read (row i of it starts at i·a' ≤ i·a)."""
     columns = T.shape[1] if T is not None else int(np.count_nonzero(keep))
     if not A.flags.c_contiguous or columns > A.shape[1]:
         return A @ T if T is not None else A[:, keep]
+    if T is not None and T.shape == (A.shape[1], A.shape[1]):
+        return update(A, A, T)
     out = A.reshape(-1)[:len(A) * columns].reshape(len(A), columns)
     for rows in row_chunks(len(A)):
         out[rows] = A[rows] @ T if T is not None else A[rows][:, keep]
     return out
 
 
-def _update(out: np.ndarray, A: np.ndarray, C: np.ndarray, alpha: float, beta: float) -> None:
-    """``out = beta·out + alpha·A C`` in out's memory, for a row chunk: one BLAS gemm on the
-    transposes (a C-ordered chunk is an F-ordered matrix's transpose) — no product block
-    beside it and one pass instead of two (at 1x, 60 columns: 50 ms against 124)."""
-    if out.dtype == A.dtype == C.dtype == np.float64 and out.flags.c_contiguous and \
-            A.flags.c_contiguous:
-        result = dgemm(alpha, C, A.T, beta=beta, c=out.T, trans_a=1, overwrite_c=1)
-        if np.shares_memory(result, out):
-            return
-    product = A @ C
-    out[...] = alpha * product + beta * out if beta else alpha * product
-
-
 def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
-    """U −= B c by row chunks (no (n, m) temporary)."""
-    c = np.ascontiguousarray(c)
-    for rows in row_chunks(len(U)):
-        _update(U[rows], B[rows], c, -1.0, 1.0)
+    """U −= B c in place (no (n, m) temporary)."""
+    update(U, B, c, -1.0, 1.0)
 
 
 def _svqb(M, U: np.ndarray) -> np.ndarray:
@@ -156,10 +140,10 @@ def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np
         own = slice(sizes[i + 1], sizes[i + 2])
         H[:len(lam), own] = residual_part[i]
         H[own, :len(lam)] = H[:len(lam), own].T
-        KB = K @ Bi
+        KB = _product(K, Bi)
         for j in range(i, len(blocks)):
             other = slice(sizes[j + 1], sizes[j + 2])
-            block = blocks[j].T @ KB
+            block = inner(blocks[j], KB)
             if i == j:
                 block = 0.5 * (block + block.T)
             H[other, own] = block
@@ -169,13 +153,11 @@ def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np
 
 
 def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
-    """[parts] @ Z without stacking the parts, by row chunks (no temporary block)."""
+    """[parts] @ Z without stacking the parts (no temporary block)."""
     out = np.empty((len(parts[0]), Z.shape[1]))
     bounds = np.cumsum([0] + [part.shape[1] for part in parts])
-    Z = np.ascontiguousarray(Z)
-    for rows in row_chunks(len(out)):
-        for i, part in enumerate(parts):
-            _update(out[rows], part[rows], Z[bounds[i]:bounds[i + 1]], 1.0, float(i > 0))
+    for i, part in enumerate(parts):
+        update(out, part, Z[bounds[i]:bounds[i + 1]], 1.0, float(i > 0))
     return out
 
 
@@ -211,11 +193,16 @@ def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
 def _rayleigh_ritz(K, M, X: np.ndarray):
     """X rotated (in place) to the Ritz vectors of its span, exactly M-orthonormal, with K X
     formed afresh: the residuals must not inherit the drift of the three-term recurrences."""
-    KX = K @ X
+    KX = _product(K, X)
     G = M.gram(X, X)
-    H = X.T @ KX
+    H = inner(X, KX)
     _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     return _transform(X, Z), _transform(KX, Z)
+
+
+def _product(K, X: np.ndarray) -> np.ndarray:
+    """K X: a sparse K on both cores (:func:`fem.sparse.block_product`; scipy's is serial)."""
+    return block_product(K, X) if sp.issparse(K) else K @ X
 
 
 def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray,
@@ -259,6 +246,9 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     K, M_sparse = sp.csr_matrix(K) if sp.issparse(K) else K, sp.csr_matrix(M)
     M = _Mass(M_sparse)
     Kx = K if operator is None else operator
+    # the floors' |K||x| from the assembled K where there is one (node blocks: 3× faster
+    # than the matrix-free bound at 1x, and that bound's floor is up to 2× higher)
+    K_bound = Kx if sp.issparse(Kx) else K
     n = K.shape[0]
     m = min(k + (extra if extra is not None else guard_columns(k)), n // 3)
     if m < k:
@@ -281,7 +271,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         del KX                         # R took its memory
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
-        level = _roundoff_levels(K, X, res * scale, level)
+        level = _roundoff_levels(K_bound, X, res * scale, level)
         floor = level / scale
         improved = res < 0.5 * best
         best = np.where(improved, res, best)
@@ -306,7 +296,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             P, active_p = None, _transform(P, keep=active)
             blocks.append(_svqb(M, _orthogonalize(M, active_p, [X, W])))
             del active_p
-        residual_part = [R.T @ B for B in blocks]   # XᵀK B = RᵀB: R is spent after this
+        residual_part = [inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
         _, Z = la.eigh(_projected(lam, residual_part, blocks, Kx))
         Z = Z[:, :m]

@@ -205,7 +205,7 @@ class GmgLobpcg:
             raise VoxmodalError(f"the multigrid has {mg.n} free DOF and shift {mg.shift:g}, "
                                 f"the problem {p.K.shape[0]} and {p.shift:g}: build it with "
                                 "the same held nodes and shift")
-        operator = None if sp.issparse(mg.operator) else mg.operator
+        operator = mg.operator   # matrix-free, or the assembled K as node blocks
         warm = {}
         if X0 is None and self.warm_start and len(mg.levels) > 1:
             X0, warm = self.coarse_start(p, k)
@@ -218,7 +218,8 @@ class GmgLobpcg:
                                         progress=p.progress, operator=operator)
         meta.update(preconditioner="gmg", n_preconditioner_columns=mg.n_applied,
                     cycles=self.cycles,
-                    matrix_free=operator is not None, levels=[lv.size for lv in mg.levels],
+                    matrix_free=not sp.issparse(operator), assembled_cycle=mg.assembled_cycle,
+                    levels=[lv.size for lv in mg.levels],
                     **warm)
         return lam, X, meta
 

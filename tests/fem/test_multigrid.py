@@ -121,7 +121,7 @@ def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
     x, _ = mg.cg(b, rtol=1e-8)
     assert np.linalg.norm((K - shift * M) @ x - b) <= 2e-8 * np.linalg.norm(b)
     # the shifted node blocks (matrix-free) are those of the assembled K − σM
-    from fem.multigrid import jacobi_blocks
+    from fem.nodeblocks import jacobi_blocks
     from fem.sparse import submatrix
 
     A = submatrix(K - shift * M, mg.free[0])
@@ -151,18 +151,23 @@ def test_a_single_precision_cycle_is_the_double_one_to_float32_resolution(phanto
     np.testing.assert_allclose(x32, x, rtol=0, atol=1e-8 * np.abs(x).max())
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_add_blocks_in_place_equals_the_block_product(dtype):
-    from fem.multigrid import add_blocks, apply_blocks
+def test_an_assembled_cycle_is_the_matrix_free_one_to_rounding(phantom_hierarchy):
+    """``assembled_cycle``: the cycle's finest level on the assembled K (the one the Galerkin
+    product forms anyway) gives the matrix-free cycle's result to rounding, in double and in
+    float32; the products K·X keep the matrix-free operator, and the cache key tells the two
+    apart (their results differ in the last digits)."""
+    from fem.cache import digest
 
-    rng = np.random.default_rng(4)
-    inv = rng.standard_normal((7, 3, 3)).astype(dtype)
-    R = rng.standard_normal((21, 5)).astype(dtype)
-    out = rng.standard_normal((21, 5)).astype(dtype)
-    expected = out.astype(float) + 0.3 * np.einsum("bij,bjm->bim", inv.astype(float),
-                                                   R.astype(float).reshape(7, 3, 5)).reshape(21, 5)
-    assert add_blocks(inv, R, out, 0.3) is out and out.dtype == dtype
-    np.testing.assert_allclose(out, expected, rtol=1e-5 if dtype == np.float32 else 1e-13)
-    one = rng.standard_normal(21).astype(dtype)   # a vector takes the unfused path
-    np.testing.assert_allclose(add_blocks(inv, R[:, 0], one.copy(), 2.0),
-                               one + 2.0 * apply_blocks(inv, R[:, 0]), rtol=1e-6)
+    h = phantom_hierarchy
+    held = {s: h.region_nodes("origin", s) for s in (4, 8)}
+    R = np.random.default_rng(5).standard_normal((Multigrid.of(h, fem.Material(), held,
+                                                               sizes=[4, 8]).n, 3))
+    for single, rtol in ((False, 1e-11), (True, 1e-5)):
+        free = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], single=single)
+        tied = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], single=single,
+                            assembled_cycle=True)
+        assert isinstance(tied.operator, fem.ElasticOperator)
+        assert tied.cycle_operator.dtype == (np.float32 if single else np.float64)
+        Z, Z_tied = free(R), tied(R)
+        assert np.abs(Z_tied - Z).max() <= rtol * np.abs(Z).max()
+        assert digest(free.cache_parts()) != digest(tied.cache_parts())

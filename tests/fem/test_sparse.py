@@ -1,4 +1,5 @@
-"""fem.sparse: the free-DOF submatrix and the parallel CSR × block product, against scipy."""
+"""fem.sparse: the free-DOF submatrix and the parallel CSR / node-block × block products,
+against scipy."""
 
 import numpy as np
 import pytest
@@ -18,12 +19,18 @@ def test_submatrix_is_scipy_s_principal_block():
     np.testing.assert_array_equal(submatrix(A, keep).toarray(), A[keep][:, keep].toarray())
 
 
+@pytest.mark.parametrize("nodal", [False, True], ids=["csr", "bsr3"])
 @pytest.mark.parametrize("dtype, tol", [(np.float64, 1e-13), (np.float32, 1e-5)])
 @pytest.mark.parametrize("alpha, beta", [(1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)])
-def test_block_product_is_beta_out_plus_alpha_a_x(dtype, tol, alpha, beta):
+def test_block_product_is_beta_out_plus_alpha_a_x(dtype, tol, alpha, beta, nodal):
+    """CSR, and 3×3 node blocks (BSR: the multigrid's cycle levels), whose own kernel reads
+    each row of X once for a node's three output rows."""
     rng = np.random.default_rng(2)
-    A = random_csr(300, 200, 3, dtype)
-    X = rng.standard_normal((200, 7)).astype(dtype)
+    A = random_csr(300, 201, 3, dtype)
+    if nodal:
+        A = A.tobsr(blocksize=(3, 3))
+        assert A.blocksize == (3, 3)
+    X = rng.standard_normal((201, 7)).astype(dtype)
     out0 = rng.standard_normal((300, 7)).astype(dtype)
     expected = beta * out0.astype(float) + alpha * (A.astype(float) @ X.astype(float))
     out = out0.copy()
@@ -48,10 +55,11 @@ def test_block_product_falls_back_to_scipy_with_the_same_result():
 
 def test_beta_zero_never_reads_out():
     """As BLAS: with beta = 0 the old contents (here NaN) do not reach the result."""
-    A = random_csr(20, 20, 8)
-    X = np.random.default_rng(9).standard_normal((20, 4))
-    for matrix in (A, A.tocsc()):     # the parallel kernel and the scipy fallback
-        out = np.full((20, 4), np.nan)
+    A = random_csr(21, 21, 8)
+    X = np.random.default_rng(9).standard_normal((21, 4))
+    # both kernels, then two fallbacks
+    for matrix in (A, A.tobsr(blocksize=(3, 3)), A.tobsr(blocksize=(1, 1)), A.tocsc()):
+        out = np.full((21, 4), np.nan)
         np.testing.assert_allclose(block_product(matrix, X, out), A @ X, rtol=1e-13)
 
 

@@ -32,3 +32,6 @@ def test_abs_product_equals_the_formed_absolute_matrix():
     X = np.random.default_rng(1).standard_normal((300, 4))
     np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
     np.testing.assert_allclose(abs_product(A, X[:, 0]), abs(A) @ np.abs(X[:, 0]), rtol=1e-14)
+    # in 3×3 node blocks (the multigrid's assembled K), as they are
+    np.testing.assert_allclose(abs_product(A.tobsr(blocksize=(3, 3)), X), abs(A) @ np.abs(X),
+                               rtol=1e-14)

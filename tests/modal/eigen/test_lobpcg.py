@@ -114,29 +114,6 @@ def test_in_place_transforms_equal_the_plain_products():
     np.testing.assert_allclose(_combine(parts, Z), np.hstack(parts) @ Z, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_update_is_beta_out_plus_alpha_a_c_in_out_s_memory(dtype):
-    """The gemm the Gram–Schmidt and search-direction updates run on each row chunk: BLAS on
-    the transposes for double chunks (the result in out's own memory), the plain products
-    otherwise; with beta = 0 out's old contents (NaN here) are never read."""
-    from modal.eigen.lobpcg import _subtract, _update
-
-    rng = np.random.default_rng(3)
-    A, C = rng.standard_normal((500, 6)).astype(dtype), rng.standard_normal((6, 4)).astype(dtype)
-    old = rng.standard_normal((500, 4)).astype(dtype)
-    tol = 1e-12 if dtype == np.float64 else 1e-4
-    for alpha, beta in ((1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)):
-        out = old.copy() if beta else np.full_like(old, np.nan)
-        expected = alpha * (A.astype(float) @ C.astype(float)) + beta * old.astype(float)
-        _update(out, A, C, alpha, beta)
-        np.testing.assert_allclose(out, expected, rtol=0, atol=tol * np.abs(expected).max())
-    U = rng.standard_normal((40_000, 4))       # several row chunks
-    B, c = rng.standard_normal((40_000, 3)), rng.standard_normal((3, 4))
-    expected = U - B @ c
-    _subtract(U, B, c)
-    np.testing.assert_allclose(U, expected, rtol=0, atol=1e-12)
-
-
 def test_gmg_lobpcg_with_assembled_products_converges_steadily():
     # with K·P carried through the updates (and the softest mode's preconditioned residual
     # dropped as "numerically zero" beside the others) this case oscillated near 1e-7 for 369

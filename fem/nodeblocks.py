@@ -1,0 +1,76 @@
+"""Nodal 3×3 blocks: the block-diagonal D⁻¹ of the multigrid's Chebyshev–Jacobi smoother.
+
+Each node's three displacements are coupled (strongly so in a thin sheet), so the smoother's D
+is each node's 3×3 diagonal block of the operator, stored as an (n/3, 3, 3) array of inverses
+and applied to blocks of vectors by a numba kernel.
+
+>>> import numpy as np, scipy.sparse as sp
+>>> A = sp.block_diag([np.array([[4.0, 1, 0], [1, 3, 0], [0, 0, 2]])] * 2, format="csr")
+>>> inv = jacobi_blocks(A, "block-jacobi")
+>>> x = np.arange(6.0)
+>>> bool(np.allclose(A @ apply_blocks(inv, x), x))
+True
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+
+def _blocks_kernel(inv, R, out):  # pragma: no cover - compiled
+    for b in numba.prange(inv.shape[0]):
+        for a in range(3):
+            for j in range(R.shape[1]):
+                out[3 * b + a, j] = (inv[b, a, 0] * R[3 * b, j] + inv[b, a, 1] * R[3 * b + 1, j]
+                                     + inv[b, a, 2] * R[3 * b + 2, j])
+    return out
+
+
+# one vector: serially — a parallel region entered from inside a PETSc callback (the PCMG
+# smoother's python PC) cost ~6 ms a call against PETSc's threads (2x static: 7.7 s vs 3.9 s)
+_apply_blocks_serial = numba.njit(cache=True)(_blocks_kernel)
+_apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
+
+
+@numba.njit(cache=True, parallel=True)
+def _add_blocks_kernel(inv, R, out, scale):  # pragma: no cover - compiled
+    for b in numba.prange(inv.shape[0]):
+        for a in range(3):
+            for j in range(R.shape[1]):
+                out[3 * b + a, j] += scale * (inv[b, a, 0] * R[3 * b, j]
+                                              + inv[b, a, 1] * R[3 * b + 1, j]
+                                              + inv[b, a, 2] * R[3 * b + 2, j])
+    return out
+
+
+def add_blocks(inv: np.ndarray, R: np.ndarray, out: np.ndarray, scale: float) -> np.ndarray:
+    """``out += scale · inv R`` in place (no temporary block for (n, m) arrays of one dtype)."""
+    if R.ndim == 2 and R.shape[1] > 1 and out.dtype == R.dtype and out.flags.c_contiguous:
+        return _add_blocks_kernel(inv, np.ascontiguousarray(R), out, out.dtype.type(scale))
+    out += scale * apply_blocks(inv, R)
+    return out
+
+
+def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The block-diagonal product: ``inv`` (n/3, 3, 3) on R (n,) or (n, m)."""
+    block = np.ascontiguousarray(R.reshape(len(R), -1))
+    kernel = _apply_blocks_serial if block.shape[1] == 1 else _apply_blocks_parallel
+    return kernel(inv, block, np.empty_like(block)).reshape(R.shape)
+
+
+def jacobi_blocks(A, smoother: str) -> np.ndarray:
+    """D⁻¹ as one 3×3 block per node: the inverse node blocks of A ("block-jacobi") or its
+    inverse diagonal in that shape ("jacobi")."""
+    if smoother == "jacobi":
+        d = A.diagonal().reshape(-1, 3)
+        return np.einsum("bi,ij->bij", 1.0 / d, np.eye(3))
+    if sp.issparse(A):
+        C = sp.coo_matrix(A)
+        same = C.row // 3 == C.col // 3
+        blocks = np.zeros((A.shape[0] // 3, 3, 3))
+        np.add.at(blocks, (C.row[same] // 3, C.row[same] % 3, C.col[same] % 3), C.data[same])
+    else:
+        blocks = A.node_blocks()
+    return np.linalg.inv(blocks)

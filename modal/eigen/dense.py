@@ -1,0 +1,94 @@
+"""Tall, skinny block algebra on both cores: Gram matrices AᵀDB and updates of (n, m) blocks.
+
+The eigen-solvers' dense work is on blocks of n rows and tens of columns. One BLAS call on
+such a block runs on one core here (the solvers hold OpenBLAS to one thread: its idle workers
+spin and take the cores from the numba kernels that follow), and a chunked python loop around
+it adds a pass per chunk for the weights. Here the row chunks run on numba's threads — the
+same pool as the sparse and multigrid kernels — each chunk one single-thread BLAS gemm, the
+weights applied on the way in. At 1x (372,756 rows, 60 columns): an M-weighted Gram matrix in
+54–58 ms against 120–138 ms for the chunked loop on one thread and 73 ms for one gemm on two;
+an update U −= B C in 48 ms against 80 ms.
+
+Anything not double and C-ordered goes through numpy, with the same result.
+
+>>> import numpy as np
+>>> rng = np.random.default_rng(0)
+>>> A, B, d = rng.standard_normal((50_000, 6)), rng.standard_normal((50_000, 4)), rng.random(50_000)
+>>> bool(np.allclose(inner(A, B, d), A.T @ (d[:, None] * B)))
+True
+>>> out = rng.standard_normal((50_000, 4)); C = rng.standard_normal((6, 4))
+>>> expected = 2.0 * out - A @ C
+>>> update(out, A, C, alpha=-1.0, beta=2.0) is out, bool(np.allclose(out, expected))
+(True, True)
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from fem.threads import blas_threads
+
+#: rows per chunk of a Gram matrix (~90 chunks at 1x share the two threads; 512–16384 rows
+#: within 10%), and of an update: its product block stays in cache until it is combined
+#: (1x, 60 columns: 48 ms at 1024 rows against 59 ms at 8192)
+CHUNK, UPDATE_CHUNK = 4096, 1024
+
+
+@numba.njit(parallel=True, cache=True)
+def _inner(A, B, d, weighted, chunk):  # pragma: no cover - compiled
+    n = A.shape[0]
+    count = (n + chunk - 1) // chunk
+    parts = np.empty((count, A.shape[1], B.shape[1]))
+    for c in numba.prange(count):
+        lo, hi = c * chunk, min((c + 1) * chunk, n)
+        if weighted:
+            Bc = np.empty((hi - lo, B.shape[1]))
+            for i in range(hi - lo):
+                for j in range(B.shape[1]):
+                    Bc[i, j] = d[lo + i] * B[lo + i, j]
+            parts[c] = np.dot(A[lo:hi].T, Bc)
+        else:
+            parts[c] = np.dot(A[lo:hi].T, B[lo:hi])
+    return parts.sum(axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _update(out, A, C, alpha, beta, chunk):  # pragma: no cover - compiled
+    n = A.shape[0]
+    count = (n + chunk - 1) // chunk
+    for c in numba.prange(count):
+        lo, hi = c * chunk, min((c + 1) * chunk, n)
+        product = np.dot(A[lo:hi], C)
+        for i in range(hi - lo):     # beta = 0 never reads out (as BLAS: it may hold NaN)
+            for j in range(C.shape[1]):
+                old = beta * out[lo + i, j] if beta != 0 else 0.0
+                out[lo + i, j] = old + alpha * product[i, j]
+    return out
+
+
+def _fast(*blocks) -> bool:
+    return all(b.dtype == np.float64 and b.ndim == 2 and b.flags.c_contiguous for b in blocks)
+
+
+def inner(A: np.ndarray, B: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
+    """Aᵀ diag(d) B (d None: Aᵀ B) for blocks A (n, a) and B (n, b): the (a, b) matrix."""
+    weights = np.ones(0) if d is None else np.ascontiguousarray(d, dtype=float).reshape(-1)
+    if not _fast(A, B) or len(A) < 2 * CHUNK:
+        return A.T @ (B if d is None else weights[:, None] * B)
+    with blas_threads(1, wheels_only=True):   # one thread per chunk: numba runs the chunks
+        return _inner(A, B, weights, d is not None, CHUNK)
+
+
+def update(out: np.ndarray, A: np.ndarray, C: np.ndarray, alpha: float = 1.0,
+           beta: float = 0.0) -> np.ndarray:
+    """``out = beta·out + alpha·A C`` in out's memory. ``out`` may be A itself for a square C
+    and beta = 0 (each chunk of A is read whole before its rows are written), else it must
+    not share memory with A."""
+    C = np.ascontiguousarray(C, dtype=A.dtype)
+    if not _fast(out, A, C) or len(A) < 2 * CHUNK:
+        product = A @ C
+        out[...] = alpha * product + beta * out if beta else alpha * product
+        return out
+    with blas_threads(1, wheels_only=True):
+        return _update(out, A, C, float(alpha), float(beta), UPDATE_CHUNK)

@@ -1,0 +1,47 @@
+"""modal.eigen.dense: the chunked Gram matrices and block updates against plain numpy products,
+on both the numba path (double, C-ordered, several chunks) and the numpy one."""
+
+import numpy as np
+import pytest
+
+from modal.eigen.dense import CHUNK, inner, update
+
+LONG = 2 * CHUNK + 123     # several chunks, the last one short: the threaded kernels
+
+
+@pytest.mark.parametrize("n, dtype", [(LONG, np.float64), (LONG, np.float32), (500, np.float64)],
+                         ids=["chunks", "float32", "short"])
+def test_inner_is_the_weighted_gram_matrix(n, dtype):
+    rng = np.random.default_rng(1)
+    A, B = rng.standard_normal((n, 7)).astype(dtype), rng.standard_normal((n, 5)).astype(dtype)
+    d = rng.uniform(0.5, 2.0, n)
+    tol = 1e-12 if dtype == np.float64 else 1e-4
+    A64, B64 = A.astype(float), B.astype(float)
+    for weights, expected in ((d, A64.T @ (d[:, None] * B64)), (None, A64.T @ B64)):
+        got = inner(A, B, weights)
+        assert got.shape == (7, 5)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=tol * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("n, dtype", [(LONG, np.float64), (LONG, np.float32), (500, np.float64)],
+                         ids=["chunks", "float32", "short"])
+def test_update_is_beta_out_plus_alpha_a_c_in_out_s_memory(n, dtype):
+    """With beta = 0 out's old contents (NaN here) are never read, as in BLAS."""
+    rng = np.random.default_rng(3)
+    A, C = rng.standard_normal((n, 6)).astype(dtype), rng.standard_normal((6, 4)).astype(dtype)
+    old = rng.standard_normal((n, 4)).astype(dtype)
+    tol = 1e-12 if dtype == np.float64 else 1e-4
+    for alpha, beta in ((1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)):
+        out = old.copy() if beta else np.full_like(old, np.nan)
+        expected = alpha * (A.astype(float) @ C.astype(float)) + beta * old.astype(float)
+        assert update(out, A, C, alpha, beta) is out
+        np.testing.assert_allclose(out, expected, rtol=0, atol=tol * np.abs(expected).max())
+
+
+def test_update_in_place_with_a_square_c():
+    """A ← A T in A's own memory: each chunk is read whole before its rows are written."""
+    rng = np.random.default_rng(4)
+    A, T = rng.standard_normal((LONG, 6)), rng.standard_normal((6, 6))
+    expected = A @ T
+    assert update(A, A, T) is A
+    np.testing.assert_allclose(A, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
