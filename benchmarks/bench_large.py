@@ -6,7 +6,8 @@ and on the phantom upsampled 2× per axis (0.2 mm voxels, ~0.9 M voxels, ~2.9 M 
 GAMG. The factor size is fitted against DOF on log-log axes and extrapolated to the large mesh.
 ``--modes K [--budget S]``: the K lowest modes of the large mesh by LOBPCG + GAMG, warm-started
 from its 2× level (results/large_modes_K.json). ``--gmg K``: the K lowest modes of the large
-mesh by LOBPCG + GMG with a matrix-free K, and in the same run (each in its own process, so
+mesh by LOBPCG + GMG with a matrix-free K (``--assembled-cycle``: the cycle's finest level on
+the assembled K in float32 node blocks), and in the same run (each in its own process, so
 each peak is its own) block Lanczos on the 1× phantom, the goal's yardstick
 (results/large_gmg_K.json).
 """
@@ -128,10 +129,11 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     return row
 
 
-def large_gmg(n_modes: int) -> dict:
+def large_gmg(n_modes: int, assembled_cycle: bool = False) -> dict:
     """The ``n_modes`` lowest modes of the upsampled phantom by LOBPCG + GMG (float32 cycle)
     with the stiffness matrix-free — no fine K is kept (the Galerkin coarse operator is formed
-    from it once, then it is freed) — warm-started from the next level's Galerkin pencil;
+    from it once, then it is freed; ``assembled_cycle``: the cycle keeps it, in float32 node
+    blocks) — warm-started from the next level's Galerkin pencil;
     every pair residual-checked by :func:`modal.eigenmodes`. Phases and the process's peak
     memory (the whole process: set-up, multigrid, solve and check)."""
     import modal
@@ -147,7 +149,7 @@ def large_gmg(n_modes: int) -> dict:
     op = fem.ElasticOperator.of(mesh, mat)
     hierarchy_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    mg = fem.Multigrid.of(hb, mat, held, single=True)
+    mg = fem.Multigrid.of(hb, mat, held, single=True, assembled_cycle=assembled_cycle)
     multigrid_s, setup_peak = time.perf_counter() - t0, peak_rss_gb()
     started, seen = time.perf_counter(), [-1]
 
@@ -159,7 +161,8 @@ def large_gmg(n_modes: int) -> dict:
 
     basis = modal.eigenmodes(op, M, n_modes, fixed_dofs=fixed, method=GmgLobpcg(mg),
                              progress=report)
-    return {"size": "1 (upsampled 2x per axis)", "method": "gmg16s, matrix-free K",
+    return {"size": "1 (upsampled 2x per axis)", "method": "gmg16s, matrix-free K"
+            + (", assembled cycle" if assembled_cycle else ""),
             "free_dofs": int(mesh.n_dofs - len(fixed)), "modes": n_modes,
             "hierarchy_s": hierarchy_s, "multigrid_s": multigrid_s,
             "warm_start_s": basis.meta.get("warm_start_seconds"),
@@ -175,13 +178,15 @@ def large_gmg(n_modes: int) -> dict:
 def main():
     if "--gmg" in sys.argv:   # 50 modes of the large mesh by GMG, against 1x block Lanczos
         n_modes = int(sys.argv[sys.argv.index("--gmg") + 1])
+        cycle = ["--assembled-cycle"] if "--assembled-cycle" in sys.argv else []
         if "--child" in sys.argv:
-            print(json.dumps(large_gmg(n_modes)))
+            print(json.dumps(large_gmg(n_modes, assembled_cycle=bool(cycle))))
             return
         bench_gmg = Path(__file__).with_name("bench_gmg.py")
         rows = {}
         for name, command in (("block_1x", [bench_gmg, "--case", "1", str(n_modes), "block16"]),
-                              ("gmg_large", [__file__, "--gmg", str(n_modes), "--child"])):
+                              ("gmg_large", [__file__, "--gmg", str(n_modes), "--child",
+                                             *cycle])):
             out = subprocess.run([sys.executable, *map(str, command)], check=True,
                                  stdout=subprocess.PIPE, text=True)
             rows[name] = json.loads(out.stdout.strip().splitlines()[-1])

@@ -36,7 +36,7 @@ from .assemble import assemble, lumped_mass_vector
 from .errors import VoxmodalError
 from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
-from .nodeblocks import add_blocks, apply_blocks, jacobi_blocks
+from .nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
 from .operator import ElasticOperator
 from .sparse import block_product, submatrix
 
@@ -118,20 +118,17 @@ class Level:
         rho = 1.0 / sigma
         step = apply_blocks(self.jacobi, r)
         step /= theta
-        for i in range(CHEBYSHEV_DEGREE):
-            if x is None:
-                x = step.copy()
-            else:
-                x += step
-            if i + 1 == CHEBYSHEV_DEGREE:
-                break
+        if x is None:
+            x = step.copy()
+        else:
+            x += step
+        for _ in range(CHEBYSHEV_DEGREE - 1):
             if isinstance(self.A, ElasticOperator):
                 self.A.subtract_product(step, r)    # in place: no temporary block
             else:
                 block_product(self.A, step, r, alpha=-1.0, beta=1.0)
             rho_next = 1.0 / (2.0 * sigma - rho)
-            step *= rho_next * rho
-            add_blocks(self.jacobi, r, step, 2.0 * rho_next / delta)   # in place
+            chebyshev_step(self.jacobi, r, step, x, rho_next * rho, 2.0 * rho_next / delta)
             rho = rho_next
         return x
 

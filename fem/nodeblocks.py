@@ -35,22 +35,32 @@ _apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
 
 
 @numba.njit(cache=True, parallel=True)
-def _add_blocks_kernel(inv, R, out, scale):  # pragma: no cover - compiled
-    for b in numba.prange(inv.shape[0]):
-        for a in range(3):
+def _chebyshev_kernel(inv, R, step, x, a, b):  # pragma: no cover - compiled
+    for n in numba.prange(inv.shape[0]):
+        for i in range(3):
+            r = 3 * n + i
             for j in range(R.shape[1]):
-                out[3 * b + a, j] += scale * (inv[b, a, 0] * R[3 * b, j]
-                                              + inv[b, a, 1] * R[3 * b + 1, j]
-                                              + inv[b, a, 2] * R[3 * b + 2, j])
-    return out
+                s = a * step[r, j] + b * (inv[n, i, 0] * R[3 * n, j]
+                                          + inv[n, i, 1] * R[3 * n + 1, j]
+                                          + inv[n, i, 2] * R[3 * n + 2, j])
+                step[r, j] = s
+                x[r, j] += s
+    return x
 
 
-def add_blocks(inv: np.ndarray, R: np.ndarray, out: np.ndarray, scale: float) -> np.ndarray:
-    """``out += scale · inv R`` in place (no temporary block for (n, m) arrays of one dtype)."""
-    if R.ndim == 2 and R.shape[1] > 1 and out.dtype == R.dtype and out.flags.c_contiguous:
-        return _add_blocks_kernel(inv, np.ascontiguousarray(R), out, out.dtype.type(scale))
-    out += scale * apply_blocks(inv, R)
-    return out
+def chebyshev_step(inv: np.ndarray, R: np.ndarray, step: np.ndarray, x: np.ndarray,
+                   a: float, b: float) -> None:
+    """One Chebyshev–Jacobi update in place: ``step = a·step + b·inv R``, then ``x += step``
+    — for (n, m) blocks of one dtype one parallel pass (numpy's three are serial)."""
+    blocks = (R, step, x)
+    if R.ndim == 2 and R.shape[1] > 1 and all(
+            B.dtype == R.dtype and B.flags.c_contiguous for B in blocks):
+        t = R.dtype.type
+        _chebyshev_kernel(inv, R, step, x, t(a), t(b))
+        return
+    step *= a
+    step += b * apply_blocks(inv, R)
+    x += step
 
 
 def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -308,6 +308,36 @@ WARM_TOL = 1e-6
 #: 2: 25, 32.0 s; 3: 21, 32.5 s (the lowest, thin-sheet bending modes are what a single
 #: cycle resolves worst)
 GMG_CYCLES = 2
+#: bytes per free DOF: LOBPCG + GMG's blocks per column of LOBPCG's block (1x, 60 columns:
+#: 1.40 GB peak), and the fine K as node blocks in double and in float32 (232 and 122 MB)
+GMG_BYTES_PER_COLUMN, NODAL_BYTES, NODAL_SINGLE_BYTES = 63, 622, 327
+
+
+def gmg_storage(n: int, k: int, available: float | None = None) -> dict:
+    """How :class:`fem.Multigrid` should hold the fine level for ``k`` modes of ``n`` free
+    DOF, as its keyword arguments: the fastest that needs under 70% of ``available`` bytes
+    (default: now). The assembled K as node blocks in LOBPCG's products and the float32 cycle
+    (1x: 3.1× and 3.4× the matrix-free products), else in the cycle only, else matrix-free.
+
+    >>> gmg_storage(372_756, 50, available=16e9)
+    {'matrix_free': False, 'assembled_cycle': False}
+    >>> gmg_storage(372_756, 50, available=2.4e9)
+    {'matrix_free': True, 'assembled_cycle': True}
+    >>> gmg_storage(372_756, 50, available=1.0e9)
+    {'matrix_free': True, 'assembled_cycle': False}
+    """
+    if available is None:
+        from fem.io import available_memory
+
+        available = available_memory()
+    blocks = n * GMG_BYTES_PER_COLUMN * (k + guard_columns(k))
+    for extra, kwargs in ((NODAL_BYTES + NODAL_SINGLE_BYTES, {"matrix_free": False}),
+                          (NODAL_SINGLE_BYTES, {"assembled_cycle": True})):
+        if blocks + n * extra < 0.7 * available:
+            return {"matrix_free": True, "assembled_cycle": False, **kwargs}
+    return {"matrix_free": True, "assembled_cycle": False}
+
+
 #: Auto: below this many free DOF, Krylov–Schur
 AUTO_SMALL = 20_000
 #: Auto's factor-memory model: FACTOR_GB at FACTOR_AT free DOF, growing as n^FACTOR_EXPONENT
@@ -342,7 +372,8 @@ def describe_solver(meta: dict) -> str:
     if meta.get("method") == "lobpcg":
         return "voxmodal LOBPCG + GAMG"
     if meta.get("method") == "lobpcg-gmg":
-        free = ", matrix-free" if meta.get("matrix_free") else ""
+        free = (", matrix-free, assembled cycle" if meta.get("assembled_cycle") else
+                ", matrix-free" if meta.get("matrix_free") else ", assembled K")
         cycles = meta.get("cycles", 1)
         per_column = f", {cycles} V-cycle{'s' if cycles != 1 else ''} per column"
         return f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}{per_column}"

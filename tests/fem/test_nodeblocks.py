@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fem.nodeblocks import add_blocks, apply_blocks, jacobi_blocks
+from fem.nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
 
 
 def test_jacobi_blocks_invert_each_nodes_block_or_its_diagonal():
@@ -25,15 +25,21 @@ def test_jacobi_blocks_invert_each_nodes_block_or_its_diagonal():
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_add_blocks_in_place_equals_the_block_product(dtype):
+def test_a_chebyshev_step_in_place_equals_the_block_products(dtype):
+    """step = a·step + b·D⁻¹R, then x += step: one fused pass on blocks, numpy on a vector."""
     rng = np.random.default_rng(4)
     inv = rng.standard_normal((7, 3, 3)).astype(dtype)
-    R = rng.standard_normal((21, 5)).astype(dtype)
-    out = rng.standard_normal((21, 5)).astype(dtype)
-    expected = out.astype(float) + 0.3 * np.einsum("bij,bjm->bim", inv.astype(float),
-                                                   R.astype(float).reshape(7, 3, 5)).reshape(21, 5)
-    assert add_blocks(inv, R, out, 0.3) is out and out.dtype == dtype
-    np.testing.assert_allclose(out, expected, rtol=1e-5 if dtype == np.float32 else 1e-13)
-    one = rng.standard_normal(21).astype(dtype)   # a vector takes the unfused path
-    np.testing.assert_allclose(add_blocks(inv, R[:, 0], one.copy(), 2.0),
-                               one + 2.0 * apply_blocks(inv, R[:, 0]), rtol=1e-6)
+    R, step, x = (rng.standard_normal((21, 5)).astype(dtype) for _ in range(3))
+    D_R = np.einsum("bij,bjm->bim", inv.astype(float), R.astype(float).reshape(7, 3, 5))
+    new_step = 0.3 * step.astype(float) - 1.5 * D_R.reshape(21, 5)
+    new_x = x.astype(float) + new_step
+    chebyshev_step(inv, R, step, x, 0.3, -1.5)
+    tol = 1e-5 if dtype == np.float32 else 1e-13
+    assert step.dtype == x.dtype == dtype
+    np.testing.assert_allclose(step, new_step, rtol=tol, atol=tol)
+    np.testing.assert_allclose(x, new_x, rtol=tol, atol=tol)
+    r, s, v = R[:, 0].copy(), step[:, 0].copy(), x[:, 0].copy()     # a vector: numpy's path
+    expected_s = 2.0 * s + 0.5 * apply_blocks(inv, r)
+    chebyshev_step(inv, r, s, v, 2.0, 0.5)
+    np.testing.assert_allclose(s, expected_s, rtol=1e-5)
+    np.testing.assert_allclose(v, x[:, 0] + expected_s, rtol=1e-5, atol=1e-6)
