@@ -130,8 +130,9 @@ def static_case(h, held, K, fixed, size, how) -> tuple[float, dict]:
 
 def operator_rows(size: int) -> list[dict]:
     """K·X for blocks of 1, 16, 64 columns: matrix-free against the assembled K (scipy's
-    serial CSR product and :func:`fem.sparse.block_product` on both cores), in double and,
-    as the float32 cycle runs it, in single precision; best of three each."""
+    serial CSR product, and :func:`fem.sparse.block_product` on both cores on the CSR and on
+    3×3 node blocks, :func:`fem.multigrid.nodal`), in double and, as the float32 cycle runs
+    it, in single precision; best of three each."""
     import fem
     from fem.operator import ElasticOperator
     from fem.sparse import block_product
@@ -139,6 +140,7 @@ def operator_rows(size: int) -> list[dict]:
     h, _, K, _, _ = problem(size)
     op = ElasticOperator.of(h[size], fem.Material())
     op32, K32 = op.single(), K.astype(np.float32)
+    B, B32 = fem.multigrid.nodal(K), fem.multigrid.nodal(K, np.float32)
     rows = []
     for m in (1, 16, 64):
         X = np.random.default_rng(0).standard_normal((K.shape[0], m))
@@ -146,7 +148,9 @@ def operator_rows(size: int) -> list[dict]:
         cases = (("matrix_free", lambda X=X: op @ X), ("assembled", lambda X=X: K @ X),
                  ("assembled_parallel", lambda X=X: block_product(K, X)),
                  ("matrix_free_single", lambda X=X32: op32 @ X),
-                 ("assembled_parallel_single", lambda X=X32: block_product(K32, X)))
+                 ("assembled_parallel_single", lambda X=X32: block_product(K32, X)),
+                 ("nodal", lambda X=X: block_product(B, X)),
+                 ("nodal_single", lambda X=X32: block_product(B32, X)))
         times = {}
         for name, f in cases:
             f()   # compiled and warm
@@ -159,8 +163,11 @@ def operator_rows(size: int) -> list[dict]:
         rows.append({"size": size, "columns": m, **{f"{k}_s": v for k, v in times.items()},
                      "ratio": times["assembled"] / times["matrix_free"],
                      "ratio_parallel": times["assembled_parallel"] / times["matrix_free"],
+                     "ratio_nodal": times["nodal"] / times["matrix_free"],
                      "operator_mb": op.nbytes / 1e6,
-                     "assembled_mb": (K.data.nbytes + K.indices.nbytes) / 1e6})
+                     "assembled_mb": (K.data.nbytes + K.indices.nbytes) / 1e6,
+                     "nodal_mb": (B.data.nbytes + B.indices.nbytes) / 1e6,
+                     "nodal_single_mb": (B32.data.nbytes + B32.indices.nbytes) / 1e6})
         print(rows[-1], flush=True)
     return rows
 
