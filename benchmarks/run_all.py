@@ -65,9 +65,9 @@ def plots() -> None:
 
 def gmg_plot() -> None:
     """``gmg_scaling.png``: 50 modes, time and peak memory against free DOF for block Lanczos
-    (CHOLMOD) and LOBPCG + GMG (float32 cycle, matrix-free K) — the 2× and 1× phantom rows of
-    bench_gmg and the upsampled 2.9 M DOF row of ``bench_large.py --gmg 50`` — with the
-    exponents fitted on the two largest points of each."""
+    (CHOLMOD) and LOBPCG + GMG (float32 cycle, the fastest fine storage per size) — the 2×
+    and 1× phantom rows of bench_gmg and the upsampled 2.9 M DOF row of ``bench_large.py
+    --gmg 50`` — with the exponents fitted on the two largest points of each."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,10 +77,10 @@ def gmg_plot() -> None:
             for r in json.loads((RESULTS / f"{f}.json").read_text())["eigen"]
             if r["modes"] == 50]
     series = {"block Lanczos (CHOLMOD)": [r for r in rows if r["method"] == "block16"],
-              "LOBPCG + GMG": [r for r in rows if r["method"].startswith("gmg")
-                               and r["method"].endswith("s")]}
+              "LOBPCG + GMG (float32 cycle)": [r for r in rows if r["method"].startswith("gmg")
+                                               and "s" in r["method"][3:]]}
     if (RESULTS / "large_gmg_50.json").exists():
-        series["LOBPCG + GMG"].append(
+        series["LOBPCG + GMG (float32 cycle)"].append(
             json.loads((RESULTS / "large_gmg_50.json").read_text())["gmg_large"])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for name, found in series.items():
@@ -99,7 +99,8 @@ def gmg_plot() -> None:
         ax.set_xlabel("free degrees of freedom")
         ax.set_ylabel(label)
         ax.legend(fontsize=8)
-    fig.suptitle("50 modes of the phantom: the factor against the matrix-free multigrid")
+    fig.suptitle("50 modes of the phantom: the factor against the multigrid (its fastest run "
+                 "per size)")
     fig.tight_layout()
     fig.savefig(RESULTS / "gmg_scaling.png")
     plt.close(fig)
