@@ -182,7 +182,7 @@ class Multigrid:
             operator's coarse part: on the phantom's thin sheet its V-cycle diverges, while on
             a full box the two coincide. Galerkin is consistent by construction.
         matrix_free : the finest operator applied brick by brick (no assembled fine K kept);
-            else the assembled K as 3×3 node blocks (:func:`nodal`): 3.1× faster products at
+            else the assembled K as 3×3 node blocks (:func:`nodal`): 2.7× faster products at
             1x, for ~620 bytes per free DOF
         assembled_cycle : with ``matrix_free``, the cycle's finest level on the assembled K
             (node blocks, the cycle's precision: ~330 bytes per free DOF in float32), the
@@ -366,7 +366,8 @@ def nodal(A: sp.spmatrix, dtype=None) -> sp.bsr_matrix:
 def _finest(mesh, material, free, shift: float, matrix_free: bool, assembled: bool):
     """(operator, assembled K or None) of the finest level: matrix-free, with its assembled K
     only if ``assembled`` (for the Galerkin product or an assembled cycle), or that K itself
-    as node blocks (the products K·X on both cores, 3.1× the matrix-free ones at 1x)."""
+    as node blocks (the products K·X on both cores: 2.7× the matrix-free ones at 1x, 64
+    columns)."""
     if not matrix_free:
         K = _assembled(mesh, material, free, shift)
         return nodal(K), K

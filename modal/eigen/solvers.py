@@ -317,7 +317,8 @@ def gmg_storage(n: int, k: int, available: float | None = None) -> dict:
     """How :class:`fem.Multigrid` should hold the fine level for ``k`` modes of ``n`` free
     DOF, as its keyword arguments: the fastest that needs under 70% of ``available`` bytes
     (default: now). The assembled K as node blocks in LOBPCG's products and the float32 cycle
-    (1x: 3.1× and 3.4× the matrix-free products), else in the cycle only, else matrix-free.
+    (1x, 64 columns: 2.7× and 3.8× the matrix-free products), else in the cycle only, else
+    matrix-free.
 
     >>> gmg_storage(372_756, 50, available=16e9)
     {'matrix_free': False, 'assembled_cycle': False}
