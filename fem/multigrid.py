@@ -38,7 +38,7 @@ from .hierarchy import Hierarchy, prolongation_matrix
 from .material import Material
 from .nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
 from .operator import ElasticOperator
-from .sparse import block_product, submatrix
+from .sparse import block_product, product, submatrix
 
 #: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound).
 #: 3, not 4, with the block smoother: at 1x static CG 40 iterations in 17.4 s against 36 in
@@ -86,7 +86,7 @@ class Level:
         return None if self.P is None else sp.csr_matrix(self.P.T)
 
     def product(self, X: np.ndarray) -> np.ndarray:   # A X, sparse levels on both cores
-        return block_product(self.A, X) if sp.issparse(self.A) else self.A @ X
+        return product(self.A, X)
 
     def for_cycle(self, single: bool) -> Level:
         """The cycle's copy of this level: a sparse operator as 3×3 node blocks (BSR: one
@@ -100,8 +100,8 @@ class Level:
             A = nodal(self.A, dtype)
         else:
             A = self.A.single() if single else self.A
-        return Level(self.size, A, self.jacobi.astype(dtype), self.bound,
-                     self.P.astype(dtype))
+        return Level(self.size, A, self.jacobi.astype(dtype, copy=False), self.bound,
+                     self.P.astype(dtype, copy=False))
 
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
         """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero; else updated in

@@ -135,3 +135,15 @@ def block_product(A: sp.spmatrix, X: np.ndarray, out: np.ndarray | None = None,
     t = X.dtype.type
     kernel = _node_block_product if nodal else _block_product
     return kernel(A.indptr, A.indices, A.data, X, out, t(alpha), t(beta))
+
+
+def product(A, X: np.ndarray) -> np.ndarray:
+    """``A X``: a sparse A by :func:`block_product` (on both cores; scipy's is serial), any
+    other operator (e.g. :class:`fem.ElasticOperator`) by its own ``@``.
+
+    >>> import numpy as np, scipy.sparse as sp
+    >>> product(sp.identity(2, format="csr"), np.array([[1.0, 2.0], [3.0, 4.0]]))
+    array([[1., 2.],
+           [3., 4.]])
+    """
+    return block_product(A, X) if sp.issparse(A) else A @ X

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
-from fem.sparse import block_product
+from fem.sparse import product
 
 from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
 from .dense import inner, update
@@ -140,7 +140,7 @@ def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np
         own = slice(sizes[i + 1], sizes[i + 2])
         H[:len(lam), own] = residual_part[i]
         H[own, :len(lam)] = H[:len(lam), own].T
-        KB = _product(K, Bi)
+        KB = product(K, Bi)
         for j in range(i, len(blocks)):
             other = slice(sizes[j + 1], sizes[j + 2])
             block = inner(blocks[j], KB)
@@ -193,16 +193,11 @@ def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
 def _rayleigh_ritz(K, M, X: np.ndarray):
     """X rotated (in place) to the Ritz vectors of its span, exactly M-orthonormal, with K X
     formed afresh: the residuals must not inherit the drift of the three-term recurrences."""
-    KX = _product(K, X)
+    KX = product(K, X)
     G = M.gram(X, X)
     H = inner(X, KX)
     _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     return _transform(X, Z), _transform(KX, Z)
-
-
-def _product(K, X: np.ndarray) -> np.ndarray:
-    """K X: a sparse K on both cores (:func:`fem.sparse.block_product`; scipy's is serial)."""
-    return block_product(K, X) if sp.issparse(K) else K @ X
 
 
 def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray,
