@@ -1,5 +1,6 @@
 """1 against 2 MPI ranks, and against the fastest serial path: distributed assembly and the
-50-mode eigen-solve by block Lanczos and by Krylov–Schur (both on MUMPS), beside serial block
+50-mode eigen-solve by block Lanczos and by Krylov–Schur (both on MUMPS) and by LOBPCG with
+the distributed multigrid (no fine factor; the hierarchy down to 16), beside serial block
 Lanczos on CHOLMOD (assembly included, its default threads) in the same run.
 
 Run: ``.venv/bin/python benchmarks/bench_mpi.py [--lod 1] [--modes 50] [--methods block]``.
@@ -54,10 +55,19 @@ def worker(lod: int, n_modes: int, method: str, out_dir: str) -> None:
     import fem
     from fem.parallel import world
     from modal import distributed_eigenmodes
+    from modal.eigen.parallel import distributed_gmg_eigenmodes
 
-    mesh, fixed = problem(lod)
     t0 = time.perf_counter()
-    basis = distributed_eigenmodes(mesh, fem.Material(), fixed, n_modes, method=method)
+    if method == "lobpcg-gmg":   # the multigrid over this level and every coarser one
+        h = fem.build_hierarchy(fem.anconeus_phantom(),
+                                sizes=tuple(s for s in (1, 2, 4, 8, 16) if s >= lod))
+        held = {s: h.region_nodes("origin", s) for s in h.sizes}
+        t0 = time.perf_counter()
+        basis = distributed_gmg_eigenmodes(h, fem.Material(), held, n_modes)
+    else:
+        mesh, fixed = problem(lod)
+        t0 = time.perf_counter()
+        basis = distributed_eigenmodes(mesh, fem.Material(), fixed, n_modes, method=method)
     total = time.perf_counter() - t0
     rank = world().getRank()
     record = {"rank": rank, "ranks": world().getSize(),
@@ -65,7 +75,9 @@ def worker(lod: int, n_modes: int, method: str, out_dir: str) -> None:
               "iterations": basis.meta["iterations"],
               "max_residual": float(basis.residuals.max()),
               "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2,
-              "phases_s": basis.meta.get("seconds"), "freq_hz": basis.freq_hz.tolist()}
+              "phases_s": basis.meta.get("seconds") or {
+                  "warm_start": basis.meta.get("warm_start_seconds")},
+              "freq_hz": basis.freq_hz.tolist()}
     (Path(out_dir) / f"rank{rank}.json").write_text(json.dumps(record))  # one file per rank
 
 
@@ -74,7 +86,7 @@ def main(argv=None):
     p.add_argument("--lod", type=int, default=1)
     p.add_argument("--modes", type=int, default=50)
     p.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
-    p.add_argument("--methods", nargs="+", default=["block", "krylovschur"])
+    p.add_argument("--methods", nargs="+", default=["block", "krylovschur", "lobpcg-gmg"])
     args = p.parse_args(argv)
     out = subprocess.run([sys.executable, __file__, "--serial", str(args.lod), str(args.modes)],
                          capture_output=True, text=True, timeout=3600)
@@ -94,7 +106,8 @@ def main(argv=None):
         r["speedup_vs_1"] = one["eigen_total_s"] / r["eigen_total_s"]
         r["vs_serial"] = rows[0]["eigen_total_s"] / r["eigen_total_s"]
         r["max_rel_freq_diff"] = float(np.abs(np.asarray(r["freq_hz"]) / reference - 1).max())
-    save("mpi", rows)
+    default = p.get_default("methods")
+    save("mpi" if args.methods == default else "mpi_" + "_".join(args.methods), rows)
     return rows
 
 

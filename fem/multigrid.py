@@ -83,7 +83,9 @@ class Level:
     def PT(self) -> sp.csr_matrix | None:
         """Restriction as a CSR, made at first use (by the levels the cycle runs): its rows
         run in parallel in block_product; scipy runs Pᵀ (a CSC) on one core."""
-        return None if self.P is None else sp.csr_matrix(self.P.T)
+        if self.P is None:
+            return None
+        return sp.csr_matrix(self.P.T) if sp.issparse(self.P) else self.P.T   # distributed
 
     def product(self, X: np.ndarray) -> np.ndarray:   # A X, sparse levels on both cores
         return product(self.A, X)
@@ -123,7 +125,7 @@ class Level:
         else:
             x += step
         for _ in range(CHEBYSHEV_DEGREE - 1):
-            if isinstance(self.A, ElasticOperator):
+            if hasattr(self.A, "subtract_product"):  # matrix-free or distributed
                 self.A.subtract_product(step, r)    # in place: no temporary block
             else:
                 block_product(self.A, step, r, alpha=-1.0, beta=1.0)
@@ -202,7 +204,7 @@ class Multigrid:
             raise VoxmodalError(f"smoother = {smoother!r}: allowed {', '.join(SMOOTHERS)}")
         sizes = sorted(h.sizes if sizes is None else sizes)
         mat = (lambda s: material[s]) if isinstance(material, Mapping) else (lambda s: material)
-        free, transfers = cls._transfers(h, sizes, fixed_nodes)
+        free, transfers = level_transfers(h, sizes, fixed_nodes)
         levels, A_prev, cycle_fine = [], None, None
         for i, s in enumerate(sizes):
             if i == 0:   # Galerkin from a matrix-free level needs its assembled K once
@@ -222,24 +224,6 @@ class Multigrid:
         ksp, _ = cholesky_solver(sp.csr_matrix(levels[-1].A), prefix="mg_coarse_")
         return cls(levels, lambda r: solve_with(ksp, r), free, shift, single, smoother,
                    cycle_fine)
-
-    @staticmethod
-    def _transfers(h: Hierarchy, sizes, fixed_nodes):
-        """Free DOFs per level and the prolongations between them. A coarse DOF no free fine
-        DOF interpolates from is dropped (held): it would make the Galerkin operator
-        singular and take no residual."""
-        free = [free_dofs(h[sizes[0]].n_nodes, fixed_nodes[sizes[0]])]
-        transfers = []
-        for i in range(len(sizes) - 1):
-            P3 = sp.kron(prolongation_matrix(h, sizes[i + 1], sizes[i])[0], sp.identity(3),
-                         format="csr")
-            candidates = free_dofs(h[sizes[i + 1]].n_nodes, fixed_nodes[sizes[i + 1]])
-            P = P3[free[i]][:, candidates].tocsc()
-            P.eliminate_zeros()
-            used = np.diff(P.indptr) > 0
-            free.append(candidates[used])
-            transfers.append(P[:, used].tocsr())
-        return free, transfers
 
     @property
     def n(self) -> int:
@@ -327,6 +311,32 @@ class Multigrid:
             p = z + (rz / rz_old) * p
         raise VoxmodalError(f"multigrid CG: {max_it} iterations left the relative residual "
                             f"at {np.linalg.norm(b - A @ x) / norm_b:.1e} (> {rtol:.0e})")
+
+
+def level_transfers(h: Hierarchy, sizes, fixed_nodes: Mapping[int, np.ndarray]):
+    """(free DOFs per level, prolongations between them) over ``sizes`` (fine to coarse): a
+    coarse DOF no free fine DOF interpolates from is dropped (held): it would make the
+    Galerkin operator singular and take no residual.
+
+    >>> import numpy as np, fem
+    >>> h = fem.build_hierarchy(np.ones((4, 2, 2), bool), sizes=(2, 1), spacing=0.01)
+    >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    >>> free, P = level_transfers(h, (1, 2), held)
+    >>> [len(f) for f in free], P[0].shape   # 36 and 8 free nodes
+    ([108, 24], (108, 24))
+    """
+    free = [free_dofs(h[sizes[0]].n_nodes, fixed_nodes[sizes[0]])]
+    transfers = []
+    for i in range(len(sizes) - 1):
+        P3 = sp.kron(prolongation_matrix(h, sizes[i + 1], sizes[i])[0], sp.identity(3),
+                     format="csr")
+        candidates = free_dofs(h[sizes[i + 1]].n_nodes, fixed_nodes[sizes[i + 1]])
+        P = P3[free[i]][:, candidates].tocsc()
+        P.eliminate_zeros()
+        used = np.diff(P.indptr) > 0
+        free.append(candidates[used])
+        transfers.append(P[:, used].tocsr())
+    return free, transfers
 
 
 @dataclass(frozen=True, eq=False)

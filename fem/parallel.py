@@ -116,7 +116,12 @@ class DistributedSystem:
         self.n_global = int(len(self.free))
         self.first = int(reduced[local_dofs][keep_rows][0]) if self.n_local else 0
         size = ((self.n_local, self.n_global), (self.n_local, self.n_global))
-        self.A = PETSc.Mat().createAIJ(size=size, csr=(indptr, indices, data), comm=comm)
+        # 3×3 node blocks where every node is held whole or not at all (the same on all
+        # ranks: each holds all of ``fixed``): what PCMG's point-block Jacobi smoother needs
+        nodes = fixed.reshape(-1, 3)
+        self.block_size = 3 if np.array_equal(nodes.all(axis=1), nodes.any(axis=1)) else 1
+        self.A = PETSc.Mat().createAIJ(size=size, bsize=self.block_size,
+                                       csr=(indptr, indices, data), comm=comm)
         self.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.A.assemble()
         self.absA = PETSc.Mat().createAIJ(size=size, csr=(indptr, indices, np.abs(data)),
@@ -153,6 +158,48 @@ class DistributedSystem:
         scatter.destroy()
         out.destroy()
         return full
+
+
+def dense_product(A, X: np.ndarray) -> np.ndarray:
+    """A X for a distributed PETSc matrix ``A`` and this rank's rows X of a block (its
+    column layout): this rank's rows of the product."""
+    PETSc, _ = petsc_modules()
+    (n_local, n), (m_local, m) = A.getSizes()
+    X = np.asfortranarray(X, dtype=float)
+    dense = PETSc.Mat().createDense(((m_local, m), (PETSc.DECIDE, X.shape[1])),
+                                    array=X.ravel(order="F"), comm=A.getComm())
+    dense.assemble()
+    out = A.matMult(dense)
+    result = out.getDenseArray().copy()
+    dense.destroy()
+    out.destroy()
+    return result
+
+
+class DistributedOperator:
+    """A distributed PETSc matrix (and optionally its entrywise |A|) as an operator on this
+    rank's rows of a block: ``A @ X``, ``one_norm()`` (global), ``absolute()`` — what
+    LOBPCG's products and round-off floors take (:func:`modal.eigen.lobpcg.lobpcg_modes`)."""
+
+    def __init__(self, A, absolute=None):
+        self.A, self._absolute = A, absolute
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        n = self.A.getLocalSize()[0]
+        return n, n
+
+    def __matmul__(self, X: np.ndarray) -> np.ndarray:
+        return dense_product(self.A, X)
+
+    def one_norm(self) -> float:
+        PETSc, _ = petsc_modules()
+        return float(self.A.norm(PETSc.NormType.NORM_1))
+
+    def absolute(self) -> DistributedOperator:
+        if self._absolute is None:
+            raise VoxmodalError("this distributed operator was built without its |A|")
+        return DistributedOperator(self._absolute)
 
 
 def distributed_static(mesh: VoxelMesh, material: Material,

@@ -31,8 +31,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
+from .errors import VoxmodalError
+from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid, level_transfers
 from .nodeblocks import apply_blocks
+from .parallel import DistributedSystem, dense_product, node_range
 from .petsc import option_defaults, petsc_modules, to_petsc
 
 
@@ -103,6 +105,21 @@ DEFAULTS = {"mg_levels_ksp_type": "chebyshev",
             "mg_coarse_pc_factor_mat_solver_type": "cholmod"}
 
 
+def configure_mg(pc, mats: list, transfers: list) -> None:
+    """Make ``pc`` a multiplicative V-cycle PCMG on ``mats`` (PETSc matrices, coarsest
+    first), ``transfers[i]`` interpolating from level i to level i + 1; the smoothers' and the
+    coarse solve's options are the caller's (set before its ``setFromOptions()``)."""
+    PETSc, _ = petsc_modules()
+    pc.setType("mg")
+    pc.setMGLevels(len(mats))
+    pc.setMGType(PETSc.PC.MGType.MULTIPLICATIVE)
+    pc.setMGCycleType(PETSc.PC.MGCycleType.V)
+    for i, A in enumerate(mats):
+        if i > 0:
+            pc.setMGInterpolation(i, transfers[i - 1])
+        (pc.getMGSmoother(i) if i > 0 else pc.getMGCoarseSolve()).setOperators(A)
+
+
 def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_type: str = "cg"):
     """A KSP (CG by default, rtol on the true residual) preconditioned by PETSc's ``PCMG`` on
     ``mg``'s levels: the finest operator as given (a shell when matrix-free), the coarser ones
@@ -118,16 +135,8 @@ def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_ty
     ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
     ksp.setTolerances(rtol=rtol, max_it=2000)
     pc = ksp.getPC()
-    pc.setType("mg")
-    pc.setMGLevels(len(levels))
-    pc.setMGType(PETSc.PC.MGType.MULTIPLICATIVE)
-    pc.setMGCycleType(PETSc.PC.MGCycleType.V)
-    transfers = []
-    for i, lv in enumerate(levels):
-        if i > 0:       # from level i − 1 (coarser) to i: the finer level's prolongation
-            transfers.append(to_petsc(lv.P, symmetric=False))
-            pc.setMGInterpolation(i, transfers[-1])
-        (pc.getMGSmoother(i) if i > 0 else pc.getMGCoarseSolve()).setOperators(mats[i])
+    transfers = [to_petsc(lv.P, symmetric=False) for lv in levels[1:]]
+    configure_mg(pc, mats, transfers)
     defaults = dict(DEFAULTS)
     if mg.smoother == "jacobi":
         defaults["mg_levels_pc_type"] = "jacobi"
@@ -143,3 +152,112 @@ def pcmg_solver(mg: Multigrid, prefix: str = "gmg_", rtol: float = 1e-10, ksp_ty
     for obj in mats + transfers:     # the solver holds its own references
         obj.destroy()
     return ksp
+
+
+def owned_span(free: np.ndarray, n_nodes: int, size: int, rank: int) -> tuple[int, int]:
+    """[lo, hi): the positions in a level's (sorted) free DOFs that ``rank`` of ``size``
+    owns — those of its node range (:func:`fem.parallel.node_range`), so a rank's fine rows
+    and the coarse columns they interpolate from lie in about the same slab."""
+    n0, n1 = node_range(n_nodes, size, rank)
+    return int(np.searchsorted(free, 3 * n0)), int(np.searchsorted(free, 3 * n1))
+
+
+class DistributedMultigrid:
+    """The hierarchy's Galerkin multigrid under MPI, on every rank of PETSc.COMM_WORLD: this
+    rank's rows of each level, inside PETSc's ``PCMG``.
+
+    The finest level is :class:`fem.parallel.DistributedSystem`'s K (each rank assembles its
+    own rows); the transfers are :func:`fem.multigrid.level_transfers`' prolongations, each
+    rank's own rows (every rank builds them: they are cheap, as is the mesh); each coarser
+    operator is PETSc's distributed Pᵀ A P (``MatPtAP``) — the same Galerkin levels as
+    :class:`fem.multigrid.Multigrid`'s. Smoothing and options as :func:`pcmg_solver`'s
+    (:data:`DEFAULTS`, prefix ``gmg_``), the coarsest level factored by MUMPS (distributed).
+    ``mg(R)`` applies one V-cycle to this rank's rows R of a block (``PCMatApply``); the
+    caller closes it.
+
+    >>> import numpy as np, fem
+    >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    >>> mg = DistributedMultigrid(h, fem.Material(), held)      # one rank here
+    >>> serial = fem.Multigrid.of(h, fem.Material(), held, matrix_free=False)
+    >>> coarsest = mg.levels[-1].convert("dense").getDenseArray()
+    >>> bool(np.allclose(coarsest, serial.levels[-1].A.toarray(), rtol=1e-12, atol=0))
+    True
+    >>> mg.close()
+    """
+
+    dtype = np.dtype(np.float64)
+
+    def __init__(self, h, material, fixed_nodes, sizes=None, prefix: str = "gmg_"):
+        PETSc, _ = petsc_modules()
+        sizes = sorted(h.sizes if sizes is None else sizes)
+        if len(sizes) < 2:
+            raise VoxmodalError(f"a multigrid needs two levels or more, got sizes {sizes}")
+        free, transfers = level_transfers(h, sizes, fixed_nodes)
+        fine = h[sizes[0]]
+        held = np.setdiff1d(np.arange(fine.n_dofs), free[0])
+        self.system = system = DistributedSystem(fine, material, held)
+        self.sizes, self.free = sizes, free
+        spans = [owned_span(f, h[s].n_nodes, system.size, system.rank)
+                 for f, s in zip(free, sizes)]
+        self.transfers = [_distributed_rows(P, spans[i], spans[i + 1], system.comm)
+                          for i, P in enumerate(transfers)]
+        del transfers
+        self.levels = [system.A]                      # fine to coarse
+        for P in self.transfers:
+            self.levels.append(self.levels[-1].PtAP(P))
+        self.pc = PETSc.PC().create(system.comm)
+        self.pc.setOptionsPrefix(prefix)
+        self.pc.setOperators(system.A)
+        configure_mg(self.pc, self.levels[::-1], self.transfers[::-1])
+        defaults = {**DEFAULTS, "mg_coarse_pc_factor_mat_solver_type": "mumps"}
+        with option_defaults(defaults, prefix):
+            self.pc.setFromOptions()
+            self.pc.setUp()
+        self.n_applied = 0
+        self.closing: list = []   # what a solver built on these levels frees with them
+
+    def prolong(self, X: np.ndarray, level: int = 1) -> np.ndarray:
+        """This rank's rows of the finest level's block interpolated from ``level``'s rows."""
+        for P in self.transfers[:level][::-1]:
+            X = dense_product(P, X)
+        return X
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        """One V-cycle on each column of this rank's rows R (float64)."""
+        PETSc, _ = petsc_modules()
+        R = np.asfortranarray(R, dtype=float)
+        Y = np.empty_like(R, order="F")
+        size = ((R.shape[0], self.system.n_global), (PETSc.DECIDE, R.shape[1]))
+        x, y = (PETSc.Mat().createDense(size, array=A.ravel(order="F"), comm=self.system.comm)
+                for A in (R, Y))
+        x.assemble()
+        y.assemble()
+        self.pc.matApply(x, y)
+        x.destroy()
+        y.destroy()
+        self.n_applied += R.shape[1]
+        return Y
+
+    def close(self) -> None:
+        """Free the PETSc objects (the system's K and M included)."""
+        for close in self.closing:
+            close()
+        for obj in [self.pc, *self.levels[1:], *self.transfers]:
+            obj.destroy()
+        self.system.destroy()
+
+
+def _distributed_rows(P: sp.csr_matrix, rows: tuple[int, int], columns: tuple[int, int], comm):
+    """A distributed AIJ of the prolongation ``P``: this rank's ``rows`` (global columns),
+    owning the coarse ``columns`` span; 3×3 blocks (free DOFs come in whole nodes)."""
+    PETSc, _ = petsc_modules()
+    local = P[rows[0]:rows[1]]
+    local.sort_indices()
+    it = PETSc.IntType
+    size = ((rows[1] - rows[0], P.shape[0]), (columns[1] - columns[0], P.shape[1]))
+    mat = PETSc.Mat().createAIJ(size=size, bsize=3, comm=comm, csr=(
+        local.indptr.astype(it), local.indices.astype(it), local.data))
+    mat.assemble()
+    return mat
+

@@ -68,6 +68,14 @@ class Rows:
     def norms(self, W: np.ndarray) -> np.ndarray:
         return np.sqrt(self.reduce(np.einsum("ij,ij->j", W, W)))
 
+    def maximum(self, value: float) -> float:
+        """The largest of each process's ``value`` (its own slot of a summed vector)."""
+        if self.comm is None:
+            return float(value)
+        slots = np.zeros(self.comm.getSize())
+        slots[self.comm.getRank()] = value
+        return float(self.reduce(slots).max())
+
     def local(self, full: np.ndarray) -> np.ndarray:
         """This process's rows of a full (n, ·) array."""
         return full[self.first:self.first + self.n_local]

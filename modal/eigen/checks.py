@@ -77,25 +77,28 @@ def roundoff_floor(K, M, lam, X, rigid) -> np.ndarray:
 
 
 def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
-                   which: np.ndarray | None = None) -> np.ndarray:
+                   which: np.ndarray | None = None, norms=None) -> np.ndarray:
     """``factor`` · ε ‖|K||x|‖ per column: the residual round-off alone leaves (unscaled).
 
     Formed ``columns`` at a time (only the norms are kept: at 2.8 M DOF a full |K||X| block
     would be 1.3 GB); ``which`` (column indices) limits it to those columns of X, in that
     order, without copying the others. A matrix-free K uses its entrywise bound
     :meth:`~fem.ElasticOperator.absolute` — a floor up to 2× higher than the assembled K's.
+    ``norms(block)`` gives the column norms (default the 2-norms of the rows given; under MPI
+    summed over the ranks' rows).
     """
     X = np.asarray(X, dtype=float)
     block = X.reshape(len(X), -1)
     which = np.arange(block.shape[1]) if which is None else np.asarray(which, np.int64)
     bound = None if sp.issparse(K) else K.absolute()
-    norms = np.empty(len(which))
+    column_norms = norms or (lambda A: np.linalg.norm(A, axis=0))
+    out = np.empty(len(which))
     for j in range(0, len(which), columns):
         part = block[:, which[j:j + columns]]   # a copy: made absolute in its own memory
         product = abs_product(K, part) if bound is None else bound @ np.abs(part, out=part)
-        norms[j:j + columns] = np.linalg.norm(product.reshape(len(X), -1), axis=0)
-    norms = norms if X.ndim > 1 else norms[0]
-    return factor * np.finfo(float).eps * norms
+        out[j:j + columns] = column_norms(product.reshape(len(X), -1))
+    out = out if X.ndim > 1 else out[0]
+    return factor * np.finfo(float).eps * out
 
 
 @numba.njit(parallel=True, cache=True)

@@ -35,6 +35,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 from fem import VoxmodalError
 from fem.sparse import product
 
+from .block import Rows
 from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
 from .dense import inner, update
 
@@ -51,31 +52,43 @@ def guard_columns(k: int) -> int:
     return max(4, k // 5)
 
 
-class _Mass:
-    """M·X: a lumped (diagonal) mass as a row scaling — no sparse product, no index reads —
+class _Space:
+    """The rows LOBPCG's blocks hold and their inner products: all rows serially; under MPI
+    this rank's (:class:`modal.eigen.block.Rows`), every product summed over the ranks so
+    that all take the same decisions on the same numbers.
+
+    M·X: a lumped (diagonal) mass as a row scaling — no sparse product, no index reads —
     any other as the sparse matrix; ``gram(A, B)`` = AᵀMB, for a lumped mass by row chunks
     (no (n, m) temporary: LOBPCG's peak memory is the sum of its blocks)."""
 
-    def __init__(self, M: sp.csr_matrix):
+    def __init__(self, M: sp.csr_matrix, rows: Rows | None = None):
         d = diagonal_entries(M)
         self.d = None if d is None else d[:, None]
         self.M = M
+        self.rows = Rows(M.shape[0]) if rows is None else rows
+        self.reduce = self.rows.reduce
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         return self.M @ X if self.d is None else self.d * X
 
     def gram(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        return A.T @ (self.M @ B) if self.d is None else inner(A, B, self.d)
+        return self.reduce(A.T @ (self.M @ B) if self.d is None else inner(A, B, self.d))
+
+    def inner(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        return self.reduce(inner(A, B))
+
+    def norms(self, A: np.ndarray) -> np.ndarray:
+        """Column 2-norms without an (n, m) temporary."""
+        return np.sqrt(self.reduce(np.einsum("ij,ij->j", A, A)))
+
+    def mass_norm(self) -> float:
+        """‖M‖₁ over all rows."""
+        return self.rows.maximum(float(sparse_norm(self.M, 1)) if self.M.shape[0] else 0.0)
 
 
-def _norms(A: np.ndarray) -> np.ndarray:
-    """Column 2-norms without an (n, m) temporary."""
-    return np.sqrt(np.einsum("ij,ij->j", A, A))
-
-
-def _unit_columns(W: np.ndarray) -> np.ndarray:
+def _unit_columns(S: _Space, W: np.ndarray) -> np.ndarray:
     """W with each column scaled to unit length, in place (a zero column stays zero)."""
-    norms = _norms(W)
+    norms = S.norms(W)
     W *= np.divide(1.0, norms, out=np.zeros_like(norms), where=norms > 0)
     return W
 
@@ -126,8 +139,8 @@ def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
     return U
 
 
-def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np.ndarray],
-               K) -> np.ndarray:
+def _projected(S: _Space, lam: np.ndarray, residual_part: list[np.ndarray],
+               blocks: list[np.ndarray], K) -> np.ndarray:
     """Sᵀ K S for S = [X, blocks] — X the Ritz vectors of its span (values ``lam``, residuals
     R = KX − MXΛ), each block B M-orthogonal to X, ``residual_part`` the RᵀB — with one K
     product alive at a time: XᵀKX = Λ and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so neither K X nor R is
@@ -143,7 +156,7 @@ def _projected(lam: np.ndarray, residual_part: list[np.ndarray], blocks: list[np
         KB = product(K, Bi)
         for j in range(i, len(blocks)):
             other = slice(sizes[j + 1], sizes[j + 2])
-            block = inner(blocks[j], KB)
+            block = S.inner(blocks[j], KB)
             if i == j:
                 block = 0.5 * (block + block.T)
             H[other, own] = block
@@ -161,20 +174,20 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     return out
 
 
-def _residuals(M, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
+def _residuals(M: _Space, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
     """(λ, R, relative residuals, scale) of the M-orthonormal block X: R = KX − MXΛ, formed
     in KX's memory by row chunks (memory: LOBPCG's blocks are its peak)."""
-    lam = np.einsum("ij,ij->j", X, KX)  # Rayleigh quotients (X is M-orthonormal)
+    lam = M.reduce(np.einsum("ij,ij->j", X, KX))  # Rayleigh quotients (X M-orthonormal)
     square_mx = np.zeros(len(lam))
     for rows in row_chunks(len(X)) if M.d is not None else [slice(None)]:
         MX = M.d[rows] * X[rows] if M.d is not None else M @ X
         square_mx += np.einsum("ij,ij->j", MX, MX)
         MX *= lam
         KX[rows] -= MX
-    norm_mx, R = np.sqrt(square_mx), KX
+    norm_mx, R = np.sqrt(M.reduce(square_mx)), KX
     rigid = np.abs(lam) <= rigid_level
-    scale = np.where(rigid, k_norm * _norms(X), np.abs(lam) * norm_mx)
-    return lam, R, _norms(R) / scale, scale
+    scale = np.where(rigid, k_norm * M.norms(X), np.abs(lam) * norm_mx)
+    return lam, R, M.norms(R) / scale, scale
 
 
 def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
@@ -195,24 +208,24 @@ def _rayleigh_ritz(K, M, X: np.ndarray):
     formed afresh: the residuals must not inherit the drift of the three-term recurrences."""
     KX = product(K, X)
     G = M.gram(X, X)
-    H = inner(X, KX)
+    H = M.inner(X, KX)
     _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     return _transform(X, Z), _transform(KX, Z)
 
 
-def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray,
-                     level: np.ndarray | None) -> np.ndarray:
+def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray, level: np.ndarray | None,
+                     norms) -> np.ndarray:
     """Each column's round-off level ε‖|K||x|‖: all of them the first time (``level`` None),
     then only where the floor can decide — an unscaled ``residual`` within NEAR_FLOOR of the
     last level. ‖|K||x|‖ of an M-unit x barely moves as x converges (it is |x| against |K|'s
     rows, not x's smoothness), and forming it every iteration cost 11% of the solve (2x
     level, 50 modes)."""
     if level is None:
-        return roundoff_level(K, X, factor=1.0)
+        return roundoff_level(K, X, factor=1.0, norms=norms)
     near = np.flatnonzero(residual <= NEAR_FLOOR * level)
     if len(near):
         level = level.copy()
-        level[near] = roundoff_level(K, X, factor=1.0, which=near)
+        level[near] = roundoff_level(K, X, factor=1.0, which=near, norms=norms)
     return level
 
 
@@ -227,7 +240,8 @@ def _restart_guard(lowest: float, worst: float) -> tuple[float, bool]:
 
 def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
                  precondition, tol: float, max_it: int = 2000, extra: int | None = None,
-                 seed: int = 0, progress=None, history: list | None = None, operator=None):
+                 seed: int = 0, progress=None, history: list | None = None, operator=None,
+                 rows: Rows | None = None):
     """The k lowest eigenpairs of (K, M): ``(λ, X, meta)``, X M-orthonormal.
 
     ``precondition(R)`` approximates K⁻¹R for a block R (e.g. one GAMG V-cycle per column);
@@ -237,19 +251,22 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     serves the norms of the convergence test). ``operator``, if given, forms the products K·X
     instead of ``K`` (e.g. the multigrid's finest level); ``K`` then serves the norms only.
     ``history``, if given, gets ``(iteration, n_converged, largest wanted residual)`` rows.
+    ``rows`` (:class:`modal.eigen.block.Rows`), under MPI: the blocks, ``M``, ``X0`` and the
+    products are this rank's rows (``K`` and ``operator`` multiply them so, and give the
+    global ``one_norm()``; see :mod:`modal.eigen.parallel`), every inner product summed.
     """
     K, M_sparse = sp.csr_matrix(K) if sp.issparse(K) else K, sp.csr_matrix(M)
-    M = _Mass(M_sparse)
+    M = _Space(M_sparse, rows)
     Kx = K if operator is None else operator
     # the floors' |K||x| from the assembled K where there is one (node blocks: 3× faster
     # than the matrix-free bound at 1x, and that bound's floor is up to 2× higher)
     K_bound = Kx if sp.issparse(Kx) else K
-    n = K.shape[0]
-    m = min(k + (extra if extra is not None else guard_columns(k)), n // 3)
+    n = M_sparse.shape[0]     # this rank's rows (all serially)
+    m = min(k + (extra if extra is not None else guard_columns(k)), M.rows.n // 3)
     if m < k:
-        raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {n} DOF is too few for {k} modes")
+        raise VoxmodalError(f"LOBPCG needs n ≥ 3k: {M.rows.n} DOF is too few for {k} modes")
     k_norm = one_norm(K)
-    rigid_level = RIGID_TOL * k_norm / sparse_norm(M_sparse, 1)
+    rigid_level = RIGID_TOL * k_norm / M.mass_norm()
     rng = np.random.default_rng(seed)
     X = rng.standard_normal((n, m))
     if X0 is not None:
@@ -266,7 +283,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         del KX                         # R took its memory
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
-        level = _roundoff_levels(K_bound, X, res * scale, level)
+        level = _roundoff_levels(K_bound, X, res * scale, level, M.norms)
         floor = level / scale
         improved = res < 0.5 * best
         best = np.where(improved, res, best)
@@ -283,7 +300,7 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         lowest, restart = _restart_guard(lowest, float(res[:k].max()))
         if restart:
             P = None
-        W = _unit_columns(precondition(_columns(R, active, getattr(precondition, "dtype",
+        W = _unit_columns(M, precondition(_columns(R, active, getattr(precondition, "dtype",
                                                                    None))))
         W = _svqb(M, _orthogonalize(M, W, [X]))
         blocks = [W]
@@ -291,9 +308,9 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             P, active_p = None, _transform(P, keep=active)
             blocks.append(_svqb(M, _orthogonalize(M, active_p, [X, W])))
             del active_p
-        residual_part = [inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
+        residual_part = [M.inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
-        _, Z = la.eigh(_projected(lam, residual_part, blocks, Kx))
+        _, Z = la.eigh(_projected(M, lam, residual_part, blocks, Kx))
         Z = Z[:, :m]
         P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
         del blocks, W

@@ -23,9 +23,12 @@ import time
 
 import numpy as np
 import scipy.linalg as la
+import scipy.sparse as sp
 
 import fem
-from fem.parallel import DistributedSystem, mumps_cholesky
+from fem.halo import block_multigrid
+from fem.parallel import DistributedOperator, DistributedSystem, dense_product, mumps_cholesky
+from fem.pcmg import DistributedMultigrid
 from fem.petsc import destroy
 
 from ..basis import ModalBasis
@@ -83,15 +86,95 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
         with slepc.temporary_options(options):
             solve = _block if method == "block" else _krylov_schur
             Y, meta = solve(system, rows, n_modes, shift, tol, options)
-        lam, X, res = _checked(system, rows, Y, norm_k / norm_m, norm_k, check_tol)
-        vectors = [_gathered(system, x) for x in X.T]
+        meta.update(method=method, shift=shift)
+        return _finished(system, rows, Y, meta, mesh.n_dofs, check_tol, t0)
     finally:
         system.destroy()
-    meta.update(method=method, ranks=system.size, shift=shift, n_free_dofs=system.n_global,
+
+
+def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_nodes,
+                               n_modes: int, sizes=None, tol: float = DEFAULT_TOL,
+                               check_tol: float = CHECK_TOL, single: bool = True) -> ModalBasis:
+    """The ``n_modes`` lowest modes of the finest of ``sizes`` under MPI, with no factor of
+    it: voxmodal's LOBPCG on this rank's rows (every inner product summed over the ranks),
+    preconditioned by V-cycles (:data:`~modal.eigen.solvers.GMG_CYCLES` a column) of the
+    distributed Galerkin multigrid (the levels of :class:`fem.pcmg.DistributedMultigrid`,
+    cycled on blocks by :func:`fem.halo.block_multigrid`), started from
+    the next coarser level's modes (its Galerkin pencil by Krylov–Schur on MUMPS, to
+    :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
+    :func:`distributed_eigenmodes`' pairs are; vectors on rank 0 only.
+
+    Parameters
+    ----------
+    h, material : the hierarchy and the finest level's material (the coarser levels are
+        Galerkin: the material enters once)
+    fixed_nodes : voxel size → the held nodes of that level (the same region on each;
+        every node held whole)
+    n_modes : how many modes
+    sizes : the multigrid's levels (default all of ``h``'s), the finest solved
+    tol, check_tol : as for :func:`modal.eigenmodes`
+    single : the V-cycle in float32 (the products K·X and the coarsest solve stay double)
+
+    Returns
+    -------
+    ModalBasis
+        On rank 0 with ``vectors`` (n_dofs, n_modes); elsewhere with an empty ``vectors``.
+
+    Examples
+    --------
+    >>> import numpy as np, fem, modal
+    >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    >>> b = distributed_gmg_eigenmodes(h, fem.Material(), held, 4)   # one rank here
+    >>> K, M = fem.assemble(h[1], fem.Material())
+    >>> ref = modal.eigenmodes(K, M, 4, fixed_dofs=3 * held[1][:, None] + np.arange(3))
+    >>> bool(np.allclose(b.omega, ref.omega, rtol=1e-8)), b.meta["method"]
+    (True, 'lobpcg-gmg')
+    """
+    from .lobpcg import guard_columns, lobpcg_modes
+    from .solvers import WARM_TOL, GmgLobpcg
+
+    t0 = time.perf_counter()
+    mg = DistributedMultigrid(h, material, fixed_nodes, sizes)
+    system = mg.system
+    rows = Rows(system.n_global, system.first, system.n_local, system.comm)
+    try:
+        t1 = time.perf_counter()
+        Mc = system.B.PtAP(mg.transfers[0])   # the Galerkin mass: not diagonal
+        m = min(n_modes + guard_columns(n_modes), mg.levels[1].getSize()[0] - 1)
+        try:
+            Xc, _ = krylov_schur_pencil(mg.levels[1], Mc, rows, m, 0.0, WARM_TOL)
+        finally:
+            Mc.destroy()
+        X0 = mg.prolong(Xc)
+        del Xc
+        warm = {"warm_start_level": mg.sizes[1], "warm_start_seconds": time.perf_counter() - t1}
+        cycle = GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
+        K = DistributedOperator(system.A, system.absA)  # its norms; the products: the cycle's
+        M = sp.diags(system.m_local, format="csr")
+        _, Y, meta = lobpcg_modes(K, M, n_modes, X0, cycle, tol, rows=rows,
+                                  operator=cycle.multigrid.operator)
+        meta.update(warm, method="lobpcg-gmg", preconditioner="gmg", levels=mg.sizes,
+                    cycles=cycle.cycles, shift=0.0, single=single,
+                    n_preconditioner_columns=cycle.multigrid.n_applied)
+        return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0)
+    finally:
+        mg.close()
+
+
+def _finished(system, rows: Rows, Y: np.ndarray, meta: dict, n_dofs: int, check_tol: float,
+              t0: float) -> ModalBasis:
+    """The checked basis of span(Y) (:func:`_checked`), gathered on rank 0."""
+    PETSc, _ = slepc.slepc_modules()
+    norm_k = system.A.norm(PETSc.NormType.NORM_1)
+    norm_m = system.B.norm(PETSc.NormType.NORM_1)
+    lam, X, res = _checked(system, rows, Y, norm_k / norm_m, norm_k, check_tol)
+    vectors = [_gathered(system, x) for x in X.T]
+    meta.update(ranks=system.size, n_free_dofs=system.n_global,
                 assemble_seconds=system.assemble_seconds)
-    full = np.zeros((0, n_modes))
+    full = np.zeros((0, Y.shape[1]))
     if system.rank == 0:
-        full = np.zeros((mesh.n_dofs, n_modes))
+        full = np.zeros((n_dofs, Y.shape[1]))
         full[system.free] = np.stack(vectors, axis=1)
     rigid = lam <= RIGID_TOL * norm_k / norm_m
     omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam, 0.0)))
@@ -117,19 +200,27 @@ def _block(system, rows: Rows, k: int, shift: float, tol: float, options):
 
 def _krylov_schur(system, rows: Rows, k: int, shift: float, tol: float, options):
     """SLEPc Krylov–Schur, shift-and-invert on MUMPS: (Y local rows, meta)."""
+    return krylov_schur_pencil(system.A, system.B, rows, k, shift, tol, options)
+
+
+def krylov_schur_pencil(A, B, rows: Rows, k: int, shift: float, tol: float,
+                        options=None) -> tuple[np.ndarray, dict]:
+    """The ``k`` lowest pairs of the distributed pencil (A, B) by SLEPc's Krylov–Schur,
+    shift-and-invert about ``shift`` on MUMPS: (this rank's rows of the vectors, meta)."""
     PETSc, _ = slepc.slepc_modules()
-    A, B = system.A, system.B
-    scale = system.mean_mass()  # as in the serial solver: SLEPc's test then matches our check
+    d = B.getDiagonal()
+    scale = d.sum() / d.getSize()   # as in the serial solver: SLEPc's test then matches ours
+    d.destroy()
     A.scale(1.0 / scale)
     B.scale(1.0 / scale)
-    eps = slepc.create_eps(A, B, k, tol, comm=system.comm)
+    eps = slepc.create_eps(A, B, k, tol, comm=A.getComm())
     x = None
     try:
         slepc.factor_with(slepc.shift_invert(eps, shift), "mumps")
         slepc.solve_with_options(eps, None)
         its = slepc.require_converged(eps, k, "krylovschur (MPI)")
         x, _ = A.createVecs()
-        Y = np.empty((rows.n_local, k))
+        Y = np.empty((x.getLocalSize(), k))
         for i in range(k):
             eps.getEigenpair(i, x)
             Y[:, i] = x.getArray()
@@ -145,32 +236,17 @@ def _checked(system, rows: Rows, Y: np.ndarray, lam_scale: float, norm_k: float,
              check_tol: float):
     """(λ, X, residuals): the Rayleigh–Ritz pairs of span(Y), M-orthonormal, each residual
     checked as in the serial path (:func:`modal.eigen.checks.verify`) — on every rank alike."""
-    KY, MY = _product(system.A, Y), system.m_local[:, None] * Y
+    KY, MY = dense_product(system.A, Y), system.m_local[:, None] * Y
     H, G = rows.dot(Y, KY), rows.dot(Y, MY)
     lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     X, KX, MX = Y @ Z, KY @ Z, MY @ Z
     rigid = np.abs(lam) <= RIGID_TOL * lam_scale
     scale = np.where(rigid, norm_k * rows.norms(X), np.abs(lam) * rows.norms(MX))
     res = rows.norms(KX - MX * lam) / scale
-    floor = 64 * np.finfo(float).eps * rows.norms(_product(system.absA, np.abs(X))) / scale
+    floor = 64 * np.finfo(float).eps * rows.norms(dense_product(system.absA, np.abs(X))) / scale
     accept(res, floor, check_tol)
     check_orthonormal(rows.dot(X, MX), 1e-8)
     return lam, X, res
-
-
-def _product(A, X: np.ndarray) -> np.ndarray:
-    """A X for the distributed AIJ ``A`` and this rank's rows X of a block."""
-    PETSc, _ = slepc.slepc_modules()
-    n_local, n = A.getLocalSize()[0], A.getSize()[0]
-    X = np.asfortranarray(X)
-    dense = PETSc.Mat().createDense(((n_local, n), (PETSc.DECIDE, X.shape[1])),
-                                    array=X.ravel(order="F"), comm=A.getComm())
-    dense.assemble()
-    out = A.matMult(dense)
-    result = out.getDenseArray().copy()
-    dense.destroy()
-    out.destroy()
-    return result
 
 
 def _gathered(system, x: np.ndarray) -> np.ndarray | None:

@@ -377,7 +377,10 @@ def describe_solver(meta: dict) -> str:
                 ", matrix-free" if meta.get("matrix_free") else ", assembled K")
         cycles = meta.get("cycles", 1)
         per_column = f", {cycles} V-cycle{'s' if cycles != 1 else ''} per column"
-        return f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}{per_column}"
+        if "ranks" in meta:   # distributed: the assembled levels, cycled on blocks
+            free = ", distributed block cycle"
+        return (f"voxmodal LOBPCG + GMG over levels {meta.get('levels')}{free}{per_column}"
+                f"{ranks}")
     return str(meta.get("method"))
 
 

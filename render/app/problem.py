@@ -11,7 +11,10 @@ import numpy as np
 
 import fem
 import modal
-from modal.eigen.parallel import METHODS as DISTRIBUTED
+from modal.eigen.parallel import METHODS
+
+#: the eigen methods a scene may ask for under MPI (``auto``: the first)
+DISTRIBUTED = (*METHODS, "lobpcg-gmg")
 
 
 def region(spec: dict) -> fem.Region:
@@ -42,6 +45,21 @@ def distributed_method(spec: dict) -> str:
         raise fem.VoxmodalError(f"under MPI the eigen-solve takes a mode count (drop "
                                 f"max_freq_hz / --max-freq) and solver.method in {allowed}")
     return DISTRIBUTED[0] if method == "auto" else method
+
+
+def distributed_modes(parts, size: int, n: int) -> modal.ModalBasis:
+    """The scene's ``n`` modes of level ``size`` under MPI, by :func:`distributed_method`:
+    LOBPCG + the distributed multigrid over :func:`multigrid_levels`, or a MUMPS-factored
+    method (:func:`modal.distributed_eigenmodes`)."""
+    method, options = distributed_method(parts.spec), parts.spec["solver"]["options"]
+    if method == "lobpcg-gmg":
+        levels, held = multigrid_levels(parts, size)
+        with fem.petsc.temporary_options(options, "modal_"):
+            return modal.eigen.parallel.distributed_gmg_eigenmodes(
+                parts.get("hierarchy"), parts.material(size), held, n, sizes=levels)
+    return modal.distributed_eigenmodes(parts.get("hierarchy")[size], parts.material(size),
+                                        parts.fixed_dofs(size), n, options=options,
+                                        method=method)
 
 
 def load_history(load: dict):
@@ -88,9 +106,9 @@ def auto_solver(parts, size: int):
     return "auto"
 
 
-def multigrid_solver(parts, size: int):
-    """``solver.method = "lobpcg-gmg"``: LOBPCG with geometric multigrid over level ``size``
-    and every coarser level of ``mesh.sizes``, each holding the scene's fixed regions."""
+def multigrid_levels(parts, size: int) -> tuple[list[int], dict]:
+    """(levels, held nodes per level) of ``solver.method = "lobpcg-gmg"``: level ``size`` and
+    every coarser level of ``mesh.sizes``, each holding the scene's fixed regions."""
     h = parts.get("hierarchy")
     levels = sorted(s for s in h.sizes if s >= size)
     names = parts.spec["boundary"]["fixed"]
@@ -100,7 +118,14 @@ def multigrid_solver(parts, size: int):
     if not names:
         raise fem.VoxmodalError("solver.method = 'lobpcg-gmg' needs held nodes "
                                 "(boundary.fixed); a free body: use 'lobpcg' or 'auto'")
-    held = {s: parts.nodes(names, s) for s in levels}
+    return levels, {s: parts.nodes(names, s) for s in levels}
+
+
+def multigrid_solver(parts, size: int):
+    """``solver.method = "lobpcg-gmg"``: LOBPCG with geometric multigrid over
+    :func:`multigrid_levels`."""
+    h = parts.get("hierarchy")
+    levels, held = multigrid_levels(parts, size)
     n_free = 3 * (h[size].n_nodes - len(held[size]))
     # the cycle in float32 (the products K·X stay double): at 1x, 50 modes in 306 s against
     # 378 s and 3.1 GB against 3.8 GB in one run, eigenvalues the same to 1e-11

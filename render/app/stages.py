@@ -22,6 +22,7 @@ from .problem import (
     auto_solver,
     build_levels,
     distributed_method,
+    distributed_modes,
     multigrid_solver,
     region,
 )
@@ -217,9 +218,7 @@ class Runner(ProblemParts):
             mesh = self.get("hierarchy")[size]
             fixed = self.fixed_dofs(size)
             if self.parallel:
-                basis = modal.distributed_eigenmodes(mesh, self.material(size), fixed, n,
-                                                     options=solver["options"],
-                                                     method=distributed_method(self.spec))
+                basis = distributed_modes(self, size, n)
             else:
                 K, M = self.get("matrices", size)
                 method = solver["method"]

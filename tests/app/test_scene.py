@@ -178,6 +178,25 @@ def test_scene_under_mpi_matches_serial(tmp_path):
                                rtol=1e-8)
 
 
+@needs_mpirun
+def test_a_scene_under_mpi_solves_by_lobpcg_gmg_as_serially(tmp_path):
+    # the distributed multigrid over simulate = 8 and the coarser 16, the phantom's origin
+    # held on both; the serial reference is the scene's default (block Lanczos)
+    scene = tmp_path / "s.toml"
+    body = ('[mesh]\nsizes = [16, 8]\nsimulate = 8\nshow = 8\n'
+            '[analysis]\nmodes = { n = 6 }\n[output]\nnpz = false\n')
+    scene.write_text(body + '[solver]\nmethod = "lobpcg-gmg"\n')
+    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "mpi"),
+                     "--no-cache"])
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "LOBPCG + GMG" in out.stdout and "on 2 MPI ranks" in out.stdout
+    par = json.loads((tmp_path / "mpi" / "summary.json").read_text())
+    (tmp_path / "serial.toml").write_text(body)
+    ser = Scene.from_toml(tmp_path / "serial.toml").run(
+        cache_dir=None, out_dir=tmp_path / "serial", echo=lambda *_: None)
+    np.testing.assert_allclose(par["modes"]["freq_hz"], ser.modes.freq_hz, rtol=1e-8)
+
+
 def test_the_distributed_method_a_scene_asks_for():
     from render.app.problem import distributed_method
 
@@ -186,6 +205,7 @@ def test_the_distributed_method_a_scene_asks_for():
 
     assert distributed_method(spec("auto")) == "block"
     assert distributed_method(spec("krylovschur")) == "krylovschur"
+    assert distributed_method(spec("lobpcg-gmg")) == "lobpcg-gmg"
     with pytest.raises(VoxmodalError, match="solver.method in .*'block'"):
         distributed_method(spec("lobpcg"))
     with pytest.raises(VoxmodalError, match="max_freq_hz"):

@@ -1,6 +1,8 @@
 """PETSc's PCMG over the hierarchy's levels, and the matrix-free operator as a MATSHELL."""
 
 import numpy as np
+import pytest
+from mpi import needs_mpirun, run_snippet
 
 import fem
 from fem.multigrid import Multigrid
@@ -74,3 +76,41 @@ def test_pcmg_on_the_phantom_equals_a_direct_solve_and_reads_its_options(phantom
     its_d, _ = cg_iterations(diagonal)
     _, own_d = diagonal.cg(b, rtol=1e-10)
     assert abs(its_d - own_d) <= 0.1 * own_d and its_d > its, (its_d, own_d, its)
+
+
+LEVELS = """
+import json
+from petsc4py import PETSc
+from fem.parallel import world
+from fem.pcmg import DistributedMultigrid
+h = fem.build_hierarchy(np.ones((12, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+mg = DistributedMultigrid(h, mat, held)
+x, y = mg.system.A.createVecs()
+x.setRandom()
+b = x.copy()
+mg.pc.apply(b, y)          # one PCMG V-cycle: symmetric positive, so CG may use it
+norms = [A.norm(PETSc.NormType.FROBENIUS) for A in mg.levels]
+out = {"norms": norms, "sizes": [A.getSize()[0] for A in mg.levels],
+       "block": [A.getBlockSize() for A in mg.levels], "xPx": x.dot(y)}
+mg.close()
+if world().getRank() == 0:
+    print(json.dumps(out))
+"""
+
+
+@needs_mpirun
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_distributed_galerkin_levels_equal_the_serial_ones(ranks):
+    # PETSc's distributed PtAP on each rank's rows of K and P: the serial Galerkin operators
+    # (an independent product: scipy's, on the whole level), in 3×3 blocks for pbjacobi
+    from scipy.sparse.linalg import norm
+
+    got = run_snippet(ranks, LEVELS)
+    h = fem.build_hierarchy(np.ones((12, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    serial = Multigrid.of(h, fem.Material(E=1e6, nu=0.3, rho=1000.0), held, matrix_free=False)
+    assert got["sizes"] == [lv.A.shape[0] for lv in serial.levels]
+    np.testing.assert_allclose(got["norms"], [norm(lv.A, "fro") for lv in serial.levels],
+                               rtol=1e-12)
+    assert got["block"] == [3, 3, 3] and got["xPx"] > 0

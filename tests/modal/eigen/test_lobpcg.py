@@ -60,17 +60,17 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
 def test_projected_matrix_equals_the_explicit_one(medium_beam):
     # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X
     from modal.eigen.lobpcg import (
-        _Mass,
         _orthogonalize,
         _projected,
         _rayleigh_ritz,
         _residuals,
+        _Space,
         _svqb,
     )
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
-    mass, rng = _Mass(Mf), np.random.default_rng(1)
+    mass, rng = _Space(Mf), np.random.default_rng(1)
     X, KX = _rayleigh_ritz(Kf, mass, _svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
     X_kept = X.copy()
     lam, R, _, _ = _residuals(mass, X, KX, 1.0, 0.0)
@@ -78,7 +78,7 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
     P = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W]))
     S = np.hstack([X_kept, W, P])
     explicit = S.T @ (Kf @ S)
-    H = _projected(lam, [R.T @ W, R.T @ P], [W, P], Kf)
+    H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
     assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
     np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
 

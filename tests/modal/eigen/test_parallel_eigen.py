@@ -85,3 +85,41 @@ def test_an_unknown_distributed_method_is_refused_by_name():
     exec(BAR, scope)
     with pytest.raises(fem.VoxmodalError, match="'lobpcg'.*allowed"):
         modal.distributed_eigenmodes(scope["mesh"], scope["mat"], [], 4, method="lobpcg")
+
+
+GMG = """
+import json, modal
+from modal.eigen.parallel import distributed_gmg_eigenmodes
+h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+b = distributed_gmg_eigenmodes(h, mat, held, 6)
+if fem.parallel.world().getRank() == 0:
+    print(json.dumps({"omega": b.omega.tolist(), "ranks": b.meta["ranks"],
+                      "method": b.meta["method"], "levels": b.meta["levels"],
+                      "residuals": b.residuals.tolist(), "vectors": b.vectors.tolist()}))
+"""
+
+
+@needs_mpirun
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+def test_distributed_lobpcg_gmg_equals_dense_eigh(ranks):
+    # no factor of the fine level: LOBPCG on each rank's rows with the distributed block
+    # V-cycle; the reference is LAPACK's dense generalized eigh on the whole level
+    import scipy.linalg as la
+
+    got = run_snippet(ranks, GMG)
+    h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    K, M = fem.assemble(h[1], fem.Material(E=1e6, nu=0.3, rho=1000.0))
+    held = np.flatnonzero(h[1].nodes[:, 0] < 1e-9)
+    free = np.setdiff1d(np.arange(h[1].n_dofs), 3 * held[:, None] + np.arange(3))
+    Kf, Mf = K[free][:, free].toarray(), M[free][:, free].toarray()
+    lam, V = la.eigh(Kf, Mf, subset_by_index=[0, 5])
+    assert got["ranks"] == ranks and got["method"] == "lobpcg-gmg"
+    assert got["levels"] == [1, 2, 4]
+    np.testing.assert_allclose(got["omega"], np.sqrt(lam), rtol=1e-8)
+    assert max(got["residuals"]) < 1e-8
+    # the gathered modes span the dense ones' space (the pairs 0/1 and 3/4 are degenerate:
+    # the square cross-section bends alike both ways)
+    X = np.asarray(got["vectors"])[free]
+    overlap = np.linalg.svd(V.T @ Mf @ X, compute_uv=False)
+    assert overlap.min() > 1 - 1e-8
