@@ -49,6 +49,34 @@ CHEBYSHEV_INTERVAL = (0.1, 1.1)
 SMOOTHERS = ("block-jacobi", "jacobi")
 
 
+#: the cycle descends until a level has at most this many free DOF (its factor is cheap,
+#: and the coarse correction still resolves the thin sheet): on the phantom the levels
+#: [1, 2, 4, 8] at 1x (8: 1,302 DOF). Level 16 (228 DOF) below them cost iterations (2x, 50
+#: modes: 25 → 30 distributed, 4x: 31 → 44); stopping at 4 (8,274 DOF) took the same time at
+#: 1x (83.9 against 84.0 s serially, 80.9 against 79.8 s on 2 ranks)
+COARSEST_DOFS = 2000
+
+
+def cycle_sizes(h: Hierarchy, fine: int, fixed_nodes) -> list[int]:
+    """The multigrid's levels from ``fine`` down (at least two): each coarser level of
+    ``h`` until one has at most :data:`COARSEST_DOFS` free DOF. ``fixed_nodes(size)`` gives
+    a level's held nodes.
+
+    >>> import numpy as np, fem
+    >>> h = fem.build_hierarchy(np.ones((32, 16, 16), bool), sizes=(8, 4, 2, 1), spacing=0.01)
+    >>> cycle_sizes(h, 1, lambda s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9))   # 2: 3,888 DOF
+    [1, 2, 4]
+    """
+    sizes = [s for s in sorted(h.sizes) if s >= fine]
+    levels = sizes[:2]
+    for s in sizes[2:]:
+        coarsest = levels[-1]
+        if 3 * (h[coarsest].n_nodes - len(np.unique(fixed_nodes(coarsest)))) <= COARSEST_DOFS:
+            break
+        levels.append(s)
+    return levels
+
+
 def free_dofs(n_nodes: int, fixed_nodes) -> np.ndarray:
     """The DOFs of the nodes not in ``fixed_nodes``."""
     held = np.zeros(n_nodes, bool)
