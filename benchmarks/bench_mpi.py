@@ -76,8 +76,8 @@ def worker(lod: int, n_modes: int, method: str, out_dir: str) -> None:
               "iterations": basis.meta["iterations"],
               "max_residual": float(basis.residuals.max()),
               "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2,
-              "phases_s": basis.meta.get("seconds") or {
-                  "warm_start": basis.meta.get("warm_start_seconds")},
+              "phases_s": ({"warm_start": basis.meta["warm_start_seconds"]}
+                           if method == "lobpcg-gmg" else basis.meta.get("seconds")),
               "freq_hz": basis.freq_hz.tolist()}
     (Path(out_dir) / f"rank{rank}.json").write_text(json.dumps(record))  # one file per rank
 

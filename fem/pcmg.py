@@ -9,7 +9,13 @@ assembled levels; on a matrix-free finest level a python PC applying the cycle's
 as PETSc's pbjacobi needs an assembled matrix — its options prefix names that level:
 ``-gmg_mg_levels_<L>_pc_type``) or, for a cycle built with ``smoother="jacobi"``, the
 diagonal; the coarsest level factored (CHOLMOD when PETSc has it). ``setFromOptions()`` is
-called last. Serial for now: the shell applies all bricks of the level.
+called last.
+
+Under MPI, :class:`DistributedMultigrid` holds each rank's rows of the same Galerkin levels
+(PETSc's distributed ``MatPtAP``) in a ``PCMG``, the coarsest level by MUMPS. PETSc applies
+it one vector at a time (its ``PCMatApply`` smooths column by column: 2.5 s for one V-cycle
+on 60 columns of the 2× level, against 0.20 s for the block cycle on one thread), so the
+distributed eigen-solve cycles the same levels on blocks instead (:mod:`fem.halo`).
 
 >>> import numpy as np, fem
 >>> from fem.multigrid import Multigrid

@@ -1,17 +1,20 @@
 """The eigen-solve under MPI, on the distributed K and M of :mod:`fem.parallel`.
 
-Two methods, both on one MUMPS factor (the parallel direct solver): block Lanczos
+Two methods on one MUMPS factor (the parallel direct solver): block Lanczos
 (:mod:`modal.eigen.block`, each rank iterating its own rows of the basis, every inner product
 summed over the ranks; the default; its factor by :func:`fem.parallel.mumps_cholesky`, METIS
-ordering) and SLEPc's Krylov–Schur (the serial SLEPc
-set-up, :mod:`modal.eigen.slepc`). Either way the vectors end as this rank's rows of a block,
-which is Rayleigh–Ritz-cleaned and residual-checked with distributed products by the serial
-path's rule (:func:`modal.eigen.checks.accept`), the same decision on every rank; then
-gathered on rank 0 only (for files and pictures).
+ordering) and SLEPc's Krylov–Schur (the serial SLEPc set-up, :mod:`modal.eigen.slepc`) —
+:func:`distributed_eigenmodes`; and one with no factor of the fine level,
+:func:`distributed_gmg_eigenmodes`: LOBPCG (:mod:`modal.eigen.lobpcg`, on each rank's rows)
+with the hierarchy's multigrid distributed (:mod:`fem.halo`). Every way the vectors end as
+this rank's rows of a block, which is Rayleigh–Ritz-cleaned and residual-checked with
+distributed products by the serial path's rule (:func:`modal.eigen.checks.accept`), the same
+decision on every rank; then gathered on rank 0 only (for files and pictures).
 
 Measured (1× phantom, 372,756 free DOF, 50 modes, this 2-core machine, one run of
-``benchmarks/bench_mpi.py``): block Lanczos 68.1 s on 1 rank, 46.4 s on 2 — level with serial
-block Lanczos on CHOLMOD (49.1 s in the same run) — and Krylov–Schur 165.5 / 100.2 s.
+``benchmarks/bench_mpi.py``): block Lanczos 62.3 s on 1 rank, 41.1 s on 2 — serial block
+Lanczos on CHOLMOD took 45.4 s in the same run —, Krylov–Schur 142.4 / 80.5 s, LOBPCG + GMG
+143.7 / 82.9 s (24 iterations either way).
 
 Run as ``mpirun -n 2 voxmodal modes ...`` (as root, OpenMPI also needs
 OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1).
