@@ -61,7 +61,7 @@ def worker(lod: int, n_modes: int, method: str, out_dir: str) -> None:
     if method == "lobpcg-gmg":   # the multigrid over this level and every coarser one
         h = fem.build_hierarchy(fem.anconeus_phantom(),
                                 sizes=tuple(s for s in (1, 2, 4, 8, 16) if s >= lod))
-        sizes = fem.multigrid.cycle_sizes(h, lod, lambda s: h.region_nodes("origin", s))
+        sizes = fem.levels.cycle_sizes(h, lod, lambda s: h.region_nodes("origin", s))
         held = {s: h.region_nodes("origin", s) for s in sizes}
         t0 = time.perf_counter()
         basis = distributed_gmg_eigenmodes(h, fem.Material(), held, n_modes, sizes=sizes)

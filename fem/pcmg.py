@@ -38,7 +38,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import VoxmodalError
-from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid, level_transfers
+from .levels import level_transfers
+from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
 from .nodeblocks import apply_blocks
 from .parallel import DistributedSystem, dense_product, node_range
 from .petsc import option_defaults, petsc_modules, to_petsc
@@ -173,7 +174,7 @@ class DistributedMultigrid:
     rank's rows of each level, inside PETSc's ``PCMG``.
 
     The finest level is :class:`fem.parallel.DistributedSystem`'s K (each rank assembles its
-    own rows); the transfers are :func:`fem.multigrid.level_transfers`' prolongations, each
+    own rows); the transfers are :func:`fem.levels.level_transfers`' prolongations, each
     rank's own rows (every rank builds them: they are cheap, as is the mesh); each coarser
     operator is PETSc's distributed Pᵀ A P (``MatPtAP``) — the same Galerkin levels as
     :class:`fem.multigrid.Multigrid`'s. Smoothing and options as :func:`pcmg_solver`'s

@@ -109,10 +109,10 @@ def auto_solver(parts, size: int):
 def multigrid_levels(parts, size: int) -> tuple[list[int], dict]:
     """(levels, held nodes per level) of ``solver.method = "lobpcg-gmg"``: level ``size`` and
     the coarser levels of ``mesh.sizes`` down to the first with at most
-    :data:`fem.multigrid.COARSEST_DOFS` free DOF, each holding the scene's fixed regions."""
+    :data:`fem.levels.COARSEST_DOFS` free DOF, each holding the scene's fixed regions."""
     h = parts.get("hierarchy")
     names = parts.spec["boundary"]["fixed"]
-    levels = fem.multigrid.cycle_sizes(h, size, lambda s: parts.nodes(names, s))
+    levels = fem.levels.cycle_sizes(h, size, lambda s: parts.nodes(names, s))
     if len(levels) < 2:
         raise fem.VoxmodalError(f"solver.method = 'lobpcg-gmg' needs a level coarser than "
                                 f"mesh.simulate = {size} in mesh.sizes {list(h.sizes)}")

@@ -160,7 +160,7 @@ def test_an_assembled_cycle_is_the_matrix_free_one_to_rounding(phantom_hierarchy
 
     h = phantom_hierarchy
     held = {s: h.region_nodes("origin", s) for s in (4, 8)}
-    n_free = len(fem.multigrid.free_dofs(h[4].n_nodes, held[4]))
+    n_free = len(fem.levels.free_dofs(h[4].n_nodes, held[4]))
     R = np.random.default_rng(5).standard_normal((n_free, 3))
     for single, rtol in ((False, 1e-11), (True, 1e-5)):
         free = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], single=single)

@@ -63,7 +63,7 @@ def test_the_free_operator_is_the_held_submatrix(phantom_hierarchy, columns):
 
 def test_node_blocks_are_the_assembled_3x3_diagonal_blocks_of_the_free_stiffness(
         phantom_hierarchy):
-    from fem.multigrid import free_dofs
+    from fem.levels import free_dofs
     from fem.nodeblocks import jacobi_blocks
     from fem.sparse import submatrix
 

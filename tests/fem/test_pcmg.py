@@ -21,7 +21,7 @@ def test_the_shell_applies_the_free_stiffness_and_gives_its_diagonal(phantom_hie
 
     h = phantom_hierarchy
     mesh = h[8]
-    free = fem.multigrid.free_dofs(mesh.n_nodes, h.region_nodes("origin", 8))
+    free = fem.levels.free_dofs(mesh.n_nodes, h.region_nodes("origin", 8))
     Kff = submatrix(fem.assemble(mesh, fem.Material())[0], free)
     A = as_petsc_shell(fem.ElasticOperator.of(mesh, fem.Material(), free=free))
     x, y = A.createVecs()
