@@ -90,6 +90,14 @@ def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
     X = np.asarray(X, dtype=float)
     block = X.reshape(len(X), -1)
     which = np.arange(block.shape[1]) if which is None else np.asarray(which, np.int64)
+    if norms is None and sp.isspmatrix_bsr(K) and K.blocksize == (3, 3):
+        # node blocks (the multigrid's assembled K): every column in one pass, only the sums
+        # of squares kept — no copies of X's columns, no |K||X| block (1x, 50 modes: the
+        # floors took 5.3 s of an 87 s solve as 16-column products)
+        chosen = np.abs(block[:, which]) if len(which) < block.shape[1] else np.abs(block)
+        out = np.sqrt(_abs_node_norms(K.indptr, K.indices, K.data, chosen))
+        out = out if X.ndim > 1 else out[0]
+        return factor * np.finfo(float).eps * out
     bound = None if sp.issparse(K) else K.absolute()
     column_norms = norms or (lambda A: np.linalg.norm(A, axis=0))
     out = np.empty(len(which))
@@ -124,6 +132,29 @@ def _abs_node_product(indptr, indices, data, X):
                     out[3 * b + a, j] += (d0 * abs(X[c, j]) + d1 * abs(X[c + 1, j])
                                           + d2 * abs(X[c + 2, j]))
     return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _abs_node_norms(indptr, indices, data, X):  # pragma: no cover - compiled
+    """The squared column norms of |K| X (X ≥ 0), K in 3×3 node blocks: row chunks on
+    numba's threads, each node's three rows accumulated, squared and summed in its chunk."""
+    n_blocks, m = len(indptr) - 1, X.shape[1]
+    n_chunks = max(1, min(n_blocks, 256))
+    partial = np.zeros((n_chunks, m))
+    for c in numba.prange(n_chunks):
+        rows = np.empty((3, m))
+        for b in range(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks):
+            rows[:] = 0.0
+            for p in range(indptr[b], indptr[b + 1]):
+                col = 3 * indices[p]
+                for a in range(3):
+                    d0, d1, d2 = abs(data[p, a, 0]), abs(data[p, a, 1]), abs(data[p, a, 2])
+                    for j in range(m):
+                        rows[a, j] += d0 * X[col, j] + d1 * X[col + 1, j] + d2 * X[col + 2, j]
+            for a in range(3):
+                for j in range(m):
+                    partial[c, j] += rows[a, j] * rows[a, j]
+    return partial.sum(axis=0)
 
 
 def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:

@@ -137,6 +137,7 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     from .lobpcg import guard_columns, lobpcg_modes
     from .solvers import WARM_TOL, GmgLobpcg
 
+    sizes = _gmg_sizes(h, fixed_nodes, n_modes, sizes)
     t0 = time.perf_counter()
     mg = DistributedMultigrid(h, material, fixed_nodes, sizes)
     system = mg.system
@@ -163,6 +164,31 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
         return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0)
     finally:
         mg.close()
+
+
+def _gmg_sizes(h: fem.Hierarchy, fixed_nodes, n_modes, sizes) -> list[int]:
+    """The multigrid's levels, fine to coarse, once the arguments are checked (before any
+    work, the same refusal on every rank)."""
+    whole = isinstance(n_modes, int | np.integer) and not isinstance(n_modes, bool)
+    if not (whole and n_modes >= 1):
+        raise fem.VoxmodalError(f"n_modes = {n_modes!r}: expected a whole number ≥ 1")
+    sizes = sorted(h.sizes if sizes is None else sizes)
+    unknown = [s for s in sizes if s not in h.sizes]
+    if unknown or len(sizes) < 2:
+        raise fem.VoxmodalError(f"sizes = {sizes}: expected two or more of the hierarchy's "
+                                f"levels {list(h.sizes)}")
+    missing = [s for s in sizes if s not in fixed_nodes]
+    if missing:
+        raise fem.VoxmodalError(f"fixed_nodes has no held nodes for level(s) {missing}: give "
+                                "them for every level of the multigrid")
+    if not len(fixed_nodes[sizes[0]]):
+        raise fem.VoxmodalError("lobpcg-gmg needs held nodes (a free body's K is singular): "
+                                "use distributed_eigenmodes for a free body")
+    n_free = 3 * (h[sizes[0]].n_nodes - len(np.unique(fixed_nodes[sizes[0]])))
+    if 3 * n_modes > n_free:
+        raise fem.VoxmodalError(f"n_modes = {n_modes}: level {sizes[0]} has {n_free} free DOF, "
+                                f"so at most {n_free // 3} modes")
+    return sizes
 
 
 def _finished(system, rows: Rows, Y: np.ndarray, meta: dict, n_dofs: int, check_tol: float,

@@ -35,3 +35,22 @@ def test_abs_product_equals_the_formed_absolute_matrix():
     # in 3×3 node blocks (the multigrid's assembled K), as they are
     np.testing.assert_allclose(abs_product(A.tobsr(blocksize=(3, 3)), X), abs(A) @ np.abs(X),
                                rtol=1e-14)
+
+
+def test_roundoff_level_of_node_blocks_equals_the_formed_product():
+    # the one-pass node-block kernel (norms only, the chosen columns in their order) against
+    # |A||X| formed by scipy: several row chunks, an odd choice of columns, one vector
+    import scipy.sparse as sp
+
+    from modal.eigen.checks import roundoff_level
+
+    A = sp.random(1503, 1503, 0.01, format="csr", random_state=4)
+    A.data -= 0.5
+    X = np.random.default_rng(5).standard_normal((1503, 7))
+    which = np.array([5, 0, 3])
+    ref = 64 * np.finfo(float).eps * np.linalg.norm(abs(A) @ np.abs(X[:, which]), axis=0)
+    B = A.tobsr(blocksize=(3, 3))
+    np.testing.assert_allclose(roundoff_level(B, X, which=which), ref, rtol=1e-13)
+    np.testing.assert_allclose(roundoff_level(B, X), roundoff_level(A, X), rtol=1e-13)
+    np.testing.assert_allclose(roundoff_level(B, X[:, 2]), roundoff_level(A, X[:, 2]),
+                               rtol=1e-13)

@@ -123,3 +123,26 @@ def test_distributed_lobpcg_gmg_equals_dense_eigh(ranks):
     X = np.asarray(got["vectors"])[free]
     overlap = np.linalg.svd(V.T @ Mf @ X, compute_uv=False)
     assert overlap.min() > 1 - 1e-8
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"n_modes": 0}, "n_modes = 0: expected a whole number"),
+    ({"n_modes": 10_000}, "at most"),
+    ({"sizes": [1]}, r"sizes = \[1\]: expected two or more"),
+    ({"sizes": [1, 3]}, r"sizes = \[1, 3\]"),
+    ({"fixed_nodes": "only-fine"}, r"no held nodes for level\(s\) \[2, 4\]"),
+    ({"fixed_nodes": "none"}, "free body"),
+])
+def test_the_distributed_gmg_solve_refuses_bad_arguments_by_name(change, message):
+    from modal.eigen.parallel import distributed_gmg_eigenmodes
+
+    h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
+    held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
+    args = {"n_modes": 4, "sizes": None, "fixed_nodes": held, **change}
+    if args["fixed_nodes"] == "only-fine":
+        args["fixed_nodes"] = {1: held[1]}
+    elif args["fixed_nodes"] == "none":
+        args["fixed_nodes"] = {s: np.zeros(0, int) for s in h.sizes}
+    with pytest.raises(fem.VoxmodalError, match=message):
+        distributed_gmg_eigenmodes(h, fem.Material(), args["fixed_nodes"], args["n_modes"],
+                                   sizes=args["sizes"])
