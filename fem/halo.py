@@ -33,7 +33,7 @@ import scipy.sparse as sp
 from .multigrid import Level, Multigrid, nodal
 from .nodeblocks import apply_blocks, jacobi_blocks
 from .parallel import allreduce_sum, mumps_cholesky
-from .petsc import petsc_modules
+from .petsc import dense_apply, petsc_modules
 from .sparse import block_product
 
 
@@ -178,7 +178,6 @@ def block_multigrid(levels, smoother: str = "block-jacobi", single: bool = False
     by MUMPS on all ranks; with ``single`` the cycle in float32 (as serially: the coarsest
     solve in double). ``mg(R)`` takes this rank's rows of a block; ``levels.close()``
     frees the PETSc objects, the scatters and the coarse factor made here included."""
-    PETSc, _ = petsc_modules()
     comm = levels.system.comm
     built = []
     for i, A in enumerate(levels.levels[:-1]):
@@ -190,21 +189,12 @@ def block_multigrid(levels, smoother: str = "block-jacobi", single: bool = False
     coarsest = levels.levels[-1]
     ksp = mumps_cholesky(coarsest, "mg_coarse_mpi_")
     factor = ksp.getPC().getFactorMatrix()
-    n_local, n = coarsest.getLocalSize()[0], coarsest.getSize()[0]
+    n = coarsest.getSize()[0]
 
     def coarse_solve(B: np.ndarray) -> np.ndarray:
-        shape = B.shape
-        B = np.asfortranarray(B.reshape(len(B), -1), dtype=float)
-        out = np.empty_like(B, order="F")
-        size = ((n_local, n), (PETSc.DECIDE, B.shape[1]))
-        rhs, res = (PETSc.Mat().createDense(size, array=a.ravel(order="F"), comm=comm)
-                    for a in (B, out))
-        rhs.assemble()
-        res.assemble()
-        factor.matSolve(rhs, res)
-        rhs.destroy()
-        res.destroy()
-        return np.ascontiguousarray(out).reshape(shape)
+        F = np.asfortranarray(B.reshape(len(B), -1), dtype=float)
+        out = dense_apply(factor.matSolve, F, np.empty_like(F, order="F"), comm, n)
+        return np.ascontiguousarray(out).reshape(B.shape)
 
     levels.closing.append(ksp.destroy)
     built.append(Level(levels.sizes[-1], coarsest, np.zeros((0, 3, 3)), 1.0))  # solved

@@ -42,7 +42,7 @@ from .levels import level_transfers
 from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
 from .nodeblocks import apply_blocks
 from .parallel import DistributedSystem, dense_product, node_range
-from .petsc import option_defaults, petsc_modules, to_petsc
+from .petsc import dense_apply, option_defaults, petsc_modules, to_petsc
 
 
 class ShellContext:
@@ -232,17 +232,9 @@ class DistributedMultigrid:
 
     def __call__(self, R: np.ndarray) -> np.ndarray:
         """One V-cycle on each column of this rank's rows R (float64)."""
-        PETSc, _ = petsc_modules()
         R = np.asfortranarray(R, dtype=float)
-        Y = np.empty_like(R, order="F")
-        size = ((R.shape[0], self.system.n_global), (PETSc.DECIDE, R.shape[1]))
-        x, y = (PETSc.Mat().createDense(size, array=A.ravel(order="F"), comm=self.system.comm)
-                for A in (R, Y))
-        x.assemble()
-        y.assemble()
-        self.pc.matApply(x, y)
-        x.destroy()
-        y.destroy()
+        Y = dense_apply(self.pc.matApply, R, np.empty_like(R, order="F"), self.system.comm,
+                        self.system.n_global)
         self.n_applied += R.shape[1]
         return Y
 

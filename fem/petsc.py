@@ -75,6 +75,30 @@ def destroy(*objects) -> None:
     release_heap()
 
 
+def dense_apply(apply, B: np.ndarray, out: np.ndarray, comm=None,
+                n_global: int | None = None) -> np.ndarray:
+    """``apply(b, o)`` on PETSc dense matrices viewing the Fortran-ordered (rows, k) arrays
+    ``B`` and ``out`` (no copies; e.g. ``factor.matSolve``, ``pc.matApply``); with
+    ``n_global`` they are this process's rows of a distributed block on ``comm``. Returns
+    ``out``.
+
+    >>> import numpy as np
+    >>> B = np.asfortranarray(np.arange(6.0).reshape(3, 2))
+    >>> dense_apply(lambda b, o: b.copy(o), B, np.zeros_like(B, order="F")).tolist()
+    [[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]]
+    """
+    PETSc, _ = petsc_modules()
+    comm = comm or PETSc.COMM_SELF
+    size = B.shape if n_global is None else ((B.shape[0], n_global), (PETSc.DECIDE, B.shape[1]))
+    mats = [PETSc.Mat().createDense(size, array=a.ravel(order="F"), comm=comm) for a in (B, out)]
+    for mat in mats:
+        mat.assemble()
+    apply(*mats)
+    for mat in mats:   # not destroy(): a heap trim per block would cost more than the solve
+        mat.destroy()
+    return out
+
+
 def from_petsc(mat) -> sp.csr_matrix:
     """The scipy CSR copy of a sequential PETSc AIJ matrix."""
     indptr, indices, data = mat.getValuesCSR()
@@ -223,18 +247,9 @@ class GamgPreconditioner:
         self.n_applied = 0
 
     def __call__(self, R: np.ndarray) -> np.ndarray:
-        PETSc, _ = petsc_modules()
         R = np.asfortranarray(R, dtype=float)
-        Y = np.empty_like(R, order="F")
-        shape = R.shape
-        x = PETSc.Mat().createDense(shape, array=R.ravel(order="F"), comm=PETSc.COMM_SELF)
-        y = PETSc.Mat().createDense(shape, array=Y.ravel(order="F"), comm=PETSc.COMM_SELF)
-        x.assemble()
-        y.assemble()
-        self.pc.matApply(x, y)
-        x.destroy()
-        y.destroy()
-        self.n_applied += shape[1]
+        Y = dense_apply(self.pc.matApply, R, np.empty_like(R, order="F"))
+        self.n_applied += R.shape[1]
         return Y
 
     def close(self) -> None:
@@ -252,14 +267,8 @@ def solve_with(ksp, rhs: np.ndarray) -> np.ndarray:
     if (cols.shape[1] > 1 and ksp.getType() == "preonly"
             and ksp.getPC().getType() in ("cholesky", "lu")):
         B = np.asfortranarray(cols)
-        out = np.empty_like(B, order="F")
-        dense = [PETSc.Mat().createDense(B.shape, array=a.ravel(order="F"),
-                                         comm=PETSc.COMM_SELF) for a in (B, out)]
-        for mat in dense:
-            mat.assemble()
-        ksp.getPC().getFactorMatrix().matSolve(*dense)
-        for mat in dense:   # not destroy(): a heap trim per coarse solve would cost more
-            mat.destroy()
+        out = dense_apply(ksp.getPC().getFactorMatrix().matSolve, B,
+                          np.empty_like(B, order="F"))
         return out.reshape(rhs.shape)
     b, x = ksp.getOperators()[0].createVecs()
     out = np.empty_like(cols)

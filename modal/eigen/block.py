@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from fem import VoxmodalError
 from fem.parallel import allreduce_sum
-from fem.petsc import cholesky_solver, destroy, petsc_modules
+from fem.petsc import cholesky_solver, dense_apply, destroy
 from fem.threads import blas_threads
 
 from .checks import diagonal_entries
@@ -107,16 +107,8 @@ class BlockSolver:
 
     def solve_into(self, B: np.ndarray, out: np.ndarray) -> None:
         """out[:] = (K − σM)⁻¹ B for Fortran-ordered (rows, b) arrays, without copies."""
-        PETSc, _ = petsc_modules()
-        size = ((self.rows.n_local, self.rows.n), (PETSc.DECIDE, B.shape[1]))
-        comm = self.ksp.getComm()   # the factor's: COMM_SELF serially
-        rhs = PETSc.Mat().createDense(size, array=B.ravel(order="F"), comm=comm)
-        res = PETSc.Mat().createDense(size, array=out.ravel(order="F"), comm=comm)
-        rhs.assemble()
-        res.assemble()
-        self.F.matSolve(rhs, res)
-        rhs.destroy()
-        res.destroy()
+        # the factor's communicator: COMM_SELF serially
+        dense_apply(self.F.matSolve, B, out, self.ksp.getComm(), self.rows.n)
         self.n_solves += B.shape[1]
 
     def close(self) -> None:
