@@ -166,6 +166,38 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
         mg.close()
 
 
+def auto_method(n: int, gmg: bool, available: float | None = None) -> tuple[str, str]:
+    """(method, reason): what ``auto`` runs under MPI for ``n`` free DOF — block Lanczos on
+    MUMPS while a factor fits (the serial rule, :meth:`modal.eigen.solvers.Auto.choose`,
+    against the memory the ranks share: this machine's, rank 0's figure on every rank), else
+    LOBPCG + GMG when the multigrid applies (``gmg``: a coarser level and held nodes), else
+    block Lanczos all the same (a free body has no factor-free distributed path).
+
+    >>> auto_method(372_756, True, available=16e9)[0], auto_method(3_000_000, True, 16e9)[0]
+    ('block', 'lobpcg-gmg')
+    >>> print(auto_method(3_000_000, False, available=16e9)[1])   # doctest: +NORMALIZE_WHITESPACE
+    a factor would need ~76.6 GB of 16.0 GB available; no multigrid
+    (no coarser level or nothing held)
+    """
+    from .solvers import Auto
+
+    if available is None:   # the same bits on every rank, so the same choice
+        from fem.io import available_memory
+
+        comm = fem.parallel.world()
+        mine = np.zeros(comm.getSize())
+        mine[0] = available_memory() if comm.getRank() == 0 else 0.0
+        available = float(fem.parallel.allreduce_sum(comm, mine)[0])
+    solver, reason = Auto().choose(n, available)
+    if solver.name == "lobpcg":
+        if gmg:
+            return "lobpcg-gmg", reason
+        return "block", reason + "; no multigrid (no coarser level or nothing held)"
+    if solver.name == "krylovschur":   # small: the distributed default all the same
+        return "block", reason + ": the distributed default"
+    return "block", reason
+
+
 def _gmg_sizes(h: fem.Hierarchy, fixed_nodes, n_modes, sizes) -> list[int]:
     """The multigrid's levels, fine to coarse, once the arguments are checked (before any
     work, the same refusal on every rank)."""

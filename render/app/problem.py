@@ -32,34 +32,43 @@ def region(spec: dict) -> fem.Region:
 
 
 def distributed_method(spec: dict) -> str:
-    """The distributed eigen method a scene asks for under MPI (``auto``: the first of
-    :data:`modal.eigen.parallel.METHODS`); anything else refused in one line.
+    """The distributed eigen method a scene asks for under MPI (``auto`` stays ``auto``,
+    resolved by :func:`distributed_modes` once the level is known); anything else refused in
+    one line.
 
     >>> distributed_method({"analysis": {"modes": {"max_freq_hz": None}},
-    ...                     "solver": {"method": "auto"}})
-    'block'
+    ...                     "solver": {"method": "lobpcg-gmg"}})
+    'lobpcg-gmg'
     """
     modes, method = spec["analysis"]["modes"], spec["solver"]["method"]
     allowed = ("auto", *DISTRIBUTED)
     if (modes is not None and modes["max_freq_hz"] is not None) or method not in allowed:
         raise fem.VoxmodalError(f"under MPI the eigen-solve takes a mode count (drop "
                                 f"max_freq_hz / --max-freq) and solver.method in {allowed}")
-    return DISTRIBUTED[0] if method == "auto" else method
+    return method
 
 
 def distributed_modes(parts, size: int, n: int) -> modal.ModalBasis:
-    """The scene's ``n`` modes of level ``size`` under MPI, by :func:`distributed_method`:
-    LOBPCG + the distributed multigrid over :func:`multigrid_levels`, or a MUMPS-factored
-    method (:func:`modal.distributed_eigenmodes`)."""
+    """The scene's ``n`` modes of level ``size`` under MPI, by :func:`distributed_method`
+    (``auto``: :func:`modal.eigen.parallel.auto_method`, its reason recorded): LOBPCG + the
+    distributed multigrid over :func:`multigrid_levels`, or a MUMPS-factored method
+    (:func:`modal.distributed_eigenmodes`)."""
     method, options = distributed_method(parts.spec), parts.spec["solver"]["options"]
+    h, fixed, reason = parts.get("hierarchy"), parts.fixed_dofs(size), None
+    if method == "auto":
+        gmg = any(s > size for s in h.sizes) and bool(parts.spec["boundary"]["fixed"])
+        method, reason = modal.eigen.parallel.auto_method(h[size].n_dofs - len(fixed), gmg)
     if method == "lobpcg-gmg":
         levels, held = multigrid_levels(parts, size)
         with fem.petsc.temporary_options(options, "modal_"):
-            return modal.eigen.parallel.distributed_gmg_eigenmodes(
-                parts.get("hierarchy"), parts.material(size), held, n, sizes=levels)
-    return modal.distributed_eigenmodes(parts.get("hierarchy")[size], parts.material(size),
-                                        parts.fixed_dofs(size), n, options=options,
-                                        method=method)
+            basis = modal.eigen.parallel.distributed_gmg_eigenmodes(
+                h, parts.material(size), held, n, sizes=levels)
+    else:
+        basis = modal.distributed_eigenmodes(h[size], parts.material(size), fixed, n,
+                                             options=options, method=method)
+    if reason is not None:
+        basis.meta["auto"] = reason
+    return basis
 
 
 def load_history(load: dict):

@@ -169,6 +169,9 @@ def test_scene_under_mpi_matches_serial(tmp_path):
     out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "mpi"),
                      "--no-cache"])
     assert out.returncode == 0, out.stderr[-2000:]
+    # auto under MPI: a small level, so block Lanczos on MUMPS, and the line says why
+    assert "auto (1,302 free DOF < 20,000: the distributed default) → block Lanczos on mumps" \
+        in out.stdout
     par = json.loads((tmp_path / "mpi" / "summary.json").read_text())
     ser = Scene.from_toml(scene).run(cache_dir=None, out_dir=tmp_path / "serial",
                                      echo=lambda *_: None)
@@ -203,7 +206,7 @@ def test_the_distributed_method_a_scene_asks_for():
     def spec(method, band=None):
         return {"analysis": {"modes": {"max_freq_hz": band}}, "solver": {"method": method}}
 
-    assert distributed_method(spec("auto")) == "block"
+    assert distributed_method(spec("auto")) == "auto"   # resolved once the level is known
     assert distributed_method(spec("krylovschur")) == "krylovschur"
     assert distributed_method(spec("lobpcg-gmg")) == "lobpcg-gmg"
     with pytest.raises(VoxmodalError, match="solver.method in .*'block'"):
