@@ -34,7 +34,7 @@ from .multigrid import Level, Multigrid, nodal
 from .nodeblocks import apply_blocks, jacobi_blocks
 from .parallel import allreduce_sum, mumps_cholesky
 from .petsc import dense_apply, petsc_modules
-from .sparse import block_product
+from .sparse import abs_product, block_product
 
 
 class HaloOperator:
@@ -139,6 +139,23 @@ class HaloOperator:
         out = self.product_into(X, np.empty((self.shape[0], X.shape[1]), self.dtype))
         return out[:, 0] if one else out
 
+    def one_norm(self) -> float:
+        """‖A‖₁ of the whole matrix (A symmetric: its largest absolute row sum, over all
+        ranks)."""
+        sums = np.zeros(0)
+        for part in (self.own, self.ghost):
+            if part.nnz:
+                rows = np.asarray(abs(part).sum(axis=1)).ravel()
+                sums = rows if not len(sums) else sums + rows
+        slots = np.zeros(self.comm.getSize())
+        slots[self.comm.getRank()] = sums.max() if len(sums) else 0.0
+        return float(allreduce_sum(self.comm, slots).max())
+
+    def absolute(self) -> _AbsoluteHalo:
+        """|A| as an operator on blocks X ≥ 0 (the round-off floors' |K||x|), from A's own
+        values: no copy of them."""
+        return _AbsoluteHalo(self)
+
     def subtract_product(self, X: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out −= A X in place (the smoother's residual update)."""
         return self.product_into(X, out, -1.0, 1.0)
@@ -151,6 +168,20 @@ class HaloOperator:
         self._exchange.clear()
         if self._transpose is not None:
             self._transpose.close()
+
+
+class _AbsoluteHalo:
+    """|A| X for a :class:`HaloOperator` A and a block X (its ghost rows exchanged alike)."""
+
+    def __init__(self, halo: HaloOperator):
+        self.halo = halo
+
+    def __matmul__(self, X: np.ndarray) -> np.ndarray:
+        X = np.ascontiguousarray(np.abs(X).reshape(len(X), -1), dtype=float)
+        out = abs_product(self.halo.own, X)
+        if len(self.halo.ghosts):
+            out += abs_product(self.halo.ghost, self.halo._ghost_rows(X))
+        return out
 
 
 def distributed_bound(A: HaloOperator, inverse_blocks: np.ndarray, comm,

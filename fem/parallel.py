@@ -124,9 +124,7 @@ class DistributedSystem:
                                        csr=(indptr, indices, data), comm=comm)
         self.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.A.assemble()
-        self.absA = PETSc.Mat().createAIJ(size=size, csr=(indptr, indices, np.abs(data)),
-                                          comm=comm)
-        self.absA.assemble()
+        self._absA = None
         _, _, rho = material.per_voxel(mesh.n_elements)
         share = np.repeat(rho * mesh.voxel_volume / 8.0, 8)
         nodal = np.bincount(mesh.elements.ravel(), weights=share, minlength=mesh.n_nodes)
@@ -138,6 +136,18 @@ class DistributedSystem:
         self.m_local = m_local
         self.assemble_seconds = time.perf_counter() - t0
 
+    @property
+    def absA(self):
+        """|K| entrywise (the round-off floors' bound), made at first use: a copy of K's
+        values (1.4 GB a rank at 2.8 M DOF on 2 ranks) that the multigrid path does without."""
+        if self._absA is None:
+            PETSc, _ = petsc_modules()
+            indptr, indices, data = self.A.getValuesCSR()
+            self._absA = PETSc.Mat().createAIJ(size=self.A.getSizes(), comm=self.comm,
+                                               csr=(indptr, indices, np.abs(data)))
+            self._absA.assemble()
+        return self._absA
+
     def mean_mass(self) -> float:
         """The mean diagonal entry of the distributed M (a scale for the eigen-solve)."""
         d = self.B.getDiagonal()
@@ -146,8 +156,9 @@ class DistributedSystem:
         return float(value)
 
     def destroy(self) -> None:
-        for mat in (self.A, self.absA, self.B):
-            mat.destroy()
+        for mat in (self.A, self._absA, self.B):
+            if mat is not None:
+                mat.destroy()
 
     def gather(self, vec) -> np.ndarray | None:
         """The full (free-DOF) array on rank 0, None elsewhere."""

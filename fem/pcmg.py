@@ -196,7 +196,6 @@ class DistributedMultigrid:
     dtype = np.dtype(np.float64)
 
     def __init__(self, h, material, fixed_nodes, sizes=None, prefix: str = "gmg_"):
-        PETSc, _ = petsc_modules()
         sizes = sorted(h.sizes if sizes is None else sizes)
         if len(sizes) < 2:
             raise VoxmodalError(f"a multigrid needs two levels or more, got sizes {sizes}")
@@ -213,16 +212,25 @@ class DistributedMultigrid:
         self.levels = [system.A]                      # fine to coarse
         for P in self.transfers:
             self.levels.append(self.levels[-1].PtAP(P))
-        self.pc = PETSc.PC().create(system.comm)
-        self.pc.setOptionsPrefix(prefix)
-        self.pc.setOperators(system.A)
-        configure_mg(self.pc, self.levels[::-1], self.transfers[::-1])
-        defaults = {**DEFAULTS, "mg_coarse_pc_factor_mat_solver_type": "mumps"}
-        with option_defaults(defaults, prefix):
-            self.pc.setFromOptions()
-            self.pc.setUp()
+        self.prefix, self._pc = prefix, None
         self.n_applied = 0
         self.closing: list = []   # what a solver built on these levels frees with them
+
+    @property
+    def pc(self):
+        """The PCMG over the levels, set up at first use (the block cycle of
+        :func:`fem.halo.block_multigrid` needs none of it)."""
+        if self._pc is None:
+            PETSc, _ = petsc_modules()
+            self._pc = PETSc.PC().create(self.system.comm)
+            self._pc.setOptionsPrefix(self.prefix)
+            self._pc.setOperators(self.system.A)
+            configure_mg(self._pc, self.levels[::-1], self.transfers[::-1])
+            defaults = {**DEFAULTS, "mg_coarse_pc_factor_mat_solver_type": "mumps"}
+            with option_defaults(defaults, self.prefix):
+                self._pc.setFromOptions()
+                self._pc.setUp()
+        return self._pc
 
     def prolong(self, X: np.ndarray, level: int = 1) -> np.ndarray:
         """This rank's rows of the finest level's block interpolated from ``level``'s rows."""
@@ -242,8 +250,9 @@ class DistributedMultigrid:
         """Free the PETSc objects (the system's K and M included)."""
         for close in self.closing:
             close()
-        for obj in [self.pc, *self.levels[1:], *self.transfers]:
-            obj.destroy()
+        for obj in [self._pc, *self.levels[1:], *self.transfers]:
+            if obj is not None:
+                obj.destroy()
         self.system.destroy()
 
 

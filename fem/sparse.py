@@ -147,3 +147,39 @@ def product(A, X: np.ndarray) -> np.ndarray:
            [3., 4.]])
     """
     return block_product(A, X) if sp.issparse(A) else A @ X
+
+
+@numba.njit(parallel=True, cache=True)
+def _abs_product(indptr, indices, data, X):
+    out = np.zeros((len(indptr) - 1, X.shape[1]))
+    for i in numba.prange(len(indptr) - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            a = abs(data[p])
+            for j in range(X.shape[1]):
+                out[i, j] += a * abs(X[indices[p], j])
+    return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _abs_node_product(indptr, indices, data, X):
+    out = np.zeros((3 * (len(indptr) - 1), X.shape[1]))
+    for b in numba.prange(len(indptr) - 1):
+        for p in range(indptr[b], indptr[b + 1]):
+            c = 3 * indices[p]
+            for a in range(3):
+                d0, d1, d2 = abs(data[p, a, 0]), abs(data[p, a, 1]), abs(data[p, a, 2])
+                for j in range(X.shape[1]):
+                    out[3 * b + a, j] += (d0 * abs(X[c, j]) + d1 * abs(X[c + 1, j])
+                                          + d2 * abs(X[c + 2, j]))
+    return out
+
+
+def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
+    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB); K
+    in CSR, or in 3×3 node blocks (BSR, the multigrid's assembled operator) as it is."""
+    nodal = sp.isspmatrix_bsr(K) and K.blocksize == (3, 3)
+    K = K if nodal else sp.csr_matrix(K)
+    X = np.asarray(X, dtype=float)
+    kernel = _abs_node_product if nodal else _abs_product
+    out = kernel(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
+    return out.reshape((K.shape[0],) + X.shape[1:])

@@ -9,6 +9,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
 from fem import VoxmodalError
+from fem.sparse import abs_product
 
 #: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖, the round-off level of the λ scale
 RIGID_TOL = 1e-11
@@ -110,31 +111,6 @@ def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
 
 
 @numba.njit(parallel=True, cache=True)
-def _abs_product(indptr, indices, data, X):
-    out = np.zeros((len(indptr) - 1, X.shape[1]))
-    for i in numba.prange(len(indptr) - 1):
-        for p in range(indptr[i], indptr[i + 1]):
-            a = abs(data[p])
-            for j in range(X.shape[1]):
-                out[i, j] += a * abs(X[indices[p], j])
-    return out
-
-
-@numba.njit(parallel=True, cache=True)
-def _abs_node_product(indptr, indices, data, X):
-    out = np.zeros((3 * (len(indptr) - 1), X.shape[1]))
-    for b in numba.prange(len(indptr) - 1):
-        for p in range(indptr[b], indptr[b + 1]):
-            c = 3 * indices[p]
-            for a in range(3):
-                d0, d1, d2 = abs(data[p, a, 0]), abs(data[p, a, 1]), abs(data[p, a, 2])
-                for j in range(X.shape[1]):
-                    out[3 * b + a, j] += (d0 * abs(X[c, j]) + d1 * abs(X[c + 1, j])
-                                          + d2 * abs(X[c + 2, j]))
-    return out
-
-
-@numba.njit(parallel=True, cache=True)
 def _abs_node_norms(indptr, indices, data, X):  # pragma: no cover - compiled
     """The squared column norms of |K| X (X ≥ 0), K in 3×3 node blocks: row chunks on
     numba's threads, each node's three rows accumulated, squared and summed in its chunk."""
@@ -155,17 +131,6 @@ def _abs_node_norms(indptr, indices, data, X):  # pragma: no cover - compiled
                 for j in range(m):
                     partial[c, j] += rows[a, j] * rows[a, j]
     return partial.sum(axis=0)
-
-
-def abs_product(K: sp.spmatrix, X: np.ndarray) -> np.ndarray:
-    """|K| |X| entrywise, without forming |K| (a copy of K's values at 3 M DOF is 2 GB); K
-    in CSR, or in 3×3 node blocks (BSR, the multigrid's assembled operator) as it is."""
-    nodal = sp.isspmatrix_bsr(K) and K.blocksize == (3, 3)
-    K = K if nodal else sp.csr_matrix(K)
-    X = np.asarray(X, dtype=float)
-    kernel = _abs_node_product if nodal else _abs_product
-    out = kernel(K.indptr, K.indices, K.data, np.ascontiguousarray(X.reshape(len(X), -1)))
-    return out.reshape(X.shape)
 
 
 def verify(K, M, lam, X, tol: float, ortho_tol: float = ORTHO_TOL):

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 
 import fem
 from fem.halo import block_multigrid
-from fem.parallel import DistributedOperator, DistributedSystem, dense_product, mumps_cholesky
+from fem.parallel import DistributedOperator, DistributedSystem, mumps_cholesky
 from fem.pcmg import DistributedMultigrid
 from fem.petsc import destroy
 
@@ -154,14 +154,13 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
         del Xc
         warm = {"warm_start_level": mg.sizes[1], "warm_start_seconds": time.perf_counter() - t1}
         cycle = GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
-        K = DistributedOperator(system.A, system.absA)  # its norms; the products: the cycle's
+        K = cycle.multigrid.operator   # the fine level's halo operator, in double: no |K| copy
         M = sp.diags(system.m_local, format="csr")
-        _, Y, meta = lobpcg_modes(K, M, n_modes, X0, cycle, tol, rows=rows,
-                                  operator=cycle.multigrid.operator)
+        _, Y, meta = lobpcg_modes(K, M, n_modes, X0, cycle, tol, rows=rows)
         meta.update(warm, method="lobpcg-gmg", preconditioner="gmg", levels=mg.sizes,
                     cycles=cycle.cycles, shift=0.0, single=single,
                     n_preconditioner_columns=cycle.multigrid.n_applied)
-        return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0)
+        return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0, K)
     finally:
         mg.close()
 
@@ -224,12 +223,14 @@ def _gmg_sizes(h: fem.Hierarchy, fixed_nodes, n_modes, sizes) -> list[int]:
 
 
 def _finished(system, rows: Rows, Y: np.ndarray, meta: dict, n_dofs: int, check_tol: float,
-              t0: float) -> ModalBasis:
-    """The checked basis of span(Y) (:func:`_checked`), gathered on rank 0."""
+              t0: float, K=None) -> ModalBasis:
+    """The checked basis of span(Y) (:func:`_checked`; ``K`` multiplies this rank's rows,
+    default the system's K), gathered on rank 0."""
     PETSc, _ = slepc.slepc_modules()
     norm_k = system.A.norm(PETSc.NormType.NORM_1)
     norm_m = system.B.norm(PETSc.NormType.NORM_1)
-    lam, X, res = _checked(system, rows, Y, norm_k / norm_m, norm_k, check_tol)
+    K = DistributedOperator(system.A, system.absA) if K is None else K
+    lam, X, res = _checked(K, system.m_local, rows, Y, norm_k / norm_m, norm_k, check_tol)
     vectors = [_gathered(system, x) for x in X.T]
     meta.update(ranks=system.size, n_free_dofs=system.n_global,
                 assemble_seconds=system.assemble_seconds)
@@ -293,18 +294,19 @@ def krylov_schur_pencil(A, B, rows: Rows, k: int, shift: float, tol: float,
     return Y, meta
 
 
-def _checked(system, rows: Rows, Y: np.ndarray, lam_scale: float, norm_k: float,
-             check_tol: float):
+def _checked(K, m_local: np.ndarray, rows: Rows, Y: np.ndarray, lam_scale: float,
+             norm_k: float, check_tol: float):
     """(λ, X, residuals): the Rayleigh–Ritz pairs of span(Y), M-orthonormal, each residual
-    checked as in the serial path (:func:`modal.eigen.checks.verify`) — on every rank alike."""
-    KY, MY = dense_product(system.A, Y), system.m_local[:, None] * Y
+    checked as in the serial path (:func:`modal.eigen.checks.verify`) — on every rank alike.
+    ``K`` multiplies this rank's rows (``@``, ``absolute()``); M is ``m_local``."""
+    KY, MY = K @ Y, m_local[:, None] * Y
     H, G = rows.dot(Y, KY), rows.dot(Y, MY)
     lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     X, KX, MX = Y @ Z, KY @ Z, MY @ Z
     rigid = np.abs(lam) <= RIGID_TOL * lam_scale
     scale = np.where(rigid, norm_k * rows.norms(X), np.abs(lam) * rows.norms(MX))
     res = rows.norms(KX - MX * lam) / scale
-    floor = 64 * np.finfo(float).eps * rows.norms(dense_product(system.absA, np.abs(X))) / scale
+    floor = 64 * np.finfo(float).eps * rows.norms(K.absolute() @ np.abs(X)) / scale
     accept(res, floor, check_tol)
     check_orthonormal(rows.dot(X, MX), 1e-8)
     return lam, X, res

@@ -126,7 +126,7 @@ def test_the_absolute_operator_bounds_the_assembled_absolute_matrix(phantom_hier
     floors built on them must not turn lenient)."""
     from scipy.sparse.linalg import norm
 
-    from modal.eigen.checks import abs_product
+    from fem.sparse import abs_product
 
     mesh = phantom_hierarchy[4]
     E = np.random.default_rng(7).uniform(5e4, 2e5, mesh.n_elements)

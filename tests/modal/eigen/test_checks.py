@@ -22,21 +22,6 @@ def test_residual_floor_accepts_only_roundoff_level_excess(small_beam):
         verify(Kf, Mf, basis.eigenvalues, bad, 1e-8, ortho_tol=1.0)
 
 
-def test_abs_product_equals_the_formed_absolute_matrix():
-    import scipy.sparse as sp
-
-    from modal.eigen.checks import abs_product
-
-    A = sp.random(300, 300, 0.05, format="csr", random_state=2)
-    A.data -= 0.5
-    X = np.random.default_rng(1).standard_normal((300, 4))
-    np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
-    np.testing.assert_allclose(abs_product(A, X[:, 0]), abs(A) @ np.abs(X[:, 0]), rtol=1e-14)
-    # in 3×3 node blocks (the multigrid's assembled K), as they are
-    np.testing.assert_allclose(abs_product(A.tobsr(blocksize=(3, 3)), X), abs(A) @ np.abs(X),
-                               rtol=1e-14)
-
-
 def test_roundoff_level_of_node_blocks_equals_the_formed_product():
     # the one-pass node-block kernel (norms only, the chosen columns in their order) against
     # |A||X| formed by scipy: several row chunks, an odd choice of columns, one vector
