@@ -9,12 +9,14 @@ from its 2× level (results/large_modes_K.json). ``--gmg K``: the K lowest modes
 mesh by LOBPCG + GMG with a matrix-free K (``--assembled-cycle``: the cycle's finest level on
 the assembled K in float32 node blocks), and in the same run (each in its own process, so
 each peak is its own) block Lanczos on the 1× phantom, the goal's yardstick
-(results/large_gmg_K.json).
+(results/large_gmg_K.json); with ``--ranks N`` the GMG solve runs distributed under
+``mpirun -n N`` instead (one BLAS and numba thread a rank; results/large_gmg_K_ranksN.json).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -175,26 +177,66 @@ def large_gmg(n_modes: int, assembled_cycle: bool = False) -> dict:
             "peak_gb": peak_rss_gb()}
 
 
+def large_gmg_distributed(n_modes: int) -> dict | None:
+    """The ``n_modes`` lowest modes of the upsampled phantom under MPI by LOBPCG + the
+    distributed GMG (:func:`modal.eigen.parallel.distributed_gmg_eigenmodes`: each rank its
+    rows of the assembled K, the float32 block cycle); the row on rank 0 (None elsewhere),
+    with every rank's peak memory."""
+    from fem.parallel import allreduce_sum, world
+    from modal.eigen.parallel import distributed_gmg_eigenmodes
+
+    t0 = time.perf_counter()
+    hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(1, 2, 4, 8, 16))
+    sizes = fem.levels.cycle_sizes(hb, 1, lambda s: hb.region_nodes("origin", s))
+    held = {s: hb.region_nodes("origin", s) for s in sizes}
+    hierarchy_s = time.perf_counter() - t0
+    basis = distributed_gmg_eigenmodes(hb, fem.Material(), held, n_modes, sizes=sizes)
+    comm = world()
+    peaks = np.zeros(comm.getSize())
+    peaks[comm.getRank()] = peak_rss_gb()
+    peaks = allreduce_sum(comm, peaks)
+    if comm.getRank():
+        return None
+    m = basis.meta
+    return {"size": "1 (upsampled 2x per axis)", "method": "distributed lobpcg-gmg",
+            "ranks": m["ranks"], "free_dofs": m["n_free_dofs"], "modes": n_modes,
+            "hierarchy_s": hierarchy_s, "warm_start_s": m["warm_start_seconds"],
+            "total_s": m["total_seconds"], "seconds": hierarchy_s + m["total_seconds"],
+            "iterations": m["iterations"], "levels": m["levels"],
+            "residual_max": float(basis.residuals.max()), "freq_hz": basis.freq_hz.tolist(),
+            "peak_gb_per_rank": peaks.tolist(), "peak_gb": float(peaks.sum())}
+
+
 def main():
     if "--gmg" in sys.argv:   # 50 modes of the large mesh by GMG, against 1x block Lanczos
         n_modes = int(sys.argv[sys.argv.index("--gmg") + 1])
         cycle = ["--assembled-cycle"] if "--assembled-cycle" in sys.argv else []
+        ranks = sys.argv[sys.argv.index("--ranks") + 1] if "--ranks" in sys.argv else None
         if "--child" in sys.argv:
-            print(json.dumps(large_gmg(n_modes, assembled_cycle=bool(cycle))))
+            row = (large_gmg_distributed(n_modes) if ranks else
+                   large_gmg(n_modes, assembled_cycle=bool(cycle)))
+            if row is not None:
+                print(json.dumps(row))
             return
         bench_gmg = Path(__file__).with_name("bench_gmg.py")
+        launch = ["mpirun", "-n", ranks] if ranks else []
+        spread = ["--ranks", ranks] if ranks else []
+        env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+               **({"OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"} if ranks else {})}
         rows = {}
-        for name, command in (("block_1x", [bench_gmg, "--case", "1", str(n_modes), "block16"]),
-                              ("gmg_large", [__file__, "--gmg", str(n_modes), "--child",
-                                             *cycle])):
-            out = subprocess.run([sys.executable, *map(str, command)], check=True,
-                                 stdout=subprocess.PIPE, text=True)
+        for name, command in (
+                ("block_1x", [sys.executable, bench_gmg, "--case", "1", str(n_modes),
+                              "block16"]),
+                ("gmg_large", [*launch, sys.executable, __file__, "--gmg", str(n_modes),
+                               "--child", *cycle, *spread])):
+            out = subprocess.run(list(map(str, command)), check=True, stdout=subprocess.PIPE,
+                                 text=True, env=env if name == "gmg_large" else None)
             rows[name] = json.loads(out.stdout.strip().splitlines()[-1])
             rows[name].pop("lambda", None)
             print(name, {k: v for k, v in rows[name].items() if k != "freq_hz"}, flush=True)
         rows["time_vs_block_1x"] = rows["gmg_large"]["seconds"] / rows["block_1x"]["seconds"]
         print({k: v for k, v in rows.items() if k.startswith("time")}, flush=True)
-        save(f"large_gmg_{n_modes}", rows)
+        save(f"large_gmg_{n_modes}" + (f"_ranks{ranks}" if ranks else ""), rows)
         return
     if "--modes" in sys.argv:  # the eigen-solve on the large mesh only (tens of minutes)
         n_modes = int(sys.argv[sys.argv.index("--modes") + 1])
