@@ -150,16 +150,18 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
             Xc, _ = krylov_schur_pencil(mg.levels[1], Mc, rows, m, 0.0, WARM_TOL)
         finally:
             Mc.destroy()
-        X0 = mg.prolong(Xc)
+        start = [mg.prolong(Xc)]   # handed over: lobpcg_modes frees it once copied
         del Xc
         warm = {"warm_start_level": mg.sizes[1], "warm_start_seconds": time.perf_counter() - t1}
         cycle = GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
         K = cycle.multigrid.operator   # the fine level's halo operator, in double: no |K| copy
         M = sp.diags(system.m_local, format="csr")
-        _, Y, meta = lobpcg_modes(K, M, n_modes, X0, cycle, tol, rows=rows)
+        _, Y, meta = lobpcg_modes(K, M, n_modes, start.pop(), cycle, tol, rows=rows)
         meta.update(warm, method="lobpcg-gmg", preconditioner="gmg", levels=mg.sizes,
                     cycles=cycle.cycles, shift=0.0, single=single,
                     n_preconditioner_columns=cycle.multigrid.n_applied)
+        del cycle   # the cycle's float32 levels: the check needs only K (at 2.8 M DOF on 2
+        #             ranks, the check's blocks came on top of a 21 GB peak)
         return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0, K)
     finally:
         mg.close()
@@ -231,13 +233,13 @@ def _finished(system, rows: Rows, Y: np.ndarray, meta: dict, n_dofs: int, check_
     norm_m = system.B.norm(PETSc.NormType.NORM_1)
     K = DistributedOperator(system.A, system.absA) if K is None else K
     lam, X, res = _checked(K, system.m_local, rows, Y, norm_k / norm_m, norm_k, check_tol)
-    vectors = [_gathered(system, x) for x in X.T]
     meta.update(ranks=system.size, n_free_dofs=system.n_global,
                 assemble_seconds=system.assemble_seconds)
-    full = np.zeros((0, Y.shape[1]))
-    if system.rank == 0:
-        full = np.zeros((n_dofs, Y.shape[1]))
-        full[system.free] = np.stack(vectors, axis=1)
+    full = np.zeros((n_dofs if system.rank == 0 else 0, Y.shape[1]))
+    for j, x in enumerate(X.T):   # into place one at a time: no list or stack of them
+        vector = _gathered(system, x)
+        if system.rank == 0:
+            full[system.free, j] = vector
     rigid = lam <= RIGID_TOL * norm_k / norm_m
     omega = np.sqrt(np.where(rigid, 0.0, np.maximum(lam, 0.0)))
     meta["total_seconds"] = time.perf_counter() - t0
@@ -299,13 +301,19 @@ def _checked(K, m_local: np.ndarray, rows: Rows, Y: np.ndarray, lam_scale: float
     """(λ, X, residuals): the Rayleigh–Ritz pairs of span(Y), M-orthonormal, each residual
     checked as in the serial path (:func:`modal.eigen.checks.verify`) — on every rank alike.
     ``K`` multiplies this rank's rows (``@``, ``absolute()``); M is ``m_local``."""
-    KY, MY = K @ Y, m_local[:, None] * Y
-    H, G = rows.dot(Y, KY), rows.dot(Y, MY)
+    m = m_local[:, None]
+    KY = K @ Y
+    H, G = rows.dot(Y, KY), rows.dot(Y, m * Y)
     lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    X, KX, MX = Y @ Z, KY @ Z, MY @ Z
+    X, R = Y @ Z, KY @ Z
+    del KY   # one block at a time beside X (at 2.8 M DOF a block is 0.56 GB a rank)
+    MX = m * X
     rigid = np.abs(lam) <= RIGID_TOL * lam_scale
     scale = np.where(rigid, norm_k * rows.norms(X), np.abs(lam) * rows.norms(MX))
-    res = rows.norms(KX - MX * lam) / scale
+    for j in range(len(lam)):   # R = KX − MXΛ in KX's memory
+        R[:, j] -= lam[j] * MX[:, j]
+    res = rows.norms(R) / scale
+    del R
     floor = 64 * np.finfo(float).eps * rows.norms(K.absolute() @ np.abs(X)) / scale
     accept(res, floor, check_tol)
     check_orthonormal(rows.dot(X, MX), 1e-8)
