@@ -32,7 +32,7 @@ import scipy.sparse as sp
 
 from .multigrid import Level, Multigrid, nodal
 from .nodeblocks import apply_blocks, jacobi_blocks
-from .parallel import allreduce_sum, mumps_cholesky
+from .parallel import allreduce_max, allreduce_sum, mumps_cholesky
 from .petsc import dense_apply, petsc_modules
 from .sparse import abs_product, block_product
 
@@ -100,10 +100,6 @@ class HaloOperator:
     def single(self) -> HaloOperator:
         return self.astype(np.float32)
 
-    def owned_matrix(self) -> sp.spmatrix:
-        """The square block of the columns this rank owns (its node blocks on the diagonal)."""
-        return self.own
-
     def _ghost_rows(self, X: np.ndarray) -> np.ndarray:
         if not self.n_exchanged:
             return np.zeros((0, X.shape[1]), X.dtype)
@@ -142,14 +138,8 @@ class HaloOperator:
     def one_norm(self) -> float:
         """‖A‖₁ of the whole matrix (A symmetric: its largest absolute row sum, over all
         ranks)."""
-        sums = np.zeros(0)
-        for part in (self.own, self.ghost):
-            if part.nnz:
-                rows = np.asarray(abs(part).sum(axis=1)).ravel()
-                sums = rows if not len(sums) else sums + rows
-        slots = np.zeros(self.comm.getSize())
-        slots[self.comm.getRank()] = sums.max() if len(sums) else 0.0
-        return float(allreduce_sum(self.comm, slots).max())
+        sums = np.asarray(abs(self.own).sum(axis=1) + abs(self.ghost).sum(axis=1)).ravel()
+        return allreduce_max(self.comm, float(sums.max()) if len(sums) else 0.0)
 
     def absolute(self) -> _AbsoluteHalo:
         """|A| as an operator on blocks X ≥ 0 (the round-off floors' |K||x|), from A's own
@@ -213,7 +203,7 @@ def block_multigrid(levels, smoother: str = "block-jacobi", single: bool = False
     built = []
     for i, A in enumerate(levels.levels[:-1]):
         op = HaloOperator(A, transpose=False)
-        inv = jacobi_blocks(op.owned_matrix(), smoother)
+        inv = jacobi_blocks(op.own, smoother)   # the owned columns: its diagonal blocks
         P = HaloOperator(levels.transfers[i])
         built.append(Level(levels.sizes[i], op, inv, distributed_bound(op, inv, comm), P))
         levels.closing.extend([op.close, P.close])

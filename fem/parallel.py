@@ -63,6 +63,18 @@ def allreduce_sum(comm, a: np.ndarray) -> np.ndarray:
     return out
 
 
+def allreduce_max(comm, value: float) -> float:
+    """The largest of every rank's ``value``, on every rank (each rank's own slot of a summed
+    vector).
+
+    >>> allreduce_max(world(), 2.5)   # one rank: the value itself
+    2.5
+    """
+    slots = np.zeros(comm.getSize())
+    slots[comm.getRank()] = value
+    return float(allreduce_sum(comm, slots).max())
+
+
 def mumps_cholesky(A, prefix: str):
     """A factored KSP (preonly + MUMPS Cholesky) for the distributed SPD ``A``: the
     :data:`MUMPS_DEFAULTS` in code, ``setFromOptions()`` last (``-<prefix>mat_mumps_*``)."""
@@ -188,29 +200,17 @@ def dense_product(A, X: np.ndarray) -> np.ndarray:
 
 
 class DistributedOperator:
-    """A distributed PETSc matrix (and optionally its entrywise |A|) as an operator on this
-    rank's rows of a block: ``A @ X``, ``one_norm()`` (global), ``absolute()`` — what
-    LOBPCG's products and round-off floors take (:func:`modal.eigen.lobpcg.lobpcg_modes`)."""
+    """A distributed PETSc matrix and its entrywise |A| as an operator on this rank's rows of
+    a block: ``A @ X`` and ``absolute()`` — what the distributed check takes."""
 
-    def __init__(self, A, absolute=None):
+    def __init__(self, A, absolute):
         self.A, self._absolute = A, absolute
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        n = self.A.getLocalSize()[0]
-        return n, n
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         return dense_product(self.A, X)
 
-    def one_norm(self) -> float:
-        PETSc, _ = petsc_modules()
-        return float(self.A.norm(PETSc.NormType.NORM_1))
-
     def absolute(self) -> DistributedOperator:
-        if self._absolute is None:
-            raise VoxmodalError("this distributed operator was built without its |A|")
-        return DistributedOperator(self._absolute)
+        return DistributedOperator(self._absolute, self._absolute)   # |(|A|)| = |A|
 
 
 def distributed_static(mesh: VoxelMesh, material: Material,

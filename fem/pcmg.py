@@ -42,7 +42,7 @@ from .levels import level_transfers
 from .multigrid import CHEBYSHEV_DEGREE, CHEBYSHEV_INTERVAL, Multigrid
 from .nodeblocks import apply_blocks
 from .parallel import DistributedSystem, dense_product, node_range
-from .petsc import dense_apply, option_defaults, petsc_modules, to_petsc
+from .petsc import option_defaults, petsc_modules, to_petsc
 
 
 class ShellContext:
@@ -179,7 +179,8 @@ class DistributedMultigrid:
     operator is PETSc's distributed Pᵀ A P (``MatPtAP``) — the same Galerkin levels as
     :class:`fem.multigrid.Multigrid`'s. Smoothing and options as :func:`pcmg_solver`'s
     (:data:`DEFAULTS`, prefix ``gmg_``), the coarsest level factored by MUMPS (distributed).
-    ``mg(R)`` applies one V-cycle to this rank's rows R of a block (``PCMatApply``); the
+    :attr:`pc` is that PCMG (made at first use; PETSc applies it one vector at a time — the
+    eigen-solve cycles these levels on blocks instead, :func:`fem.halo.block_multigrid`); the
     caller closes it.
 
     >>> import numpy as np, fem
@@ -192,8 +193,6 @@ class DistributedMultigrid:
     True
     >>> mg.close()
     """
-
-    dtype = np.dtype(np.float64)
 
     def __init__(self, h, material, fixed_nodes, sizes=None, prefix: str = "gmg_"):
         sizes = sorted(h.sizes if sizes is None else sizes)
@@ -213,7 +212,6 @@ class DistributedMultigrid:
         for P in self.transfers:
             self.levels.append(self.levels[-1].PtAP(P))
         self.prefix, self._pc = prefix, None
-        self.n_applied = 0
         self.closing: list = []   # what a solver built on these levels frees with them
 
     @property
@@ -237,14 +235,6 @@ class DistributedMultigrid:
         for P in self.transfers[:level][::-1]:
             X = dense_product(P, X)
         return X
-
-    def __call__(self, R: np.ndarray) -> np.ndarray:
-        """One V-cycle on each column of this rank's rows R (float64)."""
-        R = np.asfortranarray(R, dtype=float)
-        Y = dense_apply(self.pc.matApply, R, np.empty_like(R, order="F"), self.system.comm,
-                        self.system.n_global)
-        self.n_applied += R.shape[1]
-        return Y
 
     def close(self) -> None:
         """Free the PETSc objects (the system's K and M included)."""

@@ -37,7 +37,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from fem import VoxmodalError
-from fem.parallel import allreduce_sum
+from fem.parallel import allreduce_max, allreduce_sum
 from fem.petsc import cholesky_solver, dense_apply, destroy
 from fem.threads import blas_threads
 
@@ -69,12 +69,8 @@ class Rows:
         return np.sqrt(self.reduce(np.einsum("ij,ij->j", W, W)))
 
     def maximum(self, value: float) -> float:
-        """The largest of each process's ``value`` (its own slot of a summed vector)."""
-        if self.comm is None:
-            return float(value)
-        slots = np.zeros(self.comm.getSize())
-        slots[self.comm.getRank()] = value
-        return float(self.reduce(slots).max())
+        """The largest of each process's ``value``."""
+        return float(value) if self.comm is None else allreduce_max(self.comm, value)
 
     def local(self, full: np.ndarray) -> np.ndarray:
         """This process's rows of a full (n, ·) array."""

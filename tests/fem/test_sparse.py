@@ -69,29 +69,15 @@ def test_block_product_refuses_an_out_of_the_wrong_shape():
         block_product(A, np.ones((10, 2)), np.ones((9, 2)))
 
 
-def test_abs_product_equals_the_formed_absolute_matrix():
-    import scipy.sparse as sp
-
+@pytest.mark.parametrize("columns", [300, 40])   # 40: a halo operator's ghost part
+def test_abs_product_equals_the_formed_absolute_matrix(columns):
     from fem.sparse import abs_product
 
-    A = sp.random(300, 300, 0.05, format="csr", random_state=2)
+    A = sp.random(300, columns, 0.05, format="csr", random_state=2)
     A.data -= 0.5
-    X = np.random.default_rng(1).standard_normal((300, 4))
+    X = np.random.default_rng(1).standard_normal((columns, 4))
     np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
     np.testing.assert_allclose(abs_product(A, X[:, 0]), abs(A) @ np.abs(X[:, 0]), rtol=1e-14)
-    # in 3×3 node blocks (the multigrid's assembled K), as they are
-    np.testing.assert_allclose(abs_product(A.tobsr(blocksize=(3, 3)), X), abs(A) @ np.abs(X),
-                               rtol=1e-14)
-
-
-def test_abs_product_of_a_rectangular_matrix():
-    # a halo operator's ghost part: this rank's rows against the few ghost columns
-    import scipy.sparse as sp
-
-    from fem.sparse import abs_product
-
-    A = sp.random(300, 40, 0.1, format="csr", random_state=3)
-    A.data -= 0.5
-    X = np.random.default_rng(2).standard_normal((40, 5))
-    np.testing.assert_allclose(abs_product(A, X), abs(A) @ np.abs(X), rtol=1e-14)
-    np.testing.assert_allclose(abs_product(A, X[:, 1]), abs(A) @ np.abs(X[:, 1]), rtol=1e-14)
+    if columns % 3 == 0:   # in 3×3 node blocks (the multigrid's assembled K), as they are
+        np.testing.assert_allclose(abs_product(A.tobsr(blocksize=(3, 3)), X),
+                                   abs(A) @ np.abs(X), rtol=1e-14)
