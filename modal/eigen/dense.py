@@ -20,6 +20,11 @@ True
 >>> expected = 2.0 * out - A @ C
 >>> update(out, A, C, alpha=-1.0, beta=2.0) is out, bool(np.allclose(out, expected))
 (True, True)
+>>> KX, lam = rng.standard_normal((50_000, 4)), rng.random(4)
+>>> R = KX - d[:, None] * A[:, :4] * lam
+>>> sums = residual_in_place(A[:, :4].copy(), KX, d, lam)
+>>> bool(np.allclose(KX, R)), bool(np.allclose(sums[1], (R * R).sum(axis=0)))
+(True, True)
 """
 
 from __future__ import annotations
@@ -67,6 +72,24 @@ def _update(out, A, C, alpha, beta, chunk):  # pragma: no cover - compiled
     return out
 
 
+@numba.njit(parallel=True, cache=True)
+def _residual(X, KX, d, lam, chunk):  # pragma: no cover - compiled
+    n, m = X.shape
+    count = (n + chunk - 1) // chunk
+    parts = np.zeros((count, 3, m))
+    for c in numba.prange(count):
+        for i in range(c * chunk, min((c + 1) * chunk, n)):
+            for j in range(m):
+                x = X[i, j]
+                mx = d[i] * x
+                r = KX[i, j] - mx * lam[j]
+                KX[i, j] = r
+                parts[c, 0, j] += mx * mx
+                parts[c, 1, j] += r * r
+                parts[c, 2, j] += x * x
+    return parts.sum(axis=0)
+
+
 def _fast(*blocks) -> bool:
     return all(b.dtype == np.float64 and b.ndim == 2 and b.flags.c_contiguous for b in blocks)
 
@@ -92,3 +115,16 @@ def update(out: np.ndarray, A: np.ndarray, C: np.ndarray, alpha: float = 1.0,
         return out
     with blas_threads(1, wheels_only=True):
         return _update(out, A, C, float(alpha), float(beta), UPDATE_CHUNK)
+
+
+def residual_in_place(X: np.ndarray, KX: np.ndarray, d: np.ndarray,
+                      lam: np.ndarray) -> np.ndarray:
+    """R = KX − diag(d) X diag(λ) in KX's memory, in one pass over both blocks; returns the
+    (3, m) column sums of squares of MX, R and X (this process's rows)."""
+    d = np.ascontiguousarray(d, dtype=float).reshape(-1)
+    lam = np.ascontiguousarray(lam, dtype=float)
+    if _fast(X, KX) and len(X) >= 2 * CHUNK:
+        return _residual(X, KX, d, lam, CHUNK)
+    MX = d[:, None] * X
+    KX -= MX * lam
+    return np.stack([np.einsum("ij,ij->j", A, A) for A in (MX, KX, X)])

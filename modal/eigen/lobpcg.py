@@ -18,11 +18,21 @@ Two details decide how fast it converges on the soft, thin phantom (50 modes, GM
   ones, and SVQB's "numerically zero" test is relative to the largest column: unscaled, the
   lowest mode's direction was dropped three iterations in four and its residual fell in steps
   (2× level: 46 → 23 iterations, 40 → 28 s).
-- K·P is formed afresh each iteration instead of being carried through the three-term
-  updates: the carried product drifts by ε‖K‖ per iteration, which against the lowest λ (many
-  orders below ‖K‖/‖M‖) stalled the lowest mode near 1e-7 and, with an assembled K at 4×, kept
-  it oscillating for 369 iterations (43 with the fresh product). It costs one operator product
-  per iteration and saves carrying the K·P block.
+- K·X and K·W are formed afresh each iteration (K·X by a Rayleigh–Ritz on X's span), never
+  carried through the three-term updates: a carried K·P drifted by ε‖K‖ per iteration, which
+  against the lowest λ (many orders below ‖K‖/‖M‖) stalled the lowest mode near 1e-7 and,
+  with an assembled K at 4×, kept it oscillating for 369 iterations (43 with fresh products).
+  P's own projection PᵀKP comes from the small space instead (below): it is rebuilt from each
+  iteration's fresh products, so it does not drift (the same case: 44 iterations).
+
+Each iteration reads the n-row blocks as few times as it can, since at 1× its dense passes
+took more time than the multigrid cycle. The search directions P are built M-orthogonal to
+the new Ritz vectors in the small space (Duersch et al.'s construction: P = S C with C the
+Ritz coefficients' W, P part made orthogonal to them), so P needs no Gram–Schmidt and no
+K·P product — PᵀKP = CᵀHC of the last projection; W is orthogonalized against X and P once,
+and again only where a bound on what the first pass left says so; the residuals and their
+norms come from one pass. At 1× (50 modes, 2 V-cycles a column, the same 24 iterations)
+that took the solve from 83 to 70 s.
 """
 
 from __future__ import annotations
@@ -37,13 +47,14 @@ from fem.sparse import product
 
 from .block import Rows
 from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
-from .dense import inner, update
+from .dense import inner, residual_in_place, update
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
 #               (8 before: at 2x the same residuals, 48 → 44 iterations, 47 → 44 s)
 NEAR_FLOOR = 1e3   # residual / round-off level below which the level is formed afresh
 #                   (acceptance needs it at 64×; it drifted ≤ 1.3× from start to end at 2x)
+LEFT_OVER = 1e-12  # the component along X and P one Gram–Schmidt pass may leave in W
 RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
 
 
@@ -116,36 +127,63 @@ def _subtract(U: np.ndarray, B: np.ndarray, c: np.ndarray) -> None:
     update(U, B, c, -1.0, 1.0)
 
 
-def _svqb(M, U: np.ndarray) -> np.ndarray:
-    """U made M-orthonormal, in U's memory; dependent columns dropped."""
-    G = M.gram(U, U)
+def _svqb_matrix(G: np.ndarray, conditioning: bool = False):
+    """T with Tᵀ G T = I for the Gram matrix G of a block, dependent directions dropped; with
+    ``conditioning`` also the largest factor by which T stretches a direction of the block
+    relative to its column norms (1/√θ_min of the scaled Gram matrix)."""
     g = np.diag(G)
     live = g > DROP * max(g.max(), 1e-300)   # a column that is (numerically) zero goes first
     d = 1.0 / np.sqrt(g[live])
     theta, V = la.eigh(d[:, None] * G[np.ix_(live, live)] * d[None, :])
     keep = theta > DROP * max(theta.max(), 1e-300)
-    T = np.zeros((U.shape[1], int(keep.sum())))
+    T = np.zeros((len(G), int(keep.sum())))
     T[live] = (d[:, None] * V[:, keep]) / np.sqrt(theta[keep])
+    if conditioning:
+        return T, 1.0 / np.sqrt(theta[keep].min()) if keep.any() else 1.0
+    return T
+
+
+def _svqb(M, U: np.ndarray) -> np.ndarray:
+    """U made M-orthonormal, in U's memory; dependent columns dropped."""
+    return _transform(U, _svqb_matrix(M.gram(U, U)))
+
+
+def _project_out(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
+    """One classical Gram–Schmidt pass: U −= Σ B (BᵀMU) in place; the squared M-norms it
+    removed from each column."""
+    coefficients = [M.gram(B, U) for B in bases]
+    for B, c in zip(bases, coefficients):
+        _subtract(U, B, c)
+    return sum(np.einsum("ij,ij->j", c, c) for c in coefficients)
+
+
+def _orthonormal_to(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
+    """U made M-orthonormal and M-orthogonal to the M-orthonormal ``bases``, in U's memory.
+
+    One Gram–Schmidt pass, and a second only where the first could have left more than
+    LEFT_OVER of a column along the bases. One pass leaves about ε·(before/after) of each
+    column's M-norm there (the norm it had over the norm it kept), and the SVQB that follows
+    can stretch that by 1/√θ_min of the block's scaled Gram matrix; both are known without a
+    further pass — what was taken is the coefficients' norm, what is left the Gram matrix
+    the SVQB needs anyway. The second pass reads every basis block twice more."""
+    removed = _project_out(M, U, bases)
+    G = M.gram(U, U)
+    T, stretch = _svqb_matrix(G, conditioning=True)
+    kept = np.maximum(np.diag(G), 1e-300)
+    if np.finfo(float).eps * np.sqrt((kept + removed) / kept).max() * stretch > LEFT_OVER:
+        _project_out(M, U, bases)
+        T = _svqb_matrix(M.gram(U, U))
     return _transform(U, T)
 
 
-def _orthogonalize(M, U: np.ndarray, bases: list[np.ndarray]) -> np.ndarray:
-    """U, in place, with the components along the M-orthonormal ``bases`` removed, twice
-    (block classical Gram–Schmidt)."""
-    for _ in range(2):
-        coefficients = [M.gram(Bj, U) for Bj in bases]
-        for j, c in enumerate(coefficients):
-            _subtract(U, bases[j], c)
-    return U
-
-
 def _projected(S: _Space, lam: np.ndarray, residual_part: list[np.ndarray],
-               blocks: list[np.ndarray], K) -> np.ndarray:
+               blocks: list[np.ndarray], K, last: np.ndarray | None = None) -> np.ndarray:
     """Sᵀ K S for S = [X, blocks] — X the Ritz vectors of its span (values ``lam``, residuals
     R = KX − MXΛ), each block B M-orthogonal to X, ``residual_part`` the RᵀB — with one K
     product alive at a time: XᵀKX = Λ and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so neither K X nor R is
     needed here, and each K B only while the blocks after it are multiplied (upper blocks
-    only: H is symmetric)."""
+    only: H is symmetric). ``last``, if given, is the last block's own BᵀKB, known without a
+    product (the search directions' from the previous projection)."""
     sizes = np.cumsum([0, len(lam)] + [B.shape[1] for B in blocks])
     H = np.zeros((sizes[-1], sizes[-1]))
     H[:len(lam), :len(lam)] = np.diag(lam)
@@ -153,6 +191,9 @@ def _projected(S: _Space, lam: np.ndarray, residual_part: list[np.ndarray],
         own = slice(sizes[i + 1], sizes[i + 2])
         H[:len(lam), own] = residual_part[i]
         H[own, :len(lam)] = H[:len(lam), own].T
+        if last is not None and i == len(blocks) - 1:
+            H[own, own] = 0.5 * (last + last.T)
+            continue
         KB = product(K, Bi)
         for j in range(i, len(blocks)):
             other = slice(sizes[j + 1], sizes[j + 2])
@@ -165,6 +206,19 @@ def _projected(S: _Space, lam: np.ndarray, residual_part: list[np.ndarray],
     return H
 
 
+def _search_directions(M: _Space, P: np.ndarray, active: np.ndarray,
+                       carried: tuple[np.ndarray, np.ndarray]):
+    """(P', P'ᵀKP'): the active columns of P made M-orthonormal (SVQB, in P's memory), and
+    their projected K from the last projection — P = S C for that projection's M-orthonormal
+    basis S and ``carried`` = (C, SᵀKS), so P'ᵀKP' = T'ᵀ (CᵀHC) T' needs no K product."""
+    C, H = carried
+    P = _transform(P, keep=active) if not active.all() else P
+    C = C[:, active]
+    T = _svqb_matrix(M.gram(P, P))
+    CT = C @ T
+    return _transform(P, T), CT.T @ H @ CT
+
+
 def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     """[parts] @ Z without stacking the parts (no temporary block)."""
     out = np.empty((len(parts[0]), Z.shape[1]))
@@ -174,20 +228,40 @@ def _combine(parts: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
     return out
 
 
-def _residuals(M: _Space, X: np.ndarray, KX: np.ndarray, k_norm: float, rigid_level: float):
-    """(λ, R, relative residuals, scale) of the M-orthonormal block X: R = KX − MXΛ, formed
-    in KX's memory by row chunks (memory: LOBPCG's blocks are its peak)."""
-    lam = M.reduce(np.einsum("ij,ij->j", X, KX))  # Rayleigh quotients (X M-orthonormal)
-    square_mx = np.zeros(len(lam))
-    for rows in row_chunks(len(X)) if M.d is not None else [slice(None)]:
-        MX = M.d[rows] * X[rows] if M.d is not None else M @ X
-        square_mx += np.einsum("ij,ij->j", MX, MX)
-        MX *= lam
-        KX[rows] -= MX
-    norm_mx, R = np.sqrt(M.reduce(square_mx)), KX
+def _step(M: _Space, X: np.ndarray, blocks: list[np.ndarray], H: np.ndarray, m: int):
+    """(X', P', (C, H)): the m lowest Ritz vectors X' = S Y of S = [X, blocks] (X's memory)
+    and the new search directions P' = S C, C = (I − YYᵀ)[0; Y_b], the blocks' part of Y with
+    the Ritz vectors' own components removed — so P' is M-orthogonal to X' by construction
+    and needs no Gram–Schmidt against it (Duersch, Shao, Yang & Gu, SISC 2018), and P'ᵀKP' =
+    CᵀHC is known without a product."""
+    _, Z = la.eigh(H)
+    Y = Z[:, :m]
+    coupling = Y[m:].T @ Y[m:]
+    C = -Y @ coupling
+    C[m:] += Y[m:]
+    P = _combine(blocks, Y[m:])    # the blocks' part of S Y (standard LOBPCG's P)
+    X = _transform(X, Y[:m])       # in place: S Y = X Y_x + P
+    X += P
+    _subtract(P, X, coupling)      # P − S Y (Y_bᵀ Y_b) = S C
+    return X, P, (C, H)
+
+
+def _residuals(M: _Space, X: np.ndarray, KX: np.ndarray, lam: np.ndarray, k_norm: float,
+               rigid_level: float):
+    """(R, relative residuals, scale) of the Ritz block X (values ``lam``, M-orthonormal):
+    R = KX − MXΛ formed in KX's memory — with a lumped M in one pass over X and KX that also
+    sums the squares of MX, R and X (memory: LOBPCG's blocks are its peak)."""
+    if M.d is not None:
+        square_mx, square_r, square_x = M.reduce(residual_in_place(X, KX, M.d, lam))
+    else:
+        MX = M @ X
+        square_mx = M.reduce(np.einsum("ij,ij->j", MX, MX))
+        KX -= MX * lam
+        del MX
+        square_r, square_x = M.reduce(np.einsum("ij,ij->j", KX, KX)), M.norms(X) ** 2
     rigid = np.abs(lam) <= rigid_level
-    scale = np.where(rigid, k_norm * M.norms(X), np.abs(lam) * norm_mx)
-    return lam, R, M.norms(R) / scale, scale
+    scale = np.where(rigid, k_norm * np.sqrt(square_x), np.abs(lam) * np.sqrt(square_mx))
+    return KX, np.sqrt(square_r) / scale, scale
 
 
 def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
@@ -204,13 +278,14 @@ def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
-    """X rotated (in place) to the Ritz vectors of its span, exactly M-orthonormal, with K X
-    formed afresh: the residuals must not inherit the drift of the three-term recurrences."""
+    """(X, K X, λ): X rotated (in place) to the Ritz vectors of its span, exactly
+    M-orthonormal, with K X formed afresh — the residuals must not inherit the drift of the
+    three-term recurrences — and the Ritz values."""
     KX = product(K, X)
     G = M.gram(X, X)
     H = M.inner(X, KX)
-    _, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    return _transform(X, Z), _transform(KX, Z)
+    lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
+    return _transform(X, Z), _transform(KX, Z), lam
 
 
 def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray, level: np.ndarray | None,
@@ -273,13 +348,13 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         X[:, :min(m, X0.shape[1])] = X0[:, :m]
     del X0   # the caller may hand over its only reference: one block less at the peak
     X = _svqb(M, X)
-    X, KX = _rayleigh_ritz(Kx, M, X)
-    P = None
+    X, KX, lam = _rayleigh_ritz(Kx, M, X)
+    P, carried = None, None   # search directions, and their (C, H) in the last projection
     best, stalled = np.full(m, np.inf), np.zeros(m, dtype=int)
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
     level = None      # each column's round-off level ε‖|K||x|‖ (see _roundoff_levels)
     for it in range(1, max_it + 1):
-        lam, R, res, scale = _residuals(M, X, KX, k_norm, rigid_level)
+        R, res, scale = _residuals(M, X, KX, lam, k_norm, rigid_level)
         del KX                         # R took its memory
         # converged: below tol, below the round-off level ε‖|K||x|‖, or stalled for STALL
         # iterations within verify's round-off allowance (64 times that level)
@@ -302,20 +377,17 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             P = None
         W = _unit_columns(M, precondition(_columns(R, active, getattr(precondition, "dtype",
                                                                    None))))
-        W = _svqb(M, _orthogonalize(M, W, [X]))
-        blocks = [W]
-        if P is not None:   # P is spent here (compacted, orthogonalized in its memory)
-            P, active_p = None, _transform(P, keep=active)
-            blocks.append(_svqb(M, _orthogonalize(M, active_p, [X, W])))
-            del active_p
+        blocks, known = [X], None
+        if P is not None:   # P is spent here (compacted, made orthonormal in its memory)
+            P, known = _search_directions(M, P, active, carried)
+            blocks.append(P)
+        blocks = [_orthonormal_to(M, W, blocks)] + blocks[1:]
+        del W, P
         residual_part = [M.inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
-        _, Z = la.eigh(_projected(M, lam, residual_part, blocks, Kx))
-        Z = Z[:, :m]
-        P = _combine(blocks, Z[m:])    # the new search directions: W and P parts
-        del blocks, W
-        X = _transform(X, Z[:m])       # in place: the new X is X Z + P
-        X += P
-        X, KX = _rayleigh_ritz(Kx, M, X)
+        H = _projected(M, lam, residual_part, blocks, Kx, known)
+        X, P, carried = _step(M, X, blocks, H, m)
+        del blocks
+        X, KX, lam = _rayleigh_ritz(Kx, M, X)
     raise VoxmodalError(f"LOBPCG: {int(done[:k].sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {res[:k].max():.2e})")

@@ -4,7 +4,7 @@ on both the numba path (double, C-ordered, several chunks) and the numpy one."""
 import numpy as np
 import pytest
 
-from modal.eigen.dense import CHUNK, inner, update
+from modal.eigen.dense import CHUNK, inner, residual_in_place, update
 
 LONG = 2 * CHUNK + 123     # several chunks, the last one short: the threaded kernels
 
@@ -45,3 +45,18 @@ def test_update_in_place_with_a_square_c():
     expected = A @ T
     assert update(A, A, T) is A
     np.testing.assert_allclose(A, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("n", [LONG, 500], ids=["chunks", "short"])
+def test_residual_in_place_is_kx_minus_mx_lambda_with_its_sums_of_squares(n):
+    """One pass forms R = KX − MXΛ in KX's memory and the squared column norms of MX, R and
+    X — the same numbers as the plain numpy expressions, on the threaded path and the short one."""
+    rng = np.random.default_rng(5)
+    X, KX = rng.standard_normal((n, 6)), rng.standard_normal((n, 6))
+    d, lam = rng.uniform(0.5, 2.0, n), rng.uniform(1.0, 3.0, 6)
+    MX = d[:, None] * X
+    R = KX - MX * lam
+    sums = residual_in_place(X, KX, d, lam)
+    np.testing.assert_allclose(KX, R, rtol=0, atol=1e-14 * np.abs(R).max())
+    for got, block in zip(sums, (MX, R, X)):
+        np.testing.assert_allclose(got, (block ** 2).sum(axis=0), rtol=1e-12)

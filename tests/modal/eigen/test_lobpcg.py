@@ -57,30 +57,84 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
                          coordinates=mesh.nodes, options={"eps_max_it": 300})
 
 
-def test_projected_matrix_equals_the_explicit_one(medium_beam):
-    # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X
-    from modal.eigen.lobpcg import (
-        _orthogonalize,
-        _projected,
-        _rayleigh_ritz,
-        _residuals,
-        _Space,
-        _svqb,
-    )
+def _ritz_block(medium_beam, seed=1):
+    from modal.eigen.lobpcg import _rayleigh_ritz, _residuals, _Space, _svqb
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
-    mass, rng = _Space(Mf), np.random.default_rng(1)
-    X, KX = _rayleigh_ritz(Kf, mass, _svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
+    mass, rng = _Space(Mf), np.random.default_rng(seed)
+    X, KX, lam = _rayleigh_ritz(Kf, mass, _svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
     X_kept = X.copy()
-    lam, R, _, _ = _residuals(mass, X, KX, 1.0, 0.0)
-    W = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 4)), [X]))
-    P = _svqb(mass, _orthogonalize(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W]))
-    S = np.hstack([X_kept, W, P])
+    R, _, _ = _residuals(mass, X, KX, lam, 1.0, 0.0)
+    return Kf, Mf, mass, rng, X_kept, lam, R
+
+
+def test_projected_matrix_equals_the_explicit_one(medium_beam):
+    # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X; a
+    # block's own BᵀKB given as ``last`` replaces its product
+    from modal.eigen.lobpcg import _orthonormal_to, _projected
+
+    Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam)
+    W = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 4)), [X])
+    P = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W])
+    S = np.hstack([X, W, P])
     explicit = S.T @ (Kf @ S)
     H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
     assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
     np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
+    known = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf, last=P.T @ (Kf @ P))
+    np.testing.assert_allclose(known, H, rtol=0, atol=1e-12 * np.abs(H).max())
+
+
+def test_gram_schmidt_leaves_nothing_along_the_bases_even_from_a_near_dependent_block(
+        medium_beam):
+    """W = X C + 1e-9·noise: one pass takes all but 1e-9 of it, so the test asks for the
+    second; a random W needs one. Either way W ends M-orthonormal and M-orthogonal to X."""
+    import modal.eigen.lobpcg as L
+
+    Kf, Mf, mass, rng, X, _, _ = _ritz_block(medium_beam)
+    passes = []
+    project_out = L._project_out
+
+    def counted(*args):
+        passes.append(1)
+        return project_out(*args)
+
+    L._project_out = counted
+    try:
+        for noise in (1.0, 1e-9):
+            passes.clear()
+            W = X @ rng.standard_normal((6, 4)) + noise * rng.standard_normal((len(X), 4))
+            W = L._orthonormal_to(mass, W, [X])
+            assert len(passes) == (1 if noise == 1.0 else 2)
+            assert np.abs(X.T @ (Mf @ W)).max() < 1e-12
+            np.testing.assert_allclose(W.T @ (Mf @ W), np.eye(W.shape[1]), atol=1e-12)
+    finally:
+        L._project_out = project_out
+
+
+def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_projection(
+        medium_beam):
+    """One step on S = [X, W, P]: X' = S Y are the Ritz vectors of span S (X'ᵀKX' = Λ'),
+    P' = S C is M-orthogonal to X' with no Gram–Schmidt, and its projected K — carried as
+    (C, H) — equals the product P'ᵀKP' formed explicitly, also after dropping a column."""
+    from modal.eigen.lobpcg import _orthonormal_to, _projected, _search_directions, _step
+
+    Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam, seed=2)
+    W = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X])
+    P = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X, W])
+    H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
+    S = np.hstack([X, W, P])
+    X2, P2, carried = _step(mass, X.copy(), [W, P], H, 6)
+    ritz = np.linalg.eigvalsh(H)[:6]
+    np.testing.assert_allclose(X2.T @ (Kf @ X2), np.diag(ritz), atol=1e-10 * ritz.max())
+    np.testing.assert_allclose(P2, S @ carried[0], atol=1e-12 * np.abs(P2).max())
+    assert np.abs(X2.T @ (Mf @ P2)).max() < 1e-12 * np.abs(P2).max()
+    active = np.array([1, 1, 0, 1, 1, 1], bool)
+    P3, known = _search_directions(mass, P2, active, carried)
+    np.testing.assert_allclose(P3.T @ (Mf @ P3), np.eye(P3.shape[1]), atol=1e-12)
+    explicit = P3.T @ (Kf @ P3)
+    np.testing.assert_allclose(known, explicit, atol=1e-10 * np.abs(explicit).max())
 
 
 def test_in_place_transforms_equal_the_plain_products():
@@ -117,7 +171,7 @@ def test_in_place_transforms_equal_the_plain_products():
 def test_gmg_lobpcg_with_assembled_products_converges_steadily():
     # with K·P carried through the updates (and the softest mode's preconditioned residual
     # dropped as "numerically zero" beside the others) this case oscillated near 1e-7 for 369
-    # iterations at 4x; forming K·P afresh and scaling each W column: 44
+    # iterations at 4x; fresh products and scaled W columns: 43 (44 with PᵀKP from the small space)
     from fem.sparse import submatrix
     from modal.eigen import GmgLobpcg
     from modal.eigen.lobpcg import lobpcg_modes
