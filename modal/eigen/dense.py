@@ -25,6 +25,9 @@ True
 >>> sums = residual_in_place(A[:, :4].copy(), KX, d, lam)
 >>> bool(np.allclose(KX, R)), bool(np.allclose(sums[1], (R * R).sum(axis=0)))
 (True, True)
+>>> picked = take_columns(A, [2, 0], np.float32)
+>>> picked.dtype, bool(np.allclose(picked, A[:, [2, 0]], rtol=1e-6))
+(dtype('float32'), True)
 """
 
 from __future__ import annotations
@@ -90,6 +93,14 @@ def _residual(X, KX, d, lam, chunk):  # pragma: no cover - compiled
     return parts.sum(axis=0)
 
 
+@numba.njit(parallel=True, cache=True)
+def _take(A, columns, out):  # pragma: no cover - compiled
+    for i in numba.prange(A.shape[0]):
+        for j in range(len(columns)):
+            out[i, j] = A[i, columns[j]]
+    return out
+
+
 def _fast(*blocks) -> bool:
     return all(b.dtype == np.float64 and b.ndim == 2 and b.flags.c_contiguous for b in blocks)
 
@@ -128,3 +139,15 @@ def residual_in_place(X: np.ndarray, KX: np.ndarray, d: np.ndarray,
     MX = d[:, None] * X
     KX -= MX * lam
     return np.stack([np.einsum("ij,ij->j", A, A) for A in (MX, KX, X)])
+
+
+def take_columns(A: np.ndarray, columns: np.ndarray, dtype=None) -> np.ndarray:
+    """A[:, columns] as a new C-ordered block in ``dtype`` (default A's), in one threaded pass
+    (no double copy beside a float32 one)."""
+    dtype = A.dtype if dtype is None else np.dtype(dtype)
+    columns = np.asarray(columns, np.int64)
+    out = np.empty((len(A), len(columns)), dtype)
+    if _fast(A) and dtype in (np.float32, np.float64):
+        return _take(A, columns, out)
+    out[...] = A[:, columns]
+    return out

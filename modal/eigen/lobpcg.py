@@ -47,7 +47,7 @@ from fem.sparse import product
 
 from .block import Rows
 from .checks import RIGID_TOL, diagonal_entries, one_norm, roundoff_level, row_chunks
-from .dense import inner, residual_in_place, update
+from .dense import inner, residual_in_place, take_columns, update
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 STALL = 4     # iterations without halving its residual after which a column at round-off stops
@@ -265,16 +265,13 @@ def _residuals(M: _Space, X: np.ndarray, KX: np.ndarray, lam: np.ndarray, k_norm
 
 
 def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
-    """A's active columns in ``dtype`` (default A's), by row chunks: A itself when all are
-    and the type is A's (no copy); a float32 cycle gets float32 columns straight away (no
-    double copy beside R: at 2.8 M DOF that copy put the peak 1.3 GB higher)."""
+    """A's active columns in ``dtype`` (default A's): A itself when all are and the type is
+    A's (no copy); a float32 cycle gets float32 columns straight away (no double copy beside
+    R: at 2.8 M DOF that copy put the peak 1.3 GB higher), in one threaded pass."""
     dtype = A.dtype if dtype is None else np.dtype(dtype)
     if active.all() and dtype == A.dtype:
         return A
-    out = np.empty((len(A), int(np.count_nonzero(active))), dtype)
-    for rows in row_chunks(len(A)):
-        out[rows] = A[rows][:, active]
-    return out
+    return take_columns(A, np.flatnonzero(active), dtype)
 
 
 def _rayleigh_ritz(K, M, X: np.ndarray):

@@ -103,8 +103,8 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     preconditioned by V-cycles (:data:`~modal.eigen.solvers.GMG_CYCLES` a column) of the
     distributed Galerkin multigrid (the levels of :class:`fem.pcmg.DistributedMultigrid`,
     cycled on blocks by :func:`fem.halo.block_multigrid`), started from
-    the next coarser level's modes (its Galerkin pencil by Krylov–Schur on MUMPS, to
-    :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
+    the next coarser level's modes (its Galerkin K with the Galerkin mass lumped by rows, by
+    block Lanczos on MUMPS, to :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
     :func:`distributed_eigenmodes`' pairs are; vectors on rank 0 only.
 
     Parameters
@@ -144,15 +144,12 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     rows = Rows(system.n_global, system.first, system.n_local, system.comm)
     try:
         t1 = time.perf_counter()
-        Mc = system.B.PtAP(mg.transfers[0])   # the Galerkin mass: not diagonal
         m = min(n_modes + guard_columns(n_modes), mg.levels[1].getSize()[0] - 1)
-        try:
-            Xc, _ = krylov_schur_pencil(mg.levels[1], Mc, rows, m, 0.0, WARM_TOL)
-        finally:
-            Mc.destroy()
+        Xc = _coarse_start(mg, m, WARM_TOL)
         start = [mg.prolong(Xc)]   # handed over: lobpcg_modes frees it once copied
         del Xc
-        warm = {"warm_start_level": mg.sizes[1], "warm_start_seconds": time.perf_counter() - t1}
+        warm = {"warm_start_level": mg.sizes[1], "warm_start_method": "block",
+                "warm_start_seconds": time.perf_counter() - t1}
         cycle = GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
         K = cycle.multigrid.operator   # the fine level's halo operator, in double: no |K| copy
         M = sp.diags(system.m_local, format="csr")
@@ -165,6 +162,29 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
         return _finished(system, rows, Y, meta, h[mg.sizes[0]].n_dofs, check_tol, t0, K)
     finally:
         mg.close()
+
+
+def _coarse_start(mg: DistributedMultigrid, k: int, tol: float) -> np.ndarray:
+    """This rank's rows of the ``k`` lowest modes of the next coarser level's pencil — its
+    Galerkin K, and the Galerkin mass PᵀMP lumped by rows, Pᵀ(M(P·1)) — by block Lanczos on
+    a MUMPS factor (as :meth:`modal.eigen.solvers.GmgLobpcg.coarse_start` serially)."""
+    A, P = mg.levels[1], mg.transfers[0]
+    ones, fine = P.createVecs()
+    lumped = ones.duplicate()
+    try:
+        ones.set(1.0)
+        P.mult(ones, fine)
+        fine.getArray()[:] *= mg.system.m_local
+        P.multTranspose(fine, lumped)
+        mass = lumped.getArray().copy()
+    finally:
+        destroy(ones, fine, lumped)
+    first, last = A.getOwnershipRange()
+    rows = Rows(A.getSize()[0], first, last - first, A.getComm())
+    b, max_dim = block_sizes(rows.n, k, None, None, None)
+    _, Y, _ = lanczos(lambda: BlockSolver(mumps_cholesky(A, "modal_mpi_warm_"), rows), mass,
+                      k, 0.0, tol, b, max_dim, rows)
+    return Y
 
 
 def auto_method(n: int, gmg: bool, available: float | None = None) -> tuple[str, str]:

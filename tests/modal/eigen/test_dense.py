@@ -4,7 +4,7 @@ on both the numba path (double, C-ordered, several chunks) and the numpy one."""
 import numpy as np
 import pytest
 
-from modal.eigen.dense import CHUNK, inner, residual_in_place, update
+from modal.eigen.dense import CHUNK, inner, residual_in_place, take_columns, update
 
 LONG = 2 * CHUNK + 123     # several chunks, the last one short: the threaded kernels
 
@@ -60,3 +60,15 @@ def test_residual_in_place_is_kx_minus_mx_lambda_with_its_sums_of_squares(n):
     np.testing.assert_allclose(KX, R, rtol=0, atol=1e-14 * np.abs(R).max())
     for got, block in zip(sums, (MX, R, X)):
         np.testing.assert_allclose(got, (block ** 2).sum(axis=0), rtol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_take_columns_equals_fancy_indexing_in_the_precision_asked(dtype):
+    rng = np.random.default_rng(6)
+    A = rng.standard_normal((LONG, 7))
+    columns = np.array([5, 0, 3])
+    got = take_columns(A, columns, dtype)
+    assert got.dtype == dtype and got.flags.c_contiguous and not np.shares_memory(got, A)
+    np.testing.assert_array_equal(got, A[:, columns].astype(dtype))
+    view = A[:, :5]   # not contiguous: numpy's path, the same numbers
+    np.testing.assert_array_equal(take_columns(view, [4, 1]), A[:, [4, 1]])

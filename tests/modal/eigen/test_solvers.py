@@ -126,10 +126,14 @@ def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
     assert basis.meta["cycles"] == modal.eigen.solvers.GMG_CYCLES == 2
 
 
-def test_the_coarse_start_is_rayleigh_ritz_on_the_coarse_space_and_saves_iterations():
-    """The start is the Galerkin pencil of the next level (PᵀKP, PᵀMP: Rayleigh–Ritz on the
-    prolongation's range, so each of its eigenvalues bounds the fine one from above — min-max);
-    started there, LOBPCG needs fewer iterations than from random vectors, to the same pairs."""
+def test_the_coarse_start_spans_a_close_upper_bound_and_saves_iterations():
+    """The start is the next level's pencil (PᵀKP and the Galerkin mass PᵀMP lumped by rows),
+    prolonged: its span lies in the prolongation's range, so the fine pencil's Ritz values
+    there bound the fine eigenvalues from above (min-max) — and, the levels being close, by
+    little (this box's: 10–24% above); started there, LOBPCG needs fewer iterations than
+    from random vectors, to the same pairs."""
+    from scipy.linalg import eigh
+
     from modal.eigen import GmgLobpcg
     from modal.eigen.solvers import Problem
 
@@ -138,8 +142,9 @@ def test_the_coarse_start_is_rayleigh_ritz_on_the_coarse_space_and_saves_iterati
     lam = dense_reference(K, M, fixed)[:6]
     Kff, Mff = (A.tocsr()[free][:, free] for A in (K, M))
     X0, meta = GmgLobpcg(mg).coarse_start(Problem(Kff, Mff, 0.0, 1e-8, {}, None), 6)
-    ritz = np.sort(np.einsum("ij,ij->j", X0, Kff @ X0) / np.einsum("ij,ij->j", X0, Mff @ X0))
-    assert np.all(ritz[:6] >= lam * (1 - 1e-9)) and meta["warm_start_level"] == 2
+    ritz = eigh(X0.T @ (Kff @ X0), X0.T @ (Mff @ X0), eigvals_only=True)[:6]
+    assert np.all(ritz >= lam * (1 - 1e-9)) and np.all(ritz <= 1.3 * lam)
+    assert meta["warm_start_level"] == 2 and meta["warm_start_method"] == "krylovschur"
     warm = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
     cold = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg, warm_start=False))
     for basis in (warm, cold):
