@@ -39,6 +39,7 @@ from . import slepc
 from .block import BlockSolver, Rows, block_sizes, lanczos
 from .checks import RIGID_TOL, accept, check_orthonormal
 from .modes import CHECK_TOL, DEFAULT_TOL
+from .warmstart import lumped_galerkin_mass
 
 #: the distributed eigen methods; the first is the default
 METHODS = ("block", "krylovschur")
@@ -166,20 +167,15 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
 
 def _coarse_start(mg: DistributedMultigrid, k: int, tol: float) -> np.ndarray:
     """This rank's rows of the ``k`` lowest modes of the next coarser level's pencil — its
-    Galerkin K, and the Galerkin mass PᵀMP lumped by rows, Pᵀ(M(P·1)) — by block Lanczos on
-    a MUMPS factor (as :meth:`modal.eigen.solvers.GmgLobpcg.coarse_start` serially)."""
+    Galerkin K, and the Galerkin mass lumped as
+    :func:`~modal.eigen.warmstart.lumped_galerkin_mass` — by block Lanczos on a MUMPS factor
+    (as :meth:`modal.eigen.solvers.GmgLobpcg.coarse_start` serially)."""
     A, P = mg.levels[1], mg.transfers[0]
-    ones, fine = P.createVecs()
-    lumped = ones.duplicate()
-    try:
-        ones.set(1.0)
-        P.mult(ones, fine)
-        fine.getArray()[:] *= mg.system.m_local
-        P.multTranspose(fine, lumped)
-        mass = lumped.getArray().copy()
-    finally:
-        destroy(ones, fine, lumped)
+    indptr, indices, values = P.getValuesCSR()   # this rank's fine rows, global coarse columns
+    local_P = sp.csr_matrix((values, indices, indptr), shape=(len(indptr) - 1, P.getSize()[1]))
+    share = lumped_galerkin_mass(local_P, mg.system.m_local)
     first, last = A.getOwnershipRange()
+    mass = fem.parallel.allreduce_sum(mg.system.comm, share)[first:last]
     rows = Rows(A.getSize()[0], first, last - first, A.getComm())
     b, max_dim = block_sizes(rows.n, k, None, None, None)
     _, Y, _ = lanczos(lambda: BlockSolver(mumps_cholesky(A, "modal_mpi_warm_"), rows), mass,

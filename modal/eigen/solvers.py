@@ -27,6 +27,7 @@ from fem.threads import blas_threads
 from . import slepc
 from .block import BLOCK, block_lanczos_modes
 from .lobpcg import guard_columns, lobpcg_modes
+from .warmstart import lumped_galerkin_mass
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,14 +226,15 @@ class GmgLobpcg:
 
     def coarse_start(self, p: Problem, k: int) -> tuple[np.ndarray, dict]:
         """(X0, meta): the lowest modes of the next coarser level's pencil (A_c + σM_c, M_c),
-        M_c the Galerkin mass PᵀMP lumped by rows, prolonged — the hierarchy's own start for
-        the fine solve. Lumped, the pencil suits block Lanczos, which :class:`Auto` picks on
-        a large coarse level (1x from 2x: 4.9 s instead of Krylov–Schur's 11.0 s on the
-        consistent PᵀMP, and the same 24 fine iterations)."""
+        M_c the Galerkin mass PᵀMP lumped (:func:`~modal.eigen.warmstart.lumped_galerkin_mass`),
+        prolonged — the hierarchy's own start for the fine solve. Lumped, the pencil suits
+        block Lanczos, which :class:`Auto` picks on a large coarse level (1x from 2x: 4.9 s
+        instead of Krylov–Schur's 11.0 s on the consistent PᵀMP; 23 fine iterations, 24
+        from that start)."""
         t0 = time.perf_counter()
         fine, coarse = self.multigrid.levels[0], self.multigrid.levels[1]
         P = fine.P
-        Mc = sp.diags(np.asarray(P.T @ (p.M @ P.sum(axis=1))).ravel(), format="csr")
+        Mc = sp.diags(lumped_galerkin_mass(P, p.M.diagonal()), format="csr")
         Kc = coarse.A + p.shift * Mc if p.shift else coarse.A
         m = min(k + guard_columns(k), Kc.shape[0] - 1)   # as many as LOBPCG's block holds
         coarse_p = Problem(sp.csr_matrix(Kc), Mc, p.shift, WARM_TOL, {}, None)

@@ -217,7 +217,9 @@ def test_the_warped_live_view_settles_at_the_warped_static_shape(live_parts, clo
     nodes = ModalWarping.of(h[8], basis.vectors).displacement(q)
     expected = carry(h, 8, lvl.surface, 8, nodes.reshape(-1, 1)).reshape(-1, 3)
     np.testing.assert_allclose(points - lvl.rest, expected, atol=2e-3 * np.abs(expected).max())
-    np.testing.assert_allclose(model.static_displacement(-0.05), nodes, rtol=1e-12)
+    # the same formula summed in another order: equal to rounding on the field's scale
+    np.testing.assert_allclose(model.static_displacement(-0.05), nodes, rtol=1e-12,
+                               atol=1e-12 * np.abs(nodes).max())
     linear = (lvl.Phi @ q).reshape(-1, 3)
     # the turn is what the test sees: ten times the tolerance above
     assert np.abs(linear - expected).max() > 10 * 2e-3 * np.abs(expected).max()

@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg as la
 from beams import dense_reference, gmg_box
 
+import fem
 import modal
 from fem import VoxmodalError
 from modal.eigen import SOLVERS, KrylovSchur, solver_for
@@ -204,3 +205,25 @@ def test_auto_builds_its_factor_free_solver_only_when_no_factor_fits(small_beam,
     assert beyond.meta["method"] == "dense" and len(dense.calls) == 1
     assert beyond.meta["auto"].startswith("a factor would need")
     np.testing.assert_allclose(beyond.eigenvalues, fits.eigenvalues, rtol=1e-10)
+
+
+def test_the_coarse_start_mass_stays_positive_where_the_prolongation_extrapolates():
+    """4× from 8× on the phantom the prolongation has negative weights (a thin sheet leaves
+    coarse voxels partly empty) and the Galerkin mass PᵀMP has negative row sums; the lumped
+    mass |P|ᵀM|P|·1 is positive everywhere and equals those row sums on every coarse DOF
+    whose fine rows all interpolate."""
+    from fem.levels import level_transfers
+    from modal.eigen.warmstart import lumped_galerkin_mass
+
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
+    held = {s: h.region_nodes("origin", s) for s in h.sizes}
+    free, (P,) = level_transfers(h, (4, 8), held)
+    mass = fem.lumped_mass_vector(h[4], fem.Material())[free[0]]
+    row_sums = np.asarray(P.T @ (mass * np.asarray(P.sum(axis=1)).ravel())).ravel()
+    assert P.data.min() < 0 and row_sums.min() < 0
+    lumped = lumped_galerkin_mass(P, mass)
+    assert lumped.min() > 0
+    extrapolating = np.asarray((P < 0).sum(axis=1)).ravel() > 0   # fine rows
+    touched = np.asarray(abs(P[extrapolating]).sum(axis=0)).ravel() > 0
+    np.testing.assert_allclose(lumped[~touched], row_sums[~touched], rtol=1e-12)
+    assert (~touched).sum() >= 100   # (195 of 1,302 here: the sheet is thin at 8×)
