@@ -23,7 +23,7 @@ Two details decide how fast it converges on the soft, thin phantom (50 modes, GM
   against the lowest λ (many orders below ‖K‖/‖M‖) stalled the lowest mode near 1e-7 and,
   with an assembled K at 4×, kept it oscillating for 369 iterations (43 with fresh products).
   P's own projection PᵀKP comes from the small space instead (below): it is rebuilt from each
-  iteration's fresh products, so it does not drift (the same case: 44 iterations).
+  iteration's fresh products, so it does not drift (the same case: 42 iterations).
 
 Each iteration reads the n-row blocks as few times as it can, since at 1× its dense passes
 took more time than the multigrid cycle. The search directions P are built M-orthogonal to

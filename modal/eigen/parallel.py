@@ -104,8 +104,8 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     preconditioned by V-cycles (:data:`~modal.eigen.solvers.GMG_CYCLES` a column) of the
     distributed Galerkin multigrid (the levels of :class:`fem.pcmg.DistributedMultigrid`,
     cycled on blocks by :func:`fem.halo.block_multigrid`), started from
-    the next coarser level's modes (its Galerkin K with the Galerkin mass lumped by rows, by
-    block Lanczos on MUMPS, to :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
+    the next coarser level's modes (its Galerkin K with the lumped Galerkin mass, by block
+    Lanczos on MUMPS, to :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
     :func:`distributed_eigenmodes`' pairs are; vectors on rank 0 only.
 
     Parameters
