@@ -374,12 +374,12 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
             P = None
         W = _unit_columns(M, precondition(_columns(R, active, getattr(precondition, "dtype",
                                                                    None))))
-        blocks, known = [X], None
+        bases, known = [X], None
         if P is not None:   # P is spent here (compacted, made orthonormal in its memory)
             P, known = _search_directions(M, P, active, carried)
-            blocks.append(P)
-        blocks = [_orthonormal_to(M, W, blocks)] + blocks[1:]
-        del W, P
+            bases.append(P)
+        blocks = [_orthonormal_to(M, W, bases), *bases[1:]]   # [W, P]: M-orthogonal to X
+        del W, P, bases
         residual_part = [M.inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
         H = _projected(M, lam, residual_part, blocks, Kx, known)

@@ -87,7 +87,7 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
 
 
 def test_gram_schmidt_leaves_nothing_along_the_bases_even_from_a_near_dependent_block(
-        medium_beam):
+        medium_beam, monkeypatch):
     """W = X C + 1e-9·noise: one pass takes all but 1e-9 of it, so the test asks for the
     second; a random W needs one. Either way W ends M-orthonormal and M-orthogonal to X."""
     import modal.eigen.lobpcg as L
@@ -100,17 +100,14 @@ def test_gram_schmidt_leaves_nothing_along_the_bases_even_from_a_near_dependent_
         passes.append(1)
         return project_out(*args)
 
-    L._project_out = counted
-    try:
-        for noise in (1.0, 1e-9):
-            passes.clear()
-            W = X @ rng.standard_normal((6, 4)) + noise * rng.standard_normal((len(X), 4))
-            W = L._orthonormal_to(mass, W, [X])
-            assert len(passes) == (1 if noise == 1.0 else 2)
-            assert np.abs(X.T @ (Mf @ W)).max() < 1e-12
-            np.testing.assert_allclose(W.T @ (Mf @ W), np.eye(W.shape[1]), atol=1e-12)
-    finally:
-        L._project_out = project_out
+    monkeypatch.setattr(L, "_project_out", counted)
+    for noise in (1.0, 1e-9):
+        passes.clear()
+        W = X @ rng.standard_normal((6, 4)) + noise * rng.standard_normal((len(X), 4))
+        W = L._orthonormal_to(mass, W, [X])
+        assert len(passes) == (1 if noise == 1.0 else 2)
+        assert np.abs(X.T @ (Mf @ W)).max() < 1e-12
+        np.testing.assert_allclose(W.T @ (Mf @ W), np.eye(W.shape[1]), atol=1e-12)
 
 
 def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_projection(
