@@ -22,7 +22,8 @@ from .mesh import HEX_CORNERS, VoxelMesh
 
 # slot of the neighbour at offset (dx, dy, dz) ∈ {-1, 0, 1}³, lexicographic
 _OFFSET = HEX_CORNERS[None, :, :] - HEX_CORNERS[:, None, :]  # (a, b, 3): b − a
-_SLOT = ((_OFFSET[..., 0] + 1) * 9 + (_OFFSET[..., 1] + 1) * 3 + (_OFFSET[..., 2] + 1))
+#: the slot (of 27, lexicographic in the offset) of corner b's node as seen from corner a's
+NEIGHBOUR_SLOT = ((_OFFSET[..., 0] + 1) * 9 + (_OFFSET[..., 1] + 1) * 3 + (_OFFSET[..., 2] + 1))
 
 
 @numba.njit(cache=True)
@@ -103,13 +104,13 @@ def stiffness(mesh: VoxelMesh, material: Material,
     lam, mu = material.lame(mesh.n_elements)
     A, B = level_matrices(mesh)
     elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
-    neighbour, corner_element = _node_tables(elements, mesh.n_nodes, _SLOT)
+    neighbour, corner_element = _node_tables(elements, mesh.n_nodes, NEIGHBOUR_SLOT)
     n0, n1 = (0, mesh.n_nodes) if node_range is None else node_range
     neighbour = np.ascontiguousarray(neighbour[n0:n1])
     corner_element = np.ascontiguousarray(corner_element[n0:n1])
     position, indptr = _row_pointers(neighbour)
     indices, data = _fill_rows(elements, np.ascontiguousarray(lam, dtype=float),
-                               np.ascontiguousarray(mu, dtype=float), A, B, _SLOT, neighbour,
+                               np.ascontiguousarray(mu, dtype=float), A, B, NEIGHBOUR_SLOT, neighbour,
                                corner_element, position, indptr)
     return sp.csr_matrix((data, indices, indptr), shape=(3 * (n1 - n0), mesh.n_dofs))
 

@@ -1,15 +1,20 @@
-"""Matrix-free stiffness: K·X applied brick by brick, never assembled.
+"""Matrix-free stiffness: K·X applied from the bricks, never assembled.
 
 Every brick of a level is the same box, so K·X = Σₑ Pₑᵀ (λₑA + μₑB) Pₑ X with the level's two
-fixed 24×24 matrices (:func:`fem.assemble.level_matrices`) and one (λ, μ) per brick. It works on
-blocks of vectors — one pass over the mesh serves all the columns: the bricks come in eight
-colours (by the parity of their lattice position: two bricks of one colour share no node), and
-for one vector, per colour the element vectors of all its bricks are gathered, multiplied by
-[A; B] in one BLAS-3 product, scaled by λₑ, μₑ and added back (no index repeats within a
-colour); for a block, a numba kernel runs over each colour's bricks in parallel. Restricted
-to the free DOFs (``free=``), a held DOF is simply absent from the bricks' DOF map, so the
-submatrix K_ff costs nothing extra. Memory: the (n_e, 24) DOF map (int32) and two numbers per
-brick, against ~81 stored entries per DOF of the assembled K.
+fixed 24×24 matrices (:func:`fem.assemble.level_matrices`) and one (λ, μ) per brick. A block of
+vectors goes node by node, in parallel: each node forms the ≤ 27 3×3 blocks of its three rows
+from the ≤ 8 bricks at its corners (λₑA + μₑB: a fixed cost per node, whatever the width) and
+multiplies them into all the columns at once, as an assembled node-block product would — 81
+multiply-adds per row and column against 192 for a brick-by-brick loop (24×24 per brick, about
+one brick per node), each output row written once, so there are no write conflicts and the sums
+are repeatable. At 1x (60 columns) that is 130 ms in double against 330 ms brick by brick and
+105 ms for the assembled node blocks (:func:`fem.sparse.block_product`). One vector goes by
+colour instead (the parity of a brick's lattice position: two bricks of one colour share no
+node): per colour the element vectors of all its bricks are gathered, multiplied by [A; B] in
+one BLAS-3 product, scaled by λₑ, μₑ and added back. Restricted to the free DOFs (``free=``), a
+held DOF is simply absent from the bricks' DOF map, so the submatrix K_ff costs nothing extra.
+Memory: the (n_e, 24) DOF map and each node's (8,) bricks (int32), two numbers per brick,
+against ~81 stored entries per DOF of the assembled K.
 
 >>> import numpy as np
 >>> from fem import Material, VoxelMesh, assemble
@@ -28,42 +33,83 @@ from dataclasses import dataclass, replace
 import numba
 import numpy as np
 
-from .assemble import level_matrices
+from .assemble import NEIGHBOUR_SLOT, level_matrices
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 
 
+#: nodes per task of the node-gathering kernel (its scratch blocks are made once per task)
+NODE_CHUNK = 64
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def _apply(dofs, colour_start, lam, mu, A, B, X, Y):  # pragma: no cover - compiled
-    # Plain loops, no BLAS call inside the parallel region: OpenBLAS called from several
-    # threads at once returned corrupted products here (LOBPCG then diverged). A held DOF
-    # (index -1) is read as zero and not written. Each output row is one sum over the
-    # brick's 24 DOFs per column, added once: the 24-term loop unrolls and the column loop
-    # vectorizes with the sums in registers (1.2–1.9× an update of a (24, m) block per term).
-    m = X.shape[1]
-    for c in range(8):
-        for e in numba.prange(colour_start[c], colour_start[c + 1]):
-            le, me = lam[e], mu[e]
-            xe = np.zeros((24, m), X.dtype)     # float32 blocks stay float32 (twice the lanes)
-            k = np.empty(24, X.dtype)
-            for i in range(24):
-                d = dofs[e, i]
-                if d >= 0:
-                    for j in range(m):
-                        xe[i, j] = X[d, j]
-            for i in range(24):
-                d = dofs[e, i]
-                if d < 0:
+def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, X, out, alpha,
+                   beta):  # pragma: no cover - compiled
+    # Row by row: each node gathers its ≤ 27 neighbour blocks from the ≤ 8 bricks at its
+    # corners (λₑA + μₑB, 1,152 flops a node whatever the width), then multiplies them into
+    # its three rows for all columns, as an assembled 3×3-block product would — 81 products a
+    # row and column against the brick loop's 192 (24×24 per brick, ~1 brick a node), every
+    # output row written once (no colours, no scatter). A held DOF (-1) is neither read nor
+    # written; beta = 0 never reads ``out``.
+    n_nodes, m = corners.shape[0], X.shape[1]
+    for task in numba.prange((n_nodes + NODE_CHUNK - 1) // NODE_CHUNK):
+        blocks = np.empty((27, 9), A.dtype)
+        cols = np.empty((27, 3), np.int64)
+        rows = np.empty(3, np.int64)
+        acc = np.empty((3, m), X.dtype)
+        for i in range(task * NODE_CHUNK, min((task + 1) * NODE_CHUNK, n_nodes)):
+            rows[:] = -1
+            for a in range(8):
+                e = corners[i, a]
+                if e >= 0:
+                    for r in range(3):
+                        rows[r] = dofs[e, 3 * a + r]
+                    break
+            if rows[0] < 0 and rows[1] < 0 and rows[2] < 0:
+                continue
+            blocks[:] = 0
+            cols[:] = -1
+            for a in range(8):
+                e = corners[i, a]
+                if e < 0:
                     continue
-                for q in range(24):
-                    k[q] = le * A[i, q] + me * B[i, q]
+                le, me = lam[e], mu[e]
+                for b in range(8):
+                    s = slot_of[a, b]
+                    for c in range(3):
+                        cols[s, c] = dofs[e, 3 * b + c]
+                    for q in range(9):
+                        blocks[s, q] += le * A[a, b, q] + me * B[a, b, q]
+            acc[:] = 0
+            for s in range(27):
+                c0, c1, c2 = cols[s, 0], cols[s, 1], cols[s, 2]
+                if c0 >= 0 and c1 >= 0 and c2 >= 0:   # a whole free neighbour: 3×3 at once
+                    d00, d01, d02 = blocks[s, 0], blocks[s, 1], blocks[s, 2]
+                    d10, d11, d12 = blocks[s, 3], blocks[s, 4], blocks[s, 5]
+                    d20, d21, d22 = blocks[s, 6], blocks[s, 7], blocks[s, 8]
+                    for j in range(m):
+                        x0, x1, x2 = X[c0, j], X[c1, j], X[c2, j]
+                        acc[0, j] += d00 * x0 + d01 * x1 + d02 * x2
+                        acc[1, j] += d10 * x0 + d11 * x1 + d12 * x2
+                        acc[2, j] += d20 * x0 + d21 * x1 + d22 * x2
+                    continue
+                for c in range(3):   # absent (all -1) or partly held
+                    col = cols[s, c]
+                    if col < 0:
+                        continue
+                    for r in range(3):
+                        v = blocks[s, 3 * r + c]
+                        for j in range(m):
+                            acc[r, j] += v * X[col, j]
+            for r in range(3):
+                row = rows[r]
+                if row < 0:
+                    continue
                 for j in range(m):
-                    s = k[0] * xe[0, j]
-                    for q in range(1, 24):
-                        s += k[q] * xe[q, j]
-                    Y[d, j] += s
-    return Y
+                    old = beta * out[row, j] if beta != 0 else 0.0
+                    out[row, j] = old + alpha * acc[r, j]
+    return out
 
 
 @numba.njit(cache=True)
@@ -109,6 +155,7 @@ class ElasticOperator:
     A: np.ndarray               # (24, 24)
     B: np.ndarray               # (24, 24)
     n_dofs: int
+    corners: np.ndarray         # (n_nodes, 8) int32: each node's brick at each corner (-1: none)
 
     @classmethod
     def of(cls, mesh: VoxelMesh, material: Material, free=None) -> ElasticOperator:
@@ -121,9 +168,11 @@ class ElasticOperator:
         start = np.searchsorted(colour[order], np.arange(9))
         A, B = level_matrices(mesh)
         dofs = (3 * mesh.elements[order, :, None] + np.arange(3)).reshape(-1, 24)
+        corners = np.full((mesh.n_nodes, 8), -1, np.int32)
+        corners[mesh.elements[order], np.arange(8)] = np.arange(len(order))[:, None]
         op = cls(np.ascontiguousarray(dofs, np.int32), start.astype(np.int64),
                  np.ascontiguousarray(lam[order]), np.ascontiguousarray(mu[order]),
-                 np.ascontiguousarray(A), np.ascontiguousarray(B), int(mesh.n_dofs))
+                 np.ascontiguousarray(A), np.ascontiguousarray(B), int(mesh.n_dofs), corners)
         return op if free is None else op.restricted(free)
 
     def restricted(self, free) -> ElasticOperator:
@@ -175,18 +224,25 @@ class ElasticOperator:
         temporary block (a multigrid smoother's residual update); else ``out -= self @ X``."""
         if (X.ndim == 2 and X.shape[1] > 1 and out.dtype == self.A.dtype == X.dtype
                 and out.flags.c_contiguous and out.shape == X.shape):
-            return _apply(self.dofs, self.colour_start, -self.lam, -self.mu, self.A, self.B,
-                          np.ascontiguousarray(X), out)
+            return self._by_node(np.ascontiguousarray(X), out, -1.0, 1.0)
         out -= self @ X
         return out
+
+    def _by_node(self, X: np.ndarray, out: np.ndarray, alpha: float, beta: float):
+        """``out = beta·out + alpha·K X`` for a C-ordered block, node by node."""
+        t = X.dtype.type
+        A, B = (M.reshape(8, 3, 8, 3).transpose(0, 2, 1, 3).reshape(8, 8, 9).copy()
+                for M in (self.A, self.B))   # corner pair (a, b) → its 3×3 block, flat
+        return _apply_by_node(self.corners, NEIGHBOUR_SLOT, self.dofs, self.lam, self.mu,
+                              A, B, X, out, t(alpha), t(beta))
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         X = np.asarray(X, self.A.dtype)          # the operator's precision
         block = X.reshape(self.n_dofs, -1)
         m = block.shape[1]
-        if m > 1:   # per brick: (λA + μB) on its (24, m) block
-            return _apply(self.dofs, self.colour_start, self.lam, self.mu, self.A, self.B,
-                          np.ascontiguousarray(block), np.zeros_like(block)).reshape(X.shape)
+        if m > 1:   # node by node: each row's ≤ 27 blocks from the bricks at its corners
+            block = np.ascontiguousarray(block)
+            return self._by_node(block, np.empty_like(block), 1.0, 0.0).reshape(X.shape)
         # one vector: per colour, all its bricks in one BLAS-3 product; a held DOF reads and
         # writes the zero slot appended at n_dofs
         padded = np.zeros(self.n_dofs + 1, X.dtype)
@@ -221,4 +277,4 @@ class ElasticOperator:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.dofs, self.lam, self.mu, self.A, self.B))
+        return sum(a.nbytes for a in (self.dofs, self.lam, self.mu, self.A, self.B, self.corners))

@@ -316,19 +316,18 @@ WARM_TOL = 1e-6
 #: cycle resolves worst)
 GMG_CYCLES = 2
 #: bytes per free DOF: LOBPCG + GMG's blocks per column of LOBPCG's block (1x, 60 columns:
-#: 1.40 GB peak), and the fine K as node blocks in double and in float32 (232 and 122 MB)
-GMG_BYTES_PER_COLUMN, NODAL_BYTES, NODAL_SINGLE_BYTES = 63, 622, 327
+#: 1.40 GB peak), and the fine K as float32 node blocks for the cycle (122 MB at 1x)
+GMG_BYTES_PER_COLUMN, NODAL_SINGLE_BYTES = 63, 327
 
 
 def gmg_storage(n: int, k: int, available: float | None = None) -> dict:
     """How :class:`fem.Multigrid` should hold the fine level for ``k`` modes of ``n`` free
-    DOF, as its keyword arguments: the fastest that needs under 70% of ``available`` bytes
-    (default: now). The assembled K as node blocks in LOBPCG's products and the float32 cycle
-    (1x, 64 columns: 2.7× and 3.8× the matrix-free products), else in the cycle only, else
-    matrix-free.
+    DOF, as its keyword arguments: the assembled K as float32 node blocks for the cycle where
+    LOBPCG's blocks and they need under 70% of ``available`` bytes (default: now), else
+    matrix-free. LOBPCG's own products are matrix-free either way: since they go node by node
+    (:class:`fem.ElasticOperator`), an assembled K there saves no time (1x, 50 modes, one run:
+    74.3 s against 73.6 s) for 0.27 GB more.
 
-    >>> gmg_storage(372_756, 50, available=16e9)
-    {'matrix_free': False, 'assembled_cycle': False}
     >>> gmg_storage(372_756, 50, available=2.4e9)
     {'matrix_free': True, 'assembled_cycle': True}
     >>> gmg_storage(372_756, 50, available=1.0e9)
@@ -339,11 +338,8 @@ def gmg_storage(n: int, k: int, available: float | None = None) -> dict:
 
         available = available_memory()
     blocks = n * GMG_BYTES_PER_COLUMN * (k + guard_columns(k))
-    for extra, kwargs in ((NODAL_BYTES + NODAL_SINGLE_BYTES, {"matrix_free": False}),
-                          (NODAL_SINGLE_BYTES, {"assembled_cycle": True})):
-        if blocks + n * extra < 0.7 * available:
-            return {"matrix_free": True, "assembled_cycle": False, **kwargs}
-    return {"matrix_free": True, "assembled_cycle": False}
+    fits = blocks + n * NODAL_SINGLE_BYTES < 0.7 * available
+    return {"matrix_free": True, "assembled_cycle": bool(fits)}
 
 
 #: Auto: below this many free DOF, Krylov–Schur
