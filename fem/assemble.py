@@ -110,8 +110,8 @@ def stiffness(mesh: VoxelMesh, material: Material,
     corner_element = np.ascontiguousarray(corner_element[n0:n1])
     position, indptr = _row_pointers(neighbour)
     indices, data = _fill_rows(elements, np.ascontiguousarray(lam, dtype=float),
-                               np.ascontiguousarray(mu, dtype=float), A, B, NEIGHBOUR_SLOT, neighbour,
-                               corner_element, position, indptr)
+                               np.ascontiguousarray(mu, dtype=float), A, B, NEIGHBOUR_SLOT,
+                               neighbour, corner_element, position, indptr)
     return sp.csr_matrix((data, indices, indptr), shape=(3 * (n1 - n0), mesh.n_dofs))
 
 

@@ -38,7 +38,6 @@ from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 
-
 #: nodes per task of the node-gathering kernel (its scratch blocks are made once per task)
 NODE_CHUNK = 64
 
