@@ -177,9 +177,9 @@ class Multigrid:
             an empty one misses full ones), so a rediscretized coarse K is not the fine
             operator's coarse part: on the phantom's thin sheet its V-cycle diverges, while on
             a full box the two coincide. Galerkin is consistent by construction.
-        matrix_free : the finest operator matrix-free (fem.ElasticOperator; no assembled fine K kept);
-            else the assembled K as 3×3 node blocks (:func:`nodal`): 2.7× faster products at
-            1x, for ~620 bytes per free DOF
+        matrix_free : the finest operator matrix-free (:class:`fem.ElasticOperator`, no
+            assembled fine K kept); else the assembled K as 3×3 node blocks (:func:`nodal`):
+            1.2–1.7× faster products at 1x, for ~620 bytes per free DOF
         assembled_cycle : with ``matrix_free``, the cycle's finest level on the assembled K
             (node blocks, the cycle's precision: ~330 bytes per free DOF in float32), the
             products K·X still matrix-free; without, the cycle uses the operator itself
