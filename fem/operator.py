@@ -7,8 +7,11 @@ from the ≤ 8 bricks at its corners (λₑA + μₑB: a fixed cost per node, wh
 multiplies them into all the columns at once, as an assembled node-block product would — 81
 multiply-adds per row and column against 192 for a brick-by-brick loop (24×24 per brick, about
 one brick per node), each output row written once, so there are no write conflicts and the sums
-are repeatable. At 1x (60 columns) that is 130 ms in double against 330 ms brick by brick and
-105 ms for the assembled node blocks (:func:`fem.sparse.block_product`). One vector goes by
+are repeatable. With one material for all bricks the blocks depend only on which of the node's
+8 corners hold a brick, so they are looked up in a table of the 256 masks instead of formed.
+At 1x (64 columns, one run) that is 192 ms in double and 103 ms in float32, against 343 and
+243 ms brick by brick and 181 / 96 ms for the assembled node blocks
+(:func:`fem.sparse.block_product`). One vector goes by
 colour instead (the parity of a brick's lattice position: two bricks of one colour share no
 node): per colour the element vectors of all its bricks are gathered, multiplied by [A; B] in
 one BLAS-3 product, scaled by λₑ, μₑ and added back. Restricted to the free DOFs (``free=``), a
@@ -43,17 +46,20 @@ NODE_CHUNK = 64
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, X, out, alpha,
+def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
                    beta):  # pragma: no cover - compiled
     # Row by row: each node gathers its ≤ 27 neighbour blocks from the ≤ 8 bricks at its
     # corners (λₑA + μₑB, 1,152 flops a node whatever the width), then multiplies them into
     # its three rows for all columns, as an assembled 3×3-block product would — 81 products a
     # row and column against the brick loop's 192 (24×24 per brick, ~1 brick a node), every
     # output row written once (no colours, no scatter). A held DOF (-1) is neither read nor
-    # written; beta = 0 never reads ``out``.
+    # written; beta = 0 never reads ``out``. With one (λ, μ) for all bricks, ``table`` holds
+    # the blocks of each of the 256 corner masks (which corners have a brick): looked up, not
+    # formed; else it is empty.
     n_nodes, m = corners.shape[0], X.shape[1]
+    uniform = table.shape[0] > 0
     for task in numba.prange((n_nodes + NODE_CHUNK - 1) // NODE_CHUNK):
-        blocks = np.empty((27, 9), A.dtype)
+        scratch = np.empty((27, 9), A.dtype)
         cols = np.empty((27, 3), np.int64)
         rows = np.empty(3, np.int64)
         acc = np.empty((3, m), X.dtype)
@@ -67,19 +73,26 @@ def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, X, out, alpha,
                     break
             if rows[0] < 0 and rows[1] < 0 and rows[2] < 0:
                 continue
-            blocks[:] = 0
             cols[:] = -1
+            mask = 0
+            blocks = scratch
+            if not uniform:
+                blocks[:] = 0
             for a in range(8):
                 e = corners[i, a]
                 if e < 0:
                     continue
+                mask += 1 << a
                 le, me = lam[e], mu[e]
                 for b in range(8):
                     s = slot_of[a, b]
                     for c in range(3):
                         cols[s, c] = dofs[e, 3 * b + c]
-                    for q in range(9):
-                        blocks[s, q] += le * A[a, b, q] + me * B[a, b, q]
+                    if not uniform:
+                        for q in range(9):
+                            blocks[s, q] += le * A[a, b, q] + me * B[a, b, q]
+            if uniform:
+                blocks = table[mask]
             acc[:] = 0
             for s in range(27):
                 c0, c1, c2 = cols[s, 0], cols[s, 1], cols[s, 2]
@@ -232,8 +245,16 @@ class ElasticOperator:
         t = X.dtype.type
         A, B = (M.reshape(8, 3, 8, 3).transpose(0, 2, 1, 3).reshape(8, 8, 9).copy()
                 for M in (self.A, self.B))   # corner pair (a, b) → its 3×3 block, flat
+        table = np.zeros((0, 27, 9), A.dtype)
+        if len(self.lam) and np.all(self.lam == self.lam[0]) and np.all(self.mu == self.mu[0]):
+            # each corner a's blocks at its 27 slots; a mask's blocks are the sum over its bits
+            corner = np.zeros((8, 27, 9), A.dtype)
+            for a in range(8):
+                corner[a, NEIGHBOUR_SLOT[a]] = self.lam[0] * A[a] + self.mu[0] * B[a]
+            bits = (np.arange(256)[:, None] >> np.arange(8)) & 1
+            table = (bits.astype(A.dtype) @ corner.reshape(8, -1)).reshape(256, 27, 9)
         return _apply_by_node(self.corners, NEIGHBOUR_SLOT, self.dofs, self.lam, self.mu,
-                              A, B, X, out, t(alpha), t(beta))
+                              A, B, table, X, out, t(alpha), t(beta))
 
     def __matmul__(self, X: np.ndarray) -> np.ndarray:
         X = np.asarray(X, self.A.dtype)          # the operator's precision

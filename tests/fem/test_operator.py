@@ -13,10 +13,11 @@ def rotated_box():
     return fem.VoxelMesh.from_mask(np.ones((5, 3, 2), bool), 0.01, direction=R)
 
 
+@pytest.mark.parametrize("per_voxel", [True, False])   # blocks formed per node / looked up
 @pytest.mark.parametrize("columns", [1, 5, 16])
-def test_blocks_equal_the_assembled_product(phantom_hierarchy, columns):
+def test_blocks_equal_the_assembled_product(phantom_hierarchy, columns, per_voxel):
     mesh = phantom_hierarchy[8]
-    E = np.random.default_rng(1).uniform(5e4, 2e5, mesh.n_elements)   # per-voxel material
+    E = np.random.default_rng(1).uniform(5e4, 2e5, mesh.n_elements) if per_voxel else 1e5
     mat = fem.Material(E=E, nu=0.45)
     K, _ = fem.assemble(mesh, mat)
     X = np.random.default_rng(2).standard_normal((mesh.n_dofs, columns)).squeeze()
