@@ -32,6 +32,7 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -83,14 +84,13 @@ def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
                 if e < 0:
                     continue
                 mask += 1 << a
-                le, me = lam[e], mu[e]
                 for b in range(8):
                     s = slot_of[a, b]
                     for c in range(3):
                         cols[s, c] = dofs[e, 3 * b + c]
                     if not uniform:
                         for q in range(9):
-                            blocks[s, q] += le * A[a, b, q] + me * B[a, b, q]
+                            blocks[s, q] += lam[e] * A[a, b, q] + mu[e] * B[a, b, q]
             if uniform:
                 blocks = table[mask]
             acc[:] = 0
@@ -240,19 +240,27 @@ class ElasticOperator:
         out -= self @ X
         return out
 
-    def _by_node(self, X: np.ndarray, out: np.ndarray, alpha: float, beta: float):
-        """``out = beta·out + alpha·K X`` for a C-ordered block, node by node."""
-        t = X.dtype.type
+    @cached_property
+    def _node_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, table) for the node-by-node kernel: the two matrices as (8, 8, 9) — corner
+        pair (a, b) → its 3×3 block, flat — and, with one (λ, μ) for all bricks, each of the
+        256 corner masks' (27, 9) blocks (else an empty table). Made once per operator."""
         A, B = (M.reshape(8, 3, 8, 3).transpose(0, 2, 1, 3).reshape(8, 8, 9).copy()
-                for M in (self.A, self.B))   # corner pair (a, b) → its 3×3 block, flat
+                for M in (self.A, self.B))
         table = np.zeros((0, 27, 9), A.dtype)
         if len(self.lam) and np.all(self.lam == self.lam[0]) and np.all(self.mu == self.mu[0]):
-            # each corner a's blocks at its 27 slots; a mask's blocks are the sum over its bits
+            # each corner a's blocks at its 8 slots; a mask's blocks are the sum over its bits
             corner = np.zeros((8, 27, 9), A.dtype)
             for a in range(8):
                 corner[a, NEIGHBOUR_SLOT[a]] = self.lam[0] * A[a] + self.mu[0] * B[a]
             bits = (np.arange(256)[:, None] >> np.arange(8)) & 1
             table = (bits.astype(A.dtype) @ corner.reshape(8, -1)).reshape(256, 27, 9)
+        return A, B, table
+
+    def _by_node(self, X: np.ndarray, out: np.ndarray, alpha: float, beta: float):
+        """``out = beta·out + alpha·K X`` for a C-ordered block, node by node."""
+        t = X.dtype.type
+        A, B, table = self._node_tables
         return _apply_by_node(self.corners, NEIGHBOUR_SLOT, self.dofs, self.lam, self.mu,
                               A, B, table, X, out, t(alpha), t(beta))
 
