@@ -46,6 +46,60 @@ from .mesh import VoxelMesh
 NODE_CHUNK = 64
 
 
+@numba.njit(cache=True, fastmath=True)
+def _gather_node(i, corners, slot_of, dofs, lam, mu, A, B, table, scratch, cols,
+                 rows):  # pragma: no cover - compiled
+    # node i's three rows (``rows``), its neighbours' DOFs per slot (``cols``, -1: absent or
+    # held) and its (27, 9) blocks: the table's for its corner mask, or formed in ``scratch``
+    rows[:] = -1
+    cols[:] = -1
+    uniform = table.shape[0] > 0
+    if not uniform:
+        scratch[:] = 0
+    mask = 0
+    for a in range(8):
+        e = corners[i, a]
+        if e < 0:
+            continue
+        mask += 1 << a
+        for r in range(3):
+            rows[r] = dofs[e, 3 * a + r]
+        for b in range(8):
+            s = slot_of[a, b]
+            for c in range(3):
+                cols[s, c] = dofs[e, 3 * b + c]
+            if not uniform:
+                for q in range(9):
+                    scratch[s, q] += lam[e] * A[a, b, q] + mu[e] * B[a, b, q]
+    return table[mask] if uniform else scratch
+
+
+@numba.njit(cache=True, fastmath=True)
+def _node_rows(blocks, cols, X, acc):  # pragma: no cover - compiled
+    # acc = the node's three rows of K X: each slot's 3×3 block times its neighbour's rows
+    acc[:] = 0
+    for s in range(27):
+        c0, c1, c2 = cols[s, 0], cols[s, 1], cols[s, 2]
+        if c0 >= 0 and c1 >= 0 and c2 >= 0:   # a whole free neighbour: 3×3 at once
+            d00, d01, d02 = blocks[s, 0], blocks[s, 1], blocks[s, 2]
+            d10, d11, d12 = blocks[s, 3], blocks[s, 4], blocks[s, 5]
+            d20, d21, d22 = blocks[s, 6], blocks[s, 7], blocks[s, 8]
+            for j in range(X.shape[1]):
+                x0, x1, x2 = X[c0, j], X[c1, j], X[c2, j]
+                acc[0, j] += d00 * x0 + d01 * x1 + d02 * x2
+                acc[1, j] += d10 * x0 + d11 * x1 + d12 * x2
+                acc[2, j] += d20 * x0 + d21 * x1 + d22 * x2
+            continue
+        for c in range(3):   # absent (all -1) or partly held
+            col = cols[s, c]
+            if col < 0:
+                continue
+            for r in range(3):
+                v = blocks[s, 3 * r + c]
+                for j in range(X.shape[1]):
+                    acc[r, j] += v * X[col, j]
+
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
                    beta):  # pragma: no cover - compiled
@@ -58,62 +112,17 @@ def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
     # the blocks of each of the 256 corner masks (which corners have a brick): looked up, not
     # formed; else it is empty.
     n_nodes, m = corners.shape[0], X.shape[1]
-    uniform = table.shape[0] > 0
     for task in numba.prange((n_nodes + NODE_CHUNK - 1) // NODE_CHUNK):
         scratch = np.empty((27, 9), A.dtype)
         cols = np.empty((27, 3), np.int64)
         rows = np.empty(3, np.int64)
         acc = np.empty((3, m), X.dtype)
         for i in range(task * NODE_CHUNK, min((task + 1) * NODE_CHUNK, n_nodes)):
-            rows[:] = -1
-            for a in range(8):
-                e = corners[i, a]
-                if e >= 0:
-                    for r in range(3):
-                        rows[r] = dofs[e, 3 * a + r]
-                    break
+            blocks = _gather_node(i, corners, slot_of, dofs, lam, mu, A, B, table, scratch,
+                                  cols, rows)
             if rows[0] < 0 and rows[1] < 0 and rows[2] < 0:
                 continue
-            cols[:] = -1
-            mask = 0
-            blocks = scratch
-            if not uniform:
-                blocks[:] = 0
-            for a in range(8):
-                e = corners[i, a]
-                if e < 0:
-                    continue
-                mask += 1 << a
-                for b in range(8):
-                    s = slot_of[a, b]
-                    for c in range(3):
-                        cols[s, c] = dofs[e, 3 * b + c]
-                    if not uniform:
-                        for q in range(9):
-                            blocks[s, q] += lam[e] * A[a, b, q] + mu[e] * B[a, b, q]
-            if uniform:
-                blocks = table[mask]
-            acc[:] = 0
-            for s in range(27):
-                c0, c1, c2 = cols[s, 0], cols[s, 1], cols[s, 2]
-                if c0 >= 0 and c1 >= 0 and c2 >= 0:   # a whole free neighbour: 3×3 at once
-                    d00, d01, d02 = blocks[s, 0], blocks[s, 1], blocks[s, 2]
-                    d10, d11, d12 = blocks[s, 3], blocks[s, 4], blocks[s, 5]
-                    d20, d21, d22 = blocks[s, 6], blocks[s, 7], blocks[s, 8]
-                    for j in range(m):
-                        x0, x1, x2 = X[c0, j], X[c1, j], X[c2, j]
-                        acc[0, j] += d00 * x0 + d01 * x1 + d02 * x2
-                        acc[1, j] += d10 * x0 + d11 * x1 + d12 * x2
-                        acc[2, j] += d20 * x0 + d21 * x1 + d22 * x2
-                    continue
-                for c in range(3):   # absent (all -1) or partly held
-                    col = cols[s, c]
-                    if col < 0:
-                        continue
-                    for r in range(3):
-                        v = blocks[s, 3 * r + c]
-                        for j in range(m):
-                            acc[r, j] += v * X[col, j]
+            _node_rows(blocks, cols, X, acc)
             for r in range(3):
                 row = rows[r]
                 if row < 0:
