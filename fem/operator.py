@@ -9,9 +9,9 @@ multiply-adds per row and column against 192 for a brick-by-brick loop (24×24 p
 one brick per node), each output row written once, so there are no write conflicts and the sums
 are repeatable. With one material for all bricks the blocks depend only on which of the node's
 8 corners hold a brick, so they are looked up in a table of the 256 masks instead of formed.
-At 1x (64 columns, one run) that is 192 ms in double and 103 ms in float32, against 343 and
-243 ms brick by brick and 181 / 96 ms for the assembled node blocks
-(:func:`fem.sparse.block_product`). One vector goes by
+At 1x (64 columns) that is 192 ms in double and 103 ms in float32 against 181 / 96 ms for the
+assembled node blocks (:func:`fem.sparse.block_product`) in the same run; brick by brick it was
+343 / 243 ms (an earlier run). One vector goes by
 colour instead (the parity of a brick's lattice position: two bricks of one colour share no
 node): per colour the element vectors of all its bricks are gathered, multiplied by [A; B] in
 one BLAS-3 product, scaled by λₑ, μₑ and added back. Restricted to the free DOFs (``free=``), a
@@ -103,14 +103,9 @@ def _node_rows(blocks, cols, X, acc):  # pragma: no cover - compiled
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
                    beta):  # pragma: no cover - compiled
-    # Row by row: each node gathers its ≤ 27 neighbour blocks from the ≤ 8 bricks at its
-    # corners (λₑA + μₑB, 1,152 flops a node whatever the width), then multiplies them into
-    # its three rows for all columns, as an assembled 3×3-block product would — 81 products a
-    # row and column against the brick loop's 192 (24×24 per brick, ~1 brick a node), every
-    # output row written once (no colours, no scatter). A held DOF (-1) is neither read nor
-    # written; beta = 0 never reads ``out``. With one (λ, μ) for all bricks, ``table`` holds
-    # the blocks of each of the 256 corner masks (which corners have a brick): looked up, not
-    # formed; else it is empty.
+    # out = beta·out + alpha·K X, node by node (the module docstring says why); each task's
+    # scratch is made once. A held DOF (-1) is neither read nor written; beta = 0 never reads
+    # ``out``. ``table``: the blocks of the 256 corner masks for one (λ, μ), else empty.
     n_nodes, m = corners.shape[0], X.shape[1]
     for task in numba.prange((n_nodes + NODE_CHUNK - 1) // NODE_CHUNK):
         scratch = np.empty((27, 9), A.dtype)
@@ -250,7 +245,7 @@ class ElasticOperator:
         return out
 
     @cached_property
-    def _node_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _kernel_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, table) for the node-by-node kernel: the two matrices as (8, 8, 9) — corner
         pair (a, b) → its 3×3 block, flat — and, with one (λ, μ) for all bricks, each of the
         256 corner masks' (27, 9) blocks (else an empty table). Made once per operator."""
@@ -269,7 +264,7 @@ class ElasticOperator:
     def _by_node(self, X: np.ndarray, out: np.ndarray, alpha: float, beta: float):
         """``out = beta·out + alpha·K X`` for a C-ordered block, node by node."""
         t = X.dtype.type
-        A, B, table = self._node_tables
+        A, B, table = self._kernel_tables
         return _apply_by_node(self.corners, NEIGHBOUR_SLOT, self.dofs, self.lam, self.mu,
                               A, B, table, X, out, t(alpha), t(beta))
 
