@@ -8,7 +8,9 @@ columns 0.39 ms on one thread, 0.98 ms on two; a full-Newton reduced Newmark ste
 48 ms). So reduced solves and live views run on one BLAS thread and give the rest back
 afterwards. Block Lanczos sets only numpy's and scipy's (``wheels_only``) between its factor's
 solves, which run on PETSc's OpenBLAS: the idle spinning of numpy's workers after each
-orthogonalization had taken the cores from those solves.
+orthogonalization had taken the cores from those solves. Its orthogonalization itself runs on
+PETSc's OpenBLAS (:func:`solver_gemm`), on both cores: whatever that library leaves spinning
+are the threads that solve next (1x phantom, 50 modes: 8.0 → 4.4 s, one run each).
 
 numpy and scipy each bring their own OpenBLAS (and PETSc may load the system's), so every
 OpenBLAS in the process is set, through its ``openblas_set_num_threads`` (under whichever of
@@ -21,6 +23,8 @@ import contextlib
 import ctypes
 import sys
 from pathlib import Path
+
+import numpy as np
 
 _PREFIXES = ("openblas", "scipy_openblas")
 _SUFFIXES = ("", "64_")
@@ -77,6 +81,16 @@ def is_wheel_library(path: str) -> bool:
     return Path(path).parent.name.endswith(".libs")
 
 
+def _loaded() -> list:
+    """The OpenBLAS libraries loaded now: found again only when modules were imported since
+    (PETSc brings its OpenBLAS with petsc4py): reading the process's maps every live frame
+    would cost more than the frame."""
+    global _LIBRARIES
+    if _LIBRARIES is None or _LIBRARIES[0] != len(sys.modules):
+        _LIBRARIES = (len(sys.modules), openblas_libraries())
+    return _LIBRARIES[1]
+
+
 @contextlib.contextmanager
 def blas_threads(n: int, wheels_only: bool = False):
     """Run the block with every loaded OpenBLAS on ``n`` threads (``wheels_only``: only
@@ -88,12 +102,7 @@ def blas_threads(n: int, wheels_only: bool = False):
     >>> set(inside) <= {1}
     True
     """
-    global _LIBRARIES
-    # found again only when modules were imported since (PETSc brings its OpenBLAS with
-    # petsc4py): reading the process's maps every live frame would cost more than the frame
-    if _LIBRARIES is None or _LIBRARIES[0] != len(sys.modules):
-        _LIBRARIES = (len(sys.modules), openblas_libraries())
-    chosen = [lib for lib in _LIBRARIES[1] if not wheels_only or is_wheel_library(lib[0])]
+    chosen = [lib for lib in _loaded() if not wheels_only or is_wheel_library(lib[0])]
     before = [get() for _, get, _ in chosen]
     for (_, _, set_), now in zip(chosen, before):
         if now != n:
@@ -104,3 +113,73 @@ def blas_threads(n: int, wheels_only: bool = False):
         for (_, get, set_), was in zip(chosen, before):
             if get() != was:
                 set_(was)
+
+
+_GEMMS: dict[str, object] = {}   # path → its cblas_dgemm, or None (not one this can call)
+
+
+def _solver_gemm():
+    """cblas_dgemm of the system OpenBLAS (the one PETSc's factors solve with), if loaded and
+    built with 32-bit integers; else None."""
+    for path, _, _ in _loaded():
+        if is_wheel_library(path):
+            continue
+        if path not in _GEMMS:
+            lib = ctypes.CDLL(path)
+            config, gemm = _function(lib, "get_config"), getattr(lib, "cblas_dgemm", None)
+            if config is not None:
+                config.restype = ctypes.c_char_p
+            if gemm is None or config is None or b"USE64BITINT" in config():
+                _GEMMS[path] = None
+            else:
+                i, p = ctypes.c_int, ctypes.c_void_p
+                gemm.restype = None
+                gemm.argtypes = [i, i, i, i, i, i, ctypes.c_double, p, i, p, i,
+                                 ctypes.c_double, p, i]
+                _GEMMS[path] = gemm
+        if _GEMMS[path] is not None:
+            return _GEMMS[path]
+    return None
+
+
+def _column_major(*arrays) -> bool:
+    """Whether each is a float64 block BLAS takes as it is: unit row stride, columns evenly
+    spaced (a column slice of a Fortran-ordered array is one)."""
+    return all(a.dtype == np.float64 and a.ndim == 2 and a.strides[0] == 8
+               and a.strides[1] % 8 == 0 and a.strides[1] // 8 >= max(a.shape[0], 1)
+               for a in arrays)
+
+
+def solver_gemm(A: np.ndarray, B: np.ndarray, C: np.ndarray, alpha: float = 1.0,
+                beta: float = 0.0, transpose_a: bool = False) -> np.ndarray:
+    """``C = alpha·op(A)·B + beta·C`` in C's memory, op(A) = Aᵀ if ``transpose_a``, on the
+    OpenBLAS that PETSc's factors solve with, at its thread count.
+
+    Dense work between a factor's solves (block Lanczos's orthogonalization) runs best there:
+    that library's workers, left spinning after it, are the ones that solve next, where a wheel's
+    would take the cores from them. Blocks BLAS cannot take as they are (not float64 columns,
+    see :func:`_column_major`), or no such library: numpy, with the same result.
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> A = np.asfortranarray(rng.standard_normal((500, 6)))
+    >>> B = np.asfortranarray(rng.standard_normal((500, 3)))
+    >>> C = np.zeros((6, 3), order="F")
+    >>> bool(np.allclose(solver_gemm(A, B, C, transpose_a=True), A.T @ B))
+    True
+    >>> W = B.copy(order="F")
+    >>> bool(np.allclose(solver_gemm(A, C, W, alpha=-1.0, beta=1.0), B - A @ C))
+    True
+    """
+    opA = A.T if transpose_a else A
+    if opA.shape[0] != C.shape[0] or opA.shape[1] != B.shape[0] or B.shape[1] != C.shape[1]:
+        raise ValueError(f"gemm shapes {opA.shape} @ {B.shape} -> {C.shape} do not match")
+    gemm = _solver_gemm() if _column_major(A, B, C) and min(*C.shape, opA.shape[1]) > 0 else None
+    if gemm is None or C.flags.writeable is False:
+        product = opA @ B
+        C[...] = alpha * product + beta * C if beta else alpha * product
+        return C
+    gemm(102, 112 if transpose_a else 111, 111, C.shape[0], C.shape[1], opA.shape[1],
+         float(alpha), A.ctypes.data, A.strides[1] // 8, B.ctypes.data, B.strides[1] // 8,
+         float(beta), C.ctypes.data, C.strides[1] // 8)
+    return C

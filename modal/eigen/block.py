@@ -21,9 +21,14 @@ Under MPI (:mod:`modal.eigen.parallel`) the same iteration (:func:`lanczos`) run
 rank's rows of the basis (:class:`Rows`: inner products summed over the ranks) with a MUMPS
 factor.
 
-Measured (1× phantom, 372,756 free DOF, 50 modes, this 2-core machine): 18 blocks of 16, 47 s
-(factor 21 s, block solves 18.5 s, orthogonalization 4.2 s) against 87 s for SLEPc
-Krylov–Schur on the same factor (186 single solves, 55 s). Seeding the first block with the
+The orthogonalization's products run on the OpenBLAS the factor solves with, on both cores
+(:func:`fem.threads.solver_gemm`): numpy's, on one thread so that its spinning workers leave
+the solves alone, took twice as long.
+
+Measured (1× phantom, 372,756 free DOF, 50 modes, this 2-core machine): 18 blocks of 16, 49.6 s
+(factor 24.9 s, block solves 20.0 s, orthogonalization 3.7 s; 7.2 s on numpy's one thread in
+the run before), against 87 s for SLEPc Krylov–Schur on the same factor in an earlier run (186
+single solves, 55 s). Seeding the first block with the
 coarser level's modes saves about one block of 18 (2×: 5.2 against 5.9 s).
 """
 
@@ -39,7 +44,7 @@ import scipy.sparse as sp
 from fem import VoxmodalError
 from fem.parallel import allreduce_max, allreduce_sum
 from fem.petsc import cholesky_solver, dense_apply, destroy
-from fem.threads import blas_threads
+from fem.threads import blas_threads, solver_gemm
 
 from .checks import diagonal_entries
 
@@ -127,8 +132,9 @@ def _orthonormalize(W: np.ndarray, Q: np.ndarray, rng, rows: Rows, local: int = 
     size = float(rows.norms(W).max())  # what "vanished" is measured against
 
     def project(part: slice) -> None:
-        c = rows.dot(Q[:, part], W)
-        W[:] -= Q[:, part] @ c
+        c = np.empty((part.stop - part.start, W.shape[1]), order="F")
+        c = rows.reduce(solver_gemm(Q[:, part], W, c, transpose_a=True))
+        solver_gemm(Q[:, part], np.asfortranarray(c), W, alpha=-1.0, beta=1.0)
         C[part] += c @ R
 
     if Q.shape[1]:

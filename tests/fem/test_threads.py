@@ -55,3 +55,25 @@ def test_wheels_only_leaves_the_openblas_that_petsc_uses(monkeypatch):
     finally:
         for (_, _, set_), was in zip(libs, before):
             set_(was)
+
+
+@pytest.mark.parametrize("transpose_a", [False, True])
+def test_solver_gemm_equals_numpy_on_column_slices_and_falls_back_elsewhere(transpose_a):
+    from fem import threads
+    from fem.petsc import petsc_modules
+
+    petsc_modules()                            # loads the OpenBLAS it calls, where there is one
+    rng = np.random.default_rng(3)
+    Q = np.asfortranarray(rng.standard_normal((9000, 40)))
+    A = Q[:, 5:21]                             # a column slice: strided, as Lanczos's basis
+    B = np.asfortranarray(rng.standard_normal((16 if not transpose_a else 9000, 7)))
+    C0 = np.asfortranarray(rng.standard_normal((9000 if not transpose_a else 16, 7)))
+    expected = 2.5 * (A.T if transpose_a else A) @ B - 0.5 * C0
+    for C in (C0.copy(order="F"), np.ascontiguousarray(C0)):   # BLAS, then numpy's path
+        out = threads.solver_gemm(A, B, C, alpha=2.5, beta=-0.5, transpose_a=transpose_a)
+        assert out is C and np.allclose(C, expected, rtol=1e-12, atol=1e-10)
+    if sys.platform.startswith("linux") and any(
+            not threads.is_wheel_library(p) for p, _, _ in openblas_libraries()):
+        assert threads._solver_gemm() is not None   # the BLAS path was the one taken
+    with pytest.raises(ValueError, match="do not match"):
+        threads.solver_gemm(A, B[:3], C0, transpose_a=transpose_a)
