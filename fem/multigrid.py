@@ -212,7 +212,10 @@ class Multigrid:
                 A = A_prev = _assembled(h[s], mat(s), free[i], shift)
             inv = jacobi_blocks(A, smoother)
             P = transfers[i] if i < len(transfers) else None
-            bound = spectral_bound(A, lambda r, inv=inv: apply_blocks(inv, r), A.shape[0])
+            # by the assembled K where it is kept anyway: the bound's 12 single-vector
+            # matrix-free products took 6 s of the set-up at 2.8 M DOF
+            probe = A_prev if i == 0 and matrix_free and A_prev is not None else A
+            bound = spectral_bound(probe, lambda r, inv=inv: apply_blocks(inv, r), A.shape[0])
             levels.append(Level(s, A, inv, bound, P))
         del A_prev, A
         ksp, _ = cholesky_solver(sp.csr_matrix(levels[-1].A), prefix="mg_coarse_")
