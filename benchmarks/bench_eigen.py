@@ -64,6 +64,11 @@ def worker(size: int, n_modes: int, name: str) -> dict:
         X0 = modal.prolong_modes(h, coarse, 2 * size, size, fixed)
         if warm is not True:
             X0 = X0[:, :warm]  # seed one block of the block solver
+    # libraries loaded before the clock, PETSc's as scipy's (by fem and modal): 0.5-0.8 s
+    # of start-up a process pays once, not the solve
+    from fem.petsc import petsc_modules
+
+    petsc_modules()
     t0 = time.perf_counter()
     basis = modal.eigenmodes(K, M, n_modes, fixed_dofs=fixed, initial_space=X0,
                              coordinates=mesh.nodes, **cfg)

@@ -57,6 +57,9 @@ def one_case(size: int, k: int, method: str) -> dict:
     # the GMG path needs no assembled K: its child never forms one (each peak is its own)
     h, held, K, M, fixed = problem(size, matrix_free=method.startswith("gmg"))
     base = peak_rss_gb()
+    from fem.petsc import petsc_modules
+
+    petsc_modules()   # start-up before the clock, as bench_eigen.py
     t0 = time.perf_counter()
     if method.startswith("static-"):
         seconds, meta = static_case(h, held, K, fixed, size, method[7:])
@@ -87,7 +90,7 @@ def one_case(size: int, k: int, method: str) -> dict:
         seconds = time.perf_counter() - t0
         meta = {"solver": modal.eigen.solvers.describe_solver(basis.meta),
                 "iterations": basis.meta.get("iterations"),
-                "residual_max": float(basis.meta.get("residual_max", np.nan)),
+                "residual_max": float(basis.residuals.max()),   # the verified ones
                 "lambda": basis.eigenvalues.tolist()}
     return {"size": size, "free_dofs": int(K.shape[0] - len(fixed)), "modes": k,
             "method": method, "seconds": seconds, "peak_gb": peak_rss_gb(),
