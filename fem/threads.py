@@ -10,7 +10,7 @@ afterwards. Block Lanczos sets only numpy's and scipy's (``wheels_only``) betwee
 solves, which run on PETSc's OpenBLAS: the idle spinning of numpy's workers after each
 orthogonalization had taken the cores from those solves. Its orthogonalization itself runs on
 PETSc's OpenBLAS (:func:`solver_gemm`), on both cores: whatever that library leaves spinning
-are the threads that solve next (1x phantom, 50 modes: 8.0 → 4.4 s, one run each).
+are the threads that solve next (1x phantom, 50 modes: 7.2 → 3.7 s, one run each).
 
 numpy and scipy each bring their own OpenBLAS (and PETSc may load the system's), so every
 OpenBLAS in the process is set, through its ``openblas_set_num_threads`` (under whichever of
@@ -158,7 +158,8 @@ def solver_gemm(A: np.ndarray, B: np.ndarray, C: np.ndarray, alpha: float = 1.0,
     Dense work between a factor's solves (block Lanczos's orthogonalization) runs best there:
     that library's workers, left spinning after it, are the ones that solve next, where a wheel's
     would take the cores from them. Blocks BLAS cannot take as they are (not float64 columns,
-    see :func:`_column_major`), or no such library: numpy, with the same result.
+    see :func:`_column_major`), or no such library: numpy, with the same result. C must not
+    share memory with A or B.
 
     >>> import numpy as np
     >>> rng = np.random.default_rng(0)
@@ -175,7 +176,7 @@ def solver_gemm(A: np.ndarray, B: np.ndarray, C: np.ndarray, alpha: float = 1.0,
     if opA.shape[0] != C.shape[0] or opA.shape[1] != B.shape[0] or B.shape[1] != C.shape[1]:
         raise ValueError(f"gemm shapes {opA.shape} @ {B.shape} -> {C.shape} do not match")
     gemm = _solver_gemm() if _column_major(A, B, C) and min(*C.shape, opA.shape[1]) > 0 else None
-    if gemm is None or C.flags.writeable is False:
+    if gemm is None or not C.flags.writeable:
         product = opA @ B
         C[...] = alpha * product + beta * C if beta else alpha * product
         return C
