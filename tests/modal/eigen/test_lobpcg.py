@@ -1,6 +1,7 @@
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from beams import beam, dense_reference, free_system  # noqa: F401
 
 import fem
@@ -57,13 +58,25 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
                          coordinates=mesh.nodes, options={"eps_max_it": 300})
 
 
+def test_columns_take_the_active_ones_in_the_cycles_precision():
+    from modal.eigen.lobpcg import _columns
+
+    A = np.random.default_rng(2).standard_normal((40_000, 7))
+    active = np.array([1, 1, 0, 1, 0, 1, 1], bool)
+    assert _columns(A, np.ones(7, bool)) is A     # all active, same precision: no copy
+    single = _columns(A, active, np.float32)     # a float32 cycle's input, no double copy
+    assert single.dtype == np.float32
+    np.testing.assert_array_equal(single, A[:, active].astype(np.float32))
+
+
 def _ritz_block(medium_beam, seed=1):
-    from modal.eigen.lobpcg import _rayleigh_ritz, _residuals, _Space, _svqb
+    from modal.eigen.lobpcg import _rayleigh_ritz, _residuals
+    from modal.eigen.subspace import MassSpace, svqb
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
-    mass, rng = _Space(Mf), np.random.default_rng(seed)
-    X, KX, lam = _rayleigh_ritz(Kf, mass, _svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
+    mass, rng = MassSpace(Mf), np.random.default_rng(seed)
+    X, KX, lam = _rayleigh_ritz(Kf, mass, svqb(mass, rng.standard_normal((Kf.shape[0], 6))))
     X_kept = X.copy()
     R, _, _ = _residuals(mass, X, KX, lam, 1.0, 0.0)
     return Kf, Mf, mass, rng, X_kept, lam, R
@@ -72,11 +85,12 @@ def _ritz_block(medium_beam, seed=1):
 def test_projected_matrix_equals_the_explicit_one(medium_beam):
     # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X; a
     # block's own BᵀKB given as ``last`` replaces its product
-    from modal.eigen.lobpcg import _orthonormal_to, _projected
+    from modal.eigen.lobpcg import _projected
+    from modal.eigen.subspace import orthonormal_to
 
     Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam)
-    W = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 4)), [X])
-    P = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W])
+    W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 4)), [X])
+    P = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W])
     S = np.hstack([X, W, P])
     explicit = S.T @ (Kf @ S)
     H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
@@ -86,40 +100,17 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
     np.testing.assert_allclose(known, H, rtol=0, atol=1e-12 * np.abs(H).max())
 
 
-def test_gram_schmidt_leaves_nothing_along_the_bases_even_from_a_near_dependent_block(
-        medium_beam, monkeypatch):
-    """W = X C + 1e-9·noise: one pass takes all but 1e-9 of it, so the test asks for the
-    second; a random W needs one. Either way W ends M-orthonormal and M-orthogonal to X."""
-    import modal.eigen.lobpcg as L
-
-    Kf, Mf, mass, rng, X, _, _ = _ritz_block(medium_beam)
-    passes = []
-    project_out = L._project_out
-
-    def counted(*args):
-        passes.append(1)
-        return project_out(*args)
-
-    monkeypatch.setattr(L, "_project_out", counted)
-    for noise in (1.0, 1e-9):
-        passes.clear()
-        W = X @ rng.standard_normal((6, 4)) + noise * rng.standard_normal((len(X), 4))
-        W = L._orthonormal_to(mass, W, [X])
-        assert len(passes) == (1 if noise == 1.0 else 2)
-        assert np.abs(X.T @ (Mf @ W)).max() < 1e-12
-        np.testing.assert_allclose(W.T @ (Mf @ W), np.eye(W.shape[1]), atol=1e-12)
-
-
 def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_projection(
         medium_beam):
     """One step on S = [X, W, P]: X' = S Y are the Ritz vectors of span S (X'ᵀKX' = Λ'),
     P' = S C is M-orthogonal to X' with no Gram–Schmidt, and its projected K — carried as
     (C, H) — equals the product P'ᵀKP' formed explicitly, also after dropping a column."""
-    from modal.eigen.lobpcg import _orthonormal_to, _projected, _search_directions, _step
+    from modal.eigen.lobpcg import _projected, _search_directions, _step
+    from modal.eigen.subspace import orthonormal_to
 
     Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam, seed=2)
-    W = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X])
-    P = _orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X, W])
+    W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X])
+    P = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X, W])
     H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
     S = np.hstack([X, W, P])
     X2, P2, carried = _step(mass, X.copy(), [W, P], H, 6)
@@ -132,37 +123,6 @@ def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_pro
     np.testing.assert_allclose(P3.T @ (Mf @ P3), np.eye(P3.shape[1]), atol=1e-12)
     explicit = P3.T @ (Kf @ P3)
     np.testing.assert_allclose(known, explicit, atol=1e-10 * np.abs(explicit).max())
-
-
-def test_in_place_transforms_equal_the_plain_products():
-    """LOBPCG's blocks are transformed in their own memory (its peak is the sum of its blocks):
-    the result equals A T and A[:, keep] on a copy, and lies on A's buffer, C-contiguous, also
-    when columns are dropped and the rows span several chunks."""
-    from modal.eigen.lobpcg import _combine, _transform
-
-    rng = np.random.default_rng(2)
-    A = rng.standard_normal((40_000, 7))
-    for T, keep in ((rng.standard_normal((7, 7)), None), (rng.standard_normal((7, 4)), None),
-                    (None, np.array([1, 0, 1, 1, 0, 0, 1], bool))):
-        B = A.copy()
-        expected = B @ T if T is not None else B[:, keep]
-        out = _transform(B, T, keep)
-        np.testing.assert_allclose(out, expected, rtol=1e-13, atol=1e-13)
-        assert np.shares_memory(out, B) and out.flags.c_contiguous
-    view = A[:, :5]                                     # not contiguous: a plain product
-    out = _transform(view, np.eye(5)[:, :3])
-    assert not np.shares_memory(out, A)
-    np.testing.assert_array_equal(out, A[:, :3])
-    active = np.array([1, 1, 0, 1, 0, 1, 1], bool)
-    from modal.eigen.lobpcg import _columns
-
-    assert _columns(A, np.ones(7, bool)) is A     # all active, same precision: no copy
-    single = _columns(A, active, np.float32)     # a float32 cycle's input, no double copy
-    assert single.dtype == np.float32
-    np.testing.assert_array_equal(single, A[:, active].astype(np.float32))
-    Z = rng.standard_normal((12, 3))
-    parts = [A, A[:, :5].copy()]
-    np.testing.assert_allclose(_combine(parts, Z), np.hstack(parts) @ Z, rtol=0, atol=1e-12)
 
 
 def test_gmg_lobpcg_with_assembled_products_converges_steadily():
@@ -185,3 +145,78 @@ def test_gmg_lobpcg_with_assembled_products_converges_steadily():
     ref = modal.eigenmodes(K, M, 20, fixed_dofs=fixed, method="block")
     assert meta["iterations"] < 80
     np.testing.assert_allclose(lam, ref.eigenvalues, rtol=1e-8)
+
+
+def test_converged_columns_are_locked_out_of_the_products(medium_beam):
+    """Hard locking: a column that has converged gets no further product (the operator sees
+    fewer columns than the block holds) and is returned as it was locked; the pairs still
+    equal dense eigh's, M-orthonormal, every residual below the check."""
+    from scipy.sparse.linalg import splu
+
+    from modal.eigen.lobpcg import guard_columns, lobpcg_modes
+
+    _, K, M, fixed = medium_beam
+    _, Kf, Mf = free_system(K, M, fixed)
+    seen = []
+
+    class Counting:   # the products' operator, counting the columns it is given
+        shape = Kf.shape
+
+        def __matmul__(self, X):
+            seen.append(X.shape[1])
+            return Kf @ X
+
+    factor = splu(Kf.tocsc())
+    lam, X, meta = lobpcg_modes(Kf, Mf, 8, None, factor.solve, 1e-10, operator=Counting())
+    assert 0 < meta["n_locked"] and min(seen) < 8 + guard_columns(8) == max(seen)
+    np.testing.assert_allclose(lam, dense_reference(K, M, fixed)[:8], rtol=1e-9)
+    np.testing.assert_allclose(X.T @ (Mf @ X), np.eye(8), atol=1e-10)
+    residuals = np.linalg.norm(Kf @ X - (Mf @ X) * lam, axis=0) / (lam * np.linalg.norm(
+        Mf @ X, axis=0))
+    assert residuals.max() < 1e-8
+
+
+def test_locked_and_active_columns_merge_in_order_of_their_values():
+    from modal.eigen.lobpcg import _Locked
+
+    rng = np.random.default_rng(4)
+    X = rng.standard_normal((50, 5))
+    R = rng.standard_normal((50, 5))
+    locked = _Locked(50)
+    lam, res = np.array([1.0, 2.0, 3.0, 5.0, 6.0]), np.full(5, 1e-3)
+    done = np.array([1, 0, 0, 1, 0], bool)   # values 1 and 5 lock
+    kept, R_kept, lam_kept = locked.add(X.copy(), R.copy(), lam, res, done)
+    np.testing.assert_array_equal(kept, X[:, ~done])
+    np.testing.assert_array_equal(R_kept, R[:, ~done])
+    np.testing.assert_array_equal(lam_kept, [2.0, 3.0, 6.0])
+    order, converged, _ = locked.wanted(lam_kept, res[~done], np.array([0, 1, 0], bool), 4)
+    np.testing.assert_array_equal(converged, [True, False, True, True])   # values 1, 2, 3, 5
+    values, vectors = locked.result(kept, lam_kept, order)
+    np.testing.assert_array_equal(values, [1.0, 2.0, 3.0, 5.0])
+    np.testing.assert_array_equal(vectors, X[:, [0, 1, 2, 3]])
+
+
+def test_roundoff_levels_are_formed_for_all_then_once_per_column_near_its_floor(monkeypatch):
+    import modal.eigen.lobpcg as L
+    from modal.eigen.checks import roundoff_level
+
+    calls = []
+
+    def counted(K, X, **options):
+        calls.append(None if options.get("which") is None else list(options["which"]))
+        return roundoff_level(K, X, **options)
+
+    monkeypatch.setattr(L, "roundoff_level", counted)
+    rng = np.random.default_rng(5)
+    K, X = sp.random(300, 300, density=0.05, random_state=5, format="csr"), rng.random((300, 3))
+    level, refreshed = L._roundoff_levels(K, X, None, None, None, None)
+    expected = roundoff_level(K, X, factor=1.0)
+    np.testing.assert_allclose(level, expected, rtol=1e-14)
+    near = 10 * level
+    X[:, 1:] *= 2.0            # the level moves: only a refresh sees it
+    level, refreshed = L._roundoff_levels(K, X, np.array([1e30, *near[1:]]), level, refreshed,
+                                          None)
+    np.testing.assert_allclose(level, [expected[0], *(2 * expected[1:])], rtol=1e-14)
+    for _ in range(2):          # now only column 0 is near and not yet refreshed
+        level, refreshed = L._roundoff_levels(K, X, near, level, refreshed, None)
+    assert calls == [None, [1, 2], [0]] and refreshed.all()
