@@ -12,7 +12,7 @@ allowance of :func:`modal.eigen.checks.verify`; converged columns are locked (ha
 they leave the block — no more products, Rayleigh–Ritz or updates — and the active columns'
 new directions are kept M-orthogonal to them. (Soft locking, which only stopped
 preconditioning them, kept the whole block in every product and projection: at 2.8 M DOF the
-last nine iterations, with 11–30 of 60 columns active, took 17–23 s each, 12–18 s locked.)
+last seven iterations, with 11–25 of 60 columns active, took 127 s, locked 85 s.)
 The block carries a few guard vectors beyond the wanted ``k`` (faster convergence of the last
 wanted modes).
 
