@@ -2,7 +2,9 @@
 of vectors on both cores.
 
 ``A[free][:, free]`` in scipy copies the rows, then rebuilds the column index: 1.5 s for the
-1× phantom's K. One numba pass over the kept rows, with an old → new column map, does both.
+1× phantom's K. One numba pass over the kept rows, with an old → new column map, does both,
+the rows on all threads (2.8 M DOF, 2.1e8 entries: 0.6 s against 1.0 s on one thread and
+5.4 s for scipy's).
 scipy's CSR × block product runs on one core; :func:`block_product` runs the rows in
 parallel and accumulates into a given block (the multigrid's coarse levels and transfers:
 2.3–3× scipy's at 1×, 60 float32 columns). On 3×3 node blocks (BSR, what the multigrid's
@@ -18,10 +20,10 @@ import numpy as np
 import scipy.sparse as sp
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _count(indptr, indices, rows, new_index):
     counts = np.zeros(len(rows) + 1, dtype=np.int64)
-    for i in range(len(rows)):
+    for i in numba.prange(len(rows)):   # each row its own count: the rows on all threads
         r = rows[i]
         c = 0
         for p in range(indptr[r], indptr[r + 1]):
@@ -31,9 +33,9 @@ def _count(indptr, indices, rows, new_index):
     return np.cumsum(counts)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, parallel=True)
 def _fill(indptr, indices, data, rows, new_index, out_indptr, out_indices, out_data):
-    for i in range(len(rows)):
+    for i in numba.prange(len(rows)):   # each row fills its own slots out_indptr[i]:[i + 1]
         r = rows[i]
         q = out_indptr[i]
         for p in range(indptr[r], indptr[r + 1]):
