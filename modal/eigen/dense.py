@@ -28,6 +28,9 @@ True
 >>> picked = take_columns(A, [2, 0], np.float32)
 >>> picked.dtype, bool(np.allclose(picked, A[:, [2, 0]], rtol=1e-6))
 (dtype('float32'), True)
+>>> back = put_columns(A.copy(), [2, 0], take_columns(A, [2, 0]))
+>>> bool(np.array_equal(back, A))
+True
 """
 
 from __future__ import annotations
@@ -101,6 +104,14 @@ def _take(A, columns, out):  # pragma: no cover - compiled
     return out
 
 
+@numba.njit(parallel=True, cache=True)
+def _put(A, columns, part):  # pragma: no cover - compiled
+    for i in numba.prange(A.shape[0]):
+        for j in range(len(columns)):
+            A[i, columns[j]] = part[i, j]
+    return A
+
+
 def _fast(*blocks) -> bool:
     return all(b.dtype == np.float64 and b.ndim == 2 and b.flags.c_contiguous for b in blocks)
 
@@ -151,3 +162,13 @@ def take_columns(A: np.ndarray, columns: np.ndarray, dtype=None) -> np.ndarray:
         return _take(A, columns, out)
     out[...] = A[:, columns]
     return out
+
+
+def put_columns(A: np.ndarray, columns: np.ndarray, part: np.ndarray) -> np.ndarray:
+    """A[:, columns] = part in A's memory, in one threaded pass (the inverse of
+    :func:`take_columns`)."""
+    columns = np.asarray(columns, np.int64)
+    if _fast(A, part) and len(A) == len(part):
+        return _put(A, columns, part)
+    A[:, columns] = part
+    return A

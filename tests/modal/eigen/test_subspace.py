@@ -43,6 +43,33 @@ def test_gram_schmidt_leaves_nothing_along_the_bases_even_from_a_near_dependent_
         np.testing.assert_allclose(W.T @ (M @ W), np.eye(W.shape[1]), atol=1e-12)
 
 
+def test_the_second_gram_schmidt_pass_takes_only_the_columns_that_need_it(monkeypatch):
+    """Two columns within 1e-5 of X among random ones: the second pass gets just those two,
+    and the block still ends M-orthonormal and M-orthogonal to X to 1e-12."""
+    mass, M, rng, X = _mass_and_basis()
+    widths = []
+    project_out = S.project_out
+
+    def counted(mass_space, U, bases):
+        widths.append(U.shape[1])
+        return project_out(mass_space, U, bases)
+
+    monkeypatch.setattr(S, "project_out", counted)
+    W = S.unit_columns(mass, rng.standard_normal((len(X), 5)))
+    near = S.unit_columns(mass, X @ rng.standard_normal((6, 2)))
+    W[:, [1, 3]] = near + 1e-5 * S.unit_columns(mass, rng.standard_normal((len(X), 2)))
+    before = W.copy()
+    W = S.orthonormal_to(mass, W, [X])
+    assert widths == [5, 2]
+    assert np.abs(X.T @ (M @ W)).max() < 1e-12
+    np.testing.assert_allclose(W.T @ (M @ W), np.eye(5), atol=1e-12)
+    # the same span as the block made orthogonal to X by a dense projection
+    dense = before - X @ (X.T @ (M @ before))
+    Q = np.linalg.qr(np.sqrt(M.diagonal())[:, None] * dense)[0]
+    V = np.sqrt(M.diagonal())[:, None] * W
+    np.testing.assert_allclose(np.linalg.svd(Q.T @ V, compute_uv=False), 1.0, atol=1e-6)
+
+
 def test_unit_columns_scale_each_column_and_leave_a_zero_one():
     mass, _, rng, _ = _mass_and_basis()
     W = rng.standard_normal((6000, 3)) * [1e-9, 1.0, 0.0]
