@@ -168,6 +168,8 @@ def large_gmg(n_modes: int, assembled_cycle: bool = False) -> dict:
             "free_dofs": int(mesh.n_dofs - len(fixed)), "modes": n_modes,
             "hierarchy_s": hierarchy_s, "multigrid_s": multigrid_s,
             "warm_start_s": basis.meta.get("warm_start_seconds"),
+            "warm_start": {key: value for key, value in basis.meta.items()
+                           if key.startswith("warm_start_") and key != "warm_start_seconds"},
             "solve_s": basis.meta["solve_seconds"], "total_s": basis.meta["total_seconds"],
             "seconds": hierarchy_s + multigrid_s + basis.meta["total_seconds"],
             "iterations": basis.meta["iterations"], "levels": basis.meta["levels"],

@@ -25,6 +25,7 @@ sparse Cholesky factor.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
@@ -266,6 +267,19 @@ class Multigrid:
         del r
         block_product(lvl.P, self._cycle(i + 1, coarse), x, beta=1.0)   # x += P e
         return lvl.smooth(b, x)
+
+    def coarser(self) -> Multigrid:
+        """The same cycle from the next coarser level down — for that level's operator, e.g.
+        a nested eigen-solve there — sharing every level's operator, transfers, smoother and
+        the coarsest factor with this one (nothing is copied)."""
+        if len(self.levels) < 3:
+            raise VoxmodalError(f"a cycle over {len(self.levels)} level(s) has no coarser "
+                                "cycle of two or more levels")
+        sub = copy.copy(self)
+        sub.levels, sub.free = self.levels[1:], self.free[1:]
+        sub._cycle_levels = self._cycle_levels[1:]
+        sub.assembled_cycle, sub.n_applied = False, 0
+        return sub
 
     def solve(self, b: np.ndarray, rtol: float = 1e-8, max_cycles: int = 200):
         """V-cycles as a stationary iteration (no Krylov acceleration): ``(x, history)`` with

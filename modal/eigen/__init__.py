@@ -18,13 +18,13 @@ Examples
 True
 """
 
+from .gmg import GmgLobpcg
 from .modes import CHECK_TOL, DEFAULT_TOL, eigenmodes
 from .parallel import distributed_eigenmodes
 from .solvers import (
     SOLVERS,
     Auto,
     BlockLanczos,
-    GmgLobpcg,
     KrylovSchur,
     Lobpcg,
     Problem,

@@ -101,11 +101,11 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
                                check_tol: float = CHECK_TOL, single: bool = True) -> ModalBasis:
     """The ``n_modes`` lowest modes of the finest of ``sizes`` under MPI, with no factor of
     it: voxmodal's LOBPCG on this rank's rows (every inner product summed over the ranks),
-    preconditioned by V-cycles (:data:`~modal.eigen.solvers.GMG_CYCLES` a column) of the
+    preconditioned by V-cycles (:data:`~modal.eigen.gmg.GMG_CYCLES` a column) of the
     distributed Galerkin multigrid (the levels of :class:`fem.pcmg.DistributedMultigrid`,
     cycled on blocks by :func:`fem.halo.block_multigrid`), started from
     the next coarser level's modes (its Galerkin K with the lumped Galerkin mass, by block
-    Lanczos on MUMPS, to :data:`~modal.eigen.solvers.WARM_TOL`, interpolated). Checked as
+    Lanczos on MUMPS, to :data:`~modal.eigen.gmg.WARM_TOL`, interpolated). Checked as
     :func:`distributed_eigenmodes`' pairs are; vectors on rank 0 only.
 
     Parameters
@@ -135,8 +135,8 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     >>> bool(np.allclose(b.omega, ref.omega, rtol=1e-8)), b.meta["method"]
     (True, 'lobpcg-gmg')
     """
+    from .gmg import WARM_TOL, GmgLobpcg
     from .lobpcg import guard_columns, lobpcg_modes
-    from .solvers import WARM_TOL, GmgLobpcg
 
     sizes = _gmg_sizes(h, fixed_nodes, n_modes, sizes)
     t0 = time.perf_counter()
@@ -169,7 +169,7 @@ def _coarse_start(mg: DistributedMultigrid, k: int, tol: float) -> np.ndarray:
     """This rank's rows of the ``k`` lowest modes of the next coarser level's pencil — its
     Galerkin K, and the Galerkin mass lumped as
     :func:`~modal.eigen.warmstart.lumped_galerkin_mass` — by block Lanczos on a MUMPS factor
-    (as :meth:`modal.eigen.solvers.GmgLobpcg.coarse_start` serially)."""
+    (as :meth:`modal.eigen.gmg.GmgLobpcg.coarse_start` serially)."""
     A, P = mg.levels[1], mg.transfers[0]
     indptr, indices, values = P.getValuesCSR()   # this rank's fine rows, global coarse columns
     local_P = sp.csr_matrix((values, indices, indptr), shape=(len(indptr) - 1, P.getSize()[1]))

@@ -140,7 +140,7 @@ def multigrid_solver(parts, size: int):
     # the cycle in float32 (the products K·X stay double): at 1x, 50 modes in 306 s against
     # 378 s and 3.1 GB against 3.8 GB in one run, eigenvalues the same to 1e-11
     # (bench_gmg.py --fine 1 --eigen gmg8s,gmg8); the cycle's fine K assembled as memory allows
-    storage = modal.eigen.solvers.gmg_storage(n_free, parts.scene.n_modes())
+    storage = modal.eigen.gmg.gmg_storage(n_free, parts.scene.n_modes())
     mg = fem.Multigrid.of(h, {s: parts.material(s) for s in levels}, held, sizes=levels,
                           single=True, **storage)
     return modal.eigen.GmgLobpcg(mg)

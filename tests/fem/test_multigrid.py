@@ -171,3 +171,22 @@ def test_an_assembled_cycle_is_the_matrix_free_one_to_rounding(phantom_hierarchy
         Z, Z_tied = free(R), tied(R)
         assert np.abs(Z_tied - Z).max() <= rtol * np.abs(Z).max()
         assert digest(free.cache_parts()) != digest(tied.cache_parts())
+
+
+def test_the_coarser_cycle_is_the_cycle_built_on_the_coarser_levels():
+    """On a full box Galerkin and rediscretized operators coincide, so the cycle from the
+    second level down (shared, not copied) equals a multigrid built on those levels alone:
+    the same operator and the same V-cycle on a block, to round-off; it refuses a cycle that
+    would be left with one level."""
+    h, held = box(8)
+    mg = Multigrid.of(h, fem.Material(), held)
+    sub = mg.coarser()
+    alone = Multigrid.of(h, fem.Material(), held, sizes=sorted(h.sizes)[1:])
+    assert sub.n == alone.n == len(mg.free[1]) and sub.levels[0] is mg.levels[1]
+    X = np.random.default_rng(3).standard_normal((sub.n, 3))
+    np.testing.assert_allclose(sub.operator @ X, alone.operator @ X,
+                               atol=1e-10 * np.abs(alone.operator @ X).max())
+    np.testing.assert_allclose(sub(X), alone(X), rtol=1e-8, atol=1e-10 * np.abs(alone(X)).max())
+    assert sub.n_applied == 3 and mg.n_applied == 0
+    with pytest.raises(fem.VoxmodalError, match=r"a cycle over 2 level\(s\) has no coarser"):
+        sub.coarser().coarser()

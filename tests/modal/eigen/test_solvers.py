@@ -113,64 +113,6 @@ def test_matrices_a_solver_cannot_take_are_refused_before_any_work(case, message
         modal.eigenmodes(K_in, M_in, 4, fixed_dofs=fixed, method=method)
 
 
-def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():
-    from modal.eigen import GmgLobpcg
-
-    K, M, mg, fixed = gmg_box()
-    basis = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
-    lam = dense_reference(K, M, fixed)[:6]
-    np.testing.assert_allclose(basis.eigenvalues, lam, rtol=1e-8)
-    assert basis.meta["matrix_free"] and basis.meta["levels"] == [1, 2, 4]
-    assert basis.meta["n_preconditioner_columns"] > 0
-    assert "GMG over levels [1, 2, 4], matrix-free, 2 V-cycles per column" in \
-        modal.eigen.solvers.describe_solver(basis.meta)
-    assert basis.meta["cycles"] == modal.eigen.solvers.GMG_CYCLES == 2
-
-
-def test_the_coarse_start_spans_a_close_upper_bound_and_saves_iterations():
-    """The start is the next level's pencil (PᵀKP and the Galerkin mass PᵀMP lumped by rows),
-    prolonged: its span lies in the prolongation's range, so the fine pencil's Ritz values
-    there bound the fine eigenvalues from above (min-max) — and, the levels being close, by
-    little (this box's: 10–24% above); started there, LOBPCG needs fewer iterations than
-    from random vectors, to the same pairs."""
-    from scipy.linalg import eigh
-
-    from modal.eigen import GmgLobpcg
-    from modal.eigen.solvers import Problem
-
-    K, M, mg, fixed = gmg_box()
-    free = mg.free[0]
-    lam = dense_reference(K, M, fixed)[:6]
-    Kff, Mff = (A.tocsr()[free][:, free] for A in (K, M))
-    X0, meta = GmgLobpcg(mg).coarse_start(Problem(Kff, Mff, 0.0, 1e-8, {}, None), 6)
-    ritz = eigh(X0.T @ (Kff @ X0), X0.T @ (Mff @ X0), eigvals_only=True)[:6]
-    assert np.all(ritz >= lam * (1 - 1e-9)) and np.all(ritz <= 1.3 * lam)
-    assert meta["warm_start_level"] == 2 and meta["warm_start_method"] == "krylovschur"
-    warm = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg))
-    cold = modal.eigenmodes(K, M, 6, fixed_dofs=fixed, method=GmgLobpcg(mg, warm_start=False))
-    for basis in (warm, cold):
-        np.testing.assert_allclose(basis.eigenvalues, lam, rtol=1e-8)
-    assert warm.meta["iterations"] < cold.meta["iterations"]
-    assert "warm_start_seconds" in warm.meta and "warm_start_seconds" not in cold.meta
-
-
-def test_a_multigrid_for_other_held_nodes_is_refused():
-    from modal.eigen import GmgLobpcg
-
-    K, M, mg, fixed = gmg_box()
-    with pytest.raises(VoxmodalError, match=r"the multigrid has \d+ free DOF and shift 0, "
-                                            r"the problem \d+ and 0: build it with the same"):
-        modal.eigenmodes(K, M, 4, fixed_dofs=fixed[:-3], method=GmgLobpcg(mg))
-
-
-@pytest.mark.parametrize("cycles", [0, 1.5, True, "2"])
-def test_a_cycle_count_that_is_not_a_whole_number_is_refused(cycles):
-    from modal.eigen import GmgLobpcg
-
-    with pytest.raises(VoxmodalError, match=r"cycles = .*: expected a whole number ≥ 1"):
-        GmgLobpcg(gmg_box()[2], cycles=cycles)
-
-
 def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
     from modal.eigen.solvers import describe_solver
 
