@@ -130,11 +130,12 @@ class GmgLobpcg:
 WARM_TOL = 1e-6
 #: above this many coarse free DOF the coarse start is nested (LOBPCG on the coarser cycle),
 #: to NESTED_TOL. 1x, whose coarse level has 52,665: the factor path 3.8 s, nested 6.0 s;
-#: 2.8 M DOF, 372,756: 53 s by the factor, 32 s nested (8 iterations; 25 fine ones either way)
+#: 2.8 M DOF, 372,756: 53 s by the factor, 19.6 s nested (7 iterations; 25 fine ones either way)
 NESTED_FROM = 150_000
-#: the nested coarse start's tolerance: 1x from its 2x level solved so, 23 fine iterations,
-#: as from the factor path's 1e-6 (the start's 1,800 largest residual is the prolongation's)
-NESTED_TOL = 1e-2
+#: the nested coarse start's tolerance. The fine start's largest residual (1,800 at 1x) is
+#: the prolongation's, not the coarse solve's: 1x nested, 24 fine iterations from 1e-1 and
+#: from 1e-2; 2.8 M DOF, 25 from 1e-1 (19.6 s), from 1e-2 (32.3 s) and from the factor's 1e-6
+NESTED_TOL = 1e-1
 #: GmgLobpcg's V-cycles per column: 2x level, 50 modes, one run — 1: 34 iterations, 34.9 s;
 #: 2: 25, 32.0 s; 3: 21, 32.5 s (the lowest, thin-sheet bending modes are what a single
 #: cycle resolves worst)
