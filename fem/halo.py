@@ -70,7 +70,8 @@ class HaloOperator:
         self._exchange: dict[int, tuple] = {}
         self._transpose = None
         if transpose:
-            At = A.transpose()
+            At = A.transpose(type(A)())   # a new matrix: with no argument PETSc
+            #                                 transposes A itself in place (A was destroyed)
             self._transpose = HaloOperator(At, transpose=False)
             At.destroy()
 

@@ -1,5 +1,6 @@
 """fem.halo: this rank's rows of a distributed product equal the serial product's, on 1–3
-ranks; the block V-cycle over the distributed levels converges as the serial one does."""
+ranks, and the PETSc matrices they were made from are left intact; the block V-cycle over the
+distributed levels converges as the serial one does."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from mpi import needs_mpirun, run_snippet
 PRODUCTS = """
 import json
 from fem.halo import HaloOperator
-from fem.parallel import allreduce_sum, world
+from fem.parallel import allreduce_sum, dense_product, world
 from fem.pcmg import DistributedMultigrid, owned_span
 h = fem.build_hierarchy(np.ones((12, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
@@ -27,6 +28,9 @@ for i in range(2):
     P_ref, PT_ref = serial.levels[i].P @ Xc, serial.levels[i].P.T @ X
     for got, ref, span in ((A @ X[slice(*fine)], A_ref, fine),
                            (P @ Xc[slice(*coarse)], P_ref, fine),
+                           # the PETSc transfer itself is left as it was (not transposed)
+                           (dense_product(levels.transfers[i], Xc[slice(*coarse)]), P_ref,
+                            fine),
                            (P.T @ X[slice(*fine)], PT_ref, coarse)):
         errors.append(np.abs(got - ref[slice(*span)]).max() / np.abs(ref).max())
     ghosts = len(A.ghosts)
