@@ -30,7 +30,12 @@ import scipy.sparse as sp
 
 import fem
 from fem.halo import block_multigrid
-from fem.parallel import DistributedOperator, DistributedSystem, mumps_cholesky
+from fem.parallel import (
+    DistributedOperator,
+    DistributedSystem,
+    dense_product,
+    mumps_cholesky,
+)
 from fem.pcmg import DistributedMultigrid
 from fem.petsc import destroy
 
@@ -105,7 +110,8 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     distributed Galerkin multigrid (the levels of :class:`fem.pcmg.DistributedMultigrid`,
     cycled on blocks by :func:`fem.halo.block_multigrid`), started from
     the next coarser level's modes (its Galerkin K with the lumped Galerkin mass, by block
-    Lanczos on MUMPS, to :data:`~modal.eigen.gmg.WARM_TOL`, interpolated). Checked as
+    Lanczos on MUMPS, to :data:`~modal.eigen.gmg.WARM_TOL`, interpolated — above
+    :data:`~modal.eigen.gmg.NESTED_FROM` coarse DOF nested, as serially). Checked as
     :func:`distributed_eigenmodes`' pairs are; vectors on rank 0 only.
 
     Parameters
@@ -135,7 +141,7 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     >>> bool(np.allclose(b.omega, ref.omega, rtol=1e-8)), b.meta["method"]
     (True, 'lobpcg-gmg')
     """
-    from .gmg import WARM_TOL, GmgLobpcg
+    from . import gmg
     from .lobpcg import guard_columns, lobpcg_modes
 
     sizes = _gmg_sizes(h, fixed_nodes, n_modes, sizes)
@@ -145,13 +151,17 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
     rows = Rows(system.n_global, system.first, system.n_local, system.comm)
     try:
         t1 = time.perf_counter()
-        m = min(n_modes + guard_columns(n_modes), mg.levels[1].getSize()[0] - 1)
-        Xc = _coarse_start(mg, m, WARM_TOL)
+        cycle = gmg.GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
+        n_coarse = mg.levels[1].getSize()[0]
+        m = min(n_modes + guard_columns(n_modes), n_coarse - 1)
+        if n_coarse > gmg.NESTED_FROM and len(mg.sizes) > 2:   # as serially
+            Xc, warm = _nested_start(mg, cycle, m)
+        else:
+            Xc = _coarse_start(mg, m, gmg.WARM_TOL, 1, system.m_local)
+            warm = {"warm_start_method": "block"}
         start = [mg.prolong(Xc)]   # handed over: lobpcg_modes frees it once copied
         del Xc
-        warm = {"warm_start_level": mg.sizes[1], "warm_start_method": "block",
-                "warm_start_seconds": time.perf_counter() - t1}
-        cycle = GmgLobpcg(block_multigrid(mg, single=single))   # GMG_CYCLES a column
+        warm.update(warm_start_level=mg.sizes[1], warm_start_seconds=time.perf_counter() - t1)
         K = cycle.multigrid.operator   # the fine level's halo operator, in double: no |K| copy
         M = sp.diags(system.m_local, format="csr")
         _, Y, meta = lobpcg_modes(K, M, n_modes, start.pop(), cycle, tol, rows=rows)
@@ -165,22 +175,52 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
         mg.close()
 
 
-def _coarse_start(mg: DistributedMultigrid, k: int, tol: float) -> np.ndarray:
-    """This rank's rows of the ``k`` lowest modes of the next coarser level's pencil — its
-    Galerkin K, and the Galerkin mass lumped as
-    :func:`~modal.eigen.warmstart.lumped_galerkin_mass` — by block Lanczos on a MUMPS factor
-    (as :meth:`modal.eigen.gmg.GmgLobpcg.coarse_start` serially)."""
-    A, P = mg.levels[1], mg.transfers[0]
+def _coarse_mass(mg: DistributedMultigrid, level: int, finer_mass: np.ndarray) -> np.ndarray:
+    """This rank's rows of level ``level``'s lumped Galerkin mass
+    (:func:`~modal.eigen.warmstart.lumped_galerkin_mass`) from this rank's rows of the next
+    finer level's."""
+    A, P = mg.levels[level], mg.transfers[level - 1]
     indptr, indices, values = P.getValuesCSR()   # this rank's fine rows, global coarse columns
     local_P = sp.csr_matrix((values, indices, indptr), shape=(len(indptr) - 1, P.getSize()[1]))
-    share = lumped_galerkin_mass(local_P, mg.system.m_local)
+    share = lumped_galerkin_mass(local_P, finer_mass)
     first, last = A.getOwnershipRange()
-    mass = fem.parallel.allreduce_sum(mg.system.comm, share)[first:last]
-    rows = Rows(A.getSize()[0], first, last - first, A.getComm())
+    return fem.parallel.allreduce_sum(mg.system.comm, share)[first:last]
+
+
+def _level_rows(mg: DistributedMultigrid, level: int) -> Rows:
+    A = mg.levels[level]
+    first, last = A.getOwnershipRange()
+    return Rows(A.getSize()[0], first, last - first, A.getComm())
+
+
+def _coarse_start(mg: DistributedMultigrid, k: int, tol: float, level: int,
+                  finer_mass: np.ndarray) -> np.ndarray:
+    """This rank's rows of the ``k`` lowest modes of level ``level``'s pencil — its Galerkin
+    K and lumped Galerkin mass (:func:`_coarse_mass`, from ``finer_mass``) — by block Lanczos
+    on a MUMPS factor (as :meth:`modal.eigen.gmg.GmgLobpcg.coarse_start` serially)."""
+    mass, rows = _coarse_mass(mg, level, finer_mass), _level_rows(mg, level)
     b, max_dim = block_sizes(rows.n, k, None, None, None)
-    _, Y, _ = lanczos(lambda: BlockSolver(mumps_cholesky(A, "modal_mpi_warm_"), rows), mass,
-                      k, 0.0, tol, b, max_dim, rows)
+    _, Y, _ = lanczos(lambda: BlockSolver(mumps_cholesky(mg.levels[level], "modal_mpi_warm_"),
+                                          rows), mass, k, 0.0, tol, b, max_dim, rows)
     return Y
+
+
+def _nested_start(mg: DistributedMultigrid, cycle, k: int) -> tuple[np.ndarray, dict]:
+    """(this rank's rows of the ``k`` lowest modes of the next coarser level, meta) by LOBPCG
+    on the cycle from that level down, started from the level below by block Lanczos, to
+    :data:`~modal.eigen.gmg.NESTED_TOL` — the serial nested start
+    (:meth:`modal.eigen.gmg.GmgLobpcg.coarse_start`) on this rank's rows."""
+    from .gmg import NESTED_TOL, WARM_TOL, GmgLobpcg
+    from .lobpcg import guard_columns, lobpcg_modes
+
+    mass = _coarse_mass(mg, 1, mg.system.m_local)
+    below = min(k + guard_columns(k), mg.levels[2].getSize()[0] - 1)
+    start = [dense_product(mg.transfers[1], _coarse_start(mg, below, WARM_TOL, 2, mass))]
+    coarser = GmgLobpcg(cycle.multigrid.coarser(), cycles=cycle.cycles)
+    _, Y, meta = lobpcg_modes(coarser.multigrid.operator, sp.diags(mass, format="csr"), k,
+                              start.pop(), coarser, NESTED_TOL, rows=_level_rows(mg, 1))
+    return Y, {"warm_start_method": "lobpcg-gmg", "warm_start_iterations": meta["iterations"],
+               "warm_start_below": [mg.sizes[2], "block"]}
 
 
 def auto_method(n: int, gmg: bool, available: float | None = None) -> tuple[str, str]:

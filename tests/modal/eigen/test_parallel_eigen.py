@@ -125,6 +125,23 @@ def test_distributed_lobpcg_gmg_equals_dense_eigh(ranks):
     assert overlap.min() > 1 - 1e-8
 
 
+@needs_mpirun
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_the_distributed_nested_coarse_start_gives_the_same_pairs(ranks):
+    """With NESTED_FROM at 0 the distributed coarse start is LOBPCG on the coarser block
+    cycle, started from the level below by block Lanczos on MUMPS: the fine pairs still
+    equal those from the factor path's start to 1e-8, and are residual-checked."""
+    nested = GMG.replace("b = distributed_gmg_eigenmodes", "import modal.eigen.gmg as g\n"
+                         "g.NESTED_FROM = 0\nb = distributed_gmg_eigenmodes").replace(
+        '"method": b.meta["method"],', '"method": b.meta["warm_start_method"], '
+        '"below": b.meta["warm_start_below"], "inner": b.meta["warm_start_iterations"],')
+    got, ref = run_snippet(ranks, nested), run_snippet(1, GMG)
+    assert got["ranks"] == ranks and got["method"] == "lobpcg-gmg"
+    assert got["below"] == [4, "block"] and got["inner"] >= 1
+    np.testing.assert_allclose(got["omega"], ref["omega"], rtol=1e-8)
+    assert max(got["residuals"]) < 1e-8
+
+
 @pytest.mark.parametrize("change, message", [
     ({"n_modes": 0}, "n_modes = 0: expected a whole number"),
     ({"n_modes": 10_000}, "at most"),
