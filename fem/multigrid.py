@@ -40,7 +40,7 @@ from .levels import level_transfers
 from .material import Material
 from .nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
 from .operator import ElasticOperator
-from .sparse import block_product, product, submatrix
+from .sparse import block_product, copy_block, submatrix
 
 #: Chebyshev smoothing: degree, and the interval of D⁻¹A's spectrum it damps (× its bound).
 #: 3, not 4, with the block smoother: at 1x static CG 40 iterations in 17.4 s against 36 in
@@ -82,9 +82,6 @@ class Level:
             return None
         return sp.csr_matrix(self.P.T) if sp.issparse(self.P) else self.P.T   # distributed
 
-    def product(self, X: np.ndarray) -> np.ndarray:   # A X, sparse levels on both cores
-        return product(self.A, X)
-
     def for_cycle(self, single: bool) -> Level:
         """The cycle's copy of this level: a sparse operator as 3×3 node blocks (BSR: one
         column index per 9 values, and each row of X read once for a node's three rows —
@@ -100,30 +97,35 @@ class Level:
         return Level(self.size, A, self.jacobi.astype(dtype, copy=False), self.bound,
                      self.P.astype(dtype, copy=False))
 
+    def subtract_from(self, c: np.ndarray, X: np.ndarray, in_place: bool) -> np.ndarray:
+        """c − A X: in c's memory (``in_place``) or as a new block, in one pass on a sparse
+        level (a residual written where it lands; at 2.8 M DOF each serial numpy pass over a
+        float32 block took 66–96 ms)."""
+        if sp.issparse(self.A):
+            return block_product(self.A, X, c if in_place else None, -1.0, 1.0, c=c)
+        out = c if in_place else copy_block(c)
+        if hasattr(self.A, "subtract_product"):  # matrix-free or distributed
+            return self.A.subtract_product(X, out)
+        out -= self.A @ X
+        return out
+
     def smooth(self, b: np.ndarray, x: np.ndarray | None) -> np.ndarray:
         """Chebyshev–Jacobi iterations on A x = b from ``x`` (None: zero; else updated in
         place). Each block is formed in place: at 1x the cycle's blocks are 60 columns of
-        372,756 rows, and LOBPCG's peak memory is the sum of such blocks."""
+        372,756 rows, and LOBPCG's peak memory is the sum of such blocks. From zero the first
+        residual is b itself, read until the first product writes r = b − A·step."""
         lo, hi = CHEBYSHEV_INTERVAL[0] * self.bound, CHEBYSHEV_INTERVAL[1] * self.bound
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
-        if x is None:
-            r = b.copy()
-        else:
-            r = self.product(x)
-            np.subtract(b, r, out=r)
+        fresh = x is None
+        r = b if fresh else self.subtract_from(b, x, in_place=False)
+        if fresh:
+            x = np.empty_like(b)
         rho = 1.0 / sigma
-        step = apply_blocks(self.jacobi, r)
-        step /= theta
-        if x is None:
-            x = step.copy()
-        else:
-            x += step
+        step = np.empty_like(r)
+        chebyshev_step(self.jacobi, r, step, x, 0.0, 1.0 / theta, fresh=fresh)
         for _ in range(CHEBYSHEV_DEGREE - 1):
-            if hasattr(self.A, "subtract_product"):  # matrix-free or distributed
-                self.A.subtract_product(step, r)    # in place: no temporary block
-            else:
-                block_product(self.A, step, r, alpha=-1.0, beta=1.0)
+            r = self.subtract_from(r, step, in_place=r is not b)   # b itself stays
             rho_next = 1.0 / (2.0 * sigma - rho)
             chebyshev_step(self.jacobi, r, step, x, rho_next * rho, 2.0 * rho_next / delta)
             rho = rho_next
@@ -251,7 +253,7 @@ class Multigrid:
         x = None
         for _ in range(cycles):   # from x: x + V(b − A x), the cycle's own blocks only
             x = self._cycle(0, b, x)
-        return x.astype(float) if self.single else x
+        return copy_block(x, np.float64) if self.single else x
 
     def _cycle(self, i: int, b: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         """One V-cycle from level i down on A x = b, from ``x`` (updated in place; None:
@@ -261,8 +263,7 @@ class Multigrid:
         if lvl.P is None:
             return self._coarse_solve(b).astype(b.dtype, copy=False)
         x = lvl.smooth(b, x)
-        r = lvl.product(x)
-        np.subtract(b, r, out=r)
+        r = lvl.subtract_from(b, x, in_place=False)
         coarse = block_product(lvl.PT, r)
         del r
         block_product(lvl.P, self._cycle(i + 1, coarse), x, beta=1.0)   # x += P e

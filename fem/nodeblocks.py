@@ -35,32 +35,41 @@ _apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
 
 
 @numba.njit(cache=True, parallel=True)
-def _chebyshev_kernel(inv, R, step, x, a, b):  # pragma: no cover - compiled
+def _chebyshev_kernel(inv, R, step, x, a, b, fresh):  # pragma: no cover - compiled
     for n in numba.prange(inv.shape[0]):
         for i in range(3):
             r = 3 * n + i
             for j in range(R.shape[1]):
-                s = a * step[r, j] + b * (inv[n, i, 0] * R[3 * n, j]
-                                          + inv[n, i, 1] * R[3 * n + 1, j]
-                                          + inv[n, i, 2] * R[3 * n + 2, j])
+                s = b * (inv[n, i, 0] * R[3 * n, j] + inv[n, i, 1] * R[3 * n + 1, j]
+                         + inv[n, i, 2] * R[3 * n + 2, j])
+                if a != 0:   # a = 0 never reads step, ``fresh`` never reads x
+                    s += a * step[r, j]
                 step[r, j] = s
-                x[r, j] += s
+                if fresh:
+                    x[r, j] = s
+                else:
+                    x[r, j] += s
     return x
 
 
 def chebyshev_step(inv: np.ndarray, R: np.ndarray, step: np.ndarray, x: np.ndarray,
-                   a: float, b: float) -> None:
+                   a: float, b: float, fresh: bool = False) -> None:
     """One Chebyshev–Jacobi update in place: ``step = a·step + b·inv R``, then ``x += step``
-    — for (n, m) blocks of one dtype one parallel pass (numpy's three are serial)."""
+    (``fresh``: ``x = step``) — for (n, m) blocks of one dtype one parallel pass (numpy's
+    three are serial). With a = 0 the old step is not read, with ``fresh`` not x (either may
+    hold anything, NaN included): the first step of a smoothing writes both."""
     blocks = (R, step, x)
     if R.ndim == 2 and R.shape[1] > 1 and all(
             B.dtype == R.dtype and B.flags.c_contiguous for B in blocks):
         t = R.dtype.type
-        _chebyshev_kernel(inv, R, step, x, t(a), t(b))
+        _chebyshev_kernel(inv, R, step, x, t(a), t(b), fresh)
         return
-    step *= a
-    step += b * apply_blocks(inv, R)
-    x += step
+    new = b * apply_blocks(inv, R)
+    step[...] = new + a * step if a != 0 else new
+    if fresh:
+        x[...] = step
+    else:
+        x += step
 
 
 def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -67,11 +67,12 @@ def submatrix(A: sp.spmatrix, keep: np.ndarray) -> sp.csr_matrix:
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def _block_product(indptr, indices, data, X, out, alpha, beta):  # pragma: no cover - compiled
+def _block_product(indptr, indices, data, X, C, out, alpha,
+                   beta):  # pragma: no cover - compiled
     m = X.shape[1]
     for i in numba.prange(len(indptr) - 1):
-        for j in range(m):   # beta = 0 never reads out (as BLAS: it may hold NaN)
-            out[i, j] = 0 if beta == 0 else beta * out[i, j]
+        for j in range(m):   # beta = 0 never reads C (as BLAS: it may hold NaN)
+            out[i, j] = 0 if beta == 0 else beta * C[i, j]
         for p in range(indptr[i], indptr[i + 1]):
             a = alpha * data[p]
             c = indices[p]
@@ -81,19 +82,21 @@ def _block_product(indptr, indices, data, X, out, alpha, beta):  # pragma: no co
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def _node_block_product(indptr, indices, data, X, out, alpha, beta):  # pragma: no cover
+def _node_block_product(indptr, indices, data, X, C, out, alpha,
+                        beta):  # pragma: no cover - compiled
     m = X.shape[1]
     for b in numba.prange(len(indptr) - 1):
         r = 3 * b
-        for j in range(m):
-            for a in range(3):
-                out[r + a, j] = 0 if beta == 0 else beta * out[r + a, j]
+        for a in range(3):
+            for j in range(m):
+                out[r + a, j] = 0 if beta == 0 else beta * C[r + a, j]
         for p in range(indptr[b], indptr[b + 1]):
-            d = data[p]
+            # entries indexed whole: a view data[p] per block cost a reference count (atomic)
+            # each — at 1x, 60 float32 columns, 54.7 → 43.8 ms a product
             c = 3 * indices[p]
-            d00, d01, d02 = alpha * d[0, 0], alpha * d[0, 1], alpha * d[0, 2]
-            d10, d11, d12 = alpha * d[1, 0], alpha * d[1, 1], alpha * d[1, 2]
-            d20, d21, d22 = alpha * d[2, 0], alpha * d[2, 1], alpha * d[2, 2]
+            d00, d01, d02 = alpha * data[p, 0, 0], alpha * data[p, 0, 1], alpha * data[p, 0, 2]
+            d10, d11, d12 = alpha * data[p, 1, 0], alpha * data[p, 1, 1], alpha * data[p, 1, 2]
+            d20, d21, d22 = alpha * data[p, 2, 0], alpha * data[p, 2, 1], alpha * data[p, 2, 2]
             for j in range(m):   # each of X's three rows read once for three output rows
                 x0, x1, x2 = X[c, j], X[c + 1, j], X[c + 2, j]
                 out[r, j] += d00 * x0 + d01 * x1 + d02 * x2
@@ -103,11 +106,13 @@ def _node_block_product(indptr, indices, data, X, out, alpha, beta):  # pragma: 
 
 
 def block_product(A: sp.spmatrix, X: np.ndarray, out: np.ndarray | None = None,
-                  alpha: float = 1.0, beta: float = 0.0) -> np.ndarray:
-    """``beta · out + alpha · A X`` for a CSR ``A`` (or 3×3 node blocks, BSR) and a block
-    ``X`` (n, m), in ``out``'s memory when given (a new block otherwise), the rows on all of
-    numba's threads. Anything else (a vector, another format, mixed precisions) goes through
-    scipy, same result.
+                  alpha: float = 1.0, beta: float = 0.0,
+                  c: np.ndarray | None = None) -> np.ndarray:
+    """``beta · c + alpha · A X`` (``c`` by default ``out``) for a CSR ``A`` (or 3×3 node
+    blocks, BSR) and a block ``X`` (n, m), in ``out``'s memory when given (a new block
+    otherwise), the rows on all of numba's threads — so a residual b − A x is one pass
+    (``alpha=-1, beta=1, c=b``). Anything else (a vector, another format, mixed precisions)
+    goes through scipy, same result.
 
     >>> import numpy as np, scipy.sparse as sp
     >>> A = sp.csr_matrix(np.array([[2.0, 0.0], [1.0, 3.0]]))
@@ -119,24 +124,59 @@ def block_product(A: sp.spmatrix, X: np.ndarray, out: np.ndarray | None = None,
     >>> block_product(A, X, out, alpha=-1.0, beta=1.0) is out, out
     (True, array([[ -1.,  -3.],
            [ -9., -13.]]))
+    >>> block_product(A, X, alpha=-1.0, beta=1.0, c=np.ones((2, 2)))   # 1 − A X
+    array([[ -1.,  -3.],
+           [ -9., -13.]])
     """
+    shape = (A.shape[0],) + X.shape[1:]
+    if out is not None and out.shape != shape:
+        raise ValueError(f"out has shape {out.shape}, the product {shape}")
+    if c is None:
+        c, beta = (out, beta) if out is not None else (None, 0.0)
     nodal = sp.isspmatrix_bsr(A) and A.blocksize == (3, 3)
     fast = ((sp.isspmatrix_csr(A) or nodal) and X.ndim == 2 and X.shape[1] > 1
-            and A.dtype == X.dtype and X.flags.c_contiguous
-            and (out is None or (out.dtype == X.dtype and out.flags.c_contiguous)))
+            and A.dtype == X.dtype
+            and all(B is None or (B.dtype == X.dtype and B.flags.c_contiguous)
+                    for B in (X, out, c)))
     if not fast:
-        product = A @ X
+        product = alpha * (A @ X) if alpha != 1.0 else A @ X
+        if beta:
+            product = product + beta * c
         if out is None:
-            return alpha * product if alpha != 1.0 else product
-        out[...] = alpha * product + beta * out if beta else alpha * product
+            return product
+        out[...] = product
         return out
     if out is None:
-        out, beta = np.empty((A.shape[0], X.shape[1]), X.dtype), 0.0
-    if out.shape != (A.shape[0], X.shape[1]):
-        raise ValueError(f"out has shape {out.shape}, the product {(A.shape[0], X.shape[1])}")
+        out = np.empty(shape, X.dtype)
     t = X.dtype.type
     kernel = _node_block_product if nodal else _block_product
-    return kernel(A.indptr, A.indices, A.data, X, out, t(alpha), t(beta))
+    return kernel(A.indptr, A.indices, A.data, X, out if c is None else c, out, t(alpha),
+                  t(beta))
+
+
+@numba.njit(cache=True, parallel=True)
+def _copy(X, out):  # pragma: no cover - compiled
+    for i in numba.prange(X.shape[0]):
+        for j in range(X.shape[1]):
+            out[i, j] = X[i, j]
+    return out
+
+
+def copy_block(X: np.ndarray, dtype=None) -> np.ndarray:
+    """A copy of the block X in ``dtype`` (default X's), the rows on all threads (numpy's
+    copy and ``astype`` run on one core: at 2.8 M DOF, 60 columns, float32 → double 171
+    against 78 ms). Anything but a C-ordered (n, m) block goes through numpy.
+
+    >>> import numpy as np
+    >>> copy_block(np.arange(6.0, dtype=np.float32).reshape(3, 2), np.float64)
+    array([[0., 1.],
+           [2., 3.],
+           [4., 5.]])
+    """
+    dtype = X.dtype if dtype is None else np.dtype(dtype)
+    if X.ndim != 2 or not X.flags.c_contiguous or dtype not in (np.float32, np.float64):
+        return np.array(X, dtype=dtype)
+    return _copy(X, np.empty(X.shape, dtype))
 
 
 def product(A, X: np.ndarray) -> np.ndarray:

@@ -25,6 +25,11 @@ True
 >>> sums = residual_in_place(A[:, :4].copy(), KX, d, lam)
 >>> bool(np.allclose(KX, R)), bool(np.allclose(sums[1], (R * R).sum(axis=0)))
 (True, True)
+>>> bool(np.allclose(column_squares(A), (A * A).sum(axis=0)))
+True
+>>> U = A.copy(); scaled = scale_columns(U, np.arange(6.0), add=A)
+>>> scaled is U, bool(np.allclose(U, A * np.arange(6.0) + A))
+(True, True)
 >>> picked = take_columns(A, [2, 0], np.float32)
 >>> picked.dtype, bool(np.allclose(picked, A[:, [2, 0]], rtol=1e-6))
 (dtype('float32'), True)
@@ -112,6 +117,27 @@ def _put(A, columns, part):  # pragma: no cover - compiled
     return A
 
 
+@numba.njit(parallel=True, cache=True)
+def _squares(A, chunk):  # pragma: no cover - compiled
+    n, m = A.shape
+    count = (n + chunk - 1) // chunk
+    parts = np.zeros((count, m))
+    for c in numba.prange(count):
+        for i in range(c * chunk, min((c + 1) * chunk, n)):
+            for j in range(m):
+                parts[c, j] += A[i, j] * A[i, j]
+    return parts.sum(axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _axpy(A, B, scale):  # pragma: no cover - compiled
+    # A = A·diag(scale) + B (B empty: no addend)
+    for i in numba.prange(A.shape[0]):
+        for j in range(A.shape[1]):
+            A[i, j] = A[i, j] * scale[j] + (B[i, j] if B.shape[0] else 0.0)
+    return A
+
+
 def _fast(*blocks) -> bool:
     return all(b.dtype == np.float64 and b.ndim == 2 and b.flags.c_contiguous for b in blocks)
 
@@ -150,6 +176,25 @@ def residual_in_place(X: np.ndarray, KX: np.ndarray, d: np.ndarray,
     MX = d[:, None] * X
     KX -= MX * lam
     return np.stack([np.einsum("ij,ij->j", A, A) for A in (MX, KX, X)])
+
+
+def column_squares(A: np.ndarray) -> np.ndarray:
+    """The sums of squares of A's columns, in one threaded pass (numpy's einsum runs on one
+    core: 95 ms for 60 columns at 2.8 M rows)."""
+    if _fast(A) and len(A) >= 2 * CHUNK:
+        return _squares(A, CHUNK)
+    return np.einsum("ij,ij->j", A, A)
+
+
+def scale_columns(A: np.ndarray, scale: np.ndarray, add: np.ndarray | None = None):
+    """A ← A·diag(scale) (+ ``add``) in A's memory, in one threaded pass."""
+    scale = np.ascontiguousarray(scale, dtype=float)
+    if _fast(A) and (add is None or (_fast(add) and add.shape == A.shape)):
+        return _axpy(A, np.empty((0, 0)) if add is None else add, scale)
+    A *= scale
+    if add is not None:
+        A += add
+    return A
 
 
 def take_columns(A: np.ndarray, columns: np.ndarray, dtype=None) -> np.ndarray:

@@ -51,7 +51,7 @@ from fem.sparse import product
 
 from .block import Rows
 from .checks import RIGID_TOL, one_norm, roundoff_level
-from .dense import residual_in_place, take_columns
+from .dense import residual_in_place, scale_columns, take_columns
 from .subspace import (
     MassSpace,
     combine,
@@ -130,8 +130,7 @@ def _step(M: MassSpace, X: np.ndarray, blocks: list[np.ndarray], H: np.ndarray, 
     C = -Y @ coupling
     C[m:] += Y[m:]
     P = combine(blocks, Y[m:])    # the blocks' part of S Y (standard LOBPCG's P)
-    X = transform(X, Y[:m])       # in place: S Y = X Y_x + P
-    X += P
+    X = scale_columns(transform(X, Y[:m]), np.ones(m), add=P)   # in place: S Y = X Y_x + P
     subtract(P, X, coupling)      # P − S Y (Y_bᵀ Y_b) = S C
     return X, P, (C, H)
 

@@ -25,7 +25,7 @@ from scipy.sparse.linalg import norm as sparse_norm
 
 from .block import Rows
 from .checks import diagonal_entries, row_chunks
-from .dense import inner, put_columns, take_columns, update
+from .dense import column_squares, inner, put_columns, scale_columns, take_columns, update
 
 DROP = 1e-12  # relative eigenvalue of the Gram matrix below which a direction is dependent
 LEFT_OVER = 1e-12  # the component along X and P one Gram–Schmidt pass may leave in W
@@ -57,8 +57,8 @@ class MassSpace:
         return self.reduce(inner(A, B))
 
     def norms(self, A: np.ndarray) -> np.ndarray:
-        """Column 2-norms without an (n, m) temporary."""
-        return np.sqrt(self.reduce(np.einsum("ij,ij->j", A, A)))
+        """Column 2-norms without an (n, m) temporary, in one threaded pass."""
+        return np.sqrt(self.reduce(column_squares(A)))
 
     def mass_norm(self) -> float:
         """‖M‖₁ over all rows."""
@@ -68,8 +68,7 @@ class MassSpace:
 def unit_columns(S: MassSpace, W: np.ndarray) -> np.ndarray:
     """W with each column scaled to unit length, in place (a zero column stays zero)."""
     norms = S.norms(W)
-    W *= np.divide(1.0, norms, out=np.zeros_like(norms), where=norms > 0)
-    return W
+    return scale_columns(W, np.divide(1.0, norms, out=np.zeros_like(norms), where=norms > 0))
 
 
 def transform(A: np.ndarray, T: np.ndarray | None = None,

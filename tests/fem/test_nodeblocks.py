@@ -43,3 +43,17 @@ def test_a_chebyshev_step_in_place_equals_the_block_products(dtype):
     chebyshev_step(inv, r, s, v, 2.0, 0.5)
     np.testing.assert_allclose(s, expected_s, rtol=1e-5)
     np.testing.assert_allclose(v, x[:, 0] + expected_s, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("columns", [5, 1], ids=["block", "vector"])
+def test_a_first_chebyshev_step_reads_neither_the_old_step_nor_x(columns):
+    """a = 0 and ``fresh``: step = b·D⁻¹R and x = step, whatever the two held (NaN here) —
+    the smoother's first step writes both blocks without zeroing them first."""
+    rng = np.random.default_rng(5)
+    inv = rng.standard_normal((7, 3, 3))
+    R = rng.standard_normal((21, columns)).squeeze()
+    step, x = np.full_like(R, np.nan), np.full_like(R, np.nan)
+    chebyshev_step(inv, R, step, x, 0.0, 0.25, fresh=True)
+    expected = 0.25 * apply_blocks(inv, R)
+    np.testing.assert_allclose(step, expected, rtol=1e-13)
+    np.testing.assert_array_equal(x, step)

@@ -43,6 +43,36 @@ def test_block_product_is_beta_out_plus_alpha_a_x(dtype, tol, alpha, beta, nodal
                                atol=tol * scale)
 
 
+@pytest.mark.parametrize("matrix", ["csr", "bsr3", "csc"])
+def test_a_residual_is_one_pass_from_c(matrix):
+    """``c``: beta·c + alpha·A X with c apart from out — a residual b − A x in one pass,
+    into a new block or into c's own memory; b stays as it was unless it is the out."""
+    rng = np.random.default_rng(10)
+    A = random_csr(300, 300, 11)
+    A = {"csr": A, "bsr3": A.tobsr(blocksize=(3, 3)), "csc": A.tocsc()}[matrix]
+    x, b = rng.standard_normal((300, 6)), rng.standard_normal((300, 6))
+    expected = b - A.toarray() @ x
+    before = b.copy()
+    r = block_product(A, x, alpha=-1.0, beta=1.0, c=b)
+    np.testing.assert_allclose(r, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+    np.testing.assert_array_equal(b, before)
+    same = block_product(A, x, b, alpha=-1.0, beta=1.0, c=b)
+    assert same is b
+    np.testing.assert_allclose(b, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+
+
+def test_a_parallel_copy_is_numpy_s_in_either_precision():
+    from fem.sparse import copy_block
+
+    X = np.random.default_rng(12).standard_normal((400, 7)).astype(np.float32)
+    for dtype in (np.float32, np.float64, None):
+        Y = copy_block(X, dtype)
+        assert Y.dtype == (dtype or X.dtype) and not np.shares_memory(X, Y)
+        np.testing.assert_array_equal(Y, X.astype(dtype or X.dtype))
+    strided = X[:, ::2]                       # not C-ordered: numpy's path, the same copy
+    np.testing.assert_array_equal(copy_block(strided, np.float64), strided.astype(float))
+
+
 def test_block_product_falls_back_to_scipy_with_the_same_result():
     A = random_csr(50, 30, 4)
     x = np.random.default_rng(5).standard_normal(30)

@@ -4,7 +4,15 @@ on both the numba path (double, C-ordered, several chunks) and the numpy one."""
 import numpy as np
 import pytest
 
-from modal.eigen.dense import CHUNK, inner, residual_in_place, take_columns, update
+from modal.eigen.dense import (
+    CHUNK,
+    column_squares,
+    inner,
+    residual_in_place,
+    scale_columns,
+    take_columns,
+    update,
+)
 
 LONG = 2 * CHUNK + 123     # several chunks, the last one short: the threaded kernels
 
@@ -72,3 +80,20 @@ def test_take_columns_equals_fancy_indexing_in_the_precision_asked(dtype):
     np.testing.assert_array_equal(got, A[:, columns].astype(dtype))
     view = A[:, :5]   # not contiguous: numpy's path, the same numbers
     np.testing.assert_array_equal(take_columns(view, [4, 1]), A[:, [4, 1]])
+
+
+@pytest.mark.parametrize("n", [7, 3 * CHUNK + 5])   # numpy's path, and the threaded one
+def test_column_squares_and_scaled_columns_equal_numpy_s(n):
+    rng = np.random.default_rng(7)
+    A, B = rng.standard_normal((n, 6)), rng.standard_normal((n, 6))
+    s = rng.standard_normal(6)
+    np.testing.assert_allclose(column_squares(A), (A * A).sum(axis=0), rtol=1e-13)
+    U = A.copy()
+    assert scale_columns(U, s) is U
+    np.testing.assert_allclose(U, A * s, rtol=1e-15)
+    U = A.copy()
+    assert scale_columns(U, s, add=B) is U
+    np.testing.assert_allclose(U, A * s + B, rtol=1e-14, atol=1e-15)
+    F = np.asfortranarray(A)                 # not C-ordered: numpy's path, in F's memory
+    assert scale_columns(F, s, add=B) is F
+    np.testing.assert_allclose(F, A * s + B, rtol=1e-14, atol=1e-15)
