@@ -23,7 +23,7 @@ Two details decide how fast it converges on the soft, thin phantom (50 modes, GM
   ones, and SVQB's "numerically zero" test is relative to the largest column: unscaled, the
   lowest mode's direction was dropped three iterations in four and its residual fell in steps
   (2× level: 46 → 23 iterations, 40 → 28 s).
-- K·X and K·W are formed afresh each iteration (K·X by a Rayleigh–Ritz on X's span), never
+- K·X and K·W are formed afresh each iteration (and XᵀKX from the fresh K·X), never
   carried through the three-term updates: a carried K·P drifted by ε‖K‖ per iteration, which
   against the lowest λ (many orders below ‖K‖/‖M‖) stalled the lowest mode near 1e-7 and,
   with an assembled K at 4×, kept it oscillating for 369 iterations (43 with fresh products).
@@ -68,6 +68,7 @@ STALL = 4     # iterations without halving its residual after which a column at 
 NEAR_FLOOR = 1e3   # residual / round-off level below which the level is formed afresh
 #                   (acceptance needs it at 64×; it drifted ≤ 1.3× from start to end at 2x)
 RESTART = 10  # growth of the largest wanted residual over its lowest that drops P
+ORTHONORMAL = 1e-12   # |XᵀMX − I| beyond which the Ritz block is made M-orthonormal again
 
 
 def guard_columns(k: int) -> int:
@@ -75,21 +76,22 @@ def guard_columns(k: int) -> int:
     return max(4, k // 5)
 
 
-def _projected(S: MassSpace, lam: np.ndarray, residual_part: list[np.ndarray],
+def _projected(S: MassSpace, xx: np.ndarray, residual_part: list[np.ndarray],
                blocks: list[np.ndarray], K, last: np.ndarray | None = None) -> np.ndarray:
-    """Sᵀ K S for S = [X, blocks] — X the Ritz vectors of its span (values ``lam``, residuals
-    R = KX − MXΛ), each block B M-orthogonal to X, ``residual_part`` the RᵀB — with one K
-    product alive at a time: XᵀKX = Λ and XᵀKB = (R + MXΛ)ᵀB = RᵀB, so neither K X nor R is
-    needed here, and each K B only while the blocks after it are multiplied (upper blocks
-    only: H is symmetric). ``last``, if given, is the last block's own BᵀKB, known without a
-    product (the search directions' from the previous projection)."""
-    sizes = np.cumsum([0, len(lam)] + [B.shape[1] for B in blocks])
+    """Sᵀ K S for S = [X, blocks] — X M-orthonormal with XᵀKX = ``xx`` (residuals
+    R = KX − MXΛ, Λ its diagonal), each block B M-orthogonal to X, ``residual_part`` the
+    RᵀB — with one K product alive at a time: XᵀKB = (R + MXΛ)ᵀB = RᵀB, so neither K X nor
+    R is needed here, and each K B only while the blocks after it are multiplied (upper
+    blocks only: H is symmetric). ``last``, if given, is the last block's own BᵀKB, known
+    without a product (the search directions' from the previous projection)."""
+    m = len(xx)
+    sizes = np.cumsum([0, m] + [B.shape[1] for B in blocks])
     H = np.zeros((sizes[-1], sizes[-1]))
-    H[:len(lam), :len(lam)] = np.diag(lam)
+    H[:m, :m] = 0.5 * (xx + xx.T)
     for i, Bi in enumerate(blocks):
         own = slice(sizes[i + 1], sizes[i + 2])
-        H[:len(lam), own] = residual_part[i]
-        H[own, :len(lam)] = H[:len(lam), own].T
+        H[:m, own] = residual_part[i]
+        H[own, :m] = H[:m, own].T
         if last is not None and i == len(blocks) - 1:
             H[own, own] = 0.5 * (last + last.T)
             continue
@@ -165,13 +167,32 @@ def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
 
 def _rayleigh_ritz(K, M, X: np.ndarray):
     """(X, K X, λ): X rotated (in place) to the Ritz vectors of its span, exactly
-    M-orthonormal, with K X formed afresh — the residuals must not inherit the drift of the
-    three-term recurrences — and the Ritz values."""
+    M-orthonormal, with K X formed afresh, and the Ritz values — for the start block."""
     KX = product(K, X)
     G = M.gram(X, X)
     H = M.inner(X, KX)
     lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
     return transform(X, Z), transform(KX, Z), lam
+
+
+def _fresh_projection(K, M, X: np.ndarray):
+    """(X, K X, XᵀKX, its diagonal, rotated?) for the Ritz vectors X of the last projection,
+    K X formed afresh — the residuals must not inherit the drift of the three-term
+    recurrences. X = S Y is M-orthonormal up to S's rounding, and XᵀKX diagonal up to the
+    last projection's errors (its carried PᵀKP's ε‖K‖ among them). Where XᵀMX is within
+    ORTHONORMAL of I, X is kept and XᵀKX taken whole into the next projection, the residuals
+    R = KX − MXΛ with Λ its diagonal (XᵀKB = RᵀB still holds for B M-orthogonal to X): a
+    Rayleigh–Ritz would rotate X and K X, two more passes over n-row blocks. Else — P's
+    columns of tiny coefficients, normalized, can carry ε/‖C‖ along X (a free body's rigid
+    modes: 5e-9) — it is one: X exactly M-orthonormal again."""
+    KX = product(K, X)
+    G = M.gram(X, X)
+    xx = M.inner(X, KX)
+    xx, G = 0.5 * (xx + xx.T), 0.5 * (G + G.T)
+    if np.abs(G - np.eye(len(G))).max() <= ORTHONORMAL:
+        return X, KX, xx, np.diag(xx).copy(), False
+    lam, Z = la.eigh(xx, G)
+    return transform(X, Z), transform(KX, Z), np.diag(lam), lam, True
 
 
 def _roundoff_levels(K, X: np.ndarray, residual: np.ndarray, level: np.ndarray | None,
@@ -304,9 +325,11 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
     del X0   # the caller may hand over its only reference: one block less at the peak
     X = svqb(M, X)
     X, KX, lam = _rayleigh_ritz(Kx, M, X)
+    xx = np.diag(lam)
     locked, test = _Locked(n), _Convergence(K_bound, tol, M.norms, m)
     P, carried = None, None   # search directions, and their (C, H) in the last projection
     lowest = np.inf   # the smallest largest-wanted-residual so far (restart guard)
+    n_rotated = 0     # iterations whose Ritz block was made M-orthonormal again
     for it in range(1, max_it + 1):
         R, res, scale = _residuals(M, X, KX, lam, k_norm, rigid_level)
         del KX                         # R took its memory
@@ -319,13 +342,14 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         if converged.all():
             lam, X = locked.result(X, lam, order)
             return lam, X, {"iterations": it, "block": m, "n_converged": int(k),
-                            "n_locked": int(len(locked.values)),
+                            "n_locked": int(len(locked.values)), "n_rotated": n_rotated,
                             "residual_max": float(wanted_res.max())}
         lowest, restart = _restart_guard(lowest, float(wanted_res.max()))
         P = None if restart else P
         active = ~done
         if done.any():   # hard locking: they leave the block
             X, R, lam = locked.add(X, R, lam, res, done)
+            xx = xx[np.ix_(active, active)]
             test.keep(active)
         W = unit_columns(M, precondition(_columns(R, np.ones(len(lam), bool),
                                                   getattr(precondition, "dtype", None))))
@@ -337,9 +361,10 @@ def lobpcg_modes(K: sp.spmatrix, M: sp.spmatrix, k: int, X0: np.ndarray | None,
         del W, P, bases
         residual_part = [M.inner(R, B) for B in blocks]   # XᵀK B = RᵀB: R is spent after this
         del R                          # peak: X, W, P and one K product (or the cycle's)
-        H = _projected(M, lam, residual_part, blocks, Kx, known)
+        H = _projected(M, xx, residual_part, blocks, Kx, known)
         X, P, carried = _step(M, X, blocks, H, len(lam))
         del blocks
-        X, KX, lam = _rayleigh_ritz(Kx, M, X)
+        X, KX, xx, lam, rotated = _fresh_projection(Kx, M, X)
+        n_rotated += rotated
     raise VoxmodalError(f"LOBPCG: {int(converged.sum())} of {k} modes converged in {max_it} "
                         f"iterations (largest residual {wanted_res.max():.2e})")

@@ -93,11 +93,35 @@ def test_projected_matrix_equals_the_explicit_one(medium_beam):
     P = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W])
     S = np.hstack([X, W, P])
     explicit = S.T @ (Kf @ S)
-    H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
+    H = _projected(mass, np.diag(lam), [R.T @ W, R.T @ P], [W, P], Kf)
     assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
     np.testing.assert_allclose(S.T @ (Mf @ S), np.eye(13), atol=1e-12)
-    known = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf, last=P.T @ (Kf @ P))
+    known = _projected(mass, np.diag(lam), [R.T @ W, R.T @ P], [W, P], Kf,
+                       last=P.T @ (Kf @ P))
     np.testing.assert_allclose(known, H, rtol=0, atol=1e-12 * np.abs(H).max())
+
+
+def test_projected_matrix_takes_an_x_block_that_is_not_diagonal(medium_beam):
+    """X M-orthonormal but not the Ritz vectors of its span (here rotated by an orthogonal
+    Q, so XᵀKX is full): with that block and R = KX − MXΛ, Λ its diagonal — what LOBPCG
+    has after a step, with no Rayleigh–Ritz on X — the projection is still SᵀKS."""
+    from modal.eigen.lobpcg import _fresh_projection, _projected
+    from modal.eigen.subspace import orthonormal_to
+
+    Kf, Mf, mass, rng, X, lam, _ = _ritz_block(medium_beam, seed=3)
+    Q, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    X = X @ Q
+    kept, KX, xx, diagonal, rotated = _fresh_projection(Kf, mass, X)
+    assert kept is X and not rotated
+    np.testing.assert_allclose(xx, Q.T @ np.diag(lam) @ Q, atol=1e-10 * lam.max())
+    assert np.abs(xx - np.diag(diagonal)).max() > 1e-3 * lam.max()   # far from diagonal
+    R = KX - Mf @ X * diagonal
+    W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 4)), [X])
+    P = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 3)), [X, W])
+    S = np.hstack([X, W, P])
+    explicit = S.T @ (Kf @ S)
+    H = _projected(mass, xx, [R.T @ W, R.T @ P], [W, P], Kf)
+    assert np.abs(H - explicit).max() < 1e-9 * np.abs(explicit).max()
 
 
 def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_projection(
@@ -111,7 +135,7 @@ def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_pro
     Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam, seed=2)
     W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X])
     P = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X, W])
-    H = _projected(mass, lam, [R.T @ W, R.T @ P], [W, P], Kf)
+    H = _projected(mass, np.diag(lam), [R.T @ W, R.T @ P], [W, P], Kf)
     S = np.hstack([X, W, P])
     X2, P2, carried = _step(mass, X.copy(), [W, P], H, 6)
     ritz = np.linalg.eigvalsh(H)[:6]
@@ -220,3 +244,23 @@ def test_roundoff_levels_are_formed_for_all_then_once_per_column_near_its_floor(
     for _ in range(2):          # now only column 0 is near and not yet refreshed
         level, refreshed = L._roundoff_levels(K, X, near, level, refreshed, None)
     assert calls == [None, [1, 2], [0]] and refreshed.all()
+
+
+def test_a_ritz_block_off_m_orthonormal_is_rotated_back(medium_beam):
+    """XᵀMX off I by more than ORTHONORMAL (what normalized search directions of tiny
+    coefficients can leave): a Rayleigh–Ritz makes X exactly M-orthonormal again, its XᵀKX
+    the Ritz values of the pencil on X's span, K X rotated with it."""
+    import scipy.linalg as la
+
+    from modal.eigen.lobpcg import ORTHONORMAL, _fresh_projection
+
+    Kf, Mf, mass, rng, X, lam, _ = _ritz_block(medium_beam, seed=4)
+    X = X + 1e-9 * np.roll(X, 1, axis=1)          # columns leaning on their neighbours
+    assert np.abs(X.T @ (Mf @ X) - np.eye(6)).max() > 100 * ORTHONORMAL
+    ritz = la.eigh(X.T @ (Kf @ X), X.T @ (Mf @ X), eigvals_only=True)
+    Y, KY, xx, values, rotated = _fresh_projection(Kf, mass, X.copy())
+    assert rotated
+    np.testing.assert_allclose(Y.T @ (Mf @ Y), np.eye(6), atol=1e-13)
+    np.testing.assert_allclose(values, ritz, rtol=1e-10)
+    np.testing.assert_array_equal(xx, np.diag(values))
+    np.testing.assert_allclose(KY, Kf @ Y, rtol=0, atol=1e-12 * np.abs(KY).max())
