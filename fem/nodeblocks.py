@@ -79,6 +79,24 @@ def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
     return kernel(inv, block, np.empty_like(block)).reshape(R.shape)
 
 
+@numba.njit(cache=True, parallel=True)
+def _inverses(blocks):  # pragma: no cover - compiled
+    # each 3×3 block's inverse by its adjugate over the determinant (SPD node blocks)
+    out = np.empty_like(blocks)
+    for n in numba.prange(blocks.shape[0]):
+        a, b, c = blocks[n, 0, 0], blocks[n, 0, 1], blocks[n, 0, 2]
+        d, e, f = blocks[n, 1, 0], blocks[n, 1, 1], blocks[n, 1, 2]
+        g, h, k = blocks[n, 2, 0], blocks[n, 2, 1], blocks[n, 2, 2]
+        c00, c01, c02 = e * k - f * h, c * h - b * k, b * f - c * e
+        c10, c11, c12 = f * g - d * k, a * k - c * g, c * d - a * f
+        c20, c21, c22 = d * h - e * g, b * g - a * h, a * e - b * d
+        s = 1.0 / (a * c00 + b * c10 + c * c20)
+        out[n, 0, 0], out[n, 0, 1], out[n, 0, 2] = c00 * s, c01 * s, c02 * s
+        out[n, 1, 0], out[n, 1, 1], out[n, 1, 2] = c10 * s, c11 * s, c12 * s
+        out[n, 2, 0], out[n, 2, 1], out[n, 2, 2] = c20 * s, c21 * s, c22 * s
+    return out
+
+
 def jacobi_blocks(A, smoother: str) -> np.ndarray:
     """D⁻¹ as one 3×3 block per node: the inverse node blocks of A ("block-jacobi") or its
     inverse diagonal in that shape ("jacobi")."""
@@ -92,4 +110,5 @@ def jacobi_blocks(A, smoother: str) -> np.ndarray:
         np.add.at(blocks, (C.row[same] // 3, C.row[same] % 3, C.col[same] % 3), C.data[same])
     else:
         blocks = A.node_blocks()
-    return np.linalg.inv(blocks)
+    # in parallel by the adjugate: numpy's batched LU took 2.3 s over the 2.8 M-DOF cycle's levels
+    return _inverses(np.ascontiguousarray(blocks, dtype=float))

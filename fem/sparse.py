@@ -9,8 +9,10 @@ scipy's CSR × block product runs on one core; :func:`block_product` runs the ro
 parallel and accumulates into a given block (the multigrid's coarse levels and transfers:
 2.3–3× scipy's at 1×, 60 float32 columns). On 3×3 node blocks (BSR, what the multigrid's
 cycle levels are) one column index serves 9 values and each row of X is read once for a
-node's three output rows: at 1×, 60 columns, 58 ms against the CSR's 111 ms in float32 and
-96 against 191 ms in double (the matrix-free operator: 197 and 302 ms).
+node's three output rows: at 1×, 60 columns, 44 ms in float32 and 80 ms in double, against
+the CSR's 111 and 191 ms (the matrix-free operator: 72 and 104 ms). A block's entries are
+read by their three indices: a view ``data[p]`` per block took a reference count (atomic)
+each time, 20% of the float32 product (58 → 44 ms).
 """
 
 from __future__ import annotations
@@ -91,8 +93,7 @@ def _node_block_product(indptr, indices, data, X, C, out, alpha,
             for j in range(m):
                 out[r + a, j] = 0 if beta == 0 else beta * C[r + a, j]
         for p in range(indptr[b], indptr[b + 1]):
-            # entries indexed whole: a view data[p] per block cost a reference count (atomic)
-            # each — at 1x, 60 float32 columns, 54.7 → 43.8 ms a product
+            # entries by three indices: a view data[p] costs a reference count (module doc)
             c = 3 * indices[p]
             d00, d01, d02 = alpha * data[p, 0, 0], alpha * data[p, 0, 1], alpha * data[p, 0, 2]
             d10, d11, d12 = alpha * data[p, 1, 0], alpha * data[p, 1, 1], alpha * data[p, 1, 2]

@@ -57,3 +57,18 @@ def test_a_first_chebyshev_step_reads_neither_the_old_step_nor_x(columns):
     expected = 0.25 * apply_blocks(inv, R)
     np.testing.assert_allclose(step, expected, rtol=1e-13)
     np.testing.assert_array_equal(x, step)
+
+
+def test_node_block_inverses_hold_on_ill_conditioned_blocks():
+    """The adjugate inverse against numpy's LU on SPD blocks of condition up to 1e8 (a thin
+    sheet's node blocks are far better: the smoother needs no more)."""
+    rng = np.random.default_rng(8)
+    Q, _ = np.linalg.qr(rng.standard_normal((40, 3, 3)))
+    spread = 10.0 ** rng.uniform(0, 8, (40, 1))
+    values = np.concatenate([np.ones((40, 1)), np.sqrt(spread), spread], axis=1)
+    blocks = Q @ (values[:, :, None] * Q.transpose(0, 2, 1))
+    A = sp.block_diag(list(blocks), format="csr")
+    inv = jacobi_blocks(A, "block-jacobi")
+    expected = np.linalg.inv(blocks)
+    scale = np.abs(expected).max(axis=(1, 2), keepdims=True)
+    assert np.all(np.abs(inv - expected) <= 1e-6 * scale)
