@@ -186,7 +186,8 @@ def column_squares(A: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->j", A, A)
 
 
-def scale_columns(A: np.ndarray, scale: np.ndarray, add: np.ndarray | None = None):
+def scale_columns(A: np.ndarray, scale: np.ndarray,
+                  add: np.ndarray | None = None) -> np.ndarray:
     """A ← A·diag(scale) (+ ``add``) in A's memory, in one threaded pass."""
     scale = np.ascontiguousarray(scale, dtype=float)
     if _fast(A) and (add is None or (_fast(add) and add.shape == A.shape)):
