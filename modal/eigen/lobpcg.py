@@ -168,14 +168,11 @@ def _columns(A: np.ndarray, active: np.ndarray, dtype=None) -> np.ndarray:
 def _rayleigh_ritz(K, M, X: np.ndarray):
     """(X, K X, λ): X rotated (in place) to the Ritz vectors of its span, exactly
     M-orthonormal, with K X formed afresh, and the Ritz values — for the start block."""
-    KX = product(K, X)
-    G = M.gram(X, X)
-    H = M.inner(X, KX)
-    lam, Z = la.eigh(0.5 * (H + H.T), 0.5 * (G + G.T))
-    return transform(X, Z), transform(KX, Z), lam
+    X, KX, _, lam, _ = _fresh_projection(K, M, X, rotate=True)
+    return X, KX, lam
 
 
-def _fresh_projection(K, M, X: np.ndarray):
+def _fresh_projection(K, M, X: np.ndarray, rotate: bool = False):
     """(X, K X, XᵀKX, its diagonal, rotated?) for the Ritz vectors X of the last projection,
     K X formed afresh — the residuals must not inherit the drift of the three-term
     recurrences. X = S Y is M-orthonormal up to S's rounding, and XᵀKX diagonal up to the
@@ -184,12 +181,12 @@ def _fresh_projection(K, M, X: np.ndarray):
     R = KX − MXΛ with Λ its diagonal (XᵀKB = RᵀB still holds for B M-orthogonal to X): a
     Rayleigh–Ritz would rotate X and K X, two more passes over n-row blocks. Else — P's
     columns of tiny coefficients, normalized, can carry ε/‖C‖ along X (a free body's rigid
-    modes: 5e-9) — it is one: X exactly M-orthonormal again."""
+    modes: 5e-9) — it is one: X exactly M-orthonormal again (always with ``rotate``)."""
     KX = product(K, X)
     G = M.gram(X, X)
     xx = M.inner(X, KX)
     xx, G = 0.5 * (xx + xx.T), 0.5 * (G + G.T)
-    if np.abs(G - np.eye(len(G))).max() <= ORTHONORMAL:
+    if not rotate and np.abs(G - np.eye(len(G))).max() <= ORTHONORMAL:
         return X, KX, xx, np.diag(xx).copy(), False
     lam, Z = la.eigh(xx, G)
     return transform(X, Z), transform(KX, Z), np.diag(lam), lam, True
