@@ -34,10 +34,10 @@ demo: $(STAMP)
 	$(VENV)/bin/voxmodal demo --out $(OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -P -m pytest -q -m "not slow"
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -P -m pytest -q -m slow
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

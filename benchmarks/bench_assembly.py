@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import best_of, save  # noqa: E402
 from skfem_reference import skfem_stiffness  # noqa: E402
 
-import fem  # noqa: E402
+from voxmodal import fem  # noqa: E402
 
 
 def main(argv=None) -> list[dict]:

@@ -22,8 +22,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, save  # noqa: E402
 
-import fem  # noqa: E402
-import modal  # noqa: E402
+from voxmodal import (
+    fem,  # noqa: E402
+    modal,  # noqa: E402
+)
 
 
 def setup(h, size, material):
@@ -44,7 +46,7 @@ def accuracy(h, size, material, duration=0.5, dt=2e-3, ks=(5, 10, 20, 50, 100)):
     times = dt * np.arange(int(round(duration / dt)) + 1)
     ref, change, ref_s, ref_dt = modal.converged_reference(system, exc, times)
     rows = modal.compare(K, M, fixed, basis, exc, ref, ref_s, loaded, ks, 1.0, 1e-4)
-    from render.plots import plot_error_vs_time
+    from voxmodal.render.plots import plot_error_vs_time
 
     plot_error_vs_time([r.__dict__ for r in rows], ref_s, RESULTS / "compare.png")
     return {"lod": size, "dofs": mesh.n_dofs, "modes_seconds": modes_s,

@@ -40,8 +40,7 @@ BASELINE = "slepc-ks-cholmod"   # ratios against it and scipy, per size, from th
 def worker(size: int, n_modes: int, name: str) -> dict:
     import numpy as np
 
-    import fem
-    import modal
+    from voxmodal import fem, modal
 
     cfg = dict(SOLVERS[name])
     warm = cfg.pop("warm", False)
@@ -66,7 +65,7 @@ def worker(size: int, n_modes: int, name: str) -> dict:
             X0 = X0[:, :warm]  # seed one block of the block solver
     # libraries loaded before the clock, PETSc's as scipy's (by fem and modal): 0.5-0.8 s
     # of start-up a process pays once, not the solve
-    from fem.petsc import petsc_modules
+    from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()
     t0 = time.perf_counter()

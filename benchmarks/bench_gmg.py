@@ -34,7 +34,7 @@ def problem(size: int, matrix_free: bool = False):
     :class:`fem.ElasticOperator` and M from the lumped masses — nothing assembled."""
     import scipy.sparse as sp
 
-    import fem
+    from voxmodal import fem
 
     sizes = tuple(s for s in (16, 8, 4, 2, 1) if s >= size)
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=sizes)
@@ -50,22 +50,21 @@ def problem(size: int, matrix_free: bool = False):
 
 def one_case(size: int, k: int, method: str) -> dict:
     """Run in a child process: one eigen-solve, its time and the process's peak memory."""
-    import fem
-    import modal
-    from modal.eigen import BlockLanczos, GmgLobpcg
+    from voxmodal import fem, modal
+    from voxmodal.modal.eigen import BlockLanczos, GmgLobpcg
 
     # the GMG path needs no assembled K: its child never forms one (each peak is its own)
     h, held, K, M, fixed = problem(size, matrix_free=method.startswith("gmg"))
     base = peak_rss_gb()
-    from fem.petsc import petsc_modules
+    from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()   # start-up before the clock, as bench_eigen.py
     t0 = time.perf_counter()
     if method.startswith("static-"):
         seconds, meta = static_case(h, held, K, fixed, size, method[7:])
     elif method == "factor":   # one CHOLMOD factorization of the free K, the physical limit
-        from fem.petsc import cholesky_solver
-        from fem.sparse import submatrix
+        from voxmodal.fem.petsc import cholesky_solver
+        from voxmodal.fem.sparse import submatrix
 
         free = np.setdiff1d(np.arange(K.shape[0]), fixed)
         ksp, kind = cholesky_solver(submatrix(K, free), prefix="bench_")
@@ -101,10 +100,10 @@ def static_case(h, held, K, fixed, size, how) -> tuple[float, dict]:
     """One static solve K_ff x = b (the unit insertion load) to rtol 1e-10: CHOLMOD, CG +
     GAMG, or CG + PETSc PCMG over the hierarchy (matrix-free finest level); the residual
     checked against the assembled K_ff."""
-    import fem
-    from fem.pcmg import pcmg_solver
-    from fem.petsc import cg_gamg_solver, cholesky_solver, solve_with
-    from fem.sparse import submatrix
+    from voxmodal import fem
+    from voxmodal.fem.pcmg import pcmg_solver
+    from voxmodal.fem.petsc import cg_gamg_solver, cholesky_solver, solve_with
+    from voxmodal.fem.sparse import submatrix
 
     mesh = h[size]
     bc = fem.attachment_conditions(mesh, held[size], h.region_nodes("insertion", size), 1.0)
@@ -136,9 +135,9 @@ def operator_rows(size: int) -> list[dict]:
     serial CSR product, and :func:`fem.sparse.block_product` on both cores on the CSR and on
     3×3 node blocks, :func:`fem.multigrid.nodal`), in double and, as the float32 cycle runs
     it, in single precision; best of three each."""
-    import fem
-    from fem.operator import ElasticOperator
-    from fem.sparse import block_product
+    from voxmodal import fem
+    from voxmodal.fem.operator import ElasticOperator
+    from voxmodal.fem.sparse import block_product
 
     h, _, K, _, _ = problem(size)
     op = ElasticOperator.of(h[size], fem.Material())

@@ -30,9 +30,9 @@ import scipy.sparse as sp
 sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_gb, save  # noqa: E402
 
-import fem  # noqa: E402
-from fem.sparse import submatrix  # noqa: E402
-from fem.static import StaticSolver  # noqa: E402
+from voxmodal import fem  # noqa: E402
+from voxmodal.fem.sparse import submatrix  # noqa: E402
+from voxmodal.fem.static import StaticSolver  # noqa: E402
 
 
 def static_case(h, size, method):
@@ -77,10 +77,10 @@ def large_modes(n_modes: int, budget_s: float) -> dict:
     """LOBPCG + GAMG on the upsampled phantom, started from the modes of its 2× level (the
     phantom's own 1× grid, solved by block Lanczos) prolonged onto it; stops after
     ``budget_s`` seconds of iterating with what it reached."""
-    import modal
-    from fem.petsc import GamgPreconditioner
-    from modal.eigen.checks import residuals, rigid_mask
-    from modal.eigen.lobpcg import lobpcg_modes
+    from voxmodal import modal
+    from voxmodal.fem.petsc import GamgPreconditioner
+    from voxmodal.modal.eigen.checks import residuals, rigid_mask
+    from voxmodal.modal.eigen.lobpcg import lobpcg_modes
 
     hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(2, 1))
     mat = fem.Material()
@@ -138,8 +138,8 @@ def large_gmg(n_modes: int, assembled_cycle: bool = False) -> dict:
     blocks) — warm-started from the next level's Galerkin pencil;
     every pair residual-checked by :func:`modal.eigenmodes`. Phases and the process's peak
     memory (the whole process: set-up, multigrid, solve and check)."""
-    import modal
-    from modal.eigen import GmgLobpcg
+    from voxmodal import modal
+    from voxmodal.modal.eigen import GmgLobpcg
 
     t0 = time.perf_counter()
     sizes = (1, 2, 4, 8, 16)
@@ -184,8 +184,8 @@ def large_gmg_distributed(n_modes: int) -> dict | None:
     distributed GMG (:func:`modal.eigen.parallel.distributed_gmg_eigenmodes`: each rank its
     rows of the assembled K, the float32 block cycle); the row on rank 0 (None elsewhere),
     with every rank's peak memory."""
-    from fem.parallel import allreduce_sum, world
-    from modal.eigen.parallel import distributed_gmg_eigenmodes
+    from voxmodal.fem.parallel import allreduce_sum, world
+    from voxmodal.modal.eigen.parallel import distributed_gmg_eigenmodes
 
     t0 = time.perf_counter()
     hb = fem.build_hierarchy(upsampled(fem.anconeus_phantom()), sizes=(1, 2, 4, 8, 16))

@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
-import fem  # noqa: E402
+from voxmodal import fem  # noqa: E402
 
 
 def solve(h, size, material):

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-import fem
-from fem.mesh import HEX_CORNERS
+from voxmodal import fem
+from voxmodal.fem.mesh import HEX_CORNERS
 
 
 def best_of(fn, repeat: int = 5) -> float:

@@ -27,7 +27,7 @@ from common import save  # noqa: E402
 
 
 def problem(lod: int):
-    import fem
+    from voxmodal import fem
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(lod,))
     mesh = h[lod]
@@ -36,8 +36,7 @@ def problem(lod: int):
 
 def serial(lod: int, n_modes: int) -> dict:
     """The fastest serial path, from the mesh: assembly and block Lanczos on CHOLMOD."""
-    import fem
-    import modal
+    from voxmodal import fem, modal
 
     mesh, fixed = problem(lod)
     t0 = time.perf_counter()
@@ -52,10 +51,10 @@ def serial(lod: int, n_modes: int) -> dict:
 
 
 def worker(lod: int, n_modes: int, method: str, out_dir: str) -> None:
-    import fem
-    from fem.parallel import world
-    from modal import distributed_eigenmodes
-    from modal.eigen.parallel import distributed_gmg_eigenmodes
+    from voxmodal import fem
+    from voxmodal.fem.parallel import world
+    from voxmodal.modal import distributed_eigenmodes
+    from voxmodal.modal.eigen.parallel import distributed_gmg_eigenmodes
 
     t0 = time.perf_counter()
     if method == "lobpcg-gmg":   # the multigrid over this level and every coarser one

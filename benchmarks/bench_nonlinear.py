@@ -31,11 +31,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, save  # noqa: E402
 
-import fem  # noqa: E402
-import modal  # noqa: E402
-from fem.hyperelastic import volume_change  # noqa: E402
-from fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
-from modal.nonlinear import (  # noqa: E402
+from voxmodal import (
+    fem,  # noqa: E402
+    modal,  # noqa: E402
+)
+from voxmodal.fem.hyperelastic import volume_change  # noqa: E402
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
+from voxmodal.modal.nonlinear import (  # noqa: E402
     LinearModal,
     ReducedModels,
     ReducedStepper,
@@ -160,8 +162,8 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
     """Frames per second of the live view's loop without drawing: one 1/240 s step of its
     stepper (float32 tables, live tolerance, one BLAS thread) and the shown surface's points
     from the codes."""
-    from render.live import LIVE_RTOL, STEP_S
-    from render.shown import ShownLevel
+    from voxmodal.render.live import LIVE_RTOL, STEP_S
+    from voxmodal.render.shown import ShownLevel
 
     U = stvk.basis
     lvl = ShownLevel.of_basis(h, level, shown, U)
@@ -174,9 +176,9 @@ def live_rate(stvk, h, level, shown, bc, frames) -> dict:
 def warped_rate(models, h, level, shown, frames) -> dict:
     """The same loop for modal warping: the linear modes' exact 1/240 s step and the warped
     points (modes and rotations on the points, one pass over both)."""
-    from modal.nonlinear import rotation_basis
-    from render.live import STEP_S
-    from render.shown import ShownLevel
+    from voxmodal.modal.nonlinear import rotation_basis
+    from voxmodal.render.live import STEP_S
+    from voxmodal.render.shown import ShownLevel
 
     basis = models.modes
     lvl = ShownLevel.of_basis(h, level, shown, basis.vectors,
@@ -189,7 +191,7 @@ def warped_rate(models, h, level, shown, frames) -> dict:
 def timed_frames(stepper, lvl, frames) -> dict:
     """The live loop without drawing, timed: per frame one step (on one BLAS thread, as the
     live view steps) to a load that pulls to 10 mN and back, then the shown points."""
-    from fem.threads import blas_threads
+    from voxmodal.fem.threads import blas_threads
 
     points = np.empty_like(lvl.rest)
     amps = 0.01 * (1 - np.cos(np.linspace(0, 4 * np.pi, frames))) / 2
@@ -255,7 +257,7 @@ def basis_sweep() -> list[dict]:
 def snapshot_sweep() -> list[dict]:
     """Reduced StVK at 4x on the default basis and with full snapshots, against one full
     reference per force, both directions: where the snap-through defeats the plain basis."""
-    from fem.hyperelastic import solve_nonlinear
+    from voxmodal.fem.hyperelastic import solve_nonlinear
 
     _, mesh, mat, bc = phantom(4)
     forces = PUSHES + tuple(-f for f in PULLS)

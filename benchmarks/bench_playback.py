@@ -23,11 +23,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
-import fem  # noqa: E402
-import modal  # noqa: E402
-from render.live import LiveModel, LiveSession  # noqa: E402
-from render.playback import measure, playback_model, render_rate  # noqa: E402
-from render.window import LiveWindow  # noqa: E402
+from voxmodal import (
+    fem,  # noqa: E402
+    modal,  # noqa: E402
+)
+from voxmodal.render.live import LiveModel, LiveSession  # noqa: E402
+from voxmodal.render.playback import measure, playback_model, render_rate  # noqa: E402
+from voxmodal.render.window import LiveWindow  # noqa: E402
 
 
 def modes_and_load(h, simulated, n_modes):

@@ -43,7 +43,7 @@ def finite_or_null(value):
 
 def save(name: str, results) -> Path:
     """Write ``results/<name>.json`` atomically (a killed benchmark leaves the old file)."""
-    from fem.atomic import atomic_path
+    from voxmodal.fem.atomic import atomic_path
 
     path = RESULTS / f"{name}.json"
     with atomic_path(path) as tmp:

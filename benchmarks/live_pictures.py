@@ -23,10 +23,9 @@ def window_picture(path: Path) -> None:
     """Run in a child under xvfb-run: the phantom simulated at 4x, activated, screenshot."""
     import numpy as np
 
-    import fem
-    import modal
-    from render.live import LiveModel, LiveSession
-    from render.window import LiveWindow
+    from voxmodal import fem, modal
+    from voxmodal.render.live import LiveModel, LiveSession
+    from voxmodal.render.window import LiveWindow
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4, 2))
     fixed, loaded = h.region_nodes("origin", 4), h.region_nodes("insertion", 4)

@@ -18,13 +18,12 @@ from pathlib import Path
 import numpy as np
 from bench_nonlinear import ALPHA, DT, N_STEPS
 
-import fem
-import modal
-from fem.hyperelastic import solve_nonlinear
-from fem.nonlinear_dynamics import integrate_nonlinear
-from modal.nonlinear import LinearModal, ReducedModels, integrate_reduced
-from render.draw import deformed_panels
-from render.surface import Surface
+from voxmodal import fem, modal
+from voxmodal.fem.hyperelastic import solve_nonlinear
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
+from voxmodal.modal.nonlinear import LinearModal, ReducedModels, integrate_reduced
+from voxmodal.render.draw import deformed_panels
+from voxmodal.render.surface import Surface
 
 FIGURES = Path(__file__).parent / "results" / "figures"
 CASES = ((-0.25, "pull 0.25 N", "nonlinear_pull.png"), (0.005, "push 5 mN", "nonlinear_push.png"))

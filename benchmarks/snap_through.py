@@ -27,12 +27,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import save  # noqa: E402
 
-import fem  # noqa: E402
-import modal  # noqa: E402
-from fem.hyperelastic import internal_force, solve_nonlinear, tangent  # noqa: E402
-from fem.sparse import submatrix  # noqa: E402
-from modal.nonlinear.basis import mass_orthonormal, nonlinear_basis  # noqa: E402
-from modal.nonlinear.stvk import ReducedStVK  # noqa: E402
+from voxmodal import (
+    fem,  # noqa: E402
+    modal,  # noqa: E402
+)
+from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, tangent  # noqa: E402
+from voxmodal.fem.sparse import submatrix  # noqa: E402
+from voxmodal.modal.nonlinear.basis import mass_orthonormal, nonlinear_basis  # noqa: E402
+from voxmodal.modal.nonlinear.stvk import ReducedStVK  # noqa: E402
 
 PUSHES = (0.008, 0.01, 0.02, 0.03)
 ROUNDS = 3

@@ -8,7 +8,7 @@ the cache) stay importable from their modules (``fem.element``, ``fem.hierarchy`
 
 A workflow on the bundled phantom's coarsest levels:
 
->>> import fem
+>>> from voxmodal import fem
 >>> h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(16, 8))
 >>> mesh = h[8]
 >>> K, M = fem.assemble(mesh, fem.Material())
@@ -18,6 +18,9 @@ A workflow on the bundled phantom's coarsest levels:
 >>> bool(result.residual < 1e-8 and result.max_displacement > 0)
 True
 """
+
+#: the package version (the one place it is set: pyproject.toml reads it from here)
+__version__ = "0.2.0"
 
 from . import hyperelastic  # noqa: F401 - fem.hyperelastic.internal_force(...) etc.
 from .assemble import assemble, lumped_mass_vector, rayleigh_damping

@@ -132,7 +132,7 @@ def lumped_mass_vector(mesh: VoxelMesh, material: Material) -> np.ndarray:
 def assemble(mesh: VoxelMesh, material: Material) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """Stiffness K and lumped mass M of ``mesh`` as scipy CSR matrices.
 
-    >>> from fem import Material, VoxelMesh
+    >>> from voxmodal.fem import Material, VoxelMesh
     >>> K, M = assemble(VoxelMesh.from_mask(np.ones((1, 1, 1), bool), 0.01), Material())
     >>> K.shape, round(M.diagonal().sum() / 3, 6)
     ((24, 24), 0.00106)

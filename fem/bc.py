@@ -18,7 +18,7 @@ class BoundaryConditions:
 
     Build with the chaining helpers, each returning a new object:
 
-    >>> from fem import VoxelMesh
+    >>> from voxmodal.fem import VoxelMesh
     >>> mesh = VoxelMesh.from_mask(np.ones((2, 1, 1), bool), spacing=0.01)
     >>> bc = (BoundaryConditions.empty(mesh)
     ...       .fix(select_nodes(mesh, plane_axis=0, at=0.0))

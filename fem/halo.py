@@ -12,8 +12,9 @@ fetches before the product. :func:`block_multigrid` then runs the serial cycle's
 (:class:`fem.multigrid.Multigrid`) on such levels: Chebyshev–block-Jacobi smoothing on this
 rank's nodes, the transfers as halo products, the coarsest level by MUMPS on all ranks.
 
->>> import numpy as np, fem
->>> from fem.pcmg import DistributedMultigrid
+>>> import numpy as np
+>>> from voxmodal import fem
+>>> from voxmodal.fem.pcmg import DistributedMultigrid
 >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 >>> levels = DistributedMultigrid(h, fem.Material(), held)     # one rank here

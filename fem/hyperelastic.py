@@ -13,7 +13,8 @@ and the first Piola stress P = F S gives the internal force fₐ = Σ_q w_q P �
 equilibrium is found by load stepping and Newton's method with a backtracking line search
 (:func:`solve_nonlinear`); every step's residual is checked.
 
->>> import numpy as np, fem
+>>> import numpy as np
+>>> from voxmodal import fem
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
 >>> R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])            # a rotation by 90°
 >>> u = mesh.nodes @ R.T - mesh.nodes
@@ -177,7 +178,8 @@ def volume_change(mesh: VoxelMesh, u) -> float:
     """(deformed − undeformed) / undeformed volume of the body displaced by ``u`` (n_nodes, 3):
     ∫ det(I + ∇u) by the 2×2×2 rule, which is exact for trilinear bricks.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 2, 2), bool), 0.01)
     >>> round(volume_change(mesh, 0.1 * mesh.nodes), 12)      # 10% stretch each way
     0.331

@@ -6,7 +6,7 @@ brick stays one material and a stiff tissue is not smeared into its soft neighbo
 fictitious intermediate one would be by averaging moduli.
 
 >>> import numpy as np
->>> from fem.volume import Volume
+>>> from voxmodal.fem.volume import Volume
 >>> lab = np.zeros((4, 2, 2), int); lab[:3] = 1; lab[3] = 2
 >>> seg = segment_labels(Volume(lab), {1: 0, 2: 1})
 >>> seg.n_voxels, block_tissue(seg.labels, {1: 0, 2: 1}, 2, 2).ravel().tolist()

@@ -26,7 +26,8 @@ def cycle_sizes(h: Hierarchy, fine: int, fixed_nodes) -> list[int]:
     ``h`` until one has at most :data:`COARSEST_DOFS` free DOF. ``fixed_nodes(size)`` gives
     a level's held nodes.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> h = fem.build_hierarchy(np.ones((32, 16, 16), bool), sizes=(8, 4, 2, 1), spacing=0.01)
     >>> cycle_sizes(h, 1, lambda s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9))   # 2: 3,888 DOF
     [1, 2, 4]
@@ -54,7 +55,8 @@ def level_transfers(h: Hierarchy, sizes, fixed_nodes: Mapping[int, np.ndarray]):
     coarse DOF no free fine DOF interpolates from is dropped (held): it would make the
     Galerkin operator singular and take no residual.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> h = fem.build_hierarchy(np.ones((4, 2, 2), bool), sizes=(2, 1), spacing=0.01)
     >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
     >>> free, P = level_transfers(h, (1, 2), held)

@@ -13,7 +13,8 @@ a thin sheet) or its diagonal; the eigenvalue bound of D⁻¹A from a few power 
 interval [0.1, 1.1] × that bound, as PETSc's default; the coarsest level is solved with a
 sparse Cholesky factor.
 
->>> import numpy as np, fem
+>>> import numpy as np
+>>> from voxmodal import fem
 >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 >>> mg = Multigrid.of(h, fem.Material(), held)

@@ -20,7 +20,7 @@ Memory: the (n_e, 24) DOF map and each node's (8,) bricks (int32), two numbers p
 against ~81 stored entries per DOF of the assembled K.
 
 >>> import numpy as np
->>> from fem import Material, VoxelMesh, assemble
+>>> from voxmodal.fem import Material, VoxelMesh, assemble
 >>> mesh = VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01)
 >>> K, _ = assemble(mesh, Material())
 >>> op = ElasticOperator.of(mesh, Material())
@@ -196,7 +196,7 @@ class ElasticOperator:
         others become held (-1) in the bricks' DOF map.
 
         >>> import numpy as np
-        >>> from fem import Material, VoxelMesh, assemble
+        >>> from voxmodal.fem import Material, VoxelMesh, assemble
         >>> mesh = VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
         >>> K, _ = assemble(mesh, Material())
         >>> free = np.arange(3, mesh.n_dofs)

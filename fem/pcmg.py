@@ -17,8 +17,9 @@ it one vector at a time (its ``PCMatApply`` smooths column by column: 2.5 s for 
 on 60 columns of the 2× level, against 0.20 s for the block cycle on one thread), so the
 distributed eigen-solve cycles the same levels on blocks instead (:mod:`fem.halo`).
 
->>> import numpy as np, fem
->>> from fem.multigrid import Multigrid
+>>> import numpy as np
+>>> from voxmodal import fem
+>>> from voxmodal.fem.multigrid import Multigrid
 >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 >>> mg = Multigrid.of(h, fem.Material(), held)
@@ -78,7 +79,8 @@ class BlockJacobiContext:
 def as_petsc_shell(op):
     """A PETSc ``MATSHELL`` (python type) applying ``op``; the caller destroys it.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01)
     >>> op = fem.ElasticOperator.of(mesh, fem.Material())
     >>> A = as_petsc_shell(op)
@@ -183,7 +185,8 @@ class DistributedMultigrid:
     eigen-solve cycles these levels on blocks instead, :func:`fem.halo.block_multigrid`); the
     caller closes it.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
     >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
     >>> mg = DistributedMultigrid(h, fem.Material(), held)      # one rank here

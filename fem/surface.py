@@ -17,7 +17,7 @@ BRICK_FACES = {
 def boundary_faces(mesh: VoxelMesh) -> tuple[np.ndarray, np.ndarray]:
     """(F, 4) node indices of the boundary quads (outward, counter-clockwise) and their normals.
 
-    >>> from fem import VoxelMesh
+    >>> from voxmodal.fem import VoxelMesh
     >>> faces, normals = boundary_faces(VoxelMesh.from_mask(np.ones((2, 1, 1), bool)))
     >>> len(faces)
     10

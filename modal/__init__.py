@@ -4,7 +4,8 @@ meet only in :class:`ModalBasis`.
 
 A workflow (the README's, on a small bar):
 
->>> import numpy as np, fem, modal
+>>> import numpy as np
+>>> from voxmodal import fem, modal
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((10, 2, 2), bool), spacing=0.005)
 >>> K, M = fem.assemble(mesh, fem.Material(E=20e3, nu=0.45, rho=1050.0))
 >>> base = fem.select_nodes(mesh, plane_axis=0, at=0.0)

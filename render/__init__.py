@@ -4,8 +4,8 @@ movies and real-time playback from reduced modes; the application on top is :mod
 pyvista is imported lazily inside the functions that draw, so :mod:`fem` and :mod:`modal`
 never need a display. The pictures of a study::
 
-    import fem, modal
-    from render import Surface, deformed_panels, auto_scale
+    from voxmodal import fem, modal
+    from voxmodal.render import Surface, deformed_panels, auto_scale
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8,))
     mesh = h[8]
     fixed, loaded = h.region_nodes("origin", 8), h.region_nodes("insertion", 8)
@@ -14,8 +14,6 @@ never need a display. The pictures of a study::
     deformed_panels(Surface.of(mesh), [u], ["0.05 N"], [fem.displacement_magnitude(u)],
                     fixed, loaded, "static.png", scale=auto_scale([u], mesh))
 """
-
-__version__ = "0.1.0"
 
 from .draw import (
     add_deformed_surface,

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fem import VoxelMesh
+from voxmodal.fem import VoxelMesh
 
 from .backend import pyvista
 from .surface import Surface
@@ -87,7 +87,7 @@ def add_points(plotter, mesh: VoxelMesh, nodes, color, displacement=None, size=1
 
 def screenshot(plotter, path: str | os.PathLike | None = None) -> np.ndarray:
     """Render and return the image (and write ``path`` atomically as PNG if given)."""
-    from fem.atomic import atomic_path
+    from voxmodal.fem.atomic import atomic_path
 
     img = plotter.screenshot(None, return_img=True)
     if path is not None:
@@ -267,7 +267,7 @@ def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale
     -------
     list of (height, width, 3) images (empty unless ``capture``)
     """
-    from fem.atomic import atomic_path
+    from voxmodal.fem.atomic import atomic_path
 
     plotter = make_plotter(window_size=window_size)
     mags = np.linalg.norm(frames, axis=2)

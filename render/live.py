@@ -25,9 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-import fem
-import modal
-from fem.threads import blas_threads
+from voxmodal import fem, modal
+from voxmodal.fem.threads import blas_threads
 
 from .lod import FRAME_BUDGET_S, LodPolicy
 from .shown import ShownLevel
@@ -108,7 +107,7 @@ class LiveModel:
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self.warping = None
         if warped:
-            from modal.nonlinear import ModalWarping
+            from voxmodal.modal.nonlinear import ModalWarping
 
             self.warping = ModalWarping.of(h[simulated], basis.vectors)
         self._prolongations: dict[int, object] = {}
@@ -136,7 +135,7 @@ class LiveModel:
         """Refuse a nonlinear or warped model the sliders' extreme forces would turn inside
         out: StVK finds an equilibrium at any force and warping turns any displacement, but a
         shape with inverted bricks (det F ≤ 0) is not a body any more."""
-        from fem.hyperelastic import displacement_gradients
+        from voxmodal.fem.hyperelastic import displacement_gradients
 
         mesh = self.hierarchy[self.simulated]
         kind = "warped modes" if self.nonlinear is None else "reduced StVK"
@@ -158,7 +157,7 @@ class LiveModel:
         pattern, as this model plays it (true scale): the modes' static share, warped for a
         warped model, or the reduced StVK equilibrium (raises if it has none)."""
         if self.nonlinear is not None:
-            from modal.nonlinear import solve_reduced_static
+            from voxmodal.modal.nonlinear import solve_reduced_static
 
             q = solve_reduced_static(self.nonlinear, force * self.reduced_load).q
             return (self.nonlinear.basis @ q).reshape(-1, 3)
@@ -169,7 +168,7 @@ class LiveModel:
         """The stepper of the live view: exact modal steps, or the reduced StVK's Newmark."""
         if self.nonlinear is None:
             return self.model.stepper(STEP_S)
-        from modal.nonlinear import ReducedStepper
+        from voxmodal.modal.nonlinear import ReducedStepper
 
         return ReducedStepper(self.nonlinear.single(), self.reduced_load, STEP_S, self.alpha,
                               rtol=LIVE_RTOL)
@@ -199,7 +198,7 @@ def force_range(muscle: modal.SternMuscle, max_external: float | None = None
     pull, −``max_external`` (default the muscle's maximum isometric force), to the eccentric
     muscle maximum plus the external slider's push.
 
-    >>> import modal
+    >>> from voxmodal import modal
     >>> force_range(modal.SternMuscle(max_isometric_force=10.0))
     (-10.0, 28.0)
     """

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-import fem
-import modal
+from voxmodal import fem, modal
 
 from .surface import Surface
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from fem.atomic import atomic_path
+from voxmodal.fem.atomic import atomic_path
 
 
 def plot_error_vs_time(rows, reference_seconds: float, path: str | os.PathLike) -> Path:

@@ -18,7 +18,7 @@ import time
 import numpy as np
 from scipy import ndimage
 
-from fem import VoxelMesh
+from voxmodal.fem import VoxelMesh
 
 
 def lattice_field(mesh: VoxelMesh, displacement: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-import fem
+from voxmodal import fem
 
 from .playback import surface_output
 from .surface import Surface

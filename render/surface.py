@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fem import VoxelMesh
-from fem.surface import boundary_faces
+from voxmodal.fem import VoxelMesh
+from voxmodal.fem.surface import boundary_faces
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,7 @@ def rng():
 
 @pytest.fixture(scope="session")
 def phantom_hierarchy():
-    import fem
+    from voxmodal import fem
 
     return fem.build_hierarchy(fem.anconeus_phantom())
 
@@ -28,7 +28,7 @@ def phantom_hierarchy():
 @pytest.fixture(scope="module")
 def beam():
     """A soft 6 × 2 × 1 cantilever held at x = 0, 1 mN down at its tip."""
-    import fem
+    from voxmodal import fem
 
     mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 1), bool), 0.01)
     mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)

@@ -15,7 +15,8 @@ needs_mpirun = pytest.mark.skipif(shutil.which("mpirun") is None, reason="no mpi
 
 #: the problem every distributed test solves: a 12 × 4 × 3 bar, clamped at x = 0
 BAR = """
-import numpy as np, fem
+import numpy as np
+from voxmodal import fem
 mesh = fem.VoxelMesh.from_mask(np.ones((12, 4, 3), bool), spacing=0.01)
 mat = fem.Material(E=1e6, nu=0.3, rho=1000.0)
 bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0.0))

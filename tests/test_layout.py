@@ -1,13 +1,18 @@
 """The package's shape: data flows fem → modal → render (drawing) → render.app, with no import
-cycle, no upward import, no private name taken from another module, and small modules."""
+cycle, no upward import, no private name taken from another module, and small modules; all of
+it imported as ``voxmodal.*``, never by the folders' bare names.
+
+Module names here are the folders' (``fem.cache`` for ``voxmodal.fem.cache``)."""
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).parents[1]
 PACKAGES = ("fem", "modal", "render")
+NAMESPACE = "voxmodal."
 #: layer of each package; a module may import only its own layer or lower ones
 LAYERS = {"fem": 0, "modal": 1, "render": 2, "render.app": 3}
 
@@ -29,6 +34,8 @@ def imports(name: str, path: Path) -> list[tuple[str, list[str], int]]:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             out += [(a.name, [], node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module == "voxmodal":
+            out += [(f"voxmodal.{a.name}", [], node.lineno) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
@@ -36,7 +43,7 @@ def imports(name: str, path: Path) -> list[tuple[str, list[str], int]]:
                 anchor = anchor[:len(anchor) - node.level + 1]
                 base = ".".join(anchor + ([node.module] if node.module else []))
             out.append((base, [a.name for a in node.names], node.lineno))
-    return out
+    return [(base.removeprefix(NAMESPACE), names, line) for base, names, line in out]
 
 
 def graph() -> dict[str, set[str]]:
@@ -115,3 +122,18 @@ def test_modules_and_functions_stay_small(limit_lines, limit_function):
                 if len(code) > limit_function:
                     big_functions.append(f"{name}.{node.name}: {len(code)}")
     assert not big_modules and not big_functions, (big_modules, big_functions)
+
+
+BARE = r"(?<![\w.])(fem|modal|render)(?![\w])"
+BARE_IMPORT = re.compile(rf"^\s*(>>> |\.\.\. )?(import [\w., ]*{BARE}|from {BARE})|"
+                         rf"__import__\([\"']{BARE}", re.M)
+
+
+def test_nothing_imports_the_folders_bare_names():
+    """``import fem`` works in a checkout (the folder is on the path) but not for a user:
+    sources, docstrings, tests, benchmarks and docs all say ``voxmodal``."""
+    texts = [p for p in ROOT.rglob("*.py") if not {".venv", "build"} & set(p.parts)]
+    texts += [ROOT / "README.md", *(ROOT / "docs").rglob("*.md")]
+    bad = [f"{p.relative_to(ROOT)}:{text[:m.start()].count(chr(10)) + 1}"
+           for p in texts for text in [p.read_text()] for m in BARE_IMPORT.finditer(text)]
+    assert not bad, bad

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-import fem
+from voxmodal import fem
 
 README = Path(__file__).parents[1] / "README.md"
 

@@ -8,7 +8,8 @@ difference, the paper's scheme) and :func:`compare` measures one against the oth
 
 Examples
 --------
->>> import numpy as np, fem, modal
+>>> import numpy as np
+>>> from voxmodal import fem, modal
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 2), bool), spacing=0.01)
 >>> mat = fem.Material(E=1e6, nu=0.3, rho=1000.0)
 >>> K, M = fem.assemble(mesh, mat)

@@ -23,9 +23,9 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 
-from fem import Material, VoxelMesh, VoxmodalError
-from fem.element import lame_matrices
-from fem.petsc import cholesky_solver, solve_with
+from voxmodal.fem import Material, VoxelMesh, VoxmodalError
+from voxmodal.fem.element import lame_matrices
+from voxmodal.fem.petsc import cholesky_solver, solve_with
 
 from .loads import Excitation
 from .response import Response

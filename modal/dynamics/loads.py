@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fem import VoxmodalError
+from voxmodal.fem import VoxmodalError
 
 
 @dataclass(frozen=True)

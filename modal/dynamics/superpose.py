@@ -13,9 +13,9 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from fem import VoxmodalError
-from fem.petsc import cholesky_solver, solve_with
-from fem.sparse import submatrix
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.petsc import cholesky_solver, solve_with
+from voxmodal.fem.sparse import submatrix
 
 from ..basis import ModalBasis
 from .loads import Excitation

@@ -6,8 +6,9 @@ the distributed solve (:func:`distributed_eigenmodes`, under ``mpirun``).
 
 Examples
 --------
->>> import numpy as np, fem
->>> from modal.eigen import eigenmodes, BlockLanczos
+>>> import numpy as np
+>>> from voxmodal import fem
+>>> from voxmodal.modal.eigen import eigenmodes, BlockLanczos
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((8, 2, 2), bool), spacing=0.01)
 >>> K, M = fem.assemble(mesh, fem.Material(E=1e6, nu=0.3, rho=1000.0))
 >>> held = fem.select_nodes(mesh, plane_axis=0, at=0.0)

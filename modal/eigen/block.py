@@ -41,10 +41,10 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 
-from fem import VoxmodalError
-from fem.parallel import allreduce_max, allreduce_sum
-from fem.petsc import cholesky_solver, dense_apply, destroy
-from fem.threads import blas_threads, solver_gemm
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.parallel import allreduce_max, allreduce_sum
+from voxmodal.fem.petsc import cholesky_solver, dense_apply, destroy
+from voxmodal.fem.threads import blas_threads, solver_gemm
 
 from .checks import diagonal_entries
 

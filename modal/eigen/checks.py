@@ -8,8 +8,8 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
-from fem import VoxmodalError
-from fem.sparse import abs_product
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.sparse import abs_product
 
 #: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖, the round-off level of the λ scale
 RIGID_TOL = 1e-11

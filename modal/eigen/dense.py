@@ -43,7 +43,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from fem.threads import blas_threads
+from voxmodal.fem.threads import blas_threads
 
 #: rows per chunk of a Gram matrix (~90 chunks at 1x share the two threads; 512–16384 rows
 #: within 10%), and of an update: its product block stays in cache until it is combined

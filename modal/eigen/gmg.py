@@ -10,7 +10,8 @@ multigrid does for a linear solve. A start needs few digits: what the fine solve
 from is set by how far the prolonged coarse modes are from fine ones, not by the coarse
 residual.
 
->>> import numpy as np, fem, modal
+>>> import numpy as np
+>>> from voxmodal import fem, modal
 >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 >>> K, M = fem.assemble(h[1], fem.Material())
@@ -30,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from fem import VoxmodalError
-from fem.threads import blas_threads
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.threads import blas_threads
 
 from .lobpcg import guard_columns, lobpcg_modes
 from .solvers import SOLVERS, Auto, Problem
@@ -159,7 +160,7 @@ def gmg_storage(n: int, k: int, available: float | None = None) -> dict:
     {'matrix_free': True, 'assembled_cycle': False}
     """
     if available is None:
-        from fem.io import available_memory
+        from voxmodal.fem.io import available_memory
 
         available = available_memory()
     blocks = n * GMG_BYTES_PER_COLUMN * (k + guard_columns(k))

@@ -46,8 +46,8 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 
-from fem import VoxmodalError
-from fem.sparse import product
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.sparse import product
 
 from .block import Rows
 from .checks import RIGID_TOL, one_norm, roundoff_level

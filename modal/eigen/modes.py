@@ -17,9 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
-from fem import ElasticOperator, VoxmodalError
-from fem.cache import ArrayCache, NoDigest, digest
-from fem.sparse import submatrix
+from voxmodal.fem import ElasticOperator, VoxmodalError
+from voxmodal.fem.cache import ArrayCache, NoDigest, digest
+from voxmodal.fem.sparse import submatrix
 
 from ..basis import ModalBasis
 from .checks import one_norm, rayleigh_ritz, verify
@@ -89,7 +89,8 @@ def eigenmodes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int | None = None, *,
 
     Examples
     --------
-    >>> import numpy as np, fem, modal
+    >>> import numpy as np
+    >>> from voxmodal import fem, modal
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 2), bool), spacing=0.01)
     >>> K, M = fem.assemble(mesh, fem.Material(E=1e6, nu=0.3, rho=1000.0))
     >>> held = fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0.0))

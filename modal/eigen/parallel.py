@@ -28,16 +28,16 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 
-import fem
-from fem.halo import block_multigrid
-from fem.parallel import (
+from voxmodal import fem
+from voxmodal.fem.halo import block_multigrid
+from voxmodal.fem.parallel import (
     DistributedOperator,
     DistributedSystem,
     dense_product,
     mumps_cholesky,
 )
-from fem.pcmg import DistributedMultigrid
-from fem.petsc import destroy
+from voxmodal.fem.pcmg import DistributedMultigrid
+from voxmodal.fem.petsc import destroy
 
 from ..basis import ModalBasis
 from . import slepc
@@ -71,7 +71,8 @@ def distributed_eigenmodes(mesh: fem.VoxelMesh, material: fem.Material, fixed_do
 
     Examples
     --------
-    >>> import numpy as np, fem, modal
+    >>> import numpy as np
+    >>> from voxmodal import fem, modal
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((8, 3, 3), bool), spacing=0.01)
     >>> fixed = fem.BoundaryConditions.empty(mesh).fix(
     ...     fem.select_nodes(mesh, plane_axis=0, at=0.0)).fixed_dofs
@@ -132,7 +133,8 @@ def distributed_gmg_eigenmodes(h: fem.Hierarchy, material: fem.Material, fixed_n
 
     Examples
     --------
-    >>> import numpy as np, fem, modal
+    >>> import numpy as np
+    >>> from voxmodal import fem, modal
     >>> h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
     >>> held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
     >>> b = distributed_gmg_eigenmodes(h, fem.Material(), held, 4)   # one rank here
@@ -239,7 +241,7 @@ def auto_method(n: int, gmg: bool, available: float | None = None) -> tuple[str,
     from .solvers import Auto
 
     if available is None:   # the same bits on every rank, so the same choice
-        from fem.io import available_memory
+        from voxmodal.fem.io import available_memory
 
         comm = fem.parallel.world()
         mine = np.zeros(comm.getSize())

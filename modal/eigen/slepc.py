@@ -11,9 +11,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from fem import VoxmodalError
-from fem.petsc import petsc_modules
-from fem.petsc import temporary_options as petsc_temporary_options
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.petsc import petsc_modules
+from voxmodal.fem.petsc import temporary_options as petsc_temporary_options
 
 #: options prefix of every eigen-solve: ``-modal_eps_ncv 80`` reaches SLEPc
 PREFIX = "modal_"

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from fem import VoxmodalError
-from fem.petsc import GamgPreconditioner, destroy, set_rigid_near_nullspace, to_petsc
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.petsc import GamgPreconditioner, destroy, set_rigid_near_nullspace, to_petsc
 
 from . import slepc
 from .block import BLOCK, block_lanczos_modes
@@ -197,7 +197,7 @@ class Auto:
         if n < AUTO_SMALL:
             return SOLVERS["krylovschur"], f"{n:,} free DOF < {AUTO_SMALL:,}"
         if available is None:
-            from fem.io import available_memory
+            from voxmodal.fem.io import available_memory
 
             available = available_memory()
         need = 1.6 * FACTOR_GB * (n / FACTOR_AT) ** FACTOR_EXPONENT * 1e9

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from fem import Hierarchy, prolongation_matrix
+from voxmodal.fem import Hierarchy, prolongation_matrix
 
 from ..basis import ModalBasis
 

@@ -10,8 +10,9 @@ geometrically nonlinear reference of :mod:`fem.hyperelastic`.
 
 A workflow on a soft cantilever under a large tip load:
 
->>> import numpy as np, fem, modal
->>> from fem.hyperelastic import solve_nonlinear
+>>> import numpy as np
+>>> from voxmodal import fem, modal
+>>> from voxmodal.fem.hyperelastic import solve_nonlinear
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((8, 1, 1), bool), 0.01)
 >>> mat = fem.Material(E=1e5, nu=0.3, rho=1000.0)
 >>> bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-import fem
-from fem.hyperelastic import displacement_gradients, internal_force
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import displacement_gradients, internal_force
 
 #: relative size below which a candidate vector adds nothing new (mass-Gram eigenvalue)
 DEPENDENT = 1e-10
@@ -31,7 +31,8 @@ def quadratic_force(mesh: fem.VoxelMesh, material: fem.Material, a: np.ndarray,
     Q(u, u), Q(a, b) = ¼(g(a + b) − g(a − b)). ``a`` and ``b`` are scaled to unit largest
     displacement gradient first, where the cancellation loses least.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
     >>> a = np.random.default_rng(0).normal(size=mesh.n_dofs)
     >>> bool(np.allclose(quadratic_force(mesh, fem.Material(), a, 2 * a),
@@ -110,7 +111,8 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
 
     Examples
     --------
-    >>> import numpy as np, fem, modal
+    >>> import numpy as np
+    >>> from voxmodal import fem, modal
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
     >>> mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
     >>> bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
@@ -153,7 +155,8 @@ def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Bounda
     residual-checked (:func:`fem.hyperelastic.solve_nonlinear`): training shapes for
     :func:`nonlinear_basis`'s ``snapshots``. One load path per direction reaches them all.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
     >>> mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
     >>> bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
@@ -162,7 +165,7 @@ def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Bounda
     >>> S.shape == (mesh.n_dofs, 2), round(float(abs(S[:, 1]).max() / abs(S[:, 0]).max()), 2)
     (True, 2.0)
     """
-    from fem.hyperelastic import solve_nonlinear
+    from voxmodal.fem.hyperelastic import solve_nonlinear
 
     if any(x == 0 for x in loads):
         raise fem.VoxmodalError("snapshot at 0 × the load: the rest shape adds nothing")

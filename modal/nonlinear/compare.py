@@ -10,9 +10,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-import fem
-from fem.hyperelastic import MODELS as MATERIAL_MODELS
-from fem.hyperelastic import (
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import MODELS as MATERIAL_MODELS
+from voxmodal.fem.hyperelastic import (
     displacement_gradients,
     green_strain,
     solve_nonlinear,

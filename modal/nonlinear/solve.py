@@ -16,9 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgetrf, dgetrs
 
-import fem
-from fem.nonlinear_dynamics import BETA, GAMMA  # average acceleration, as the full reference
-from fem.threads import blas_threads
+from voxmodal import fem
+from voxmodal.fem.nonlinear_dynamics import (  # average acceleration, as the full reference
+    BETA,
+    GAMMA,
+)
+from voxmodal.fem.threads import blas_threads
 
 
 def _newton(model, residual_of, q, rtol, scale, max_newton, shift=0.0):

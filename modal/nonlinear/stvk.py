@@ -23,8 +23,8 @@ from functools import cached_property
 import numba
 import numpy as np
 
-import fem
-from fem.hyperelastic import gauss_gradients
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import gauss_gradients
 
 from . import polynomial
 
@@ -101,8 +101,9 @@ class ReducedStVK:
 
         Examples
         --------
-        >>> import numpy as np, fem
-        >>> from fem.hyperelastic import internal_force
+        >>> import numpy as np
+        >>> from voxmodal import fem
+        >>> from voxmodal.fem.hyperelastic import internal_force
         >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
         >>> U = np.random.default_rng(1).normal(size=(mesh.n_dofs, 3))
         >>> model = ReducedStVK.from_basis(mesh, fem.Material(), U)

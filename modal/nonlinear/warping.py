@@ -19,14 +19,15 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-import fem
-from fem.element import shape_gradients
+from voxmodal import fem
+from voxmodal.fem.element import shape_gradients
 
 
 def rotation_basis(mesh: fem.VoxelMesh, vectors: np.ndarray) -> np.ndarray:
     """(n_nodes, 3, k): the nodal linearized rotation ½∇×φ of each column of ``vectors``.
 
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 2, 2), bool), 0.01)
     >>> x, y, _ = (mesh.nodes - mesh.nodes.mean(0)).T
     >>> spin = np.column_stack([-y, x, 0 * x]).ravel()[:, None] * 1e-3   # 1e-3 rad about z
@@ -72,7 +73,8 @@ class ModalWarping:
 
     Examples
     --------
-    >>> import numpy as np, fem
+    >>> import numpy as np
+    >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
     >>> phi = np.random.default_rng(0).normal(size=(mesh.n_dofs, 2))
     >>> w = ModalWarping.of(mesh, phi)

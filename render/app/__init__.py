@@ -4,7 +4,7 @@ It drives :mod:`fem`, :mod:`modal` and the drawing modules of :mod:`render`; not
 imports it. A scene is one study (``scenes/*.toml`` are examples); the ``voxmodal`` command
 line turns its flags into a scene and runs the same pipeline.
 
->>> from render.app import Scene
+>>> from voxmodal.render.app import Scene
 >>> scene = Scene.from_dict({"mesh": {"sizes": [16], "simulate": 16, "show": 16},
 ...                          "analysis": {"static": {"forces": [0.01, 0.02]}},
 ...                          "output": {"dir": ""}})

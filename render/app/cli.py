@@ -9,8 +9,8 @@ import logging
 import os
 import sys
 
-import fem
-from render import __version__
+from voxmodal import fem
+from voxmodal.fem import __version__
 
 from .commands import BUILDERS, COMMANDS, COMMON, SPECIAL, WRITES, base_scene
 from .scene import Scene

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fem import VoxmodalError
+from voxmodal.fem import VoxmodalError
 
 from .schema import PICTURES, default
 

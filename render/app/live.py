@@ -9,16 +9,15 @@ from __future__ import annotations
 import importlib.util
 import socket
 
-import fem
-import modal
-from render.live import LiveModel, LiveSession, force_range
+from voxmodal import fem, modal
+from voxmodal.render.live import LiveModel, LiveSession, force_range
 
 from .schema import setting
 
 
 def check_live(playback: dict) -> None:
     """Refuse, before any work, a live view this machine cannot open."""
-    from render.backend import has_display
+    from voxmodal.render.backend import has_display
 
     if playback["live"] == "window" and not has_display():
         raise fem.VoxmodalError("analysis.playback.live = 'window' needs a display; without "
@@ -45,7 +44,7 @@ def live_session(runner) -> LiveSession:
     muscle = modal.SternMuscle(**load["muscle"])
     nonlinear = None
     if p["model"] == "reduced-stvk":
-        from modal.nonlinear import ReducedModels, snapshot_loads
+        from voxmodal.modal.nonlinear import ReducedModels, snapshot_loads
 
         size, nl = m["simulate"], setting(spec, "nonlinear")
         # snapshots train on the range the sliders play
@@ -66,12 +65,12 @@ def run_live(runner) -> tuple[dict, str, str]:
     p = runner.spec["analysis"]["playback"]
     session = live_session(runner)
     if p["live"] == "window":  # pragma: no cover - blocks; tests drive LiveWindow themselves
-        from render.window import LiveWindow
+        from voxmodal.render.window import LiveWindow
 
         LiveWindow(session, runner.get("segmentation").density,
                    view=runner.spec["output"]["view"], off_screen=False).show()
         return {}, "ran", "live window closed"
-    from render.web import serve
+    from voxmodal.render.web import serve
 
     serve(session, port=p["port"], view=runner.spec["output"]["view"],
           echo=runner.echo)

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-import fem
-from fem.atomic import atomic_path
-from fem.cache import write_arrays
-from fem.static import STRAIN_WARNING
-from modal.eigen.solvers import describe_solver
+from voxmodal import fem
+from voxmodal.fem.atomic import atomic_path
+from voxmodal.fem.cache import write_arrays
+from voxmodal.fem.static import STRAIN_WARNING
+from voxmodal.modal.eigen.solvers import describe_solver
 
 from .schema import PICTURE_MODES, setting
 from .table import format_table, progress_bar
@@ -42,8 +42,8 @@ def nodal_average(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
 
 def pictures(runner) -> list[Path]:
     """Draw the scene's ``output.pictures`` into the output directory."""
-    from render import draw
-    from render.surface import Surface
+    from voxmodal.render import draw
+    from voxmodal.render.surface import Surface
 
     spec, out = runner.spec, runner.out
     if out is None:
@@ -75,7 +75,7 @@ def pictures(runner) -> list[Path]:
                              runner.nodes(b["loaded"], show), files[-1], view=view, scale=scale,
                              scalar_name=name)
     if "volume" in pics:
-        from render.resample import resample_deformed
+        from voxmodal.render.resample import resample_deformed
 
         u1 = mapped(runner, runner.get("static")[simulate]["displacement"][-1], 1)
         image, origin, secs = resample_deformed(runner.get("segmentation").density, h[1],
@@ -248,7 +248,7 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
             tmp.write_text("\n\n".join(lines) + "\n")
         files.append(out / "summary.txt")
     if "compare" in values:
-        from render.plots import plot_error_vs_time
+        from voxmodal.render.plots import plot_error_vs_time
 
         files.append(write_json(out / "compare.json", summary["compare"]))
         files.append(plot_error_vs_time(values["compare"], float(values["reference"]["seconds"]),

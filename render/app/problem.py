@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-import fem
-import modal
-from modal.eigen.parallel import METHODS
+from voxmodal import fem, modal
+from voxmodal.modal.eigen.parallel import METHODS
 
 #: the eigen methods a scene may ask for under MPI (``auto``: the first)
 DISTRIBUTED = (*METHODS, "lobpcg-gmg")
@@ -170,7 +169,7 @@ class ProblemParts:
 
     def voxel_region_nodes(self, name: str, spec: dict, size: int) -> np.ndarray:
         """Nodes of the level's bricks that hold a voxel of a label (or of a mask file)."""
-        from fem.labels import label_nodes
+        from voxmodal.fem.labels import label_nodes
 
         seg = self.get("segmentation")
         if spec["type"] == "label":
@@ -206,7 +205,7 @@ class ProblemParts:
         mesh = h[size]
         values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
         if tissues:
-            from fem.labels import element_tissue
+            from voxmodal.fem.labels import element_tissue
 
             which = element_tissue(mesh, self.get("segmentation").labels,
                                    self.tissue_of_label(), len(tissues))

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fem import VoxmodalError
-from fem.cache import ArrayCache, digest, file_digest
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.cache import ArrayCache, digest, file_digest
 
 from .results import STAGES, Results
 from .schema import BUNDLED, CACHE_DIR, PICTURE_MODES, load_scene, setting, validate

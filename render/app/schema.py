@@ -14,26 +14,25 @@ is resolved from the current directory (the run prints where it writes).
 >>> validate({"analysis": {"static": {"forces": [1.0, "heavy"]}}})
 Traceback (most recent call last):
     ...
-fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected a number
+voxmodal.fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected a number
 """
 
 from __future__ import annotations
 
 import dataclasses
 import re
+import tomllib
 from pathlib import Path
 
-import tomllib
-
-from fem import VoxmodalError
-from fem.hierarchy import DEFAULT_SIZES
-from fem.hyperelastic import MODELS as MATERIAL_MODELS
-from fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
-from fem.segment import threshold_ok
-from modal.dynamics import SternMuscle
-from modal.eigen import SOLVERS
-from modal.nonlinear import MODELS as NONLINEAR_MODELS
-from render.lod import FRAME_BUDGET_S
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.hierarchy import DEFAULT_SIZES
+from voxmodal.fem.hyperelastic import MODELS as MATERIAL_MODELS
+from voxmodal.fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
+from voxmodal.fem.segment import threshold_ok
+from voxmodal.modal.dynamics import SternMuscle
+from voxmodal.modal.eigen import SOLVERS
+from voxmodal.modal.nonlinear import MODELS as NONLINEAR_MODELS
+from voxmodal.render.lod import FRAME_BUDGET_S
 
 from .values import (
     AT_LEAST_ONE,

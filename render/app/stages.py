@@ -11,11 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-import fem
-import modal
-from fem.atomic import remove_stale_temporaries
-from fem.cache import ArrayCache
-from modal.eigen.solvers import describe_solver
+from voxmodal import fem, modal
+from voxmodal.fem.atomic import remove_stale_temporaries
+from voxmodal.fem.cache import ArrayCache
+from voxmodal.modal.eigen.solvers import describe_solver
 
 from .problem import (
     ProblemParts,
@@ -44,7 +43,7 @@ class Runner(ProblemParts):
 
     def __init__(self, scene, cache: ArrayCache, out_dir, echo):
         """``scene``: a :class:`render.app.Scene`; ``cache``: where its stages are kept."""
-        from fem.petsc import petsc_modules
+        from voxmodal.fem.petsc import petsc_modules
 
         comm = petsc_modules()[0].COMM_WORLD
         self.size, self.rank = comm.getSize(), comm.getRank()
@@ -123,7 +122,7 @@ class Runner(ProblemParts):
     def _segmentation(self):
         v = self.spec["volume"]
         if self.spec["tissues"]:
-            from fem.labels import segment_labels
+            from voxmodal.fem.labels import segment_labels
 
             seg = segment_labels(self.get("volume"), self.tissue_of_label())
         else:
@@ -303,7 +302,7 @@ class Runner(ProblemParts):
     def _nonlinear(self):
         import json
 
-        from modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
+        from voxmodal.modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
 
         nl = self.spec["analysis"]["nonlinear"]
         size = self.spec["mesh"]["simulate"]
@@ -327,7 +326,7 @@ class Runner(ProblemParts):
                            lambda a: json.loads(str(a["json"])))
 
     def _playback(self):
-        from render.playback import play_offscreen, playback_model
+        from voxmodal.render.playback import play_offscreen, playback_model
 
         p = self.spec["analysis"]["playback"]
         if p["live"] != "off":

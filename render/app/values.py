@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from fem import VoxmodalError
+from voxmodal.fem import VoxmodalError
 
 NUM = (int, float)
 POSITIVE = ("> 0", lambda v: v > 0)

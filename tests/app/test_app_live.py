@@ -5,13 +5,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from fem import lumped_mass_vector
-from fem.cache import ArrayCache
-from fem.hyperelastic import solve_nonlinear
-from render.app import Scene
-from render.app.live import live_session
-from render.app.stages import Runner
-from render.live import force_range
+from voxmodal.fem import lumped_mass_vector
+from voxmodal.fem.cache import ArrayCache
+from voxmodal.fem.hyperelastic import solve_nonlinear
+from voxmodal.render.app import Scene
+from voxmodal.render.app.live import live_session
+from voxmodal.render.app.stages import Runner
+from voxmodal.render.live import force_range
 
 
 def session_for(snapshots: int):

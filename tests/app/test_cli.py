@@ -5,8 +5,8 @@ import pytest
 import pyvista as pv
 from mpi import mpirun, needs_mpirun
 
-import fem
-from render.app.cli import main
+from voxmodal import fem
+from voxmodal.render.app.cli import main
 
 
 def test_version(capsys):
@@ -110,7 +110,7 @@ def test_compare_nonlinear_refusals_are_one_line(capsys):
     assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8", "--snapshots",
                  "-1"]) == 2
     assert "analysis.nonlinear.snapshots = -1" in capsys.readouterr().err
-    from render.app import Scene
+    from voxmodal.render.app import Scene
 
     with pytest.raises(fem.VoxmodalError, match="derivative_modes = 9: at most n_modes = 4"):
         Scene.from_dict({"analysis": {"nonlinear": {"n_modes": 4, "derivative_modes": 9}}})
@@ -181,7 +181,7 @@ def test_modes_of_a_users_volume_need_a_hold_or_free(tmp_path, capsys):
 
 
 def test_help_shows_the_schema_defaults(capsys):
-    from render.app.schema import default
+    from voxmodal.render.app.schema import default
 
     try:
         main(["play", "--help"])
@@ -194,10 +194,10 @@ def test_help_shows_the_schema_defaults(capsys):
 
 FAIL_ON_RANK_0 = """
 import sys
-from fem import VoxmodalError
-from fem.petsc import petsc_modules
-import render.app.stages as stages
-from render.app.cli import main
+from voxmodal.fem import VoxmodalError
+from voxmodal.fem.petsc import petsc_modules
+import voxmodal.render.app.stages as stages
+from voxmodal.render.app.cli import main
 
 if petsc_modules()[0].COMM_WORLD.getRank() == 0:   # rank 1 goes on into the collective solve
     def boom(self):
@@ -220,7 +220,7 @@ def test_an_error_on_one_rank_ends_the_whole_job(tmp_path):
 
 
 def test_fix_zmin_clamps_exactly_one_node_layer(tmp_path, capsys):
-    import modal
+    from voxmodal import modal
 
     bar = np.zeros((6, 6, 42))
     bar[1:5, 1:5, 1:41] = 1.0                       # 8 × 8 × 80 mm at 2 mm voxels

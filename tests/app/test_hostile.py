@@ -11,10 +11,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import fem
-from render.app import Scene, validate
-from render.app.cli import main
-from render.app.schema import SCHEMA, SUB_SCHEMAS, load_scene
+from voxmodal import fem
+from voxmodal.render.app import Scene, validate
+from voxmodal.render.app.cli import main
+from voxmodal.render.app.schema import SCHEMA, SUB_SCHEMAS, load_scene
 
 # -- scene values: (patch, what the message must say) ------------------------------------
 BAD_SCENES = [
@@ -324,7 +324,7 @@ def test_output_and_volume_paths_are_resolved_from_the_scene_file(tmp_path, monk
 
 
 def test_no_nan_reaches_a_file(tmp_path):
-    from render.app.outputs import finite, write_json
+    from voxmodal.render.app.outputs import finite, write_json
 
     with pytest.raises(fem.VoxmodalError, match="not finite"):
         write_json(tmp_path / "s.json", {"a": [1.0, float("nan")]})

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-import fem
+from voxmodal import fem
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    from render.app import Scene
+    from voxmodal.render.app import Scene
 
     out = tmp_path_factory.mktemp("outputs")
     scene = {"mesh": {"sizes": [8], "simulate": 8, "show": 8},

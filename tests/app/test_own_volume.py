@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from render.app.cli import main
+from voxmodal.render.app.cli import main
 
 SCRIPT = Path(__file__).parents[2] / "benchmarks" / "own_volume.py"
 
@@ -55,11 +55,11 @@ def test_the_live_view_plays_your_own_volume_in_world_coordinates(tmp_path):
     stays, the pulled end moves along +z (world), settling at the kept modes' static shape."""
     import tomllib
 
-    from fem.cache import ArrayCache
-    from render.app import Scene
-    from render.app.live import live_session
-    from render.app.stages import Runner
-    from render.window import LiveWindow
+    from voxmodal.fem.cache import ArrayCache
+    from voxmodal.render.app import Scene
+    from voxmodal.render.app.live import live_session
+    from voxmodal.render.app.stages import Runner
+    from voxmodal.render.window import LiveWindow
 
     _, scene_file = example(tmp_path)
     data = tomllib.loads(scene_file.read_text())

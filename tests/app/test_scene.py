@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from mpi import mpirun, needs_mpirun
 
-from fem import VoxmodalError
-from render.app import Scene
-from render.app.schema import SCENES_DIR, load_scene, validate
+from voxmodal.fem import VoxmodalError
+from voxmodal.render.app import Scene
+from voxmodal.render.app.schema import SCENES_DIR, load_scene, validate
 
 SCENES = sorted(SCENES_DIR.glob("*.toml"))
 
@@ -166,8 +166,8 @@ def test_scene_under_mpi_matches_serial(tmp_path):
     scene.write_text('[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n'
                      '[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 6 }\n'
                      '[output]\nnpz = false\n')
-    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "mpi"),
-                     "--no-cache"])
+    out = mpirun(2, ["-m", "voxmodal.render.app.cli", "run", str(scene),
+                     "--out", str(tmp_path / "mpi"), "--no-cache"])
     assert out.returncode == 0, out.stderr[-2000:]
     # auto under MPI: a small level, so block Lanczos on MUMPS, and the line says why
     assert "auto (1,302 free DOF < 20,000: the distributed default) → block Lanczos on mumps" \
@@ -189,8 +189,8 @@ def test_a_scene_under_mpi_solves_by_lobpcg_gmg_as_serially(tmp_path):
     body = ('[mesh]\nsizes = [16, 8]\nsimulate = 8\nshow = 8\n'
             '[analysis]\nmodes = { n = 6 }\n[output]\nnpz = false\n')
     scene.write_text(body + '[solver]\nmethod = "lobpcg-gmg"\n')
-    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "mpi"),
-                     "--no-cache"])
+    out = mpirun(2, ["-m", "voxmodal.render.app.cli", "run", str(scene),
+                     "--out", str(tmp_path / "mpi"), "--no-cache"])
     assert out.returncode == 0, out.stderr[-2000:]
     assert "LOBPCG + GMG" in out.stdout and "on 2 MPI ranks" in out.stdout
     par = json.loads((tmp_path / "mpi" / "summary.json").read_text())
@@ -201,7 +201,7 @@ def test_a_scene_under_mpi_solves_by_lobpcg_gmg_as_serially(tmp_path):
 
 
 def test_the_distributed_method_a_scene_asks_for():
-    from render.app.problem import distributed_method
+    from voxmodal.render.app.problem import distributed_method
 
     def spec(method, band=None):
         return {"analysis": {"modes": {"max_freq_hz": band}}, "solver": {"method": method}}
@@ -221,15 +221,15 @@ def test_under_mpi_an_unsupported_method_is_refused_before_any_solve(tmp_path):
     scene.write_text('[mesh]\nsizes = [8]\nsimulate = 8\nshow = 8\n'
                      '[analysis]\nstatic = { forces = [1.0] }\nmodes = { n = 6 }\n'
                      '[solver]\nmethod = "lobpcg"\n[output]\nnpz = false\n')
-    out = mpirun(2, ["-m", "render.app.cli", "run", str(scene), "--out", str(tmp_path / "o"),
-                     "--no-cache"])
+    out = mpirun(2, ["-m", "voxmodal.render.app.cli", "run", str(scene),
+                     "--out", str(tmp_path / "o"), "--no-cache"])
     assert out.returncode != 0 and "solver.method in" in out.stderr
     assert "static" not in out.stdout   # no stage ran, not even the static solve
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
 def test_a_volume_file_edited_in_place_recomputes(tmp_path):
-    import fem
+    from voxmodal import fem
 
     path = tmp_path / "bar.nrrd"
     bar = np.zeros((14, 6, 6))
@@ -302,13 +302,13 @@ def test_auto_beyond_the_factor_solves_on_the_multigrid_of_the_scenes_levels(tmp
     """With no memory for a factor, "auto" builds the coarser levels of mesh.sizes and solves
     with LOBPCG + GMG on them (and, with no coarser size, with LOBPCG + GAMG): the factor
     path's eigenvalues either way, and the choice recorded with its reason."""
-    import fem.io
-    import modal.eigen.solvers as solvers
+    import voxmodal.fem.io as fem_io
+    import voxmodal.modal.eigen.solvers as solvers
 
     base = small({"mesh": {"sizes": [16, 8], "simulate": 8, "show": 8},
                   "analysis": {"modes": {"n": 6}}})
     ref = run(base, tmp_path / "ref")
-    monkeypatch.setattr(fem.io, "available_memory", lambda: 1e6)   # 1 MB: no factor fits
+    monkeypatch.setattr(fem_io, "available_memory", lambda: 1e6)   # 1 MB: no factor fits
     monkeypatch.setattr(solvers, "AUTO_SMALL", 0)                  # and no "small" level
     gmg = run(base, tmp_path / "gmg")
     assert ref.hierarchy.sizes == (8,) and gmg.hierarchy.sizes == (16, 8)

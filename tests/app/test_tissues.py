@@ -5,8 +5,8 @@ import logging
 import numpy as np
 import pytest
 
-import fem
-from render.app import Scene
+from voxmodal import fem
+from voxmodal.render.app import Scene
 
 
 def labelled_bar(path, spacing=1e-3):
@@ -50,7 +50,7 @@ def test_two_tissues_match_an_independent_computation(tmp_path, caplog):
 
 
 def test_coarse_bricks_take_the_majority_tissue(tmp_path):
-    from fem.labels import element_tissue
+    from voxmodal.fem.labels import element_tissue
 
     lab = np.zeros((8, 4, 4), np.int16)
     lab[:, :, :] = 1
@@ -82,7 +82,7 @@ def test_regions_by_label_and_bad_tissues(tmp_path):
 
 
 def test_a_mask_file_region_holds_the_voxels_it_marks(tmp_path):
-    from render.app.cli import main
+    from voxmodal.render.app.cli import main
 
     lab = labelled_bar(tmp_path / "bar.nii")
     end = np.zeros(lab.shape, np.uint8)
@@ -92,7 +92,7 @@ def test_a_mask_file_region_holds_the_voxels_it_marks(tmp_path):
             "tendon=2:1e7", "--fix", f"mask:{tmp_path / 'end.nii'}", "--sizes", "1", "--lod",
             "1", "--n-modes", "3", "--no-cache", "--out", str(tmp_path / "out")]
     assert main(args) == 0
-    import modal
+    from voxmodal import modal
 
     with np.load(tmp_path / "out" / "modes_1.npz") as data:
         basis = modal.ModalBasis.from_arrays(data)

@@ -3,9 +3,9 @@ import pytest
 import scipy.sparse as sp
 from test_element import rigid_modes
 
-from fem import Material, VoxelMesh, VoxmodalError, assemble
-from fem.assemble import stiffness
-from fem.element import element_stiffness
+from voxmodal.fem import Material, VoxelMesh, VoxmodalError, assemble
+from voxmodal.fem.assemble import stiffness
+from voxmodal.fem.element import element_stiffness
 
 
 def naive_stiffness(mesh, material):
@@ -22,7 +22,7 @@ def naive_stiffness(mesh, material):
 def blob(rng):
     mask = rng.random((4, 3, 3)) < 0.7
     mask[:, 1, 1] = True
-    from fem.segment import largest_component
+    from voxmodal.fem.segment import largest_component
 
     return VoxelMesh.from_mask(largest_component(mask)[0], spacing=(0.01, 0.02, 0.015))
 
@@ -80,7 +80,7 @@ def test_per_voxel_length_is_checked(blob):
 
 
 def test_petsc_round_trip(blob):
-    from fem.petsc import from_petsc, to_petsc
+    from voxmodal.fem.petsc import from_petsc, to_petsc
 
     K = stiffness(blob, Material())
     mat = to_petsc(K)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fem.cache import ArrayCache, NoDigest, digest, file_digest, read_arrays, write_arrays
+from voxmodal.fem.cache import ArrayCache, NoDigest, digest, file_digest, read_arrays, write_arrays
 
 
 def test_digest_follows_content_not_identity():
@@ -27,7 +27,7 @@ def test_digest_follows_content_not_identity():
 
 
 def test_an_operator_digest_follows_its_fields():
-    import fem
+    from voxmodal import fem
 
     mesh = fem.VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01)
     op = fem.ElasticOperator.of(mesh, fem.Material())

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from fem.element import elasticity_matrix, element_stiffness, lame_matrices, strain_matrix
-from fem.mesh import HEX_CORNERS
+from voxmodal.fem.element import elasticity_matrix, element_stiffness, lame_matrices, strain_matrix
+from voxmodal.fem.mesh import HEX_CORNERS
 
 H = (0.5, 0.3, 0.4)
 

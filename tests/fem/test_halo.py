@@ -8,9 +8,9 @@ from mpi import needs_mpirun, run_snippet
 
 PRODUCTS = """
 import json
-from fem.halo import HaloOperator
-from fem.parallel import allreduce_sum, dense_product, world
-from fem.pcmg import DistributedMultigrid, owned_span
+from voxmodal.fem.halo import HaloOperator
+from voxmodal.fem.parallel import allreduce_sum, dense_product, world
+from voxmodal.fem.pcmg import DistributedMultigrid, owned_span
 h = fem.build_hierarchy(np.ones((12, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 levels = DistributedMultigrid(h, mat, held)
@@ -54,9 +54,9 @@ def test_halo_products_equal_the_serial_ones(ranks):
 
 CYCLE = """
 import json
-from fem.halo import block_multigrid
-from fem.parallel import allreduce_sum, world
-from fem.pcmg import DistributedMultigrid
+from voxmodal.fem.halo import block_multigrid
+from voxmodal.fem.parallel import allreduce_sum, world
+from voxmodal.fem.pcmg import DistributedMultigrid
 h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 levels = DistributedMultigrid(h, mat, held)
@@ -78,7 +78,7 @@ if comm.getRank() == 0:
 @needs_mpirun
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_the_distributed_block_cycle_converges_at_the_serial_cycles_rate(ranks):
-    import fem
+    from voxmodal import fem
 
     got = np.asarray(run_snippet(ranks, CYCLE)["history"])
     h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)

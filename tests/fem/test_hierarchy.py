@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-import fem
-from fem import anconeus_phantom, build_hierarchy, prolongation_matrix
+from voxmodal import fem
+from voxmodal.fem import anconeus_phantom, build_hierarchy, prolongation_matrix
 
 PAPER_TABLE_1 = {16: (28, 91), 8: (219, 450), 4: (1840, 2664), 2: (14578, 17723),
                  1: (116630, 128924)}

@@ -6,8 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import fem
-from fem.hyperelastic import MODELS, internal_force, solve_nonlinear, tangent
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import MODELS, internal_force, solve_nonlinear, tangent
 
 
 @pytest.fixture(scope="module")

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import fem
-from fem import VoxmodalError, read_volume
+from voxmodal import fem
+from voxmodal.fem import VoxmodalError, read_volume
 
 
 def npy_with_header(path, shape, dtype="<f8", data=b""):

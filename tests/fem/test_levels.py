@@ -2,8 +2,8 @@
 
 import numpy as np
 
-import fem
-from fem.levels import COARSEST_DOFS, cycle_sizes, level_transfers
+from voxmodal import fem
+from voxmodal.fem.levels import COARSEST_DOFS, cycle_sizes, level_transfers
 
 
 def test_the_cycle_stops_at_the_first_level_small_enough(phantom_hierarchy):

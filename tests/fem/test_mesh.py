@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from fem import VoxelMesh
-from fem.checks import check_mask
-from fem.mesh import HEX_CORNERS
+from voxmodal.fem import VoxelMesh
+from voxmodal.fem.checks import check_mask
+from voxmodal.fem.mesh import HEX_CORNERS
 
 
 def test_single_voxel_has_8_nodes_in_vtk_order():
@@ -65,7 +65,7 @@ def test_edge_and_vertex_joints_are_found():
 
 
 def test_from_mask_rejects_empty():
-    from fem import VoxmodalError
+    from voxmodal.fem import VoxmodalError
 
     with pytest.raises(VoxmodalError, match="no voxel"):
         VoxelMesh.from_mask(np.zeros((2, 2, 2), bool))

@@ -4,8 +4,8 @@ factor does not grow with refinement."""
 import numpy as np
 import pytest
 
-import fem
-from fem.multigrid import Multigrid
+from voxmodal import fem
+from voxmodal.fem.multigrid import Multigrid
 
 
 def box(resolution: int):
@@ -80,7 +80,7 @@ def test_repeated_cycles_are_the_stationary_iteration_and_contract(phantom_hiera
 
 
 def test_galerkin_converges_on_the_phantom_and_matches_a_direct_solve(phantom_hierarchy):
-    from fem.sparse import submatrix
+    from voxmodal.fem.sparse import submatrix
 
     h = phantom_hierarchy
     held = {s: h.region_nodes("origin", s) for s in (4, 8)}
@@ -121,8 +121,8 @@ def test_a_shifted_operator_and_the_refusals(phantom_hierarchy):
     x, _ = mg.cg(b, rtol=1e-8)
     assert np.linalg.norm((K - shift * M) @ x - b) <= 2e-8 * np.linalg.norm(b)
     # the shifted node blocks (matrix-free) are those of the assembled K − σM
-    from fem.nodeblocks import jacobi_blocks
-    from fem.sparse import submatrix
+    from voxmodal.fem.nodeblocks import jacobi_blocks
+    from voxmodal.fem.sparse import submatrix
 
     A = submatrix(K - shift * M, mg.free[0])
     ref = jacobi_blocks(A, "block-jacobi")
@@ -156,7 +156,7 @@ def test_an_assembled_cycle_is_the_matrix_free_one_to_rounding(phantom_hierarchy
     product forms anyway) gives the matrix-free cycle's result to rounding, in double and in
     float32; the products K·X keep the matrix-free operator, and the cache key tells the two
     apart (their results differ in the last digits)."""
-    from fem.cache import digest
+    from voxmodal.fem.cache import digest
 
     h = phantom_hierarchy
     held = {s: h.region_nodes("origin", s) for s in (4, 8)}

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fem.nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
+from voxmodal.fem.nodeblocks import apply_blocks, chebyshev_step, jacobi_blocks
 
 
 def test_jacobi_blocks_invert_each_nodes_block_or_its_diagonal():

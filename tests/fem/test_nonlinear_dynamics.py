@@ -7,9 +7,9 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 from test_hyperelastic import cantilever
 
-import fem
-from fem.assemble import lumped_mass_vector
-from fem.nonlinear_dynamics import integrate_nonlinear, strain_energy
+from voxmodal import fem
+from voxmodal.fem.assemble import lumped_mass_vector
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear, strain_energy
 
 MAT = fem.Material(E=1e6, nu=0.0, rho=1000.0)
 
@@ -65,7 +65,7 @@ def test_refusals():
 
 @pytest.mark.parametrize("model", ["stvk", "neo-hookean"])
 def test_the_internal_force_is_the_gradient_of_the_strain_energy(model):
-    from fem.hyperelastic import internal_force
+    from voxmodal.fem.hyperelastic import internal_force
 
     mesh = fem.VoxelMesh.from_mask(np.ones((3, 2, 2), bool), 0.01)
     rng = np.random.default_rng(4)

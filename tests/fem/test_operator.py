@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-import fem
-from fem.operator import ElasticOperator
+from voxmodal import fem
+from voxmodal.fem.operator import ElasticOperator
 
 
 def rotated_box():
@@ -46,7 +46,7 @@ def test_colours_share_no_node_so_parallel_sums_are_repeatable(phantom_hierarchy
 
 @pytest.mark.parametrize("columns", [1, 6])
 def test_the_free_operator_is_the_held_submatrix(phantom_hierarchy, columns):
-    from fem.sparse import submatrix
+    from voxmodal.fem.sparse import submatrix
 
     mesh = phantom_hierarchy[8]
     held = np.zeros(mesh.n_dofs, bool)
@@ -64,9 +64,9 @@ def test_the_free_operator_is_the_held_submatrix(phantom_hierarchy, columns):
 
 def test_node_blocks_are_the_assembled_3x3_diagonal_blocks_of_the_free_stiffness(
         phantom_hierarchy):
-    from fem.levels import free_dofs
-    from fem.nodeblocks import jacobi_blocks
-    from fem.sparse import submatrix
+    from voxmodal.fem.levels import free_dofs
+    from voxmodal.fem.nodeblocks import jacobi_blocks
+    from voxmodal.fem.sparse import submatrix
 
     mesh = phantom_hierarchy[8]
     E = np.random.default_rng(4).uniform(5e4, 2e5, mesh.n_elements)
@@ -107,7 +107,7 @@ def test_subtract_product_in_place_equals_the_product(single):
 
 
 def test_restricting_twice_equals_restricting_once(phantom_hierarchy):
-    from fem.sparse import submatrix
+    from voxmodal.fem.sparse import submatrix
 
     mesh = phantom_hierarchy[8]
     K, _ = fem.assemble(mesh, fem.Material())
@@ -127,7 +127,7 @@ def test_the_absolute_operator_bounds_the_assembled_absolute_matrix(phantom_hier
     floors built on them must not turn lenient)."""
     from scipy.sparse.linalg import norm
 
-    from fem.sparse import abs_product
+    from voxmodal.fem.sparse import abs_product
 
     mesh = phantom_hierarchy[4]
     E = np.random.default_rng(7).uniform(5e4, 2e5, mesh.n_elements)

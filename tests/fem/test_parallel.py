@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from mpi import BAR, needs_mpirun, run_snippet
 
-import fem
+from voxmodal import fem
 
 SNIPPET = """
 import json
@@ -27,7 +27,7 @@ def test_distributed_static_equals_serial(ranks):
 
 
 def test_node_ranges_cover_every_node_once():
-    from fem.parallel import node_range
+    from voxmodal.fem.parallel import node_range
 
     for size in (1, 2, 3, 7):
         ranges = [node_range(100, size, r) for r in range(size)]
@@ -38,7 +38,7 @@ def test_node_ranges_cover_every_node_once():
 
 ALLREDUCE = """
 import json
-from fem.parallel import allreduce_sum, world
+from voxmodal.fem.parallel import allreduce_sum, world
 rank, size = world().getRank(), world().getSize()
 total = allreduce_sum(world(), (rank + 1.0) * np.arange(6.0).reshape(2, 3))
 twice = allreduce_sum(world(), total)   # n × total only if every rank holds the same total

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from mpi import needs_mpirun, run_snippet
 
-import fem
-from fem.multigrid import Multigrid
-from fem.pcmg import as_petsc_shell, pcmg_solver
-from fem.petsc import solve_with, temporary_options
+from voxmodal import fem
+from voxmodal.fem.multigrid import Multigrid
+from voxmodal.fem.pcmg import as_petsc_shell, pcmg_solver
+from voxmodal.fem.petsc import solve_with, temporary_options
 
 
 def box(n):
@@ -17,7 +17,7 @@ def box(n):
 
 
 def test_the_shell_applies_the_free_stiffness_and_gives_its_diagonal(phantom_hierarchy):
-    from fem.sparse import submatrix
+    from voxmodal.fem.sparse import submatrix
 
     h = phantom_hierarchy
     mesh = h[8]
@@ -56,7 +56,7 @@ def test_cg_with_pcmg_takes_a_bounded_number_of_iterations_under_refinement():
 def test_pcmg_on_the_phantom_equals_a_direct_solve_and_reads_its_options(phantom_hierarchy):
     from scipy.sparse.linalg import spsolve
 
-    from fem.sparse import submatrix
+    from voxmodal.fem.sparse import submatrix
 
     h = phantom_hierarchy
     held = {s: h.region_nodes("origin", s) for s in (4, 8, 16)}
@@ -81,8 +81,8 @@ def test_pcmg_on_the_phantom_equals_a_direct_solve_and_reads_its_options(phantom
 LEVELS = """
 import json
 from petsc4py import PETSc
-from fem.parallel import world
-from fem.pcmg import DistributedMultigrid
+from voxmodal.fem.parallel import world
+from voxmodal.fem.pcmg import DistributedMultigrid
 h = fem.build_hierarchy(np.ones((12, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 mg = DistributedMultigrid(h, mat, held)

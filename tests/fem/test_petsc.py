@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from fem.petsc import release_heap
+from voxmodal.fem.petsc import release_heap
 
 
 def resident_bytes() -> int:

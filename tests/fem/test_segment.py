@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fem import Volume, VoxmodalError, segment
+from voxmodal.fem import Volume, VoxmodalError, segment
 
 
 def test_keeps_largest_component_and_reports_dropped():
@@ -60,7 +60,7 @@ def test_auto_threshold_finds_the_tissue_of_a_0_255_probability_map():
 
 
 def test_a_probability_map_keeps_its_own_level():
-    import fem
+    from voxmodal import fem
 
     seg = segment(fem.anconeus_phantom())
     assert (seg.threshold, seg.threshold_rule) == (0.5, "the volume's own level")

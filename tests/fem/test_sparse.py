@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from fem.sparse import block_product, submatrix
+from voxmodal.fem.sparse import block_product, submatrix
 
 
 def random_csr(rows, cols, seed, dtype=np.float64):
@@ -62,7 +62,7 @@ def test_a_residual_is_one_pass_from_c(matrix):
 
 
 def test_a_parallel_copy_is_numpy_s_in_either_precision():
-    from fem.sparse import copy_block
+    from voxmodal.fem.sparse import copy_block
 
     X = np.random.default_rng(12).standard_normal((400, 7)).astype(np.float32)
     for dtype in (np.float32, np.float64, None):
@@ -101,7 +101,7 @@ def test_block_product_refuses_an_out_of_the_wrong_shape():
 
 @pytest.mark.parametrize("columns", [300, 40])   # 40: a halo operator's ghost part
 def test_abs_product_equals_the_formed_absolute_matrix(columns):
-    from fem.sparse import abs_product
+    from voxmodal.fem.sparse import abs_product
 
     A = sp.random(300, columns, 0.05, format="csr", random_state=2)
     A.data -= 0.5

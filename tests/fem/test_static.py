@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fem import (
+from voxmodal.fem import (
     BoundaryConditions,
     Material,
     VoxelMesh,
@@ -10,8 +10,8 @@ from fem import (
     solve_static,
     von_mises,
 )
-from fem.segment import largest_component
-from fem.surface import boundary_faces
+from voxmodal.fem.segment import largest_component
+from voxmodal.fem.surface import boundary_faces
 
 
 def uniaxial(mesh, length: float, total: float) -> BoundaryConditions:

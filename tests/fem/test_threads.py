@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.linalg  # noqa: F401 - loads scipy's own OpenBLAS
 
-from fem.threads import blas_threads, openblas_libraries
+from voxmodal.fem.threads import blas_threads, openblas_libraries
 
 
 def counts():
@@ -34,8 +34,8 @@ def test_the_counts_come_back_after_an_error():
 
 
 def test_wheels_only_leaves_the_openblas_that_petsc_uses(monkeypatch):
-    from fem import threads
-    from fem.petsc import petsc_modules
+    from voxmodal.fem import threads
+    from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()                            # PETSc's solvers bring the system OpenBLAS
     monkeypatch.setattr(threads, "_LIBRARIES", None)
@@ -59,8 +59,8 @@ def test_wheels_only_leaves_the_openblas_that_petsc_uses(monkeypatch):
 
 @pytest.mark.parametrize("transpose_a", [False, True])
 def test_solver_gemm_equals_numpy_on_column_slices_and_falls_back_elsewhere(transpose_a):
-    from fem import threads
-    from fem.petsc import petsc_modules
+    from voxmodal.fem import threads
+    from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()                            # loads the OpenBLAS it calls, where there is one
     rng = np.random.default_rng(3)

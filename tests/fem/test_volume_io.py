@@ -3,8 +3,8 @@ import os
 import numpy as np
 import pytest
 
-import fem
-from fem import Volume, VoxmodalError, read_volume, write_volume
+from voxmodal import fem
+from voxmodal.fem import Volume, VoxmodalError, read_volume, write_volume
 
 
 @pytest.fixture

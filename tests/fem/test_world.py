@@ -6,8 +6,8 @@ import nrrd
 import numpy as np
 import pytest
 
-import fem
-from fem.mesh import HEX_CORNERS
+from voxmodal import fem
+from voxmodal.fem.mesh import HEX_CORNERS
 
 
 def rotation(deg: float, flip_x: bool = True) -> np.ndarray:
@@ -100,7 +100,7 @@ def test_the_mechanics_turn_with_the_grid():
         bc = fem.BoundaryConditions.empty(mesh).fix(held).add_force(tip, total=1e-3 * d)
         results.append(fem.solve_static(mesh, mat, bc))
         K, M = fem.assemble(mesh, mat)
-        results.append(__import__("modal").eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs))
+        results.append(__import__("voxmodal.modal").modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs))
     (u0, b0), (u1, b1) = results[:2], results[2:]
     np.testing.assert_allclose(u1.displacement, u0.displacement @ R.T, atol=1e-12 *
                                np.abs(u0.displacement).max())          # vectors turn alike

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-import fem
-import modal
+from voxmodal import fem, modal
 
 
 @pytest.fixture(scope="session")
@@ -20,7 +19,7 @@ def live_parts():
 
 @pytest.fixture
 def live_model(live_parts):
-    from render.live import LiveModel
+    from voxmodal.render.live import LiveModel
 
     h, basis, pattern, _, _ = live_parts
     return LiveModel(h, 8, [4, 8], basis, pattern, 1.0, 1e-4)

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-import fem
-from fem import VoxelMesh, build_hierarchy
-from render import draw
-from render.resample import resample_deformed
-from render.surface import Surface
+from voxmodal import fem
+from voxmodal.fem import VoxelMesh, build_hierarchy
+from voxmodal.render import draw
+from voxmodal.render.resample import resample_deformed
+from voxmodal.render.surface import Surface
 
 
 def foreground(img: np.ndarray) -> np.ndarray:

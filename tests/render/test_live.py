@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-import fem
-from fem import VoxmodalError
-from render.live import ANGLE_TIME_CONSTANT_S, STEP_S, LiveModel, LiveSession, LodPolicy
+from voxmodal import fem
+from voxmodal.fem import VoxmodalError
+from voxmodal.render.live import ANGLE_TIME_CONSTANT_S, STEP_S, LiveModel, LiveSession, LodPolicy
 
 
 def play(session, seconds, frame_s, level=None):
@@ -120,9 +120,9 @@ def test_volume_displacement_agrees_with_the_surface(live_model, clock):
 
 
 def test_sixteen_bit_modes_stay_within_half_a_code(live_parts):
-    from fem import prolongation_matrix
-    from render.shown import ShownLevel
-    from render.surface import Surface
+    from voxmodal.fem import prolongation_matrix
+    from voxmodal.render.shown import ShownLevel
+    from voxmodal.render.surface import Surface
 
     h, basis = live_parts[0], live_parts[1]
     surface = Surface.of(h[4])
@@ -160,8 +160,8 @@ def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
 def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_parts, clock):
     """Played with the nonlinear model, a held pull settles at the reduced static solution
     (another solver: load stepping + Newton), shown at scale 1 — far from the linear shape."""
-    from modal import SternMuscle
-    from modal.nonlinear import ReducedModels, solve_reduced_static
+    from voxmodal.modal import SternMuscle
+    from voxmodal.modal.nonlinear import ReducedModels, solve_reduced_static
 
     h, basis, pattern, _, _ = live_parts
     bc = fem.attachment_conditions(h[8], h.region_nodes("origin", 8),
@@ -188,7 +188,7 @@ def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_
 def test_a_model_slower_than_real_time_drops_time_instead_of_spiralling(live_model, clock):
     """A frame of 2 s of wall time steps at most MAX_STEPS_PER_FRAME; the rest is dropped and
     said, so a slow model cannot owe more time every frame."""
-    from render.live import MAX_STEPS_PER_FRAME
+    from voxmodal.render.live import MAX_STEPS_PER_FRAME
 
     session = LiveSession(live_model, clock=clock)
     play(session, 10.0, 2.0)                       # five frames of two seconds each
@@ -201,9 +201,9 @@ def test_the_warped_live_view_settles_at_the_warped_static_shape(live_parts, clo
     """Played warped, a held pull settles at the modal static shape turned by modal warping
     (the float64 node kernel of modal.nonlinear, interpolated onto the points), at scale 1;
     the float32 point kernel matches it to the codes' resolution."""
-    from modal import SternMuscle
-    from modal.nonlinear import ModalWarping
-    from render.shown import carry
+    from voxmodal.modal import SternMuscle
+    from voxmodal.modal.nonlinear import ModalWarping
+    from voxmodal.render.shown import carry
 
     h, basis, pattern, _, _ = live_parts
     model = LiveModel(h, 8, [8], basis, pattern, 5.0, 0.0,

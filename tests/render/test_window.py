@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_live import modal_static
 
-from render.live import STEP_S, LiveSession
+from voxmodal.render.live import STEP_S, LiveSession
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,7 @@ def xvfb():
 
 @pytest.fixture
 def window(xvfb, live_parts, live_model, clock):
-    from render.window import LiveWindow
+    from voxmodal.render.window import LiveWindow
 
     session = LiveSession(live_model, clock=clock)
     win = LiveWindow(session, None, window_size=(800, 600), off_screen=False)
@@ -152,8 +152,8 @@ def test_keys_pause_reset_switch_level_and_style(window):
 def test_volume_style_ray_casts_the_deformed_density(xvfb, live_model, clock):
     """Style ``t`` twice: the density resampled into the deformed shape of the shown level,
     ray-cast (the paper's volume rendering), and it moves with the force."""
-    import fem
-    from render.window import LiveWindow
+    from voxmodal import fem
+    from voxmodal.render.window import LiveWindow
 
     density = fem.anconeus_phantom().data.astype(np.float32)
     session = LiveSession(live_model, clock=clock)

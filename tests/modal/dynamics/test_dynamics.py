@@ -2,9 +2,16 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 
-import modal
-from fem import BoundaryConditions, Material, VoxelMesh, VoxmodalError, assemble, select_nodes
-from modal.dynamics.sdof import integrate_exact, integrate_newmark
+from voxmodal import modal
+from voxmodal.fem import (
+    BoundaryConditions,
+    Material,
+    VoxelMesh,
+    VoxmodalError,
+    assemble,
+    select_nodes,
+)
+from voxmodal.modal.dynamics.sdof import integrate_exact, integrate_newmark
 
 MAT = Material(E=1e5, nu=0.3, rho=1000.0)
 
@@ -174,7 +181,7 @@ def test_stepper_reproduces_simulate_and_float32(bar):
 
 
 def test_static_correction_recovers_the_static_solution(bar):
-    from fem import solve_static
+    from voxmodal.fem import solve_static
 
     mesh, K, M, fixed, load, basis = bar
     few = basis.truncated(2)

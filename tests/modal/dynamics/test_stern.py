@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from modal.dynamics.stern import SternHistory, SternMuscle, stern_force
+from voxmodal.modal.dynamics.stern import SternHistory, SternMuscle, stern_force
 
 m = SternMuscle()
 

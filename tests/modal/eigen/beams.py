@@ -3,8 +3,8 @@
 import numpy as np
 import scipy.linalg as la
 
-from fem import BoundaryConditions, Material, VoxelMesh, assemble, select_nodes
-from fem.sparse import submatrix
+from voxmodal.fem import BoundaryConditions, Material, VoxelMesh, assemble, select_nodes
+from voxmodal.fem.sparse import submatrix
 
 
 def beam(n: int, length_per_width: int = 6, width: float = 0.01, rho=1000.0, E=1e6, nu=0.3):
@@ -27,7 +27,7 @@ def free_system(K, M, fixed):
 
 def gmg_box(n=8, mesh=False, material=None):
     """A box held at x = 0 with its multigrid: (K, M, multigrid, fixed DOFs[, finest mesh])."""
-    import fem
+    from voxmodal import fem
 
     material = Material() if material is None else material
     h = fem.build_hierarchy(np.ones((2 * n, n // 2, n // 2), bool), sizes=(4, 2, 1),

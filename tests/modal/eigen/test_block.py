@@ -4,9 +4,9 @@ import pytest
 import scipy.linalg as la
 from beams import beam, dense_reference, free_system  # noqa: F401
 
-import modal
-from fem import Material, VoxelMesh, VoxmodalError, assemble
-from modal.eigen import BlockLanczos
+from voxmodal import modal
+from voxmodal.fem import Material, VoxelMesh, VoxmodalError, assemble
+from voxmodal.modal.eigen import BlockLanczos
 
 
 @pytest.mark.parametrize("block", [2, 5])
@@ -32,8 +32,8 @@ def test_block_lanczos_free_body_and_degenerate_pairs(small_beam):
 
 
 def test_lanczos_estimate_predicts_the_true_residual_of_purified_vectors(medium_beam):
-    from modal.eigen.block import block_lanczos_modes
-    from modal.eigen.checks import residuals
+    from voxmodal.modal.eigen.block import block_lanczos_modes
+    from voxmodal.modal.eigen.checks import residuals
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -45,7 +45,7 @@ def test_lanczos_estimate_predicts_the_true_residual_of_purified_vectors(medium_
 
 
 def test_thick_restart_converges_to_the_same_modes(medium_beam):
-    from modal.eigen.block import block_lanczos_modes
+    from voxmodal.modal.eigen.block import block_lanczos_modes
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -59,7 +59,7 @@ def test_thick_restart_converges_to_the_same_modes(medium_beam):
 
 
 def test_exact_start_converges_in_one_block_solve(medium_beam):
-    from modal.eigen.block import block_lanczos_modes
+    from voxmodal.modal.eigen.block import block_lanczos_modes
 
     _, K, M, fixed = medium_beam
     free, Kf, Mf = free_system(K, M, fixed)
@@ -70,7 +70,7 @@ def test_exact_start_converges_in_one_block_solve(medium_beam):
 
 def test_block_lanczos_survives_an_invariant_krylov_space(medium_beam):
     # starting from 4 exact modes, S·X stays in span(X): the block vanishes and is refilled
-    from modal.eigen.block import block_lanczos_modes
+    from voxmodal.modal.eigen.block import block_lanczos_modes
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -92,14 +92,14 @@ def test_block_lanczos_on_a_tiny_problem():
 def test_block_lanczos_refuses_what_it_cannot_do(medium_beam, monkeypatch):
     import scipy.sparse as sp
 
-    import modal.eigen.block
-    from modal.eigen.block import block_lanczos_modes
+    import voxmodal.modal.eigen.block as block_module
+    from voxmodal.modal.eigen.block import block_lanczos_modes
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
     consistent = Mf + sp.eye(Mf.shape[0], k=3) * 1e-3 * Mf.diagonal().mean()
     with pytest.raises(VoxmodalError, match="diagonal"):
         block_lanczos_modes(Kf, consistent + consistent.T, 4, None, 0.0, 1e-10)
-    monkeypatch.setattr(modal.eigen.block, "MEMORY_LIMIT_GB", 1e-6)
+    monkeypatch.setattr(block_module, "MEMORY_LIMIT_GB", 1e-6)
     with pytest.raises(VoxmodalError, match="needs a basis"):
         block_lanczos_modes(Kf, Mf, 4, None, 0.0, 1e-10)

@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 from beams import beam, dense_reference, free_system  # noqa: F401
 
-import modal
-from fem import VoxmodalError
+from voxmodal import modal
+from voxmodal.fem import VoxmodalError
 
 
 def test_residual_floor_accepts_only_roundoff_level_excess(small_beam):
-    from modal.eigen.checks import roundoff_floor, verify
+    from voxmodal.modal.eigen.checks import roundoff_floor, verify
 
     _, K, M, fixed = small_beam
     basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
@@ -27,7 +27,7 @@ def test_roundoff_level_of_node_blocks_equals_the_formed_product():
     # |A||X| formed by scipy: several row chunks, an odd choice of columns, one vector
     import scipy.sparse as sp
 
-    from modal.eigen.checks import roundoff_level
+    from voxmodal.modal.eigen.checks import roundoff_level
 
     A = sp.random(1503, 1503, 0.01, format="csr", random_state=4)
     A.data -= 0.5

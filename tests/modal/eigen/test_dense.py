@@ -4,7 +4,7 @@ on both the numba path (double, C-ordered, several chunks) and the numpy one."""
 import numpy as np
 import pytest
 
-from modal.eigen.dense import (
+from voxmodal.modal.eigen.dense import (
     CHUNK,
     column_squares,
     inner,

@@ -6,12 +6,12 @@ import pytest
 from beams import dense_reference, gmg_box
 from scipy.linalg import eigh
 
-import modal
-import modal.eigen.gmg as gmg
-from fem import VoxmodalError
-from modal.eigen import GmgLobpcg
-from modal.eigen.gmg import GMG_CYCLES
-from modal.eigen.solvers import Problem, describe_solver
+import voxmodal.modal.eigen.gmg as gmg
+from voxmodal import modal
+from voxmodal.fem import VoxmodalError
+from voxmodal.modal.eigen import GmgLobpcg
+from voxmodal.modal.eigen.gmg import GMG_CYCLES
+from voxmodal.modal.eigen.solvers import Problem, describe_solver
 
 
 def test_lobpcg_with_geometric_multigrid_equals_dense_eigh():

@@ -4,9 +4,8 @@ import pytest
 import scipy.sparse as sp
 from beams import beam, dense_reference, free_system  # noqa: F401
 
-import fem
-import modal
-from fem import VoxmodalError
+from voxmodal import fem, modal
+from voxmodal.fem import VoxmodalError
 
 
 def test_slepc_lobpcg_gamg_path_agrees(small_beam):
@@ -36,7 +35,7 @@ def test_lobpcg_finds_the_rigid_modes_of_a_free_body(small_beam):
 
 
 def test_lobpcg_names_how_many_modes_converged(medium_beam):
-    from modal.eigen.lobpcg import lobpcg_modes
+    from voxmodal.modal.eigen.lobpcg import lobpcg_modes
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -59,7 +58,7 @@ def test_phantom_4x_lobpcg_converges_where_slepc_lobpcg_breaks_down(phantom_hier
 
 
 def test_columns_take_the_active_ones_in_the_cycles_precision():
-    from modal.eigen.lobpcg import _columns
+    from voxmodal.modal.eigen.lobpcg import _columns
 
     A = np.random.default_rng(2).standard_normal((40_000, 7))
     active = np.array([1, 1, 0, 1, 0, 1, 1], bool)
@@ -70,8 +69,8 @@ def test_columns_take_the_active_ones_in_the_cycles_precision():
 
 
 def _ritz_block(medium_beam, seed=1):
-    from modal.eigen.lobpcg import _rayleigh_ritz, _residuals
-    from modal.eigen.subspace import MassSpace, svqb
+    from voxmodal.modal.eigen.lobpcg import _rayleigh_ritz, _residuals
+    from voxmodal.modal.eigen.subspace import MassSpace, svqb
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -85,8 +84,8 @@ def _ritz_block(medium_beam, seed=1):
 def test_projected_matrix_equals_the_explicit_one(medium_beam):
     # _projected never forms K X: XᵀKX = Λ and XᵀKB = RᵀB for blocks M-orthogonal to X; a
     # block's own BᵀKB given as ``last`` replaces its product
-    from modal.eigen.lobpcg import _projected
-    from modal.eigen.subspace import orthonormal_to
+    from voxmodal.modal.eigen.lobpcg import _projected
+    from voxmodal.modal.eigen.subspace import orthonormal_to
 
     Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam)
     W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 4)), [X])
@@ -105,8 +104,8 @@ def test_projected_matrix_takes_an_x_block_that_is_not_diagonal(medium_beam):
     """X M-orthonormal but not the Ritz vectors of its span (here rotated by an orthogonal
     Q, so XᵀKX is full): with that block and R = KX − MXΛ, Λ its diagonal — what LOBPCG
     has after a step, with no Rayleigh–Ritz on X — the projection is still SᵀKS."""
-    from modal.eigen.lobpcg import _fresh_projection, _projected
-    from modal.eigen.subspace import orthonormal_to
+    from voxmodal.modal.eigen.lobpcg import _fresh_projection, _projected
+    from voxmodal.modal.eigen.subspace import orthonormal_to
 
     Kf, Mf, mass, rng, X, lam, _ = _ritz_block(medium_beam, seed=3)
     Q, _ = np.linalg.qr(rng.standard_normal((6, 6)))
@@ -129,8 +128,8 @@ def test_search_directions_are_orthogonal_to_the_new_ritz_vectors_with_known_pro
     """One step on S = [X, W, P]: X' = S Y are the Ritz vectors of span S (X'ᵀKX' = Λ'),
     P' = S C is M-orthogonal to X' with no Gram–Schmidt, and its projected K — carried as
     (C, H) — equals the product P'ᵀKP' formed explicitly, also after dropping a column."""
-    from modal.eigen.lobpcg import _projected, _search_directions, _step
-    from modal.eigen.subspace import orthonormal_to
+    from voxmodal.modal.eigen.lobpcg import _projected, _search_directions, _step
+    from voxmodal.modal.eigen.subspace import orthonormal_to
 
     Kf, Mf, mass, rng, X, lam, R = _ritz_block(medium_beam, seed=2)
     W = orthonormal_to(mass, rng.standard_normal((Kf.shape[0], 6)), [X])
@@ -153,10 +152,10 @@ def test_gmg_lobpcg_with_assembled_products_converges_steadily():
     # with K·P carried through the updates (and the softest mode's preconditioned residual
     # dropped as "numerically zero" beside the others) this case oscillated near 1e-7 for 369
     # iterations at 4x; fresh products and scaled W columns: 43 (44 with PᵀKP from the small space)
-    from fem.sparse import submatrix
-    from modal.eigen import GmgLobpcg
-    from modal.eigen.lobpcg import lobpcg_modes
-    from modal.eigen.solvers import Problem
+    from voxmodal.fem.sparse import submatrix
+    from voxmodal.modal.eigen import GmgLobpcg
+    from voxmodal.modal.eigen.lobpcg import lobpcg_modes
+    from voxmodal.modal.eigen.solvers import Problem
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
     held = {s: h.region_nodes("origin", s) for s in h.sizes}
@@ -177,7 +176,7 @@ def test_converged_columns_are_locked_out_of_the_products(medium_beam):
     equal dense eigh's, M-orthonormal, every residual below the check."""
     from scipy.sparse.linalg import splu
 
-    from modal.eigen.lobpcg import guard_columns, lobpcg_modes
+    from voxmodal.modal.eigen.lobpcg import guard_columns, lobpcg_modes
 
     _, K, M, fixed = medium_beam
     _, Kf, Mf = free_system(K, M, fixed)
@@ -201,7 +200,7 @@ def test_converged_columns_are_locked_out_of_the_products(medium_beam):
 
 
 def test_locked_and_active_columns_merge_in_order_of_their_values():
-    from modal.eigen.lobpcg import _Locked
+    from voxmodal.modal.eigen.lobpcg import _Locked
 
     rng = np.random.default_rng(4)
     X = rng.standard_normal((50, 5))
@@ -221,8 +220,8 @@ def test_locked_and_active_columns_merge_in_order_of_their_values():
 
 
 def test_roundoff_levels_are_formed_for_all_then_once_per_column_near_its_floor(monkeypatch):
-    import modal.eigen.lobpcg as L
-    from modal.eigen.checks import roundoff_level
+    import voxmodal.modal.eigen.lobpcg as L
+    from voxmodal.modal.eigen.checks import roundoff_level
 
     calls = []
 
@@ -252,7 +251,7 @@ def test_a_ritz_block_off_m_orthonormal_is_rotated_back(medium_beam):
     the Ritz values of the pencil on X's span, K X rotated with it."""
     import scipy.linalg as la
 
-    from modal.eigen.lobpcg import ORTHONORMAL, _fresh_projection
+    from voxmodal.modal.eigen.lobpcg import ORTHONORMAL, _fresh_projection
 
     Kf, Mf, mass, rng, X, lam, _ = _ritz_block(medium_beam, seed=4)
     X = X + 1e-9 * np.roll(X, 1, axis=1)          # columns leaning on their neighbours

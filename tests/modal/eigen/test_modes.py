@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 from beams import beam, dense_reference, free_system, gmg_box  # noqa: F401
 
-import fem
-import modal
-from fem import BoundaryConditions, Material, VoxelMesh, VoxmodalError, assemble, select_nodes
-from fem.cache import checksum
+from voxmodal import fem, modal
+from voxmodal.fem import (
+    BoundaryConditions,
+    Material,
+    VoxelMesh,
+    VoxmodalError,
+    assemble,
+    select_nodes,
+)
+from voxmodal.fem.cache import checksum
 
 
 @pytest.mark.parametrize("method", ["krylovschur", "scipy"])
@@ -121,8 +127,8 @@ def test_cache_hit_is_identical_and_tampering_is_caught(small_beam, tmp_path, ca
 def test_the_cache_key_is_the_solver_s_content_not_its_address(small_beam, tmp_path):
     """A fresh solver object with the same settings hits (the next process builds a fresh
     one); other settings, another multigrid or a solver without a content digest do not."""
-    from modal.eigen import GmgLobpcg
-    from modal.eigen.solvers import Auto, BlockLanczos, KrylovSchur
+    from voxmodal.modal.eigen import GmgLobpcg
+    from voxmodal.modal.eigen.solvers import Auto, BlockLanczos, KrylovSchur
 
     _, K, M, fixed = small_beam
 

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 from mpi import BAR, needs_mpirun, run_snippet
 
-import fem
-import modal
+from voxmodal import fem, modal
 
 SNIPPET = """
-import json, modal
+import json
+from voxmodal import modal
 b = modal.distributed_eigenmodes(mesh, mat, bc.fixed_dofs, 6, method=METHOD)
 if fem.parallel.world().getRank() == 0:
     print(json.dumps({"omega": b.omega.tolist(), "ranks": b.meta["ranks"],
@@ -36,7 +36,8 @@ def test_distributed_modes_equal_serial(ranks, method):
 
 
 FREE = """
-import json, modal
+import json
+from voxmodal import modal
 b = modal.distributed_eigenmodes(mesh, mat, [], 8)   # the default method: block Lanczos
 if fem.parallel.world().getRank() == 0:
     print(json.dumps({"omega": b.omega.tolist(), "n_rigid": b.n_rigid}))
@@ -57,8 +58,8 @@ def test_a_free_body_under_mpi_has_its_six_rigid_modes():
 
 INVARIANT = """
 import json, scipy.linalg as la
-from fem.parallel import DistributedSystem, mumps_cholesky
-from modal.eigen.block import BlockSolver, Rows, lanczos
+from voxmodal.fem.parallel import DistributedSystem, mumps_cholesky
+from voxmodal.modal.eigen.block import BlockSolver, Rows, lanczos
 s = DistributedSystem(mesh, mat, bc.fixed_dofs)
 K, M = fem.assemble(mesh, mat)
 Kf, Mf = (A[s.free][:, s.free].toarray() for A in (K, M))
@@ -88,8 +89,9 @@ def test_an_unknown_distributed_method_is_refused_by_name():
 
 
 GMG = """
-import json, modal
-from modal.eigen.parallel import distributed_gmg_eigenmodes
+import json
+from voxmodal import modal
+from voxmodal.modal.eigen.parallel import distributed_gmg_eigenmodes
 h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
 held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}
 b = distributed_gmg_eigenmodes(h, mat, held, 6)
@@ -131,7 +133,7 @@ def test_the_distributed_nested_coarse_start_gives_the_same_pairs(ranks):
     """With NESTED_FROM at 0 the distributed coarse start is LOBPCG on the coarser block
     cycle, started from the level below by block Lanczos on MUMPS: the fine pairs still
     equal those from the factor path's start to 1e-8, and are residual-checked."""
-    nested = GMG.replace("b = distributed_gmg_eigenmodes", "import modal.eigen.gmg as g\n"
+    nested = GMG.replace("b = distributed_gmg_eigenmodes", "import voxmodal.modal.eigen.gmg as g\n"
                          "g.NESTED_FROM = 0\nb = distributed_gmg_eigenmodes").replace(
         '"method": b.meta["method"],', '"method": b.meta["warm_start_method"], '
         '"below": b.meta["warm_start_below"], "inner": b.meta["warm_start_iterations"],')
@@ -151,7 +153,7 @@ def test_the_distributed_nested_coarse_start_gives_the_same_pairs(ranks):
     ({"fixed_nodes": "none"}, "free body"),
 ])
 def test_the_distributed_gmg_solve_refuses_bad_arguments_by_name(change, message):
-    from modal.eigen.parallel import distributed_gmg_eigenmodes
+    from voxmodal.modal.eigen.parallel import distributed_gmg_eigenmodes
 
     h = fem.build_hierarchy(np.ones((16, 4, 4), bool), sizes=(4, 2, 1), spacing=0.01)
     held = {s: np.flatnonzero(h[s].nodes[:, 0] < 1e-9) for s in h.sizes}

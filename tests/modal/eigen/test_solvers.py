@@ -5,11 +5,10 @@ import pytest
 import scipy.linalg as la
 from beams import dense_reference, gmg_box
 
-import fem
-import modal
-from fem import VoxmodalError
-from modal.eigen import SOLVERS, KrylovSchur, solver_for
-from modal.eigen.checks import accept, check_orthonormal
+from voxmodal import fem, modal
+from voxmodal.fem import VoxmodalError
+from voxmodal.modal.eigen import SOLVERS, KrylovSchur, solver_for
+from voxmodal.modal.eigen.checks import accept, check_orthonormal
 
 
 class DenseSolver:
@@ -77,10 +76,10 @@ def test_every_registered_name_resolves_to_its_solver():
 def test_a_matrix_free_stiffness_gives_the_assembled_paths_modes():
     """K as a fem.ElasticOperator: no K assembled on the solve's side; the eigenvalues are
     dense eigh's and the residuals, recomputed with the assembled K, pass the check."""
-    import fem
-    from fem.sparse import submatrix
-    from modal.eigen import GmgLobpcg
-    from modal.eigen.checks import residuals, rigid_mask
+    from voxmodal import fem
+    from voxmodal.fem.sparse import submatrix
+    from voxmodal.modal.eigen import GmgLobpcg
+    from voxmodal.modal.eigen.checks import residuals, rigid_mask
 
     K, M, mg, fixed, mesh = gmg_box(mesh=True)
     op = fem.ElasticOperator.of(mesh, fem.Material())
@@ -102,7 +101,7 @@ def test_a_matrix_free_stiffness_gives_the_assembled_paths_modes():
 def test_matrices_a_solver_cannot_take_are_refused_before_any_work(case, message):
     import scipy.sparse as sp
 
-    import fem
+    from voxmodal import fem
 
     K, M, mg, fixed, mesh = gmg_box(mesh=True)
     op = fem.ElasticOperator.of(mesh, fem.Material())
@@ -114,7 +113,7 @@ def test_matrices_a_solver_cannot_take_are_refused_before_any_work(case, message
 
 
 def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
-    from modal.eigen.solvers import describe_solver
+    from voxmodal.modal.eigen.solvers import describe_solver
 
     _, K, M, fixed = small_beam
     basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed)
@@ -133,8 +132,8 @@ def test_auto_is_the_default_and_records_what_it_chose_and_why(small_beam):
 def test_auto_builds_its_factor_free_solver_only_when_no_factor_fits(small_beam, monkeypatch):
     """``Auto(beyond=)``: the factory runs only on the factor-free branch, and what it builds
     solves there (here a dense solver standing in for a multigrid one)."""
-    import fem.io
-    import modal.eigen.solvers as solvers
+    import voxmodal.fem.io as fem_io
+    import voxmodal.modal.eigen.solvers as solvers
 
     _, K, M, fixed = small_beam
     dense = DenseSolver()
@@ -142,7 +141,7 @@ def test_auto_builds_its_factor_free_solver_only_when_no_factor_fits(small_beam,
     monkeypatch.setattr(solvers, "AUTO_SMALL", 0)
     fits = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=auto)
     assert fits.meta["method"] == "block" and dense.calls == []
-    monkeypatch.setattr(fem.io, "available_memory", lambda: 1e3)
+    monkeypatch.setattr(fem_io, "available_memory", lambda: 1e3)
     beyond = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=auto)
     assert beyond.meta["method"] == "dense" and len(dense.calls) == 1
     assert beyond.meta["auto"].startswith("a factor would need")
@@ -154,8 +153,8 @@ def test_the_coarse_start_mass_stays_positive_where_the_prolongation_extrapolate
     coarse voxels partly empty) and the Galerkin mass PᵀMP has negative row sums; the lumped
     mass |P|ᵀM|P|·1 is positive everywhere and equals those row sums on every coarse DOF
     whose fine rows all interpolate."""
-    from fem.levels import level_transfers
-    from modal.eigen.warmstart import lumped_galerkin_mass
+    from voxmodal.fem.levels import level_transfers
+    from voxmodal.modal.eigen.warmstart import lumped_galerkin_mass
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
     held = {s: h.region_nodes("origin", s) for s in h.sizes}

@@ -4,7 +4,7 @@ against explicit dense products."""
 import numpy as np
 import scipy.sparse as sp
 
-import modal.eigen.subspace as S
+import voxmodal.modal.eigen.subspace as S
 
 
 def _mass_and_basis(n=6000, m=6, seed=1):

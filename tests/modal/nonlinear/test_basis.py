@@ -7,10 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import fem
-import modal
-from fem.hyperelastic import internal_force, solve_nonlinear
-from modal.nonlinear import mass_orthonormal, nonlinear_basis, quadratic_force
+from voxmodal import fem, modal
+from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear
+from voxmodal.modal.nonlinear import mass_orthonormal, nonlinear_basis, quadratic_force
 
 
 def test_the_quadratic_force_is_the_second_order_term(beam):

@@ -5,9 +5,8 @@ loads lie inside the compared range of each direction."""
 import numpy as np
 import pytest
 
-import fem
-import modal
-from modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
+from voxmodal import fem, modal
+from voxmodal.modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from modal.nonlinear import polynomial
+from voxmodal.modal.nonlinear import polynomial
 
 
 def dense_tensors(c3, c4, r):

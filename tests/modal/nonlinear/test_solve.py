@@ -5,10 +5,10 @@ converges at second order to the exact modal response; failures are refusals."""
 import numpy as np
 import pytest
 
-import fem
-from fem.hyperelastic import solve_nonlinear
-from fem.nonlinear_dynamics import integrate_nonlinear
-from modal.nonlinear import (
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import solve_nonlinear
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
+from voxmodal.modal.nonlinear import (
     LinearModal,
     ReducedStVK,
     integrate_reduced,
@@ -81,7 +81,7 @@ def test_failures_are_refusals():
 
 def test_the_live_stepper_follows_the_newmark_integration(complete):
     """Modified Newton with a reused factor reaches the same steps as full Newton."""
-    from modal.nonlinear import ReducedStepper
+    from voxmodal.modal.nonlinear import ReducedStepper
 
     mesh, mat, bc, U, model = complete
     load = U.T @ bc.forces.ravel()

@@ -4,10 +4,10 @@ any basis, at any amplitude, with per-voxel material."""
 import numpy as np
 import pytest
 
-import fem
-from fem.hyperelastic import internal_force, tangent
-from fem.nonlinear_dynamics import strain_energy
-from modal.nonlinear import ReducedStVK
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import internal_force, tangent
+from voxmodal.fem.nonlinear_dynamics import strain_energy
+from voxmodal.modal.nonlinear import ReducedStVK
 
 
 @pytest.fixture(scope="module")

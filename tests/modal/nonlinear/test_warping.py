@@ -4,9 +4,9 @@ linear; a bending cantilever is bent into an arc, closer to the nonlinear refere
 import numpy as np
 import pytest
 
-import fem
-from fem.hyperelastic import solve_nonlinear
-from modal.nonlinear import ModalWarping, rotation_basis, warp
+from voxmodal import fem
+from voxmodal.fem.hyperelastic import solve_nonlinear
+from voxmodal.modal.nonlinear import ModalWarping, rotation_basis, warp
 
 
 def rotation(w):
@@ -35,7 +35,7 @@ def test_a_bending_cantilever_is_closer_to_the_nonlinear_reference():
     bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
           .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.1), total=(0, 0, -0.015)))
     K, M = fem.assemble(mesh, mat)
-    import modal
+    from voxmodal import modal
 
     modes = modal.eigenmodes(K, M, 12, fixed_dofs=bc.fixed_dofs)
     q = modes.vectors.T @ bc.forces.ravel() / modes.omega**2
