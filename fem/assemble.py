@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .element import lame_matrices
+from .kernels import compiled
 from .material import Material
 from .mesh import HEX_CORNERS, VoxelMesh
 
@@ -26,7 +27,7 @@ _OFFSET = HEX_CORNERS[None, :, :] - HEX_CORNERS[:, None, :]  # (a, b, 3): b − 
 NEIGHBOUR_SLOT = ((_OFFSET[..., 0] + 1) * 9 + (_OFFSET[..., 1] + 1) * 3 + (_OFFSET[..., 2] + 1))
 
 
-@numba.njit(cache=True)
+@compiled()
 def _node_tables(elements, n_nodes, slot_of):
     """Per node: its neighbour in each of the 27 slots, and its element at each corner a."""
     neighbour = np.full((n_nodes, 27), -1, dtype=np.int64)
@@ -39,7 +40,7 @@ def _node_tables(elements, n_nodes, slot_of):
     return neighbour, corner_element
 
 
-@numba.njit(cache=True)
+@compiled()
 def _row_pointers(neighbour):
     n = neighbour.shape[0]
     position = np.full((n, 27), -1, dtype=np.int64)  # rank of each present slot in its row
@@ -55,7 +56,7 @@ def _row_pointers(neighbour):
     return position, indptr
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, position, indptr):
     # Row i of the tables is the i-th node of the assembled range; each node gathers the
     # blocks of its own rows, so no two threads write the same entry.

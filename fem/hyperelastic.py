@@ -34,6 +34,7 @@ import scipy.sparse as sp
 from .bc import BoundaryConditions
 from .element import GAUSS_POINTS, shape_gradients
 from .errors import VoxmodalError
+from .kernels import compiled
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -48,7 +49,7 @@ def gauss_gradients(mesh: VoxelMesh) -> tuple[np.ndarray, float]:
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
 
-@numba.njit(cache=True)
+@compiled()
 def _stress(H, lam, mu, model):  # pragma: no cover - compiled
     """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H.
 
@@ -83,7 +84,7 @@ def _stress(H, lam, mu, model):  # pragma: no cover - compiled
     return S, D
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _element_terms(elements, u, G, w, lam, mu, model, want_tangent):  # pragma: no cover
     n_e = elements.shape[0]
     fe = np.zeros((n_e, 24))

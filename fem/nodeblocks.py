@@ -18,6 +18,8 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from .kernels import compiled
+
 
 def _blocks_kernel(inv, R, out):  # pragma: no cover - compiled
     for b in numba.prange(inv.shape[0]):
@@ -30,11 +32,11 @@ def _blocks_kernel(inv, R, out):  # pragma: no cover - compiled
 
 # one vector: serially — a parallel region entered from inside a PETSc callback (the PCMG
 # smoother's python PC) cost ~6 ms a call against PETSc's threads (2x static: 7.7 s vs 3.9 s)
-_apply_blocks_serial = numba.njit(cache=True)(_blocks_kernel)
-_apply_blocks_parallel = numba.njit(cache=True, parallel=True)(_blocks_kernel)
+_apply_blocks_serial = compiled()(_blocks_kernel)
+_apply_blocks_parallel = compiled(parallel=True)(_blocks_kernel)
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _chebyshev_kernel(inv, R, step, x, a, b, fresh):  # pragma: no cover - compiled
     for n in numba.prange(inv.shape[0]):
         for i in range(3):
@@ -79,7 +81,7 @@ def apply_blocks(inv: np.ndarray, R: np.ndarray) -> np.ndarray:
     return kernel(inv, block, np.empty_like(block)).reshape(R.shape)
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _inverses(blocks):  # pragma: no cover - compiled
     # each 3×3 block's inverse by its adjugate over the determinant (SPD node blocks)
     out = np.empty_like(blocks)

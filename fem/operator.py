@@ -39,6 +39,7 @@ import numpy as np
 
 from .assemble import NEIGHBOUR_SLOT, level_matrices
 from .errors import VoxmodalError
+from .kernels import compiled
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -46,7 +47,7 @@ from .mesh import VoxelMesh
 NODE_CHUNK = 64
 
 
-@numba.njit(cache=True, fastmath=True)
+@compiled(fastmath=True)
 def _gather_node(i, corners, slot_of, dofs, lam, mu, A, B, table, scratch, cols,
                  rows):  # pragma: no cover - compiled
     # node i's three rows (``rows``), its neighbours' DOFs per slot (``cols``, -1: absent or
@@ -74,7 +75,7 @@ def _gather_node(i, corners, slot_of, dofs, lam, mu, A, B, table, scratch, cols,
     return table[mask] if uniform else scratch
 
 
-@numba.njit(cache=True, fastmath=True)
+@compiled(fastmath=True)
 def _node_rows(blocks, cols, X, acc):  # pragma: no cover - compiled
     # acc = the node's three rows of K X: each slot's 3×3 block times its neighbour's rows
     acc[:] = 0
@@ -100,7 +101,7 @@ def _node_rows(blocks, cols, X, acc):  # pragma: no cover - compiled
                     acc[r, j] += v * X[col, j]
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True)
+@compiled(parallel=True, fastmath=True)
 def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
                    beta):  # pragma: no cover - compiled
     # out = beta·out + alpha·K X, node by node (the module docstring says why); each task's
@@ -128,7 +129,7 @@ def _apply_by_node(corners, slot_of, dofs, lam, mu, A, B, table, X, out, alpha,
     return out
 
 
-@numba.njit(cache=True)
+@compiled()
 def _diagonal(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
     d = np.zeros(n_dofs)
     for e in range(dofs.shape[0]):
@@ -138,7 +139,7 @@ def _diagonal(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
     return d
 
 
-@numba.njit(cache=True)
+@compiled()
 def _node_blocks(dofs, lam, mu, A, B, n_dofs):  # pragma: no cover - compiled
     # each brick adds its 3×3 node-diagonal blocks to the node's block; the three DOFs of a
     # free node are numbered 3k, 3k+1, 3k+2 (checked by the caller)

@@ -21,8 +21,10 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from .kernels import compiled
 
-@numba.njit(cache=True, parallel=True)
+
+@compiled(parallel=True)
 def _count(indptr, indices, rows, new_index):
     counts = np.zeros(len(rows) + 1, dtype=np.int64)
     for i in numba.prange(len(rows)):   # each row its own count: the rows on all threads
@@ -35,7 +37,7 @@ def _count(indptr, indices, rows, new_index):
     return np.cumsum(counts)
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _fill(indptr, indices, data, rows, new_index, out_indptr, out_indices, out_data):
     for i in numba.prange(len(rows)):   # each row fills its own slots out_indptr[i]:[i + 1]
         r = rows[i]
@@ -68,7 +70,7 @@ def submatrix(A: sp.spmatrix, keep: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((data, indices, indptr), shape=(len(keep), len(keep)))
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True)
+@compiled(parallel=True, fastmath=True)
 def _block_product(indptr, indices, data, X, C, out, alpha,
                    beta):  # pragma: no cover - compiled
     m = X.shape[1]
@@ -83,7 +85,7 @@ def _block_product(indptr, indices, data, X, C, out, alpha,
     return out
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True)
+@compiled(parallel=True, fastmath=True)
 def _node_block_product(indptr, indices, data, X, C, out, alpha,
                         beta):  # pragma: no cover - compiled
     m = X.shape[1]
@@ -155,7 +157,7 @@ def block_product(A: sp.spmatrix, X: np.ndarray, out: np.ndarray | None = None,
                   t(beta))
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _copy(X, out):  # pragma: no cover - compiled
     for i in numba.prange(X.shape[0]):
         for j in range(X.shape[1]):
@@ -192,7 +194,7 @@ def product(A, X: np.ndarray) -> np.ndarray:
     return block_product(A, X) if sp.issparse(A) else A @ X
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _abs_product(indptr, indices, data, X):
     out = np.zeros((len(indptr) - 1, X.shape[1]))
     for i in numba.prange(len(indptr) - 1):
@@ -203,7 +205,7 @@ def _abs_product(indptr, indices, data, X):
     return out
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _abs_node_product(indptr, indices, data, X):
     out = np.zeros((3 * (len(indptr) - 1), X.shape[1]))
     for b in numba.prange(len(indptr) - 1):

@@ -12,9 +12,8 @@ orthogonalization had taken the cores from those solves. Its orthogonalization i
 PETSc's OpenBLAS (:func:`solver_gemm`), on both cores: whatever that library leaves spinning
 are the threads that solve next (1x phantom, 50 modes: 7.2 → 3.7 s, one run each).
 
-numpy and scipy each bring their own OpenBLAS (and PETSc may load the system's), so every
-OpenBLAS in the process is set, through its ``openblas_set_num_threads`` (under whichever of
-its exported names the build uses). Elsewhere than Linux this finds none and does nothing.
+numpy and scipy each bring their own OpenBLAS (and PETSc may load the system's): threadpoolctl
+finds every BLAS loaded in the process and sets each one's thread count.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 _PREFIXES = ("openblas", "scipy_openblas")
 _SUFFIXES = ("", "64_")
@@ -39,36 +39,6 @@ def _function(lib, name: str):
     return None
 
 
-def openblas_libraries() -> list[tuple[str, object, object]]:
-    """``(path, get_num_threads, set_num_threads)`` of each OpenBLAS loaded in this process.
-
-    >>> import numpy  # noqa: F401 - numpy's own OpenBLAS is loaded with it
-    >>> libs = openblas_libraries()
-    >>> all(get() >= 1 for _, get, _ in libs)
-    True
-    """
-    try:
-        maps = Path("/proc/self/maps").read_text().splitlines()
-    except OSError:
-        return []
-    paths = sorted({line.split()[-1] for line in maps
-                    if "openblas" in line.rsplit("/", 1)[-1].lower() and ".so" in line})
-    found = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)   # already loaded: the same handle, nothing re-run
-        except OSError:
-            continue
-        get, set_ = _function(lib, "get_num_threads"), _function(lib, "set_num_threads")
-        if get is not None and set_ is not None:
-            get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
-            found.append((path, get, set_))
-    return found
-
-
-_LIBRARIES: tuple[int, list] | None = None   # (modules imported, libraries)
-
-
 def is_wheel_library(path: str) -> bool:
     """Whether ``path`` is an OpenBLAS a Python wheel brought (numpy's, scipy's: in a
     ``*.libs`` folder), not the system's that PETSc's solvers call.
@@ -81,38 +51,41 @@ def is_wheel_library(path: str) -> bool:
     return Path(path).parent.name.endswith(".libs")
 
 
-def _loaded() -> list:
-    """The OpenBLAS libraries loaded now: found again only when modules were imported since
-    (PETSc brings its OpenBLAS with petsc4py): reading the process's maps every live frame
-    would cost more than the frame."""
-    global _LIBRARIES
-    if _LIBRARIES is None or _LIBRARIES[0] != len(sys.modules):
-        _LIBRARIES = (len(sys.modules), openblas_libraries())
-    return _LIBRARIES[1]
+_CONTROLLER: tuple[int, ThreadpoolController] | None = None   # (modules imported, its BLAS)
+
+
+def blas_controller() -> ThreadpoolController:
+    """threadpoolctl's view of the BLAS libraries loaded now: looked up again only when modules
+    were imported since (PETSc brings its OpenBLAS with petsc4py): looking every live frame
+    would cost more than the frame.
+
+    >>> import numpy  # noqa: F401 - numpy's own OpenBLAS is loaded with it
+    >>> all(lib.num_threads >= 1 for lib in blas_controller().lib_controllers)
+    True
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None or _CONTROLLER[0] != len(sys.modules):
+        _CONTROLLER = (len(sys.modules), ThreadpoolController().select(user_api="blas"))
+    return _CONTROLLER[1]
 
 
 @contextlib.contextmanager
 def blas_threads(n: int, wheels_only: bool = False):
-    """Run the block with every loaded OpenBLAS on ``n`` threads (``wheels_only``: only
-    numpy's and scipy's, leaving the one PETSc's factors use), then restore each.
+    """Run the block with every loaded BLAS on ``n`` threads (``wheels_only``: only numpy's and
+    scipy's, leaving the one PETSc's factors use), then restore each.
 
-    >>> import numpy as np
+    >>> from threadpoolctl import threadpool_info
     >>> with blas_threads(1):
-    ...     inside = [get() for _, get, _ in openblas_libraries()]
-    >>> set(inside) <= {1}
+    ...     inside = {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    >>> inside <= {1}
     True
     """
-    chosen = [lib for lib in _loaded() if not wheels_only or is_wheel_library(lib[0])]
-    before = [get() for _, get, _ in chosen]
-    for (_, _, set_), now in zip(chosen, before):
-        if now != n:
-            set_(n)
-    try:
+    chosen = blas_controller()
+    if wheels_only:
+        chosen = chosen.select(filepath=[lib.filepath for lib in chosen.lib_controllers
+                                         if is_wheel_library(lib.filepath)])
+    with chosen.limit(limits=n):
         yield
-    finally:
-        for (_, get, set_), was in zip(chosen, before):
-            if get() != was:
-                set_(was)
 
 
 _GEMMS: dict[str, object] = {}   # path → its cblas_dgemm, or None (not one this can call)
@@ -121,11 +94,12 @@ _GEMMS: dict[str, object] = {}   # path → its cblas_dgemm, or None (not one th
 def _solver_gemm():
     """cblas_dgemm of the system OpenBLAS (the one PETSc's factors solve with), if loaded and
     built with 32-bit integers; else None."""
-    for path, _, _ in _loaded():
-        if is_wheel_library(path):
+    for controller in blas_controller().lib_controllers:
+        path = controller.filepath
+        if controller.internal_api != "openblas" or is_wheel_library(path):
             continue
         if path not in _GEMMS:
-            lib = ctypes.CDLL(path)
+            lib = controller.dynlib    # already loaded: the same handle, nothing re-run
             config, gemm = _function(lib, "get_config"), getattr(lib, "cblas_dgemm", None)
             if config is not None:
                 config.restype = ctypes.c_char_p

@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from voxmodal import fem
+from voxmodal.fem.kernels import compiled
 
 from .playback import surface_output
 from .surface import Surface
@@ -115,7 +116,7 @@ class ShownLevel:
 
 # Both frame kernels run on every core: one pass over the codes (10 MB at 48 columns on the
 # 1× phantom's surface) is memory-bound, and two cores stream it 1.8× faster here than one.
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@compiled(fastmath=True, parallel=True)
 def deform(codes, q, rest, scale, points, magnitude):  # pragma: no cover - compiled
     """points = rest + scale·(codes·q) per point and magnitude = |codes·q| (m), one pass over
     the codes (``q`` in codes: the modal coordinates times each mode's unit)."""
@@ -143,7 +144,7 @@ def _two_rows(codes, q, rotation_codes, qw, row):  # pragma: no cover - compiled
     return su, sw
 
 
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@compiled(fastmath=True, parallel=True)
 def deform_warped(codes, q, rotation_codes, qw, rest, scale, points,
                   magnitude):  # pragma: no cover - compiled
     """points = rest + scale·R̄(ω) u with u = codes·q and ω = rotation_codes·qw per point

@@ -8,9 +8,10 @@ gives the exact one-step map  z⁺ = A z + B₀ p₀ + B₁ p₁  for every mode
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from scipy.linalg import expm
+
+from voxmodal.fem.kernels import compiled
 
 
 def exact_step_matrices(omega: np.ndarray, c: np.ndarray, dt: float):
@@ -32,7 +33,7 @@ def exact_step_matrices(omega: np.ndarray, c: np.ndarray, dt: float):
     return A, B
 
 
-@numba.njit(cache=True)
+@compiled()
 def _recurrence(A, B, p, q0, v0):
     T, k = p.shape
     q = np.empty((T, k))

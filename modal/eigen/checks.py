@@ -9,6 +9,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import norm as sparse_norm
 
 from voxmodal.fem import VoxmodalError
+from voxmodal.fem.kernels import compiled
 from voxmodal.fem.sparse import abs_product
 
 #: a mode is rigid-body when λ ≤ RIGID_TOL · ‖K‖/‖M‖, the round-off level of the λ scale
@@ -110,7 +111,7 @@ def roundoff_level(K, X, factor: float = 64.0, columns: int = 16,
     return factor * np.finfo(float).eps * out
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _abs_node_norms(indptr, indices, data, X):  # pragma: no cover - compiled
     """The squared column norms of |K| X (X ≥ 0), K in 3×3 node blocks: row chunks on
     numba's threads, each node's three rows accumulated, squared and summed in its chunk."""

@@ -43,6 +43,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from voxmodal.fem.kernels import compiled
 from voxmodal.fem.threads import blas_threads
 
 #: rows per chunk of a Gram matrix (~90 chunks at 1x share the two threads; 512–16384 rows
@@ -51,7 +52,7 @@ from voxmodal.fem.threads import blas_threads
 CHUNK, UPDATE_CHUNK = 4096, 1024
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _inner(A, B, d, weighted, chunk):  # pragma: no cover - compiled
     n = A.shape[0]
     count = (n + chunk - 1) // chunk
@@ -69,7 +70,7 @@ def _inner(A, B, d, weighted, chunk):  # pragma: no cover - compiled
     return parts.sum(axis=0)
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _update(out, A, C, alpha, beta, chunk):  # pragma: no cover - compiled
     n = A.shape[0]
     count = (n + chunk - 1) // chunk
@@ -83,7 +84,7 @@ def _update(out, A, C, alpha, beta, chunk):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _residual(X, KX, d, lam, chunk):  # pragma: no cover - compiled
     n, m = X.shape
     count = (n + chunk - 1) // chunk
@@ -101,7 +102,7 @@ def _residual(X, KX, d, lam, chunk):  # pragma: no cover - compiled
     return parts.sum(axis=0)
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _take(A, columns, out):  # pragma: no cover - compiled
     for i in numba.prange(A.shape[0]):
         for j in range(len(columns)):
@@ -109,7 +110,7 @@ def _take(A, columns, out):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _put(A, columns, part):  # pragma: no cover - compiled
     for i in numba.prange(A.shape[0]):
         for j in range(len(columns)):
@@ -117,7 +118,7 @@ def _put(A, columns, part):  # pragma: no cover - compiled
     return A
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _squares(A, chunk):  # pragma: no cover - compiled
     n, m = A.shape
     count = (n + chunk - 1) // chunk
@@ -129,7 +130,7 @@ def _squares(A, chunk):  # pragma: no cover - compiled
     return parts.sum(axis=0)
 
 
-@numba.njit(parallel=True, cache=True)
+@compiled(parallel=True)
 def _axpy(A, B, scale):  # pragma: no cover - compiled
     # A = A·diag(scale) + B (B empty: no addend)
     for i in numba.prange(A.shape[0]):

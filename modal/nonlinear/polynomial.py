@@ -18,6 +18,8 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from voxmodal.fem.kernels import compiled
+
 
 def sizes(r: int) -> tuple[int, int]:
     """The numbers of cubic and quartic monomials in ``r`` variables.
@@ -71,7 +73,7 @@ def from_pair_forms(linear_pairs: np.ndarray, pair_form: np.ndarray) -> tuple[np
                             i, j, start, *sizes(r))
 
 
-@numba.njit(cache=True)
+@compiled()
 def _sort3(a, b, c):  # pragma: no cover - compiled
     if a > b:
         a, b = b, a
@@ -82,7 +84,7 @@ def _sort3(a, b, c):  # pragma: no cover - compiled
     return a, b, c
 
 
-@numba.njit(cache=True)
+@compiled()
 def _from_pair_forms(A, B, iu, ju, start, n3, n4):  # pragma: no cover - compiled
     r, P = A.shape
     # rank of (a ≤ b ≤ c ≤ d): the rows of the pairs before (a, b), then (c, d)'s place in
@@ -118,7 +120,7 @@ def _dot_update(row, x, y, alpha):  # pragma: no cover - compiled
     return s
 
 
-@numba.njit(cache=True, fastmath=True)
+@compiled(fastmath=True)
 def _pair_gradient(c3, c4, q, iu, ju, start):  # pragma: no cover - compiled
     """z, the cubic's direct part (C z)_a, and g = ∂(value)/∂z at fixed direct q_a."""
     r, P = q.size, iu.size
@@ -142,7 +144,7 @@ def _pair_gradient(c3, c4, q, iu, ju, start):  # pragma: no cover - compiled
     return z, direct, g
 
 
-@numba.njit(cache=True, fastmath=True)
+@compiled(fastmath=True)
 def _gradient(c3, c4, q, iu, ju, start):  # pragma: no cover - compiled
     _, f, g = _pair_gradient(c3, c4, q, iu, ju, start)
     for p in range(iu.size):                 # f = direct + Jᵀ g
@@ -176,7 +178,7 @@ def _size_of(c3, c4) -> int:
     raise ValueError(f"{c3.size} cubic and {c4.size} quartic coefficients are no r's")
 
 
-@numba.njit(cache=True)
+@compiled()
 def _spread(k, c, d, base, n, S):  # pragma: no cover - compiled
     """Coefficient k of z_(c,d) (offsets from the row's first index) into the square S."""
     if c == d:
@@ -186,7 +188,7 @@ def _spread(k, c, d, base, n, S):  # pragma: no cover - compiled
         S[base + d * n + c] = k
 
 
-@numba.njit(cache=True)
+@compiled()
 def _squares(c3, c4, iu, ju, r):  # pragma: no cover - compiled
     n3, n4 = 0, 0
     for b in range(r):
@@ -223,7 +225,7 @@ def _dot(x, y):  # pragma: no cover - compiled
     return s
 
 
-@numba.njit(cache=True, fastmath=True)
+@compiled(fastmath=True)
 def _hessian(c3, c4, S3, S4, q, iu, ju, start):  # pragma: no cover - compiled
     r, P = q.size, iu.size
     _, _, g = _pair_gradient(c3, c4, q, iu, ju, start)

@@ -25,6 +25,7 @@ import numpy as np
 
 from voxmodal import fem
 from voxmodal.fem.hyperelastic import gauss_gradients
+from voxmodal.fem.kernels import compiled
 
 from . import polynomial
 
@@ -40,7 +41,7 @@ def _features(X: np.ndarray, s_lam: np.ndarray, s_mu: np.ndarray) -> np.ndarray:
     return np.stack([tr] + voigt, axis=1)
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def _pair_features(H, s_lam, s_mu, iu, ju, half):  # pragma: no cover - compiled
     """ζ(b̃_p) for every Gauss point n and pair p = (iu, ju): rows 7n … 7n+6 of (7n, P)."""
     n, P = H.shape[0], iu.size

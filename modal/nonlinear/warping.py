@@ -21,6 +21,7 @@ import numpy as np
 
 from voxmodal import fem
 from voxmodal.fem.element import shape_gradients
+from voxmodal.fem.kernels import compiled
 
 
 def rotation_basis(mesh: fem.VoxelMesh, vectors: np.ndarray) -> np.ndarray:
@@ -46,7 +47,7 @@ def rotation_basis(mesh: fem.VoxelMesh, vectors: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray((out / np.maximum(count, 1)[:, None, None]).transpose(0, 2, 1))
 
 
-@numba.njit(cache=True, parallel=True)
+@compiled(parallel=True)
 def warp(u: np.ndarray, omega: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """R̄(ωₙ) uₙ at every node n of (n, 3) displacements ``u`` and rotation vectors ``omega``."""
     out = np.empty_like(u)

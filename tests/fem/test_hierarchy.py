@@ -74,7 +74,12 @@ def test_prolongation_is_exact_for_trilinear_fields(rng):
 
     np.testing.assert_allclose(P @ f(h[2].nodes), f(h[1].nodes), atol=1e-12)
     np.testing.assert_allclose(P.sum(axis=1), 1.0)  # partition of unity
-    assert n_out >= 0
+    # the count of extrapolated nodes, counted apart (every node against every brick): fine
+    # nodes in no coarse brick's closed box
+    low = h[2].nodes[h[2].elements[:, 0]]                      # each brick's lowest corner
+    x = h[1].nodes[:, None, :]
+    inside = np.all((x >= low - 1e-9) & (x <= low + 1.0 + 1e-9), axis=2).any(axis=1)
+    assert n_out == np.count_nonzero(~inside) and n_out > 0
 
 
 def test_prolongation_of_a_bilinear_product_inside_bricks():

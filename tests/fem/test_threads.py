@@ -1,26 +1,32 @@
+"""fem.threads: BLAS thread counts set for a block and given back (observed through
+threadpoolctl's own listing), and the solver's gemm against numpy."""
+
 import sys
 
 import numpy as np
 import pytest
 import scipy.linalg  # noqa: F401 - loads scipy's own OpenBLAS
+from threadpoolctl import threadpool_info
 
-from voxmodal.fem.threads import blas_threads, openblas_libraries
-
-
-def counts():
-    return [get() for _, get, _ in openblas_libraries()]
+from voxmodal.fem import threads
+from voxmodal.fem.threads import blas_threads
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
-def test_numpy_and_scipy_openblas_are_found():
-    names = [path.rsplit("/", 1)[-1] for path, _, _ in openblas_libraries()]
-    assert any("openblas" in n for n in names) and len(names) >= 1
+def counts() -> dict[str, int]:
+    return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info()
+            if lib["user_api"] == "blas"}
+
+
+def test_numpy_and_scipy_blas_are_found():
+    names = [lib.filepath.rsplit("/", 1)[-1] for lib in threads.blas_controller().lib_controllers]
+    assert any("openblas" in n for n in names)
+    assert set(counts()) == {lib.filepath for lib in threads.blas_controller().lib_controllers}
 
 
 def test_the_block_runs_on_one_thread_and_every_library_gets_its_count_back():
     before = counts()
     with blas_threads(1):
-        assert all(c == 1 for c in counts())
+        assert set(counts().values()) == {1}
         a = np.random.default_rng(0).standard_normal((300, 300))
         assert np.allclose(a @ np.linalg.inv(a), np.eye(300), atol=1e-8)
     assert counts() == before
@@ -33,33 +39,27 @@ def test_the_counts_come_back_after_an_error():
     assert counts() == before
 
 
-def test_wheels_only_leaves_the_openblas_that_petsc_uses(monkeypatch):
-    from voxmodal.fem import threads
+def test_wheels_only_leaves_the_openblas_that_petsc_uses():
+    from threadpoolctl import threadpool_limits
+
     from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()                            # PETSc's solvers bring the system OpenBLAS
-    monkeypatch.setattr(threads, "_LIBRARIES", None)
-    libs = openblas_libraries()
-    system = [lib for lib in libs if not threads.is_wheel_library(lib[0])]
-    wheels = [lib for lib in libs if threads.is_wheel_library(lib[0])]
+    paths = list(counts())
+    system = [p for p in paths if not threads.is_wheel_library(p)]
+    wheels = [p for p in paths if threads.is_wheel_library(p)]
     if not (system and wheels):
         pytest.skip("needs both a wheel's and the system's OpenBLAS loaded")
-    before = counts()
-    try:
-        for _, _, set_ in libs:
-            set_(2)
+    with threadpool_limits(limits=2, user_api="blas"):
         with blas_threads(1, wheels_only=True):
-            assert [get() for _, get, _ in wheels] == [1] * len(wheels)
-            assert [get() for _, get, _ in system] == [2] * len(system)
-        assert all(get() == 2 for _, get, _ in libs)
-    finally:
-        for (_, _, set_), was in zip(libs, before):
-            set_(was)
+            inside = counts()
+            assert [inside[p] for p in wheels] == [1] * len(wheels)
+            assert [inside[p] for p in system] == [2] * len(system)
+        assert set(counts().values()) == {2}
 
 
 @pytest.mark.parametrize("transpose_a", [False, True])
 def test_solver_gemm_equals_numpy_on_column_slices_and_falls_back_elsewhere(transpose_a):
-    from voxmodal.fem import threads
     from voxmodal.fem.petsc import petsc_modules
 
     petsc_modules()                            # loads the OpenBLAS it calls, where there is one
@@ -73,7 +73,8 @@ def test_solver_gemm_equals_numpy_on_column_slices_and_falls_back_elsewhere(tran
         out = threads.solver_gemm(A, B, C, alpha=2.5, beta=-0.5, transpose_a=transpose_a)
         assert out is C and np.allclose(C, expected, rtol=1e-12, atol=1e-10)
     if sys.platform.startswith("linux") and any(
-            not threads.is_wheel_library(p) for p, _, _ in openblas_libraries()):
+            lib["internal_api"] == "openblas" and not threads.is_wheel_library(lib["filepath"])
+            for lib in threadpool_info()):
         assert threads._solver_gemm() is not None   # the BLAS path was the one taken
     with pytest.raises(ValueError, match="do not match"):
         threads.solver_gemm(A, B[:3], C0, transpose_a=transpose_a)

@@ -1,6 +1,8 @@
 """World coordinates: a volume's voxel → world affine (rotations and flips) is honoured exactly,
 and the mechanics do not depend on how the grid is turned."""
 
+import importlib
+
 import nibabel
 import nrrd
 import numpy as np
@@ -93,6 +95,7 @@ def test_the_mechanics_turn_with_the_grid():
                                      direction=R)
     np.testing.assert_allclose(turned.nodes - 0.0, (straight.nodes @ R.T) + (0.1, 0.2, 0.3),
                                atol=1e-15)
+    modal = importlib.import_module("voxmodal.modal")   # fem's tests do not import modal
     results = []
     for mesh, d in ((straight, np.array([0.0, 0.0, 1.0])), (turned, R @ [0.0, 0.0, 1.0])):
         held = np.flatnonzero(mesh.lattice[:, 0] == 0)
@@ -100,7 +103,7 @@ def test_the_mechanics_turn_with_the_grid():
         bc = fem.BoundaryConditions.empty(mesh).fix(held).add_force(tip, total=1e-3 * d)
         results.append(fem.solve_static(mesh, mat, bc))
         K, M = fem.assemble(mesh, mat)
-        results.append(__import__("voxmodal.modal").modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs))
+        results.append(modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs))
     (u0, b0), (u1, b1) = results[:2], results[2:]
     np.testing.assert_allclose(u1.displacement, u0.displacement @ R.T, atol=1e-12 *
                                np.abs(u0.displacement).max())          # vectors turn alike
