@@ -84,7 +84,10 @@ def test_compare_nonlinear_ranks_the_models_against_the_full_reference(tmp_path,
     err = {(r["amplitude_n"], r["model"]): r["rel_error"] for r in rec["rows"]}
     assert set(err) == {(f, m) for f in (0.0005, -0.05)
                         for m in ("stvk", "linear", "modal", "warped", "reduced-stvk")}
-    assert err[(0.0005, "stvk")] == 0.0
+    reference = {r["amplitude_n"]: r for r in rec["rows"] if r["model"] == "stvk"}
+    assert all(r["converged"] for r in reference.values())    # the reference's own Newton
+    small = reference[0.0005]      # a small push changes the volume by the order of the strain
+    assert 0 < abs(small["volume_change"]) < 3 * small["max_strain"]
     # small load: every model near the reference (the linear ones by the strain, ~3%)
     assert max(err[(0.0005, m)] for m in ("linear", "modal", "warped")) < 0.1
     assert err[(0.0005, "reduced-stvk")] < 1e-5

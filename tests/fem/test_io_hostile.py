@@ -115,15 +115,34 @@ NAMES = ["huge.npy", "2d.npy", "obj.npy", "trunc.npy", "lie.nii", "huge2.nii", "
 
 @pytest.mark.parametrize("name", NAMES)
 def test_a_hostile_file_is_one_line_naming_it(hostile, name):
-    import resource
+    import tracemalloc
 
     path, kwargs, message = hostile[name]
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    with pytest.raises(VoxmodalError, match=message) as info:
-        read_volume(path, **kwargs)
+    # tracemalloc sees numpy's buffers when they are asked for, touched or not (the resident
+    # size does not grow for an untouched np.empty of any size)
+    tracemalloc.start()
+    try:
+        with pytest.raises(VoxmodalError, match=message) as info:
+            read_volume(path, **kwargs)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
     assert "\n" not in str(info.value)
-    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
-    assert grown_mb < 200   # refused from the header: nothing of the declared size allocated
+    assert peak < 200e6   # refused from the header: nothing of the declared size allocated
+
+
+def test_the_memory_check_sees_an_untouched_allocation():
+    """The check above would catch a reader that allocates the declared size and fails later."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        block = np.empty((1024, 1024, 64))      # 512 MB asked for, no page touched
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    del block
+    assert peak > 500e6
 
 
 HOSTILE_SETTINGS = dict(deadline=None,

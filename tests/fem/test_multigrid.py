@@ -31,13 +31,15 @@ def factor(mg: Multigrid) -> float:
 
 @pytest.mark.parametrize("coarse", ["galerkin", "rediscretized"])
 def test_convergence_factor_is_bounded_under_refinement(coarse):
-    factors = []
+    factors, depths = [], []
     for n in (4, 8, 16):
         h, held = box(n)
-        factors.append(factor(Multigrid.of(h, fem.Material(), held, coarse=coarse)))
+        mg = Multigrid.of(h, fem.Material(), held, coarse=coarse)
+        factors.append(factor(mg))
+        depths.append(len(mg.levels))
     assert max(factors) < 0.75
     assert max(factors) - min(factors) < 0.1       # grid-independent, not degrading
-    assert len(box(16)[0].sizes) == 3 + len(box(4)[0].sizes) - 1   # 2 more levels, same rate
+    assert depths[2] == depths[0] + 2              # the cycles do get deeper: 2 more levels
 
 
 def test_vcycle_is_symmetric_positive_definite(phantom_hierarchy):

@@ -164,14 +164,21 @@ def test_a_mechanism_through_a_vertex_joint_is_refused_not_returned():
         solve_static(mesh, Material(E=1e5, nu=0.3), bc)
 
 
-def test_extreme_bricks_warn_and_a_missed_residual_is_refused():
-    mesh = VoxelMesh.from_mask(np.ones((6, 6, 2), bool), spacing=(1e-2, 1e-2, 1e-6))
+def sheet(thickness: float):
+    mesh = VoxelMesh.from_mask(np.ones((6, 6, 2), bool), spacing=(1e-2, 1e-2, thickness))
     bc = (BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
           .add_force(select_nodes(mesh, plane_axis=0, at=0.06), total=(0.0, 1e-3, 0.0)))
-    with pytest.warns(UserWarning, match="aspect ratio 10000"):
-        try:
-            result = solve_static(mesh, Material(E=1e5, nu=0.3), bc)
-        except VoxmodalError as exc:       # refused: it must say why
-            assert "aspect ratio 10000" in str(exc)
-        else:                              # or solved: then to the tolerance
-            assert result.residual <= 1e-8
+    return mesh, bc
+
+
+def test_extreme_bricks_warn_and_a_missed_residual_is_refused():
+    # aspect ratio 1000: warned, and still solved to the tolerance
+    mesh, bc = sheet(1e-5)
+    with pytest.warns(UserWarning, match="aspect ratio 1000 "):
+        result = solve_static(mesh, Material(E=1e5, nu=0.3), bc)
+    assert result.residual <= 1e-8
+    # aspect ratio 10000: K too ill-conditioned for the residual (4e-7 here): refused, saying why
+    mesh, bc = sheet(1e-6)
+    with pytest.warns(UserWarning, match="aspect ratio 10000"), pytest.raises(
+            VoxmodalError, match=r"residual .* > 1e-08 \(bricks of aspect ratio 10000"):
+        solve_static(mesh, Material(E=1e5, nu=0.3), bc)

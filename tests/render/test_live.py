@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from voxmodal import fem
+from voxmodal import fem, modal
 from voxmodal.fem import VoxmodalError
 from voxmodal.render.live import ANGLE_TIME_CONSTANT_S, STEP_S, LiveModel, LiveSession, LodPolicy
 
@@ -155,6 +155,11 @@ def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
     with pytest.raises(VoxmodalError, match=r"shown levels \[4, 16\]: each must be ≤ the "
                                             r"simulated 8x"):
         LiveModel(h, 8, [4, 16], basis, pattern, 1.0, 1e-4)
+    K, M = fem.assemble(h[8], fem.Material())
+    free = modal.eigenmodes(K, M, 10)              # nothing held: six rigid modes first
+    assert free.n_rigid == 6
+    with pytest.raises(VoxmodalError, match=r"needs a held body \(the basis has rigid modes"):
+        LiveModel(h, 8, [8], free, pattern, 1.0, 1e-4)
 
 
 def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_parts, clock):

@@ -1,6 +1,7 @@
 """The live page, served by ``voxmodal play --web`` and used in headless Chromium (the Debian
 package, driven by Playwright; nothing leaves localhost)."""
 
+import contextlib
 import os
 import shutil
 import signal
@@ -23,30 +24,34 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """``voxmodal play --web`` on the phantom's 8x level (shown at 4x and 8x)."""
+@contextlib.contextmanager
+def serving(folder: Path):
+    """``voxmodal play --web`` on the phantom's 8x level (shown at 4x and 8x), its log in
+    ``folder``; killed afterwards if still running."""
     port = free_port()
-    log = tmp_path_factory.mktemp("web") / "server.log"
+    log = folder / "server.log"
+    (folder / "cwd").mkdir()
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}   # server-side, off-screen
     with open(log, "w") as out:
         proc = subprocess.Popen([str(VOXMODAL), "play", "--web", "--port", str(port), "--sizes",
                                  "8", "4", "--simulate", "8", "--show", "4", "--n-modes", "6",
                                  "--no-cache"], stdout=out, stderr=subprocess.STDOUT, env=env,
-                                cwd=tmp_path_factory.mktemp("cwd"))
-    deadline = time.time() + 120
-    while "live page: http://localhost" not in log.read_text():
-        if proc.poll() is not None or time.time() > deadline:
+                                cwd=folder / "cwd")
+    try:
+        deadline = time.time() + 120
+        while "live page: http://localhost" not in log.read_text():
+            if proc.poll() is not None or time.time() > deadline:
+                pytest.fail(f"the live page did not start:\n{log.read_text()}")
+            time.sleep(0.2)
+        yield f"http://127.0.0.1:{port}/", proc, log
+    finally:
+        if proc.poll() is None:
             proc.kill()
-            pytest.fail(f"the live page did not start:\n{log.read_text()}")
-        time.sleep(0.2)
-    yield f"http://127.0.0.1:{port}/", proc, log
-    if proc.poll() is None:
-        proc.kill()
 
 
-@pytest.fixture(scope="module")
-def page(server):
+@contextlib.contextmanager
+def browsing(url: str):
+    """A headless Chromium page on ``url``, once the view has drawn."""
     if CHROMIUM is None:
         pytest.fail("chromium is not installed: `make test` installs it (Debian package)")
     from playwright.sync_api import sync_playwright
@@ -54,11 +59,25 @@ def page(server):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         page = browser.new_page(viewport={"width": 1200, "height": 1000})
-        page.goto(server[0], wait_until="load")
+        page.goto(url, wait_until="load")
         page.wait_for_selector("#readout")
         page.wait_for_function("document.querySelector('#view img, #view canvas') !== null")
+        try:
+            yield page
+        finally:
+            browser.close()
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with serving(tmp_path_factory.mktemp("web")) as running:
+        yield running
+
+
+@pytest.fixture(scope="module")
+def page(server):
+    with browsing(server[0]) as page:
         yield page
-        browser.close()
 
 
 def view_image(page) -> np.ndarray:
@@ -150,8 +169,13 @@ def test_buttons_pause_and_switch_the_level(page):
              .split("x")[0] != shown and "fixed" in page.locator("#readout").inner_text())
 
 
-def test_ctrl_c_stops_the_server_cleanly(server, page):
-    _, proc, log = server
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=30) == 0
+def test_ctrl_c_stops_the_server_cleanly(tmp_path, page):
+    """Its own server (the other tests' shared one keeps running), with a tab connected."""
+    with serving(tmp_path) as (url, proc, log):
+        tab = page.context.browser.new_page()
+        tab.goto(url, wait_until="load")
+        tab.wait_for_selector("#readout")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+        tab.close()
     assert "Traceback" not in log.read_text()

@@ -66,9 +66,16 @@ def test_bad_requests_are_refused_before_any_solve(small_beam, request_, message
         modal.eigenmodes(K, M, kwargs.pop("n_modes"), fixed_dofs=fixed, **kwargs)
 
 
-def test_every_registered_name_resolves_to_its_solver():
-    assert all(solver_for(name) is solver and solver.name == name
-               for name, solver in SOLVERS.items())
+@pytest.mark.parametrize("name", sorted(SOLVERS))
+def test_every_registered_name_solves_the_pencil_and_says_it_ran(small_beam, name):
+    """Each name in SOLVERS, passed as a string, gives dense eigh's lowest pairs and records
+    that solver (auto: the one it chose) in the basis's meta."""
+    _, K, M, fixed = small_beam
+    basis = modal.eigenmodes(K, M, 4, fixed_dofs=fixed, method=name)
+    np.testing.assert_allclose(basis.eigenvalues, dense_reference(K, M, fixed)[:4], rtol=1e-8)
+    # auto picks Krylov–Schur below AUTO_SMALL free DOF, and says why
+    assert basis.meta["method"] == ("krylovschur" if name == "auto" else name)
+    assert ("auto" in basis.meta) == (name == "auto")
     mine = DenseSolver()
     assert solver_for(mine) is mine
 
