@@ -11,23 +11,25 @@ SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 PETSC_DIR := /usr/lib/petscdir/petsc3.18/x86_64-linux-gnu-real
 SLEPC_DIR := /usr/lib/slepcdir/slepc3.18/x86_64-linux-gnu-real
 OUT       ?= out
+# Debian's petsc4py/slepc4py .pth files look for PETSC_DIR/SLEPC_DIR (or the -dev packages):
+# this line, in a venv's site-packages, sets them and puts their modules on the path.
+PETSC_PTH := import os, sys; os.environ.setdefault("PETSC_DIR", "$(PETSC_DIR)"); os.environ.setdefault("SLEPC_DIR", "$(SLEPC_DIR)"); [sys.path.append(p) for p in ("$(PETSC_DIR)/lib/python3/dist-packages", "$(SLEPC_DIR)/lib/python3/dist-packages") if p not in sys.path]
+# write_pth VENV: give that venv Debian's PETSc/SLEPc
+write_pth = echo '$(PETSC_PTH)' > "$$($(1)/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/00-voxmodal-petsc.pth"
 
-.PHONY: demo test test-slow lint bench figures setup clean
+.PHONY: demo test test-slow lint docs dist package bench figures setup constraints clean
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py constraints.txt
 	@dpkg -s $(SYS_PKGS) >/dev/null 2>&1 || { \
 	  echo ">> installing system packages: $(SYS_PKGS)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $(SYS_PKGS) >/dev/null; }
 	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
-	@# Debian's petsc4py/slepc4py .pth files look for PETSC_DIR/SLEPC_DIR (or the -dev packages).
-	@printf 'import os, sys; os.environ.setdefault("PETSC_DIR", "%s"); os.environ.setdefault("SLEPC_DIR", "%s"); [sys.path.append(p) for p in ("%s/lib/python3/dist-packages", "%s/lib/python3/dist-packages") if p not in sys.path]\n' \
-	  $(PETSC_DIR) $(SLEPC_DIR) $(PETSC_DIR) $(SLEPC_DIR) \
-	  > "$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/00-voxmodal-petsc.pth"
+	@$(call write_pth,$(VENV))
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,docs]'
 	@touch $(STAMP)
 
 demo: $(STAMP)
@@ -42,6 +44,29 @@ test-slow: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# The docs (Sphinx: the user guide, theory, verification, performance, the API from the
+# docstrings); warnings are errors.
+docs: $(STAMP)
+	$(VENV)/bin/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+
+# An sdist, and the wheel built from it, in dist/.
+dist: $(STAMP)
+	rm -rf dist
+	$(PY) -m build -q --outdir dist .
+
+# The wheel as a user gets it: installed into a fresh venv next to PyPI's `modal` (a name
+# voxmodal must not take), run from outside the checkout.
+PKG_VENV := dist/venv
+package: dist
+	/usr/bin/python3 -m venv --system-site-packages $(PKG_VENV)
+	@$(call write_pth,$(PKG_VENV))
+	$(PKG_VENV)/bin/python -m pip install -q -c constraints.txt modal dist/voxmodal-*.whl
+	cd "$$(mktemp -d)" && PATH="$(CURDIR)/$(PKG_VENV)/bin:$$PATH" bash $(CURDIR)/.ci/installed
+
+constraints: $(STAMP)
+	{ sed -n '1,2p' constraints.txt; $(PY) -m pip freeze --local --exclude-editable; } > constraints.new
+	mv constraints.new constraints.txt
+
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
@@ -55,4 +80,4 @@ figures: $(STAMP)
 	$(PY) benchmarks/nonlinear_pictures.py
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache dist docs/_build

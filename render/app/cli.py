@@ -66,6 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE), help="scene .toml")
         p.add_argument("--out", default=None if name == "run" else default("output.dir"),
                        help="output directory (default: the scene's output.dir)")
+        p.add_argument("--simulate", type=int, default=None,
+                       help="simulate this voxel size instead of the scene's mesh.simulate")
+        p.add_argument("--show", type=int, default=None,
+                       help="show this voxel size instead of the scene's mesh.show")
         add_cache_args(p)
         p.set_defaults(to_scene=None)
     return parser
@@ -99,7 +103,9 @@ def split_petsc_options(argv: list[str]) -> tuple[list[str], dict]:
 def scene_of(args) -> Scene:
     """The scene a command line describes."""
     if args.to_scene is None:  # run / demo
-        spec = load_scene(getattr(args, "scene", DEFAULT_SCENE))
+        levels = {"simulate": args.simulate, "show": args.show}
+        spec = load_scene(getattr(args, "scene", DEFAULT_SCENE),
+                          mesh={k: v for k, v in levels.items() if v is not None})
         spec["solver"]["options"] = {**spec["solver"]["options"], **args.petsc}
         return Scene(spec)
     scene = base_scene(args)

@@ -25,7 +25,7 @@ def check_live(playback: dict) -> None:
     if playback["live"] == "web":
         if importlib.util.find_spec("trame") is None:
             raise fem.VoxmodalError("analysis.playback.live = 'web' needs trame: pip install "
-                                    "trame trame-vtk trame-vuetify")
+                                    "'voxmodal[live]'")
         with socket.socket() as probe:
             try:
                 probe.bind(("127.0.0.1", playback["port"]))

@@ -369,8 +369,10 @@ def _check_load(scene: dict) -> None:
         raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
 
 
-def load_scene(path: str | Path) -> dict:
-    """Read and validate a TOML scene; its relative paths are resolved from its folder."""
+def load_scene(path: str | Path, mesh: dict | None = None) -> dict:
+    """Read and validate a TOML scene; its relative paths are resolved from its folder.
+    ``mesh`` overrides keys of its ``[mesh]`` table before validation (the command line's
+    ``--simulate`` / ``--show``)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -382,6 +384,8 @@ def load_scene(path: str | Path) -> dict:
         raise VoxmodalError(f"{path}: cannot read the scene file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise VoxmodalError(f"{path}: not valid TOML ({exc})") from None
+    if mesh:
+        data.setdefault("mesh", {}).update(mesh)
     try:
         scene = validate(data)
     except VoxmodalError as exc:

@@ -257,3 +257,11 @@ def test_bad_boundary_specs_are_named(capsys):
         assert main(["modes", "--sizes", "16", "--lod", "16", "--fix", spec]) == 2
         err = capsys.readouterr().err
         assert spec in err and message in err and len(err.splitlines()) == 1
+
+
+def test_demo_levels_are_scene_keys_validated_like_the_file(capsys, tmp_path):
+    assert main(["demo", "--simulate", "16", "--show", "3", "--out", str(tmp_path)]) == 2
+    assert "mesh.show = 3: must be a power of two" in capsys.readouterr().err
+    assert main(["demo", "--simulate", "32", "--out", str(tmp_path)]) == 2
+    assert "mesh.simulate = 32" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())                  # refused before any work
