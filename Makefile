@@ -17,7 +17,7 @@ PETSC_PTH := import os, sys; os.environ.setdefault("PETSC_DIR", "$(PETSC_DIR)");
 # write_pth VENV: give that venv Debian's PETSc/SLEPc
 write_pth = echo '$(PETSC_PTH)' > "$$($(1)/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/00-voxmodal-petsc.pth"
 
-.PHONY: demo test test-slow lint docs dist package bench figures setup constraints clean
+.PHONY: demo test test-slow lint docs dist package bench bench-all figures setup constraints clean
 
 setup: $(STAMP)
 
@@ -69,6 +69,9 @@ constraints: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+bench-all: $(STAMP)
+	$(PY) benchmarks/run_all.py --all
 
 # The README's pictures.
 FIG := benchmarks/results/figures

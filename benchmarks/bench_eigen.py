@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, save  # noqa: E402
+from common import RESULTS, load, save  # noqa: E402
 
 SOLVERS = {
     # named, not the default: "auto" picks block Lanczos at these sizes
@@ -119,7 +119,7 @@ def main(argv=None) -> list[dict]:
                     r[key] = base["seconds"] / r["seconds"]
     if args.merge and (RESULTS / "eigen.json").exists():
         new = {(r["size"], r["solver"]) for r in rows}
-        old = json.loads((RESULTS / "eigen.json").read_text())
+        old = load("eigen")
         rows = [r for r in old if (r["size"], r["solver"]) not in new
                 and r["solver"] in SOLVERS] + rows
         rows.sort(key=lambda r: (-r["size"], list(SOLVERS).index(r["solver"])

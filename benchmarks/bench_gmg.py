@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, peak_rss_gb, save  # noqa: E402
+from common import load, peak_rss_gb, save  # noqa: E402
 
 
 def problem(size: int, matrix_free: bool = False):
@@ -189,19 +189,19 @@ def main():
         return None
     fine = int(sys.argv[sys.argv.index("--fine") + 1]) if "--fine" in sys.argv else 2
     if "--operator" in sys.argv:   # the K·X timings alone, kept beside the other rows
-        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        rows = load(f"gmg_{fine}x")
         rows["operator"] = operator_rows(fine)
         save(f"gmg_{fine}x", rows)
         return rows
     if "--static" in sys.argv:     # the static solves alone, kept beside the other rows
-        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        rows = load(f"gmg_{fine}x")
         rows["static"] = [child(fine, 0, f"static-{m}")
                           for m in ("cholmod", "gamg", "gmg-jacobi", "gmg")]
         save(f"gmg_{fine}x", rows)
         return rows
     if "--eigen" in sys.argv:      # just these eigen cases at the fine level, rerun and merged
         methods = sys.argv[sys.argv.index("--eigen") + 1].split(",")
-        rows = json.loads((RESULTS / f"gmg_{fine}x.json").read_text())
+        rows = load(f"gmg_{fine}x")
         new = [child(fine, 50, m) for m in methods]
         rows["eigen"] = [r for r in rows["eigen"] if (r["size"], r["method"]) not in
                          {(fine, m) for m in methods}] + new

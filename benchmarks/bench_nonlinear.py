@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, save  # noqa: E402
+from common import RESULTS, load, save  # noqa: E402
 
 from voxmodal import (
     fem,  # noqa: E402
@@ -319,9 +319,8 @@ def main():
     if "--snapshots" in sys.argv:       # full snapshots in the basis: the snap-through
         return snapshot_sweep()
     if "--cost-only" in sys.argv:       # rerun the 2x cost rows alone, keep the others
-        import json
 
-        rows = [r for r in json.loads((RESULTS / "nonlinear.json").read_text())
+        rows = [r for r in load("nonlinear")
                 if not (r.get("case") == "cost-2x" or r.get("level") == 2)]
         save("nonlinear", rows + cost_at(2, 1))
         return rows

@@ -1,4 +1,6 @@
-"""Every benchmark of the project, then the report plots (``make bench``).
+"""The benchmarks, then the report plots: ``make bench`` the quick set (minutes),
+``make bench-all`` every run whose numbers the docs quote (the 2.8 M-DOF, multigrid, MPI
+and nonlinear ones too: about an hour and a half on 2 cores).
 
 Writes ``benchmarks/results/*.json`` and ``scaling.png`` (time against DOF per stage, log-log,
 with fitted exponents), ``memory.png`` (peak memory against DOF), ``gmg_scaling.png`` (the
@@ -9,15 +11,26 @@ between runs made side by side in one process, not as absolute numbers.
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
 
+from common import load
+
 HERE = Path(__file__).parent
 RESULTS = HERE / "results"
-SCRIPTS = ["bench_mesh.py", "bench_assembly.py", "bench_eigen.py", "bench_dynamics.py",
-           "bench_playback.py", "bench_mpi.py", "bench_mapping.py", "bench_large.py"]
+#: (script, arguments) of ``make bench``
+QUICK = [("bench_mesh.py",), ("bench_assembly.py",), ("bench_eigen.py",), ("bench_dynamics.py",),
+         ("bench_playback.py",), ("bench_mpi.py",), ("bench_mapping.py",), ("bench_large.py",)]
+#: and of ``make bench-all``: QUICK and everything else a results file holds
+ALL = QUICK + [("bench_gmg.py",), ("bench_gmg.py", "--fine", "1"),
+               ("bench_mpi.py", "--methods", "block"),
+               ("bench_mpi.py", "--methods", "lobpcg-gmg"),
+               ("bench_nonlinear.py",), ("bench_nonlinear.py", "--basis"),
+               ("bench_nonlinear.py", "--snapshots"), ("bench_nonlinear.py", "--live-snapshots"),
+               ("bench_large.py", "--modes", "5"), ("bench_large.py", "--modes", "10"),
+               ("bench_large.py", "--gmg", "50", "--assembled-cycle"),
+               ("bench_large.py", "--gmg", "50", "--ranks", "2"), ("snap_through.py",)]
 
 
 def fit_exponent(x, y) -> float:
@@ -32,8 +45,8 @@ def plots() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    asm = json.loads((RESULTS / "assembly.json").read_text())
-    eig = [r for r in json.loads((RESULTS / "eigen.json").read_text()) if "seconds" in r]
+    asm = load("assembly")
+    eig = [r for r in load("eigen") if "seconds" in r]
     fig, ax = plt.subplots(figsize=(6.5, 4.5), dpi=120)
     series = {"assembly (K, M)": [(r["dofs"], r["assemble_s"]) for r in asm],
               "scikit-fem assembly": [(r["dofs"], r["skfem_s"]) for r in asm if "skfem_s" in r],
@@ -74,14 +87,14 @@ def gmg_plot() -> None:
     import matplotlib.pyplot as plt
 
     rows = [r for f in ("gmg_2x", "gmg_1x") if (RESULTS / f"{f}.json").exists()
-            for r in json.loads((RESULTS / f"{f}.json").read_text())["eigen"]
+            for r in load(f)["eigen"]
             if r["modes"] == 50]
     series = {"block Lanczos (CHOLMOD)": [r for r in rows if r["method"] == "block16"],
               "LOBPCG + GMG (float32 cycle)": [r for r in rows if r["method"].startswith("gmg")
                                                and "s" in r["method"][3:]]}
     if (RESULTS / "large_gmg_50.json").exists():
         series["LOBPCG + GMG (float32 cycle)"].append(
-            json.loads((RESULTS / "large_gmg_50.json").read_text())["gmg_large"])
+            load("large_gmg_50")["gmg_large"])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for name, found in series.items():
         best = {}   # the fastest row per size
@@ -119,10 +132,10 @@ def finish(fig, ax, ylabel: str, title: str, legend_size: int, name: str) -> Non
     plt.close(fig)
 
 
-def main() -> None:
-    for script in SCRIPTS:
-        print(f"== {script}", flush=True)
-        subprocess.run([sys.executable, str(HERE / script)], check=True)
+def main(runs) -> None:
+    for script, *args in runs:
+        print(f"== {script} {' '.join(args)}", flush=True)
+        subprocess.run([sys.executable, str(HERE / script), *args], check=True)
     plots()
     print(f"wrote {RESULTS}/*.json, scaling.png, memory.png, compare.png")
 
@@ -131,4 +144,4 @@ if __name__ == "__main__":
     if sys.argv[1:] == ["--plots"]:
         plots()
     else:
-        main()
+        main(ALL if sys.argv[1:] == ["--all"] else QUICK)
