@@ -89,8 +89,11 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--modes", type=int, default=50)
     p.add_argument("--solvers", nargs="+", default=list(SOLVERS))
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per solver run")
-    p.add_argument("--skip", nargs="*", default=["1:scipy-eigsh"],
-                   help="size:solver pairs not to run (scipy at 1x runs for tens of minutes)")
+    p.add_argument("--skip", nargs="*",
+                   default=["1:scipy-eigsh", "1:lobpcg-gamg", "1:slepc-lobpcg-gamg"],
+                   help="size:solver pairs not to run (at 1x scipy runs out of memory after "
+                        "~16 minutes, LOBPCG + GAMG takes about an hour, SLEPc's LOBPCG does "
+                        "not converge)")
     p.add_argument("--merge", action="store_true",
                    help="replace only these (size, solver) rows in results/eigen.json")
     args = p.parse_args(argv)

@@ -6,7 +6,7 @@ plain ``np.unique``-based node numbering, so the ratio is meaningful on a noisy 
 
 from __future__ import annotations
 
-import json
+import sys
 import time
 from pathlib import Path
 
@@ -14,6 +14,9 @@ import numpy as np
 
 from voxmodal import fem
 from voxmodal.fem.mesh import HEX_CORNERS
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import save  # noqa: E402
 
 
 def best_of(fn, repeat: int = 5) -> float:
@@ -50,9 +53,7 @@ def main() -> dict:
                                               / results["from_mask_s"])
     for k, v in results.items():
         print(f"{k:32s} {v:.4g}")
-    out = Path(__file__).parent / "results"
-    out.mkdir(exist_ok=True)
-    (out / "mesh.json").write_text(json.dumps(results, indent=2))
+    save("mesh", results)
     return results
 
 

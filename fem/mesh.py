@@ -90,7 +90,7 @@ class VoxelMesh:
         return np.array_equal(np.asarray(self.direction), np.eye(3))
 
     def to_grid(self, vectors: np.ndarray) -> np.ndarray:
-        """World vectors (rows) in the grid's own axes (``direction``ᵀ v)."""
+        """World vectors (rows) in the grid's own axes (vᵀ times ``direction``)."""
         v = np.asarray(vectors, dtype=float)
         return v if self.axis_aligned else v @ np.asarray(self.direction)
 

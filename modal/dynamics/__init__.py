@@ -6,8 +6,8 @@ for piecewise-linear loads (with an optional static correction) and streams fram
 :class:`ModalStepper`; :func:`integrate_direct` is the full-system reference (Newmark, central
 difference, the paper's scheme) and :func:`compare` measures one against the other.
 
-Examples
---------
+A workflow:
+
 >>> import numpy as np
 >>> from voxmodal import fem, modal
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 2), bool), spacing=0.01)

@@ -4,8 +4,8 @@ One front door, :func:`eigenmodes`; the solvers are values (:data:`SOLVERS`, or 
 such as ``BlockLanczos(block=32)``) that share one set-up and one check; the same check accepts
 the distributed solve (:func:`distributed_eigenmodes`, under ``mpirun``).
 
-Examples
---------
+A workflow:
+
 >>> import numpy as np
 >>> from voxmodal import fem
 >>> from voxmodal.modal.eigen import eigenmodes, BlockLanczos
