@@ -106,17 +106,21 @@ def setup(app):
 
     class ResultsTable(Directive):
         """``results-table NAME`` with ``:rows:`` (a path to a list), ``:where:``
-        (``key=value,...``) and ``:columns:`` (``key=Header|format; ...``)."""
+        (``key=value,...``), ``:columns:`` (``key=Header|format; ...``) and ``:pivot:``
+        (``key=value_key|format``: one column per value of ``key``, rows grouped by the
+        columns)."""
 
         required_arguments = 1
         option_spec = {"rows": directives.unchanged, "where": directives.unchanged,
-                       "columns": directives.unchanged_required}
+                       "columns": directives.unchanged_required,
+                       "pivot": directives.unchanged}
 
         def run(self):
             name = self.arguments[0]
             try:
                 rows = table_rows(name, self.options.get("rows", ""),
-                                  self.options.get("where", ""), self.options["columns"])
+                                  self.options.get("where", ""), self.options["columns"],
+                                  pivot=self.options.get("pivot", ""))
                 caption = provenance_line(name)
             except QuoteError as exc:
                 return [self.state_machine.reporter.error(str(exc), line=self.lineno)]
@@ -149,9 +153,30 @@ def columns_of(spec: str) -> list[tuple[str, str, str]]:
     return out
 
 
-def table_rows(name: str, rows_path: str, where: str, columns: str,
-               folder: Path = RESULTS) -> list[list[str]]:
-    """Header and rows of a ``results-table`` (every cell as text)."""
+def _has(row, path: str) -> bool:
+    try:
+        resolve(row, path)
+    except QuoteError:
+        return False
+    return True
+
+
+def _cell(value, fmt: str) -> str:
+    return "—" if value is None else format(value, fmt) if fmt else str(value)
+
+
+def table_rows(name: str, rows_path: str, where: str, columns: str, folder: Path = RESULTS,
+               pivot: str = "") -> list[list[str]]:
+    """Header and rows of a ``results-table`` (every cell as text).
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> rows = [{"f": 1, "m": "a", "e": 0.5}, {"f": 1, "m": "b", "e": 0.25},
+    ...         {"f": 2, "m": "a", "e": 0.125}]
+    >>> _ = (d / "x.json").write_text(json.dumps({"provenance": {}, "results": rows}))
+    >>> table_rows("x", "", "", "f=force", d, pivot="m=e|.2f")
+    [['force', 'a', 'b'], ['1', '0.50', '0.25'], ['2', '0.12', '—']]
+    """
     rows = resolve(load(name, folder)["results"], rows_path, name)
     if not isinstance(rows, list):
         raise QuoteError(f"{name}#{rows_path}: not a list of rows")
@@ -161,11 +186,24 @@ def table_rows(name: str, rows_path: str, where: str, columns: str,
     cols = columns_of(columns)
     if not rows:
         raise QuoteError(f"{name}: no row where {where}")
-    body = []
+    where_ = f"{name}#{rows_path}"
+    for key, _, _ in cols:   # a row may lack a column (not measured there), not every row
+        if not any(_has(r, key) for r in rows):
+            raise QuoteError(f"{where_}: no row has {key!r}")
+
+    def get(r, key):
+        return resolve(r, key, where_) if _has(r, key) else None
+
+    if not pivot:
+        return [[header for _, header, _ in cols],
+                *[[_cell(get(r, key), fmt) for key, _, fmt in cols] for r in rows]]
+    key, _, rest = pivot.partition("=")
+    value_key, _, fmt = rest.partition("|")
+    spread = list(dict.fromkeys(str(r.get(key)) for r in rows))
+    groups: dict[tuple, dict] = {}
     for r in rows:
-        cells = []
-        for key, _, fmt in cols:
-            value = resolve(r, key, f"{name}#{rows_path}")
-            cells.append("—" if value is None else format(value, fmt) if fmt else str(value))
-        body.append(cells)
-    return [[header for _, header, _ in cols], *body]
+        group = tuple(_cell(get(r, k), f) for k, _, f in cols)
+        groups.setdefault(group, {})[str(r.get(key))] = r.get(value_key)
+    return [[header for _, header, _ in cols] + spread,
+            *[list(group) + [_cell(values.get(s), fmt) for s in spread]
+              for group, values in groups.items()]]

@@ -370,22 +370,19 @@ def _check_load(scene: dict) -> None:
 
 
 def load_scene(path: str | Path, mesh: dict | None = None) -> dict:
-    """Read and validate a TOML scene; its relative paths are resolved from its folder.
-    ``mesh`` overrides keys of its ``[mesh]`` table before validation (the command line's
-    ``--simulate`` / ``--show``)."""
+    """Read and validate a TOML scene, ``mesh`` overriding keys of its ``[mesh]`` table (the
+    command line's --simulate / --show); relative paths are from its folder."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise VoxmodalError(f"{path}: no such scene file") from None
-    except IsADirectoryError:
-        raise VoxmodalError(f"{path}: is a directory, not a scene file") from None
+    except (FileNotFoundError, IsADirectoryError) as exc:
+        why = "is a directory, not a" if isinstance(exc, IsADirectoryError) else "no such"
+        raise VoxmodalError(f"{path}: {why} scene file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise VoxmodalError(f"{path}: cannot read the scene file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise VoxmodalError(f"{path}: not valid TOML ({exc})") from None
-    if mesh:
-        data.setdefault("mesh", {}).update(mesh)
+    data.setdefault("mesh", {}).update(mesh or {})
     try:
         scene = validate(data)
     except VoxmodalError as exc:
