@@ -38,6 +38,21 @@ def unique_numbering(mask: np.ndarray):
     return ids, inverse.reshape(-1, 8)
 
 
+#: the paper's Table 1: voxel size → (voxels, nodes, fixed points, loaded points)
+PAPER_TABLE_1 = {16: (28, 91, 4, 4), 8: (219, 450, 4, 4), 4: (1840, 2664, 9, 4),
+                 2: (14578, 17723, 11, 9), 1: (116630, 128924, 31, 22)}
+
+
+def level_table(h) -> list[dict]:
+    """The phantom's levels next to the paper's Table 1."""
+    return [{"size": s, "voxels": h[s].n_elements, "nodes": h[s].n_nodes,
+             "fixed_nodes": len(h.region_nodes("origin", s)),
+             "loaded_nodes": len(h.region_nodes("insertion", s)),
+             "paper_voxels": PAPER_TABLE_1[s][0], "paper_nodes": PAPER_TABLE_1[s][1],
+             "voxels_vs_paper": h[s].n_elements / PAPER_TABLE_1[s][0] - 1,
+             "nodes_vs_paper": h[s].n_nodes / PAPER_TABLE_1[s][1] - 1} for s in h.sizes]
+
+
 def main() -> dict:
     volume = fem.anconeus_phantom()
     seg = fem.segment(volume)
@@ -53,6 +68,7 @@ def main() -> dict:
                                               / results["from_mask_s"])
     for k, v in results.items():
         print(f"{k:32s} {v:.4g}")
+    results["levels"] = level_table(fem.build_hierarchy(seg))
     save("mesh", results)
     return results
 

@@ -99,7 +99,7 @@ SCHEMA: dict = {
     },
     "load": {
         "type": (str, ["step", "ramp", "sinusoid", "sampled", "stern"], "step"),
-        "magnitude": (NUM, None, 0.05),     # N: small enough for the linear theory
+        "magnitude": (NUM, None, 0.05),     # N: strains < 5% on the phantom
         "direction": ((list, str), None, "line_of_action", NUM),
         "t0": (NUM, NON_NEGATIVE, 0.0),
         "t1": (NUM, NON_NEGATIVE, 0.1),
