@@ -81,17 +81,30 @@ def add_cache_args(p) -> None:
     p.add_argument("--no-cache", action="store_true", help="recompute every stage")
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def split_petsc_options(argv: list[str]) -> tuple[list[str], dict]:
     """Take ``-modal_*`` PETSc/SLEPc options (and their values) out of ``argv``.
 
+    A value may be negative (``-modal_st_shift -1e-3``): a number after an option is its value.
+
     >>> split_petsc_options(["modes", "-modal_eps_ncv", "80", "--lod", "2"])
     (['modes', '--lod', '2'], {'eps_ncv': '80'})
+    >>> split_petsc_options(["-modal_st_shift", "-1e-3", "-modal_eps_view", "--free"])
+    (['--free'], {'st_shift': '-1e-3', 'eps_view': ''})
     """
     rest, opts, i = [], {}, 0
     while i < len(argv):
         token = argv[i]
         if token.startswith("-modal_"):
-            has_value = i + 1 < len(argv) and not argv[i + 1].startswith("-")
+            has_value = i + 1 < len(argv) and (not argv[i + 1].startswith("-")
+                                               or _is_number(argv[i + 1]))
             opts[token[len("-modal_"):]] = argv[i + 1] if has_value else ""
             i += 2 if has_value else 1
         else:
