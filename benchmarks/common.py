@@ -109,10 +109,15 @@ def _threads() -> dict:
                                            "NUMBA_NUM_THREADS") if k in os.environ}}
 
 
+#: the code this process runs: the commit checked out when it started (a later commit or edit
+#: while a long benchmark runs is not the code that ran)
+_CODE = {"commit": _git("rev-parse", "HEAD") or None,
+         "uncommitted_changes": bool(_git("status", "--porcelain", "--untracked-files=no"))}
+
+
 def provenance() -> dict:
     """Where and how a result was measured (the ``provenance`` of every results file)."""
-    return {"commit": _git("rev-parse", "HEAD") or None,
-            "uncommitted_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
+    return {**_CODE,
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "host": platform.node(), "cpu": _cpu_model(), "cores": os.cpu_count(),
             "cores_usable": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
