@@ -43,14 +43,9 @@ def _caching_in(folder: Path):
 
 
 def compiled(**options) -> Callable[[Callable], Callable]:
-    """``numba.njit(cache=True, **options)``, its cache in :func:`cache_folder`.
-
-    >>> @compiled(fastmath=True)
-    ... def twice(x):
-    ...     return 2.0 * x
-    >>> twice(1.5)
-    3.0
-    """
+    """``numba.njit(cache=True, **options)``, its cache in :func:`cache_folder` (as numba
+    caches only functions defined in files, so does this: ``tests/fem/test_kernels.py``
+    compiles one in a child process and finds its cache there)."""
     def decorate(function: Callable) -> Callable:
         with _caching_in(cache_folder()):
             return numba.njit(cache=True, **options)(function)
