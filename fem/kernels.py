@@ -23,7 +23,7 @@ def cache_folder() -> Path:
     """The folder compiled kernels are kept in.
 
     >>> folder = cache_folder()
-    >>> folder == Path(os.environ["NUMBA_CACHE_DIR"]) or folder.parts[-2:] == ("voxmodal", "numba")
+    >>> str(folder) == os.environ.get("NUMBA_CACHE_DIR") or folder.parts[-2:] == ("voxmodal", "numba")
     True
     """
     if os.environ.get("NUMBA_CACHE_DIR"):
