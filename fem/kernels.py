@@ -23,7 +23,8 @@ def cache_folder() -> Path:
     """The folder compiled kernels are kept in.
 
     >>> folder = cache_folder()
-    >>> str(folder) == os.environ.get("NUMBA_CACHE_DIR") or folder.parts[-2:] == ("voxmodal", "numba")
+    >>> mine = os.environ.get("NUMBA_CACHE_DIR")
+    >>> str(folder) == mine or folder.parts[-2:] == ("voxmodal", "numba")
     True
     """
     if os.environ.get("NUMBA_CACHE_DIR"):
