@@ -120,14 +120,15 @@ def main(argv=None) -> list[dict]:
             for r in rows:
                 if r["size"] == size and base and "seconds" in r:
                     r[key] = base["seconds"] / r["seconds"]
-    if args.merge and (RESULTS / "eigen.json").exists():
+    merged = args.merge and (RESULTS / "eigen.json").exists()
+    if merged:
         new = {(r["size"], r["solver"]) for r in rows}
         old = load("eigen")
         rows = [r for r in old if (r["size"], r["solver"]) not in new
                 and r["solver"] in SOLVERS] + rows
         rows.sort(key=lambda r: (-r["size"], list(SOLVERS).index(r["solver"])
                                  if r["solver"] in SOLVERS else 99))
-    save("eigen", rows)
+    save("eigen", rows, merged=merged)
     return rows
 
 

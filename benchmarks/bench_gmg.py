@@ -191,13 +191,13 @@ def main():
     if "--operator" in sys.argv:   # the K·X timings alone, kept beside the other rows
         rows = load(f"gmg_{fine}x")
         rows["operator"] = operator_rows(fine)
-        save(f"gmg_{fine}x", rows)
+        save(f"gmg_{fine}x", rows, merged=True)
         return rows
     if "--static" in sys.argv:     # the static solves alone, kept beside the other rows
         rows = load(f"gmg_{fine}x")
         rows["static"] = [child(fine, 0, f"static-{m}")
                           for m in ("cholmod", "gamg", "gmg-jacobi", "gmg")]
-        save(f"gmg_{fine}x", rows)
+        save(f"gmg_{fine}x", rows, merged=True)
         return rows
     if "--eigen" in sys.argv:      # just these eigen cases at the fine level, rerun and merged
         methods = sys.argv[sys.argv.index("--eigen") + 1].split(",")
@@ -206,7 +206,7 @@ def main():
         rows["eigen"] = [r for r in rows["eigen"] if (r["size"], r["method"]) not in
                          {(fine, m) for m in methods}] + new
         _lambda_diffs(rows["eigen"])
-        save(f"gmg_{fine}x", rows)
+        save(f"gmg_{fine}x", rows, merged=True)
         return rows
     rows = {"operator": operator_rows(fine), "eigen": []}
     cases = [(4, 20, m) for m in ("block", "lobpcg", "gmg8", "gmg16")]

@@ -322,7 +322,7 @@ def main():
 
         rows = [r for r in load("nonlinear")
                 if not (r.get("case") == "cost-2x" or r.get("level") == 2)]
-        save("nonlinear", rows + cost_at(2, 1))
+        save("nonlinear", rows + cost_at(2, 1), merged=True)
         return rows
     _, mesh, mat, bc = phantom(4)
     # one basis serves both directions: flipping the load flips its shape, not the span

@@ -127,13 +127,18 @@ def provenance() -> dict:
             "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])}
 
 
-def save(name: str, results) -> Path:
+def save(name: str, results, merged: bool = False) -> Path:
     """Write ``results/<name>.json`` with its provenance, atomically (a killed benchmark
-    leaves the old file)."""
+    leaves the old file). ``merged``: the results keep rows of the file's earlier run, whose
+    provenance goes along under ``earlier`` (a file says where each of its runs came from)."""
     from voxmodal.fem.atomic import atomic_path
 
     path = RESULTS / f"{name}.json"
-    record = {"provenance": provenance(), "results": finite_or_null(results)}
+    now = provenance()
+    if merged:
+        before = json.loads(path.read_text())["provenance"]
+        now["earlier"] = [*before.pop("earlier", []), before]
+    record = {"provenance": now, "results": finite_or_null(results)}
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(record, indent=2, allow_nan=False))
     return path

@@ -127,7 +127,8 @@ def setup(app):
             table = nodes.table()
             group = nodes.tgroup(cols=len(rows[0]))
             table += group
-            group.extend(nodes.colspec(colwidth=1) for _ in rows[0])
+            group.extend(nodes.colspec(colwidth=max(len(r[i]) for r in rows))
+                         for i in range(len(rows[0])))
             for part, chunk in ((nodes.thead(), rows[:1]), (nodes.tbody(), rows[1:])):
                 for cells in chunk:
                     row = nodes.row()
@@ -180,9 +181,10 @@ def table_rows(name: str, rows_path: str, where: str, columns: str, folder: Path
     rows = resolve(load(name, folder)["results"], rows_path, name)
     if not isinstance(rows, list):
         raise QuoteError(f"{name}#{rows_path}: not a list of rows")
-    if where:
+    if where:   # key=value, or key=* for rows that have the key
         wanted = dict(part.split("=", 1) for part in where.split(","))
-        rows = [r for r in rows if all(str(r.get(k)) == v for k, v in wanted.items())]
+        rows = [r for r in rows if all(k in r if v == "*" else str(r.get(k)) == v
+                                       for k, v in wanted.items())]
     cols = columns_of(columns)
     if not rows:
         raise QuoteError(f"{name}: no row where {where}")
