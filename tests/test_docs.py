@@ -79,6 +79,9 @@ def test_the_prose_names_the_code_s_constants():
     stated = {int(n.replace(",", "")) for n in re.findall(r"below ([\d,]+)(?: free)? DOF", text)}
     stated |= {int(n.replace(",", "")) for n in re.findall(r"below ([\d,]+)\s*\|", text)}
     assert stated == {solvers.AUTO_SMALL}
+    from voxmodal.modal.eigen.block import BLOCK
+
+    assert {int(n) for n in re.findall(r"(\d+) right-hand sides", text)} == {BLOCK}
 
 
 def test_the_readme_is_a_five_minute_read():

@@ -154,6 +154,13 @@ def columns_of(spec: str) -> list[tuple[str, str, str]]:
     return out
 
 
+def _matches(row: dict, condition: str) -> bool:
+    key, _, value = condition.partition("=")
+    if key.endswith("!"):
+        return str(row.get(key[:-1])) != value
+    return key in row if value == "*" else str(row.get(key)) == value
+
+
 def _has(row, path: str) -> bool:
     try:
         resolve(row, path)
@@ -181,10 +188,8 @@ def table_rows(name: str, rows_path: str, where: str, columns: str, folder: Path
     rows = resolve(load(name, folder)["results"], rows_path, name)
     if not isinstance(rows, list):
         raise QuoteError(f"{name}#{rows_path}: not a list of rows")
-    if where:   # key=value, or key=* for rows that have the key
-        wanted = dict(part.split("=", 1) for part in where.split(","))
-        rows = [r for r in rows if all(k in r if v == "*" else str(r.get(k)) == v
-                                       for k, v in wanted.items())]
+    if where:   # key=value, key!=value, or key=* for rows that have the key
+        rows = [r for r in rows if all(_matches(r, part) for part in where.split(","))]
     cols = columns_of(columns)
     if not rows:
         raise QuoteError(f"{name}: no row where {where}")
