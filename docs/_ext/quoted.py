@@ -82,11 +82,18 @@ def quote(spec: str, folder: Path = RESULTS) -> str:
     return format(value, fmt or ".3g")
 
 
-def provenance_line(name: str, folder: Path = RESULTS) -> str:
-    p = load(name, folder)["provenance"]
+def _run(p: dict) -> str:
     dirty = " (with uncommitted changes)" if p.get("uncommitted_changes") else ""
-    return (f"benchmarks/results/{name}.json: `{p.get('command')}` at commit "
-            f"{str(p.get('commit'))[:10]}{dirty}, {p.get('date')}, {p.get('cpu')}, "
+    return (f"`{p.get('command')}` at commit {str(p.get('commit'))[:10]}{dirty}, "
+            f"{p.get('date')}")
+
+
+def provenance_line(name: str, folder: Path = RESULTS) -> str:
+    """Where a file's numbers came from: its last run (and the earlier runs it keeps rows of),
+    the machine and its threads."""
+    p = load(name, folder)["provenance"]
+    earlier = "".join(f"; rows kept from {_run(e)}" for e in reversed(p.get("earlier", [])))
+    return (f"benchmarks/results/{name}.json: {_run(p)}{earlier}; {p.get('cpu')}, "
             f"{p.get('cores_usable')} of {p.get('cores')} cores, "
             f"numba threads {p.get('threads', {}).get('numba')}")
 
