@@ -3,6 +3,7 @@ against its JSON, every results JSON says where it came from, and the constants 
 names are the code's."""
 
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -40,7 +41,11 @@ def test_the_pages_quote_and_tabulate_results():
 
 @pytest.mark.parametrize("page, spec", quotes() or [pytest.param("", "", marks=pytest.mark.skip)])
 def test_every_quoted_number_is_its_json_s(page, spec):
-    float(quoted.quote(spec))     # resolves to a number, formatted from the file itself
+    text = quoted.quote(spec)     # resolves to a number, formatted from the file itself
+    name, _, rest = spec.partition("#")
+    value = quoted.resolve(quoted.load(name)["results"], rest.partition("|")[0])
+    shown = float(text.replace(",", "").rstrip("%"))
+    assert math.isclose(shown, value, rel_tol=0.05), (text, value)   # the value, rounded
 
 
 @pytest.mark.parametrize("page, name, options", tables())
