@@ -137,7 +137,12 @@ def test_per_region_material_stiffens_the_inclusion(tmp_path):
     assert peak(stiff) < peak(soft)
 
 
-@pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
+#: the scene that takes longest (the paper's dynamic case: ~30 s here) runs with the slow tests
+SLOW_SCENES = {"paper_dynamic"}
+
+
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_SCENES
+                                  else p for p in SCENES], ids=lambda p: p.stem)
 def test_every_example_scene_runs(path, tmp_path):
     scene = Scene.from_toml(path)
     res = scene.run(cache_dir=tmp_path / "cache", out_dir=tmp_path / "out",

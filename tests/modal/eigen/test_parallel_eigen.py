@@ -103,7 +103,7 @@ if fem.parallel.world().getRank() == 0:
 
 
 @needs_mpirun
-@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("ranks", [1, 2, pytest.param(3, marks=pytest.mark.slow)])  # 3: ~14 s
 def test_distributed_lobpcg_gmg_equals_dense_eigh(ranks):
     # no factor of the fine level: LOBPCG on each rank's rows with the distributed block
     # V-cycle; the reference is LAPACK's dense generalized eigh on the whole level
