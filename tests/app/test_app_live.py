@@ -4,6 +4,7 @@ sliders play (both directions), and the trained basis holds the full solution th
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from voxmodal.fem import lumped_mass_vector
 from voxmodal.fem.cache import ArrayCache
@@ -24,6 +25,7 @@ def session_for(snapshots: int):
     return runner, live_session(runner)
 
 
+@pytest.mark.slow   # ~10 s: three full static solves
 def test_live_snapshots_train_on_the_sliders_range():
     _, plain = session_for(0)
     runner, trained = session_for(1)

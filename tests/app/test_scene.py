@@ -137,8 +137,9 @@ def test_per_region_material_stiffens_the_inclusion(tmp_path):
     assert peak(stiff) < peak(soft)
 
 
-#: the scene that takes longest (the paper's dynamic case: ~30 s here) runs with the slow tests
-SLOW_SCENES = {"paper_dynamic"}
+#: the scenes that take longest (the paper's dynamic case ~30 s here, the Stern elbow ~6 s) run
+#: with the slow tests
+SLOW_SCENES = {"paper_dynamic", "stern_elbow"}
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_SCENES

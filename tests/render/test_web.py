@@ -169,6 +169,7 @@ def test_buttons_pause_and_switch_the_level(page):
              .split("x")[0] != shown and "fixed" in page.locator("#readout").inner_text())
 
 
+@pytest.mark.slow   # ~11 s: a server of its own
 def test_ctrl_c_stops_the_server_cleanly(tmp_path, page):
     """Its own server (the other tests' shared one keeps running), with a tab connected."""
     with serving(tmp_path) as (url, proc, log):
