@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 
 from voxmodal import fem
@@ -126,14 +127,24 @@ def scene_of(args) -> Scene:
     return Scene.from_dict(scene)
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the program is, so that every open write is cleaned up."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run ``voxmodal ARGS``; returns the exit status (2 and one line on bad input)."""
+    """Run ``voxmodal ARGS``; returns the exit status (2 and one line on bad input; 130 on
+    Ctrl-C, 143 on SIGTERM, each with one line and no temporary left)."""
     parser = build_parser()
     rest, petsc = split_petsc_options(sys.argv[1:] if argv is None else list(argv))
     args = parser.parse_args(rest)
     args.petsc = petsc
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         scene = scene_of(args)
         if args.to_scene is None:
@@ -142,10 +153,18 @@ def main(argv: list[str] | None = None) -> int:
                             out_dir=args.out)
         if results.outputs:
             print(f"wrote {len(results.outputs)} files to {results.outputs[0].parent}")
+    except KeyboardInterrupt:
+        print("voxmodal: interrupted (Ctrl-C): no file is left half-written", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("voxmodal: terminated (SIGTERM): no file is left half-written", file=sys.stderr)
+        return 143
     except Exception as exc:  # one line for the user, never a traceback (-v shows it)
         if args.verbose and not isinstance(exc, fem.VoxmodalError):
             raise
         return fail(exc)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 

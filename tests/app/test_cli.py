@@ -1,4 +1,9 @@
 import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -6,6 +11,7 @@ import pyvista as pv
 from mpi import mpirun, needs_mpirun
 
 from voxmodal import fem
+from voxmodal.fem.atomic import TAG
 from voxmodal.render.app.cli import main
 
 
@@ -265,3 +271,24 @@ def test_demo_levels_are_scene_keys_validated_like_the_file(capsys, tmp_path):
     assert main(["demo", "--simulate", "32", "--out", str(tmp_path)]) == 2
     assert "mesh.simulate = 32" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())                  # refused before any work
+
+
+@pytest.mark.parametrize("sig, status, word", [(signal.SIGINT, 130, "interrupted"),
+                                               (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_ends_a_run_with_one_line_and_no_temporary(tmp_path, sig, status, word):
+    """Signalled during the direct reference (after the modes are written): one line, its exit
+    status, no traceback, no temporary file anywhere under the output folder."""
+    voxmodal = Path(sys.executable).with_name("voxmodal")
+    proc = subprocess.Popen([str(voxmodal), "compare", "--sizes", "2", "--lod", "2", "--no-cache",
+                             "--out", str(tmp_path / "out")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    for line in proc.stdout:            # the stage log: signal once the modes are done
+        if "] modes" in line:
+            break
+    time.sleep(0.5)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert err.strip().splitlines()[-1].startswith(f"voxmodal: {word}")
+    assert "Traceback" not in err
+    assert not [p for p in tmp_path.rglob("*") if TAG in p.name]
