@@ -201,6 +201,26 @@ def _read_nrrd(p: Path, length_unit: str) -> Volume:
     return Volume(data, spacing * scale, origin * scale, source=src, direction=direction)
 
 
+def volume_files(path: str | os.PathLike) -> list[Path]:
+    """Every file a volume is read from: the file, and a detached NRRD header's data file (a
+    name relative to the header; pynrrd reads no ``LIST`` or numbered pattern): a cache key
+    must cover them all."""
+    p = Path(path)
+    if _suffix(p) not in (".nrrd", ".nhdr"):
+        return [p]
+    import nrrd
+
+    try:
+        header = nrrd.read_header(str(p))
+    except Exception:   # not readable: the reader refuses it by name later
+        return [p]
+    named = header.get("data file") or header.get("datafile")
+    if not named:
+        return [p]
+    name = str(named).split()[0]
+    return [p] if name == "LIST" or "%" in name else [p, p.parent / name]
+
+
 def _nrrd_itemsize(kind: str) -> int:
     """Bytes per voxel of an NRRD ``type`` field (e.g. "unsigned short", "float", "int64")."""
     kind = kind.lower().replace("_t", "")

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from voxmodal.fem import VoxmodalError
 from voxmodal.fem.cache import ArrayCache, digest, file_digest
+from voxmodal.fem.io import volume_files
 
 from .results import STAGES, Results
 from .schema import BUNDLED, CACHE_DIR, PICTURE_MODES, load_scene, setting, validate
@@ -127,7 +128,7 @@ class Scene:
         if vol["source"] not in BUNDLED:
             if not Path(vol["source"]).is_file():
                 raise VoxmodalError(f"{vol['source']}: no such volume file")
-            content = file_digest(vol["source"])
+            content = [file_digest(f) for f in volume_files(vol["source"]) if f.is_file()]
 
         masks = [file_digest(r["file"]) for r in spec["regions"].values()
                  if r["type"] == "mask" and Path(r["file"]).is_file()]

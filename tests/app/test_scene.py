@@ -258,6 +258,38 @@ def test_a_volume_file_edited_in_place_recomputes(tmp_path):
     np.testing.assert_allclose(again.modes.freq_hz, first.modes.freq_hz / 2, rtol=1e-9)
 
 
+def test_a_detached_nrrd_data_file_edited_in_place_recomputes(tmp_path):
+    """The key covers the data file a detached header names, not only the header."""
+    import nrrd
+
+    from voxmodal.fem.io import volume_files
+
+    path = tmp_path / "bar.nhdr"
+    bar = np.zeros((14, 6, 6))
+    bar[1:13, 1:5, 1:5] = 1.0
+    header = {"space directions": np.eye(3), "space origin": np.zeros(3),
+              "space units": ["mm", "mm", "mm"], "space": "left-posterior-superior"}
+    nrrd.write(str(path), bar, header, detached_header=True)
+    files = volume_files(path)
+    assert len(files) == 2 and files[1].is_file() and files[1] != path
+    data = {"volume": {"source": str(path), "sigma": 0.0},
+            "regions": {"end": {"type": "plane", "point": [0.0015, 0, 0],
+                                "normal": [-1, 0, 0]}},
+            "mesh": {"sizes": [1], "simulate": 1, "show": 1},
+            "boundary": {"fixed": ["end"], "loaded": []},
+            "analysis": {"modes": {"n": 4}}, "output": {"npz": False}}
+    first = run(data, tmp_path)
+    assert run(data, tmp_path).status("modes") == "cached"
+    header_bytes = path.read_bytes()
+    longer = np.zeros((14, 6, 6))
+    longer[1:13, 1:5, 1:3] = 1.0           # half as thick, same header, same data file name
+    nrrd.write(str(path), longer, header, detached_header=True)
+    path.write_bytes(header_bytes)         # the header byte for byte as before
+    again = run(data, tmp_path)
+    assert again.status("modes") == "ran"
+    assert again.modes.freq_hz[0] < first.modes.freq_hz[0]   # thinner bends more easily
+
+
 @pytest.mark.parametrize("analysis, pictures, expected", [
     ({"modes": {"n": 6}}, [], 6),
     ({"modes": {"n": 3}}, ["modes"], 6),                    # the picture draws six
