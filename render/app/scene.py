@@ -130,27 +130,34 @@ class Scene:
                 raise VoxmodalError(f"{vol['source']}: no such volume file")
             content = [file_digest(f) for f in volume_files(vol["source"]) if f.is_file()]
 
-        masks = [file_digest(r["file"]) for r in spec["regions"].values()
-                 if r["type"] == "mask" and Path(r["file"]).is_file()]
+        masks = {k: file_digest(r["file"]) for k, r in spec["regions"].items()
+                 if r["type"] == "mask" and Path(r["file"]).is_file()}
 
-        def geometry(size: int) -> list:
-            return [vol, content, spec["regions"], masks, spec["tissues"], size,
-                    spec["mesh"]["strict"], spec["material"]]
+        b, load, damping = spec["boundary"], spec["load"], spec["damping"]
+        # a region enters a key only where it is used: held (every stage), material, loaded
+        # (not the modes: a load edit reuses them)
+        material_regions = [m["region"] for m in spec["material"]["regions"]]
+
+        def geometry(size: int, loaded: bool = True) -> list:
+            used = {*b["fixed"], *material_regions, *(b["loaded"] if loaded else ())}
+            regions = {k: v for k, v in spec["regions"].items() if k in used}
+            return [vol, content, regions, {k: masks[k] for k in masks if k in used},
+                    spec["tissues"], size, spec["mesh"]["strict"], spec["material"]]
 
         simulate = spec["mesh"]["simulate"]
-        b, load, damping = spec["boundary"], spec["load"], spec["damping"]
         dyn, times = setting(spec, "dynamics"), self.times()
-        modes = [geometry(simulate), b["fixed"], self.n_modes(), spec["analysis"]["modes"],
-                 spec["solver"]]
+        modes = [geometry(simulate, loaded=False), b["fixed"], self.n_modes(),
+                 spec["analysis"]["modes"], spec["solver"]]
         keys = {f"static-{s}": "static-" + digest(geometry(s), b, load["direction"],
                                                   spec["analysis"]["static"])
                 for s in self.static_sizes()}
         keys["modes"] = "modes-" + digest(*modes)
-        keys["dynamics"] = "dynamics-" + digest(keys["modes"], b, load, damping, dyn, times)
+        keys["dynamics"] = "dynamics-" + digest(keys["modes"], geometry(simulate), b, load,
+                                                damping, dyn, times)
         keys["reference"] = "reference-" + digest(geometry(simulate), b, load, damping, times,
                                                   setting(spec, "reference"))
-        keys["nonlinear"] = "nonlinear-" + digest(keys["modes"], b, load["direction"],
-                                                  spec["analysis"]["nonlinear"])
+        keys["nonlinear"] = "nonlinear-" + digest(keys["modes"], geometry(simulate), b,
+                                                  load["direction"], spec["analysis"]["nonlinear"])
         return keys
 
     def run(self, cache_dir: str | Path | None = CACHE_DIR, use_cache: bool = True,

@@ -258,6 +258,22 @@ def test_a_volume_file_edited_in_place_recomputes(tmp_path):
     np.testing.assert_allclose(again.modes.freq_hz, first.modes.freq_hz / 2, rtol=1e-9)
 
 
+def test_a_load_region_edit_reuses_the_modes_and_recomputes_what_it_loads(tmp_path):
+    data = small({"regions": {"tip": {"type": "sphere", "center": [0.03, 0.08, 0.01],
+                                      "radius": 0.02}},
+                  "boundary": {"fixed": ["origin"], "loaded": ["tip"]},
+                  "load": {"direction": [0.0, 0.0, 1.0]},
+                  "analysis": {"static": {"forces": [0.01]}, "modes": {"n": 4}}})
+    first = run(data, tmp_path)
+    data["regions"]["tip"]["radius"] = 0.01     # another load region, the same held one
+    again = run(data, tmp_path)
+    assert again.status("modes") == "cached" and again.status("static") == "ran"
+    np.testing.assert_array_equal(again.modes.freq_hz, first.modes.freq_hz)
+    assert not np.array_equal(again.static[8]["displacement"], first.static[8]["displacement"])
+    data["boundary"]["fixed"] = ["insertion"]   # another held region: the modes change too
+    assert run(data, tmp_path).status("modes") == "ran"
+
+
 def test_a_detached_nrrd_data_file_edited_in_place_recomputes(tmp_path):
     """The key covers the data file a detached header names, not only the header."""
     import nrrd
