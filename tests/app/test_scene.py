@@ -234,6 +234,16 @@ def test_under_mpi_an_unsupported_method_is_refused_before_any_solve(tmp_path):
     assert not (tmp_path / "o" / "summary.json").exists()
 
 
+def bar_scene(path) -> dict:
+    """Four modes of the bar in the volume file ``path``, held at its x = 0 end."""
+    return {"volume": {"source": str(path), "sigma": 0.0},
+            "regions": {"end": {"type": "plane", "point": [0.0015, 0, 0],
+                                "normal": [-1, 0, 0]}},
+            "mesh": {"sizes": [1], "simulate": 1, "show": 1},
+            "boundary": {"fixed": ["end"], "loaded": []},
+            "analysis": {"modes": {"n": 4}}, "output": {"npz": False}}
+
+
 def test_a_volume_file_edited_in_place_recomputes(tmp_path):
     from voxmodal import fem
 
@@ -241,12 +251,7 @@ def test_a_volume_file_edited_in_place_recomputes(tmp_path):
     bar = np.zeros((14, 6, 6))
     bar[1:13, 1:5, 1:5] = 1.0
     fem.write_volume(fem.Volume(bar, spacing=1e-3), path)
-    data = {"volume": {"source": str(path), "sigma": 0.0},
-            "regions": {"end": {"type": "plane", "point": [0.0015, 0, 0],
-                                "normal": [-1, 0, 0]}},
-            "mesh": {"sizes": [1], "simulate": 1, "show": 1},
-            "boundary": {"fixed": ["end"], "loaded": []},
-            "analysis": {"modes": {"n": 4}}, "output": {"npz": False}}
+    data = bar_scene(path)
     first = run(data, tmp_path)
     assert run(data, tmp_path).status("modes") == "cached"
     # the same file name and shape, the spacing doubled in its header
@@ -288,12 +293,7 @@ def test_a_detached_nrrd_data_file_edited_in_place_recomputes(tmp_path):
     nrrd.write(str(path), bar, header, detached_header=True)
     files = volume_files(path)
     assert len(files) == 2 and files[1].is_file() and files[1] != path
-    data = {"volume": {"source": str(path), "sigma": 0.0},
-            "regions": {"end": {"type": "plane", "point": [0.0015, 0, 0],
-                                "normal": [-1, 0, 0]}},
-            "mesh": {"sizes": [1], "simulate": 1, "show": 1},
-            "boundary": {"fixed": ["end"], "loaded": []},
-            "analysis": {"modes": {"n": 4}}, "output": {"npz": False}}
+    data = bar_scene(path)
     first = run(data, tmp_path)
     assert run(data, tmp_path).status("modes") == "cached"
     header_bytes = path.read_bytes()
