@@ -42,8 +42,7 @@ def test_the_pages_quote_and_tabulate_results():
 @pytest.mark.parametrize("page, spec", quotes() or [pytest.param("", "", marks=pytest.mark.skip)])
 def test_every_quoted_number_is_its_json_s(page, spec):
     text = quoted.quote(spec)     # resolves to a number, formatted from the file itself
-    name, _, rest = spec.partition("#")
-    value = quoted.resolve(quoted.load(name)["results"], rest.partition("|")[0])
+    value, _ = quoted.value_of(spec)
     shown = float(text.replace(",", "").rstrip("%"))
     assert math.isclose(shown, value, rel_tol=0.05), (text, value)   # the value, rounded
 

@@ -35,10 +35,24 @@ def load(name: str, folder: Path = RESULTS) -> dict:
     return record
 
 
+def _matches(row, conditions: str) -> bool:
+    """Whether ``row`` meets every ``key=value``, ``key!=value`` or ``key=*`` (has the key) of
+    the comma-separated ``conditions``; values compare as text."""
+    if not isinstance(row, dict):
+        return False
+    for condition in conditions.split(","):
+        key, _, value = condition.partition("=")
+        if key.endswith("!"):
+            ok = str(row.get(key[:-1])) != value
+        else:
+            ok = key in row if value == "*" else str(row.get(key)) == value
+        if not ok:
+            return False
+    return True
+
+
 def _select(rows, selector: str, where: str):
-    wanted = dict(part.split("=", 1) for part in selector.split(","))
-    found = [r for r in rows if isinstance(r, dict)
-             and all(str(r.get(k)) == v for k, v in wanted.items())]
+    found = [r for r in rows if _matches(r, selector)]
     if len(found) != 1:
         raise QuoteError(f"{where}: [{selector}] matches {len(found)} rows, not one")
     return found[0]
@@ -65,6 +79,13 @@ def resolve(value, path: str, where: str = ""):
     return value
 
 
+def value_of(spec: str, folder: Path = RESULTS):
+    """``(value, format)`` of a quote ``name#path|format``: the raw JSON value it shows."""
+    name, _, rest = spec.partition("#")
+    path, _, fmt = rest.partition("|")
+    return resolve(load(name, folder)["results"], path, spec), fmt
+
+
 def quote(spec: str, folder: Path = RESULTS) -> str:
     """The text of ``name#path|format``.
 
@@ -74,9 +95,7 @@ def quote(spec: str, folder: Path = RESULTS) -> str:
     >>> quote("x#t|.2g", d), quote("x#t", d)
     ('0.012', '0.0123')
     """
-    name, _, rest = spec.partition("#")
-    path, _, fmt = rest.partition("|")
-    value = resolve(load(name, folder)["results"], path, spec)
+    value, fmt = value_of(spec, folder)
     if not isinstance(value, int | float) or isinstance(value, bool):
         raise QuoteError(f"{spec}: {value!r} is not a number")
     return format(value, fmt or ".3g")
@@ -161,19 +180,15 @@ def columns_of(spec: str) -> list[tuple[str, str, str]]:
     return out
 
 
-def _matches(row: dict, condition: str) -> bool:
-    key, _, value = condition.partition("=")
-    if key.endswith("!"):
-        return str(row.get(key[:-1])) != value
-    return key in row if value == "*" else str(row.get(key)) == value
+_MISSING = object()
 
 
-def _has(row, path: str) -> bool:
+def _lookup(row, path: str):
+    """The value at ``path`` in ``row``, or _MISSING where the row has none."""
     try:
-        resolve(row, path)
+        return resolve(row, path)
     except QuoteError:
-        return False
-    return True
+        return _MISSING
 
 
 def _cell(value, fmt: str) -> str:
@@ -195,29 +210,26 @@ def table_rows(name: str, rows_path: str, where: str, columns: str, folder: Path
     rows = resolve(load(name, folder)["results"], rows_path, name)
     if not isinstance(rows, list):
         raise QuoteError(f"{name}#{rows_path}: not a list of rows")
-    if where:   # key=value, key!=value, or key=* for rows that have the key
-        rows = [r for r in rows if all(_matches(r, part) for part in where.split(","))]
+    if where:
+        rows = [r for r in rows if _matches(r, where)]
     cols = columns_of(columns)
     if not rows:
         raise QuoteError(f"{name}: no row where {where}")
-    where_ = f"{name}#{rows_path}"
+    found = [{key: _lookup(r, key) for key, _, _ in cols} for r in rows]
     for key, _, _ in cols:   # a row may lack a column (not measured there), not every row
-        if not any(_has(r, key) for r in rows):
-            raise QuoteError(f"{where_}: no row has {key!r}")
-
-    def get(r, key):
-        return resolve(r, key, where_) if _has(r, key) else None
-
+        if all(values[key] is _MISSING for values in found):
+            raise QuoteError(f"{name}#{rows_path}: no row has {key!r}")
+    cells = [[None if values[key] is _MISSING else values[key] for key, _, _ in cols]
+             for values in found]
+    header = [h for _, h, _ in cols]
     if not pivot:
-        return [[header for _, header, _ in cols],
-                *[[_cell(get(r, key), fmt) for key, _, fmt in cols] for r in rows]]
+        return [header, *[[_cell(v, f) for v, (_, _, f) in zip(row, cols)] for row in cells]]
     key, _, rest = pivot.partition("=")
     value_key, _, fmt = rest.partition("|")
     spread = list(dict.fromkeys(str(r.get(key)) for r in rows))
     groups: dict[tuple, dict] = {}
-    for r in rows:
-        group = tuple(_cell(get(r, k), f) for k, _, f in cols)
+    for r, row in zip(rows, cells):
+        group = tuple(_cell(v, f) for v, (_, _, f) in zip(row, cols))
         groups.setdefault(group, {})[str(r.get(key))] = r.get(value_key)
-    return [[header for _, header, _ in cols] + spread,
-            *[list(group) + [_cell(values.get(s), fmt) for s in spread]
-              for group, values in groups.items()]]
+    return [header + spread, *[list(group) + [_cell(values.get(s), fmt) for s in spread]
+                               for group, values in groups.items()]]
