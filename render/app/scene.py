@@ -130,13 +130,13 @@ class Scene:
                 raise VoxmodalError(f"{vol['source']}: no such volume file")
             content = [file_digest(f) for f in volume_files(vol["source"]) if f.is_file()]
 
-        masks = {k: file_digest(r["file"]) for k, r in spec["regions"].items()
-                 if r["type"] == "mask" and Path(r["file"]).is_file()}
-
         b, load, damping = spec["boundary"], spec["load"], spec["damping"]
         # a region enters a key only where it is used: held (every stage), material, loaded
         # (not the modes: a load edit reuses them)
         material_regions = [m["region"] for m in spec["material"]["regions"]]
+        anywhere = {*b["fixed"], *material_regions, *b["loaded"]}
+        masks = {k: file_digest(r["file"]) for k, r in spec["regions"].items()
+                 if k in anywhere and r["type"] == "mask" and Path(r["file"]).is_file()}
 
         def geometry(size: int, loaded: bool = True) -> list:
             used = {*b["fixed"], *material_regions, *(b["loaded"] if loaded else ())}
