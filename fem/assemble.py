@@ -1,13 +1,13 @@
 """Assembly of the stiffness K and the lumped mass M of a voxel mesh.
 
-All bricks of one level are the same box, so each element matrix is ``λe·A + μe·B`` (see
-:mod:`fem.element`). A voxel grid has a fixed sparsity pattern too: node n couples only with
-its 27 lattice neighbours. K is therefore built from a dense (N, 27) slot table of
-neighbours, which gives the CSR pattern directly with columns already sorted (slots are ordered
-like node numbers). Each node then gathers its own rows: for each brick that has it as corner
-a (at most one per corner), and each corner b, the block (a, b) lands at the slot of the
-offset b − a. Rows are filled in parallel (numba ``prange``) with no write conflicts and no COO
-triplets to sort.
+All bricks of one level are the same box, so each element matrix is a weighted sum of a few
+fixed matrices, ``Σₜ wₑₜ Mₜ`` — ``λe·A + μe·B`` for the paper's brick (see :mod:`fem.element`).
+A voxel grid has a fixed sparsity pattern too: node n couples only with its 27 lattice
+neighbours. K is therefore built from a dense (N, 27) slot table of neighbours, which gives the
+CSR pattern directly with columns already sorted (slots are ordered like node numbers). Each
+node then gathers its own rows: for each brick that has it as corner a (at most one per
+corner), and each corner b, the block (a, b) lands at the slot of the offset b − a. Rows are
+filled in parallel (numba ``prange``) with no write conflicts and no COO triplets to sort.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from .element import lame_matrices
 from .kernels import compiled
 from .material import Material
 from .mesh import HEX_CORNERS, VoxelMesh
@@ -57,7 +56,7 @@ def _row_pointers(neighbour):
 
 
 @compiled(parallel=True)
-def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, position, indptr):
+def _fill_rows(elements, weights, matrices, slot_of, neighbour, corner_element, position, indptr):
     # Row i of the tables is the i-th node of the assembled range; each node gathers the
     # blocks of its own rows, so no two threads write the same entry.
     n = neighbour.shape[0]
@@ -75,24 +74,26 @@ def _fill_rows(elements, lam, mu, A, B, slot_of, neighbour, corner_element, posi
             e = corner_element[i, a]
             if e < 0:
                 continue
-            le, me = lam[e], mu[e]
             for b in range(8):
                 k = position[i, slot_of[a, b]]
                 for r in range(3):
                     start = indptr[3 * i + r] + 3 * k
                     for c in range(3):
-                        data[start + c] += (le * A[3 * a + r, 3 * b + c]
-                                            + me * B[3 * a + r, 3 * b + c])
+                        v = 0.0
+                        for t in range(matrices.shape[0]):
+                            v += weights[e, t] * matrices[t, 3 * a + r, 3 * b + c]
+                        data[start + c] += v
     return indices, data
 
 
-def level_matrices(mesh: VoxelMesh) -> tuple[np.ndarray, np.ndarray]:
-    """The level's brick matrices (A, B) in world axes: ``Ke = λe A + μe B`` for every brick."""
-    A, B = lame_matrices(mesh.h)
-    if not mesh.axis_aligned:  # every brick turns alike: rotate the two matrices once
+def level_terms(mesh: VoxelMesh, material: Material) -> tuple[np.ndarray, np.ndarray]:
+    """The level's bricks in world axes as (weights (n_e, k), matrices (k, 24, 24)):
+    ``Ke = Σₜ weights[e, t] matrices[t]`` for every brick e (:meth:`Material.terms`)."""
+    weights, matrices = material.terms(mesh.h, mesh.n_elements)
+    if not mesh.axis_aligned:  # every brick turns alike: rotate the matrices once
         R = np.kron(np.eye(8), np.asarray(mesh.direction))
-        A, B = R @ A @ R.T, R @ B @ R.T
-    return A, B
+        matrices = R @ matrices @ R.T
+    return np.ascontiguousarray(weights), np.ascontiguousarray(matrices)
 
 
 def stiffness(mesh: VoxelMesh, material: Material,
@@ -102,17 +103,15 @@ def stiffness(mesh: VoxelMesh, material: Material,
     With ``node_range = (n0, n1)`` only the rows of nodes n0..n1-1 are assembled (a
     (3(n1-n0) × 3N) block with global columns): what one MPI rank owns.
     """
-    lam, mu = material.lame(mesh.n_elements)
-    A, B = level_matrices(mesh)
+    weights, matrices = level_terms(mesh, material)
     elements = np.ascontiguousarray(mesh.elements, dtype=np.int64)
     neighbour, corner_element = _node_tables(elements, mesh.n_nodes, NEIGHBOUR_SLOT)
     n0, n1 = (0, mesh.n_nodes) if node_range is None else node_range
     neighbour = np.ascontiguousarray(neighbour[n0:n1])
     corner_element = np.ascontiguousarray(corner_element[n0:n1])
     position, indptr = _row_pointers(neighbour)
-    indices, data = _fill_rows(elements, np.ascontiguousarray(lam, dtype=float),
-                               np.ascontiguousarray(mu, dtype=float), A, B, NEIGHBOUR_SLOT,
-                               neighbour, corner_element, position, indptr)
+    indices, data = _fill_rows(elements, weights, matrices, NEIGHBOUR_SLOT, neighbour,
+                               corner_element, position, indptr)
     return sp.csr_matrix((data, indices, indptr), shape=(3 * (n1 - n0), mesh.n_dofs))
 
 

@@ -13,6 +13,13 @@ and the first Piola stress P = F S gives the internal force fₐ = Σ_q w_q P �
 equilibrium is found by load stepping and Newton's method with a backtracking line search
 (:func:`solve_nonlinear`); every step's residual is checked.
 
+The material's element technology carries over: with ``"q1-incompatible"`` the displacement of
+a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with Wilson's bubbles Pₖ (:mod:`fem.element`), and each brick's
+nine amplitudes α solve its own equilibrium ∂W/∂α = 0 by Newton's method for the given nodal u
+(:func:`bubble_amplitudes`), so the internal force stays a function of u alone; the tangent is
+the condensed Kuu − Kuα Kαα⁻¹ Kαu, at rest exactly the linear element's K. ``"q1-bbar"`` has no
+nonlinear counterpart here (its F-bar is not built) and is refused with one line.
+
 >>> import numpy as np
 >>> from voxmodal import fem
 >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
@@ -27,130 +34,39 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 
 from .bc import BoundaryConditions
-from .element import GAUSS_POINTS, shape_gradients
+from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
 from .errors import VoxmodalError
-from .kernels import compiled
+from .incompatible import condensed_terms, element_gradients, has_bubbles, linear_bubbles
 from .material import Material
 from .mesh import VoxelMesh
 
-MODELS = ("stvk", "neo-hookean")
-
-
-def gauss_gradients(mesh: VoxelMesh) -> tuple[np.ndarray, float]:
-    """(8 Gauss points, 8 nodes, 3) reference shape gradients in world axes, and the weight."""
-    R = np.asarray(mesh.direction, float)
-    grads = [shape_gradients(np.array([x, y, z]), mesh.h) @ R.T
-             for x in GAUSS_POINTS for y in GAUSS_POINTS for z in GAUSS_POINTS]
-    return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
-
-
-@compiled()
-def _stress(H, lam, mu, model):  # pragma: no cover - compiled
-    """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H.
-
-    Everything is formed from H = F − I, never as a difference with I: at strains of 1e-7,
-    ½(FᵀF − I) would keep only 9 digits (and Newton would stall there on small loads)."""
-    eye = np.eye(3)
-    E = 0.5 * (H + H.T + H.T @ H)
-    D = np.zeros((3, 3, 3, 3))
-    if model == 0:
-        S = lam * np.trace(E) * eye + 2.0 * mu * E
-        for i in range(3):
-            for j in range(3):
-                for k in range(3):
-                    for m in range(3):
-                        D[i, j, k, m] = (lam * eye[i, j] * eye[k, m]
-                                         + mu * (eye[i, k] * eye[j, m] + eye[i, m] * eye[j, k]))
-    else:
-        tr = np.trace(H)
-        J_minus_1 = tr + 0.5 * (tr * tr - np.trace(H @ H)) + np.linalg.det(H)
-        if J_minus_1 <= -1.0:
-            S = np.full((3, 3), np.nan)
-            return S, D
-        Ci = np.linalg.inv(eye + 2.0 * E)
-        lnJ = np.log1p(J_minus_1)
-        S = Ci @ (2.0 * mu * E + lam * lnJ * eye)    # = μ(I − C⁻¹) + λ ln J C⁻¹
-        for i in range(3):
-            for j in range(3):
-                for k in range(3):
-                    for m in range(3):
-                        D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
-                                         * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
-    return S, D
-
-
-@compiled(parallel=True)
-def _element_terms(elements, u, G, w, lam, mu, model, want_tangent):  # pragma: no cover
-    n_e = elements.shape[0]
-    fe = np.zeros((n_e, 24))
-    Ke = np.zeros((n_e if want_tangent else 1, 24, 24))
-    for e in numba.prange(n_e):
-        ue = np.empty((8, 3))
-        for a in range(8):
-            for i in range(3):
-                ue[a, i] = u[elements[e, a], i]
-        for q in range(8):
-            g = G[q]
-            H = ue.T @ g
-            F = np.eye(3) + H
-            S, D = _stress(H, lam[e], mu[e], model)
-            P = F @ S
-            for a in range(8):
-                for i in range(3):
-                    acc = 0.0
-                    for j in range(3):
-                        acc += P[i, j] * g[a, j]
-                    fe[e, 3 * a + i] += w * acc
-            if not want_tangent:
-                continue
-            # A_iJkL = δik S_JL + F_iM ℂ_MJNL F_kN
-            FD = np.zeros((3, 3, 3, 3))   # F_iM ℂ_MJNL F_kN
-            for i in range(3):
-                for J in range(3):
-                    for N in range(3):
-                        for L in range(3):
-                            acc = 0.0
-                            for M in range(3):
-                                acc += F[i, M] * D[M, J, N, L]
-                            FD[i, J, N, L] = acc
-            A = np.zeros((3, 3, 3, 3))
-            for i in range(3):
-                for J in range(3):
-                    for k in range(3):
-                        for L in range(3):
-                            acc = S[J, L] if i == k else 0.0
-                            for N in range(3):
-                                acc += FD[i, J, N, L] * F[k, N]
-                            A[i, J, k, L] = acc
-            for a in range(8):
-                for b in range(8):
-                    for i in range(3):
-                        for k in range(3):
-                            acc = 0.0
-                            for J in range(3):
-                                for L in range(3):
-                                    acc += g[a, J] * A[i, J, k, L] * g[b, L]
-                            Ke[e, 3 * a + i, 3 * b + k] += w * acc
-    return fe, Ke
+#: what other modules import from here
+__all__ = ["MODELS", "displacement_gradients", "element_gradients", "gauss_gradients",
+           "green_strain", "has_bubbles", "internal_force", "line_search", "linear_bubbles",
+           "solve_nonlinear", "tangent", "volume_change", "NonlinearResult"]
 
 
 def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
     if model not in MODELS:
         raise VoxmodalError(f"model = {model!r}: allowed {list(MODELS)}")
+    enhanced = has_bubbles(material)
     lam, mu = material.lame(mesh.n_elements)
     lam, mu = np.ascontiguousarray(lam, float), np.ascontiguousarray(mu, float)
-    G, w = gauss_gradients(mesh)
+    G, w = gauss_gradients(mesh, enhanced)
     elements = np.ascontiguousarray(mesh.elements, np.int64)
     u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
-    fe, Ke = _element_terms(elements, u, G, w, lam, mu, MODELS.index(model), tangent)
+    args = elements, u, G, w, lam, mu, MODELS.index(model)
+    if enhanced:
+        fe, Ke = condensed_terms(*args, tangent)
+    else:
+        fe, Ke = _element_terms(elements, u, np.zeros((len(elements), 0, 3)), *args[2:],
+                                tangent)
     dofs = (3 * elements[:, :, None] + np.arange(3)).reshape(-1, 24)
     return dofs, fe, Ke
-
 
 def internal_force(mesh: VoxelMesh, material: Material, u, model: str = "stvk",
                    magnitude: bool = False):
@@ -187,13 +103,6 @@ def volume_change(mesh: VoxelMesh, u) -> float:
     """
     J = np.linalg.det(np.eye(3) + displacement_gradients(mesh, u))
     return float(J.mean() - 1.0)      # every Gauss point carries the same weight
-
-
-def displacement_gradients(mesh: VoxelMesh, u) -> np.ndarray:
-    """(n_e, 8 Gauss points, 3, 3) displacement gradients H = ∇u (reference configuration)."""
-    G, _ = gauss_gradients(mesh)
-    return np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
-
 
 def green_strain(H: np.ndarray) -> np.ndarray:
     """E = ½(H + Hᵀ + HᵀH) for displacement gradients H (…, 3, 3), formed from H itself."""

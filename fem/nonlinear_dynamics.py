@@ -21,7 +21,7 @@ from .assemble import lumped_mass_vector
 from .bc import BoundaryConditions
 from .errors import VoxmodalError
 from .hyperelastic import (
-    displacement_gradients,
+    element_gradients,
     gauss_gradients,
     green_strain,
     internal_force,
@@ -38,7 +38,7 @@ def strain_energy(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -
     ψ = μ/2 (tr C − 3) − μ ln J + λ/2 (ln J)²."""
     _, w = gauss_gradients(mesh)
     lam, mu = (x[:, None] for x in material.lame(mesh.n_elements))
-    H = displacement_gradients(mesh, u)
+    H = element_gradients(mesh, material, u, model)
     E = green_strain(H)
     trE = np.trace(E, axis1=-2, axis2=-1)
     if model == "stvk":

@@ -51,8 +51,9 @@ def unheld_components(mesh: VoxelMesh, bc: BoundaryConditions) -> list[tuple[int
     return [(c, int(sizes[c])) for c in range(n_comp) if not held[c]]
 
 
-def unsolvable(mesh: VoxelMesh, residual: float) -> str:
-    """Why a static solve missed :data:`RESIDUAL_TOL`, as far as the mesh tells."""
+def unsolvable(mesh: VoxelMesh, residual: float | str) -> str:
+    """Why a static solve missed :data:`RESIDUAL_TOL` (or, given a message, failed), as far as
+    the mesh tells."""
     from .checks import check_mask
 
     causes = []
@@ -64,8 +65,9 @@ def unsolvable(mesh: VoxelMesh, residual: float) -> str:
     if aspect > ASPECT_WARNING:
         causes.append(f"bricks of aspect ratio {aspect:.0f} make K ill-conditioned")
     why = "; ".join(causes) or "K is singular or ill-conditioned for these constraints"
-    return (f"static solve refused: relative residual {residual:.1e} > {RESIDUAL_TOL:g} "
-            f"({why})")
+    missed = (residual if isinstance(residual, str)
+              else f"relative residual {residual:.1e} > {RESIDUAL_TOL:g}")
+    return f"static solve refused: {missed} ({why})"
 
 
 def reduce_system(K: sp.spmatrix, bc: BoundaryConditions):
@@ -124,7 +126,10 @@ class StaticSolver:
             raise VoxmodalError("load case fixes other DOFs than the factored system")
         t0 = time.perf_counter()
         _, f = reduce_system(self.K, bc)
-        u_free = solve_with(self.ksp, f)
+        try:
+            u_free = solve_with(self.ksp, f)
+        except VoxmodalError as failed:         # e.g. a factor that lost definiteness
+            raise VoxmodalError(unsolvable(self.mesh, str(failed))) from None
         seconds = {**self.seconds, "solve": time.perf_counter() - t0}
         norm_f = np.linalg.norm(f)
         residual = float(np.linalg.norm(self.Kff @ u_free - f) / (norm_f if norm_f > 0 else 1))

@@ -24,7 +24,6 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from voxmodal.fem import Material, VoxelMesh, VoxmodalError
-from voxmodal.fem.element import lame_matrices
 from voxmodal.fem.petsc import cholesky_solver, solve_with
 
 from .loads import Excitation
@@ -35,15 +34,15 @@ def omega_max_bound(mesh: VoxelMesh, material: Material) -> float:
     """Upper bound of the mesh's highest ω (rad/s): the largest element ω_max (lumped mass).
 
     By the element eigenvalue theorem (Irons), no global frequency exceeds the largest one of
-    the free elements; one 24×24 problem per distinct (λ, μ, ρ) of the mesh is solved.
+    the free elements; one 24×24 problem per distinct brick (weights and ρ) of the mesh is
+    solved, with the material's element technology.
     """
-    lam, mu = material.lame(mesh.n_elements)
+    weights, matrices = material.terms(mesh.h, mesh.n_elements)
     _, _, rho = material.per_voxel(mesh.n_elements)
-    A, B = lame_matrices(mesh.h)
     m = rho * mesh.voxel_volume / 8.0
     best = 0.0
-    for lam_e, mu_e, m_e in np.unique(np.stack([lam, mu, m], axis=1), axis=0):
-        w2 = la.eigvalsh(lam_e * A + mu_e * B)[-1] / m_e
+    for row in np.unique(np.column_stack([weights, m]), axis=0):
+        w2 = la.eigvalsh(np.einsum("t,tij->ij", row[:-1], matrices))[-1] / row[-1]
         best = max(best, float(np.sqrt(w2)))
     return best
 

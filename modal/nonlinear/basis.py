@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from voxmodal import fem
-from voxmodal.fem.hyperelastic import displacement_gradients, internal_force
+from voxmodal.fem.hyperelastic import displacement_gradients, has_bubbles, internal_force
 
 #: relative size below which a candidate vector adds nothing new (mass-Gram eigenvalue)
 DEPENDENT = 1e-10
@@ -27,9 +27,12 @@ def quadratic_force(mesh: fem.VoxelMesh, material: fem.Material, a: np.ndarray,
                     b: np.ndarray, model: str = "stvk") -> np.ndarray:
     """Q(a, b): the symmetric bilinear (second-order) part of the internal force, (n_dofs,).
 
-    Exact for St. Venant–Kirchhoff (whose force is a cubic): with g(u) = ½(f(u) + f(−u)) =
-    Q(u, u), Q(a, b) = ¼(g(a + b) − g(a − b)). ``a`` and ``b`` are scaled to unit largest
-    displacement gradient first, where the cancellation loses least.
+    With g(u) = ½(f(u) + f(−u)), Q(a, b) = ¼(g(a + b) − g(a − b)) / (sa sb) for ``a`` and
+    ``b`` scaled by sa, sb. For St. Venant–Kirchhoff on the paper's brick the force is a cubic,
+    g(u) = Q(u, u) exactly, and the scale is unit largest displacement gradient, where the
+    cancellation loses least. Otherwise (neo-Hookean, or bubbles that follow u nonlinearly)
+    g(su) = s²Q + O(s⁴): two scales 1e-2 and 5e-3 and Richardson's extrapolation leave O(s⁴),
+    about 1e-8 relative.
 
     >>> import numpy as np
     >>> from voxmodal import fem
@@ -39,14 +42,18 @@ def quadratic_force(mesh: fem.VoxelMesh, material: fem.Material, a: np.ndarray,
     ...                  2 * quadratic_force(mesh, fem.Material(), a, a)))
     True
     """
+    polynomial = model == "stvk" and not has_bubbles(material)
     sa, sb = (1.0 / max(np.abs(displacement_gradients(mesh, v)).max(), 1e-300) for v in (a, b))
-    a, b = sa * np.asarray(a, float).ravel(), sb * np.asarray(b, float).ravel()
 
     def even(u):
         return 0.5 * (internal_force(mesh, material, u.reshape(-1, 3), model)
                       + internal_force(mesh, material, -u.reshape(-1, 3), model)).ravel()
 
-    return 0.25 * (even(a + b) - even(a - b)) / (sa * sb)
+    def at(scale):
+        x, y = (scale * s * np.asarray(v, float).ravel() for s, v in ((sa, a), (sb, b)))
+        return 0.25 * (even(x + y) - even(x - y)) / (scale**2 * sa * sb)
+
+    return at(1.0) if polynomial else (4.0 * at(5e-3) - at(1e-2)) / 3.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from voxmodal import fem
-from voxmodal.fem.hyperelastic import gauss_gradients
+from voxmodal.fem.hyperelastic import gauss_gradients, has_bubbles, linear_bubbles
 from voxmodal.fem.kernels import compiled
 
 from . import polynomial
@@ -100,6 +100,12 @@ class ReducedStVK:
                    chunk: int = 512) -> ReducedStVK:
         """Precompute the polynomial coefficients of ``mesh``'s StVK energy on ``basis``.
 
+        With the paper's brick (``"q1"``) the force is the full model's on u = U q exactly;
+        with ``"q1-incompatible"`` each brick's bubbles follow u linearly (the amplitudes that
+        minimise its linear energy, :func:`fem.hyperelastic.linear_bubbles`), so the model's
+        tangent at rest is Uᵀ K U of that element, and the full model (whose bubbles solve the
+        nonlinear brick) agrees to second order in q.
+
         Examples
         --------
         >>> import numpy as np
@@ -107,9 +113,10 @@ class ReducedStVK:
         >>> from voxmodal.fem.hyperelastic import internal_force
         >>> mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
         >>> U = np.random.default_rng(1).normal(size=(mesh.n_dofs, 3))
-        >>> model = ReducedStVK.from_basis(mesh, fem.Material(), U)
+        >>> q1 = fem.Material(element="q1")
+        >>> model = ReducedStVK.from_basis(mesh, q1, U)
         >>> q = np.array([0.01, -0.02, 0.005])
-        >>> full = U.T @ internal_force(mesh, fem.Material(), (U @ q).reshape(-1, 3)).ravel()
+        >>> full = U.T @ internal_force(mesh, q1, (U @ q).reshape(-1, 3)).ravel()
         >>> bool(np.allclose(model.force(q), full, rtol=1e-10))
         True
         """
@@ -118,7 +125,8 @@ class ReducedStVK:
         r = U.shape[1]
         iu, ju, _ = polynomial.pair_index(r)     # the pair order the tables assume
         half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
-        G, w = gauss_gradients(mesh)
+        enhanced = has_bubbles(material)     # bubbles: u = N U q + P α(U q), linear in q
+        G, w = gauss_gradients(mesh, enhanced)
         lam, mu = material.lame(mesh.n_elements)
         Un = U.reshape(mesh.n_nodes, 3, r)
         K = np.zeros((r, r))
@@ -126,7 +134,10 @@ class ReducedStVK:
         B = np.zeros((iu.size, iu.size))
         for e0 in range(0, mesh.n_elements, chunk):
             el = mesh.elements[e0:e0 + chunk]
-            H = np.einsum("eaic,qaj->eqcij", Un[el], G).reshape(-1, r, 3, 3)
+            ue = Un[el]
+            if enhanced:
+                ue = np.concatenate([ue, linear_bubbles(mesh, material, ue, e0)], axis=1)
+            H = np.einsum("eaic,qaj->eqcij", ue, G).reshape(-1, r, 3, 3)
             s_lam = np.repeat(np.sqrt(w * lam[e0:e0 + chunk]), 8)
             s_mu = np.repeat(np.sqrt(2 * w * mu[e0:e0 + chunk]), 8)
             eps = 0.5 * (H + np.swapaxes(H, -1, -2))

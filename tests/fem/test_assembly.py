@@ -69,9 +69,12 @@ def test_bad_materials(kwargs, match):
         Material(**kwargs)
 
 
-def test_near_incompressible_warns():
-    with pytest.warns(UserWarning, match="lock"):
-        Material(nu=0.495)
+def test_near_incompressible_warns_for_the_locking_brick_only(recwarn):
+    with pytest.warns(UserWarning, match="'q1' brick locks"):
+        Material(nu=0.495, element="q1")
+    Material(nu=0.495, element="q1-incompatible")
+    Material(nu=0.495, element="q1-bbar")
+    assert not recwarn.list
 
 
 def test_per_voxel_length_is_checked(blob):
@@ -96,7 +99,7 @@ def test_assembly_matches_scikit_fem(blob):
     sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
     from skfem_reference import skfem_stiffness
 
-    mat = Material(E=3e5, nu=0.3)
+    mat = Material(E=3e5, nu=0.3, element="q1")      # scikit-fem's hex8 is the paper's brick
     lam, mu = mat.lame()
     K_ref = skfem_stiffness(blob, float(lam), float(mu))
     K = stiffness(blob, mat)

@@ -56,4 +56,4 @@ def test_strain_matrix_differentiates_a_linear_field():
 
 def test_lame_split_matches_direct_sum():
     A, B = lame_matrices(H)
-    np.testing.assert_allclose(element_stiffness(H, 3.0, 5.0), 3.0 * A + 5.0 * B)
+    np.testing.assert_allclose(element_stiffness(H, 3.0, 5.0, "q1"), 3.0 * A + 5.0 * B)

@@ -22,10 +22,11 @@ def rotation(axis, angle):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_tangent_is_the_derivative_of_the_force(block, model):
-    mesh, mat = block
+@pytest.mark.parametrize("element, size", [("q1", 0.002), ("q1-incompatible", 0.0005)])
+def test_tangent_is_the_derivative_of_the_force(block, model, element, size):
+    mesh, mat = block[0], replace(block[1], element=element)
     rng = np.random.default_rng(0)
-    u = 0.002 * rng.standard_normal((mesh.n_nodes, 3))     # strains of ~20%
+    u = size * rng.standard_normal((mesh.n_nodes, 3))     # random strains of ~20% / 5%
     K = tangent(mesh, mat, u, model)
     d = rng.standard_normal((mesh.n_nodes, 3))
     eps = 1e-7

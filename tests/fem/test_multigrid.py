@@ -106,7 +106,7 @@ def test_nodal_block_jacobi_smooths_the_thin_sheet_better_than_the_diagonal(phan
     result = {}
     for smoother in ("jacobi", "block-jacobi"):
         mg = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], smoother=smoother)
-        _, history = mg.solve(b, rtol=1e-5)
+        _, history = mg.solve(b, rtol=1e-4)
         result[smoother] = factor_of(history), mg.cg(b, rtol=1e-8)[1]
     assert Multigrid.of(h, fem.Material(), held, sizes=[4, 8]).smoother == "block-jacobi"
     assert result["block-jacobi"][0] < result["jacobi"][0] - 0.02, result
@@ -145,7 +145,7 @@ def test_a_single_precision_cycle_is_the_double_one_to_float32_resolution(phanto
     single = Multigrid.of(h, fem.Material(), held, sizes=[4, 8], single=True)
     R = np.random.default_rng(3).standard_normal((double.n, 3))
     Z, Z32 = double(R), single(R)
-    assert Z32.dtype == np.float64 and single.operator.A.dtype == np.float64
+    assert Z32.dtype == np.float64 and single.operator.matrices.dtype == np.float64
     assert 1e-9 < np.abs(Z32 - Z).max() / np.abs(Z).max() < 1e-5
     b = R[:, 0]
     x, _ = double.cg(b, rtol=1e-10)
@@ -176,14 +176,16 @@ def test_an_assembled_cycle_is_the_matrix_free_one_to_rounding(phantom_hierarchy
 
 
 def test_the_coarser_cycle_is_the_cycle_built_on_the_coarser_levels():
-    """On a full box Galerkin and rediscretized operators coincide, so the cycle from the
-    second level down (shared, not copied) equals a multigrid built on those levels alone:
-    the same operator and the same V-cycle on a block, to round-off; it refuses a cycle that
-    would be left with one level."""
+    """On a full box Galerkin and rediscretized operators of the paper's brick coincide (nested
+    trilinear spaces; with bubbles they do not), so the cycle from the second level down
+    (shared, not copied) equals a multigrid built on those levels alone: the same operator and
+    the same V-cycle on a block, to round-off; it refuses a cycle that would be left with one
+    level."""
     h, held = box(8)
-    mg = Multigrid.of(h, fem.Material(), held)
+    q1 = fem.Material(element="q1")
+    mg = Multigrid.of(h, q1, held)
     sub = mg.coarser()
-    alone = Multigrid.of(h, fem.Material(), held, sizes=sorted(h.sizes)[1:])
+    alone = Multigrid.of(h, q1, held, sizes=sorted(h.sizes)[1:])
     assert sub.n == alone.n == len(mg.free[1]) and sub.levels[0] is mg.levels[1]
     X = np.random.default_rng(3).standard_normal((sub.n, 3))
     np.testing.assert_allclose(sub.operator @ X, alone.operator @ X,

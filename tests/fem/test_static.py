@@ -180,5 +180,5 @@ def test_extreme_bricks_warn_and_a_missed_residual_is_refused():
     # aspect ratio 10000: K too ill-conditioned for the residual (4e-7 here): refused, saying why
     mesh, bc = sheet(1e-6)
     with pytest.warns(UserWarning, match="aspect ratio 10000"), pytest.raises(
-            VoxmodalError, match=r"residual .* > 1e-08 \(bricks of aspect ratio 10000"):
+            VoxmodalError, match=r"static solve refused: .* \(bricks of aspect ratio 10000"):
         solve_static(mesh, Material(E=1e5, nu=0.3), bc)

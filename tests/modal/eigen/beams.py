@@ -7,10 +7,11 @@ from voxmodal.fem import BoundaryConditions, Material, VoxelMesh, assemble, sele
 from voxmodal.fem.sparse import submatrix
 
 
-def beam(n: int, length_per_width: int = 6, width: float = 0.01, rho=1000.0, E=1e6, nu=0.3):
+def beam(n: int, length_per_width: int = 6, width: float = 0.01, rho=1000.0, E=1e6, nu=0.3,
+         element: str = "q1-incompatible"):
     h = width / n
     mesh = VoxelMesh.from_mask(np.ones((length_per_width * n, n, n), bool), spacing=h)
-    K, M = assemble(mesh, Material(E=E, nu=nu, rho=rho))
+    K, M = assemble(mesh, Material(E=E, nu=nu, rho=rho, element=element))
     clamp = BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
     return mesh, K, M, clamp.fixed_dofs
 

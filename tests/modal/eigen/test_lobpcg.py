@@ -159,8 +159,9 @@ def test_gmg_lobpcg_with_assembled_products_converges_steadily():
 
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
     held = {s: h.region_nodes("origin", s) for s in h.sizes}
-    K, M = fem.assemble(h[4], fem.Material())
-    mg = fem.Multigrid.of(h, fem.Material(), held)
+    q1 = fem.Material(element="q1")   # the case as it was found (no guard columns here)
+    K, M = fem.assemble(h[4], q1)
+    mg = fem.Multigrid.of(h, q1, held)
     Kf, Mf = submatrix(K, mg.free[0]), submatrix(M, mg.free[0])
     X0, _ = GmgLobpcg(mg).coarse_start(Problem(Kf, Mf, 0.0, 1e-10, {}, None), 20)
     lam, _, meta = lobpcg_modes(Kf, Mf, 20, X0, mg, 1e-10)   # K·X by the assembled Kf

@@ -55,7 +55,7 @@ def test_cantilever_frequency_converges_to_beam_theory():
     ns = np.array([1, 2, 4])
     omegas = []
     for n in ns:
-        _, K, M, fixed = beam(n, ratio, width, rho, E, nu=0.0)
+        _, K, M, fixed = beam(n, ratio, width, rho, E, nu=0.0, element="q1")  # the paper's
         omegas.append(modal.eigenmodes(K, M, 1, fixed_dofs=fixed).omega[0])
     omegas = np.array(omegas)
     assert np.all(np.diff(omegas) < 0)  # too stiff on coarse meshes, relaxing with refinement
@@ -157,7 +157,7 @@ def test_sliver_and_near_incompressible_modes_are_checked():
     # a one-voxel-thick plate: every pair still passes the residual check
     mesh = VoxelMesh.from_mask(np.ones((8, 6, 1), bool), spacing=1e-3)
     with pytest.warns(UserWarning, match="lock"):
-        mat = Material(E=1e5, nu=0.499, rho=1000.0)
+        mat = Material(E=1e5, nu=0.499, rho=1000.0, element="q1")
     K, M = assemble(mesh, mat)
     fixed = BoundaryConditions.empty(mesh).fix(select_nodes(mesh, plane_axis=0, at=0.0))
     basis = modal.eigenmodes(K, M, 6, fixed_dofs=fixed.fixed_dofs)

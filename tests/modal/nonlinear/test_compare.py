@@ -2,6 +2,8 @@
 the reduced StVK error at every compared load (a cantilever bent to 30% strain), and training
 loads lie inside the compared range of each direction."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from voxmodal.modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_
 @pytest.fixture(scope="module")
 def cantilever(beam):
     mesh, mat, bc = beam
+    mat = replace(mat, element="q1")    # reduced StVK is the full brick's polynomial on q1
     K, M = fem.assemble(mesh, mat)
     return mesh, mat, bc, modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs)
 

@@ -19,9 +19,10 @@ from voxmodal.modal.nonlinear import (
 
 @pytest.fixture(scope="module")
 def complete():
-    """A soft bar and the complete mass-orthonormal basis of its free DOFs."""
+    """A soft bar and the complete mass-orthonormal basis of its free DOFs (the paper's brick,
+    on which reduced StVK is the full model's polynomial: with bubbles it is not)."""
     mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
-    mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
+    mat = fem.Material(E=1e4, nu=0.3, rho=1000.0, element="q1")
     bc = (fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
           .add_force(fem.select_nodes(mesh, plane_axis=0, at=0.04), total=(0, -2e-3, -6e-3)))
     m = fem.lumped_mass_vector(mesh, mat)

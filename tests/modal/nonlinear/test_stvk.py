@@ -1,5 +1,6 @@
 """Reduced StVK: the polynomial force, tangent and energy equal the full bricks' on u = U q, for
-any basis, at any amplitude, with per-voxel material."""
+any basis, at any amplitude, with per-voxel material (the paper's brick); with incompatible
+modes the tangent at rest is that element's reduced K and the force agrees to second order."""
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ def case():
     rng = np.random.default_rng(3)
     mesh = fem.VoxelMesh.from_mask(rng.random((4, 3, 2)) > 0.3, 0.01)
     mat = fem.Material(E=rng.uniform(1e3, 5e3, mesh.n_elements),
-                       nu=rng.uniform(0.2, 0.45, mesh.n_elements))
+                       nu=rng.uniform(0.2, 0.45, mesh.n_elements), element="q1")
     U = rng.standard_normal((mesh.n_dofs, 6))
     # a small chunk: several chunks of bricks, one partial, must add up
     return mesh, mat, U, ReducedStVK.from_basis(mesh, mat, U, chunk=5)
@@ -60,3 +61,20 @@ def test_the_single_precision_tables_change_force_and_tangent_only_at_float32_re
     assert 0 < np.abs(f32 - f).max() < 1e-5 * np.abs(f).max()
     T, T32 = model.tangent(q), single.tangent(q)
     assert 0 < np.abs(T32 - T).max() < 1e-5 * np.abs(T).max()
+
+
+def test_with_bubbles_the_tangent_at_rest_is_that_elements_reduced_stiffness():
+    rng = np.random.default_rng(7)
+    mesh = fem.VoxelMesh.from_mask(rng.random((4, 3, 2)) > 0.3, 0.01)
+    mat = fem.Material(E=rng.uniform(1e3, 5e3, mesh.n_elements),
+                       nu=rng.choice([0.3, 0.45], mesh.n_elements), element="q1-incompatible")
+    U = rng.standard_normal((mesh.n_dofs, 4))
+    model = ReducedStVK.from_basis(mesh, mat, U, chunk=5)
+    K, _ = fem.assemble(mesh, mat)
+    assert np.abs(model.stiffness - U.T @ K @ U).max() < 1e-12 * np.abs(model.stiffness).max()
+    # the full brick's bubbles solve the nonlinear brick, the reduced ones follow u linearly:
+    # the forces differ only from second order on, so the gap shrinks as the amplitude²
+    q = 1e-3 * rng.standard_normal(U.shape[1])
+    gaps = [np.linalg.norm(model.force(t * q) - U.T @ internal_force(
+        mesh, mat, (U @ (t * q)).reshape(-1, 3)).ravel()) for t in (1.0, 0.5)]
+    assert 3.5 < gaps[0] / gaps[1] < 8.5

@@ -1,0 +1,136 @@
+"""Wilson's incompatible modes in the nonlinear brick: each brick's nine bubble amplitudes
+solve its own equilibrium, so the internal force stays a function of the nodal displacements.
+
+With ``"q1-incompatible"`` the displacement of a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with the bubbles
+Pₖ of :mod:`fem.element`; for given nodal u each brick's α solves ∂W/∂α = 0 by Newton's method
+(:func:`bubble_newton`), and the tangent is the condensed Kuu − Kuα Kαα⁻¹ Kαu — at rest exactly
+the linear element's K. Reduced models use the linear recovery instead (:func:`linear_bubbles`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
+from .element import bubble_recovery
+from .errors import VoxmodalError
+from .material import Material
+from .mesh import VoxelMesh
+
+#: bubble Newton per brick: stop when the step is below this fraction of the brick's motion
+BUBBLE_RTOL = 1e-12
+BUBBLE_MAX_NEWTON = 50
+#: a bubble step is halved where it inverts the brick or raises its residual this much
+BUBBLE_GROWTH = 10.0
+
+def has_bubbles(material: Material) -> bool:
+    """Whether ``material``'s element has bubbles; a one-line error for one with no
+    nonlinear counterpart."""
+    if material.element == "q1-bbar":
+        raise VoxmodalError("element 'q1-bbar' has no nonlinear counterpart (fem.hyperelastic "
+                            "builds 'q1' and 'q1-incompatible'): choose one of those for the "
+                            "nonlinear reference")
+    return material.element == "q1-incompatible"
+
+def linear_bubbles(mesh: VoxelMesh, material: Material, ue: np.ndarray,
+                   first: int = 0) -> np.ndarray:
+    """The bubble amplitudes (n, 3, 3, …) that minimise each brick's *linear* energy for its
+    nodal displacements ``ue`` (n, 8, 3, …) in world axes — bricks ``first`` … ``first + n −
+    1``: a reduced model's kinematics u = Σ Nₐ uₐ + Σ Pₖ αₖ(u), linear in u, whose tangent at
+    rest is the element's K."""
+    lam, mu = (x[first:first + len(ue)] for x in material.lame(mesh.n_elements))
+    R = np.asarray(mesh.direction, float)
+    ratio = np.round(lam / mu, 12)
+    tail = ue.shape[3:]
+    flat = ue.reshape(len(ue), 24, -1)
+    out = np.empty((len(ue), 9, flat.shape[2]))
+    for value in np.unique(ratio):
+        grid = bubble_recovery(mesh.h, float(value), 1.0)       # (9, 24) in the grid's axes
+        world = np.kron(np.eye(3), R) @ grid @ np.kron(np.eye(8), R.T)
+        idx = np.flatnonzero(ratio == value)
+        out[idx] = np.einsum("ij,ejc->eic", world, flat[idx])
+    return out.reshape(len(ue), 3, 3, *tail)
+
+
+def _descent_steps(Kaa: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Newton's steps (n, 3, 3) on the bubbles, each brick's Kαα shifted to be positive
+    definite where it is not (a brick near inversion): a descent step instead of a climb."""
+    Kaa = 0.5 * (Kaa + np.swapaxes(Kaa, 1, 2))
+    eig = np.linalg.eigvalsh(Kaa)
+    shift = np.where(eig[:, 0] > 1e-3 * eig[:, -1], 0.0,
+                     1e-3 * np.abs(eig[:, -1]) - np.minimum(eig[:, 0], 0.0))
+    steps = np.linalg.solve(Kaa + shift[:, None, None] * np.eye(9), r[..., None])[..., 0]
+    return steps.reshape(-1, 3, 3), shift > 0
+
+
+def bubble_newton(elements, u, G, w, lam, mu, model):
+    """Each brick's bubble amplitudes (n_e, 3, 3) at its own equilibrium, and the (force,
+    tangent) of the 33 parameters there. Newton's step is halved (up to 8 times) where it
+    inverts the brick or raises the bubbles' residual :data:`BUBBLE_GROWTH`-fold. A brick
+    whose bubbles do not settle (or that inverts) gets NaN forces, which the global line search
+    cuts."""
+    alpha = np.zeros((len(elements), 3, 3))
+    ue = u[elements]
+    motion = np.abs(ue - ue.mean(axis=1, keepdims=True)).max(axis=(1, 2))
+    active = np.ones(len(elements), bool)
+    fe, Ke = _element_terms(elements, u, alpha, G, w, lam, mu, model, True)
+    for _ in range(BUBBLE_MAX_NEWTON):
+        idx = np.flatnonzero(active)
+        bad = ~np.isfinite(fe[idx]).all(axis=1)
+        step, shifted = np.zeros((len(idx), 3, 3)), np.zeros(len(idx), bool)
+        good = idx[~bad]
+        if len(good):
+            step[~bad], shifted[~bad] = _descent_steps(Ke[good, 24:, 24:], fe[good, 24:])
+        settled = ~bad & ~shifted & (np.abs(step).max(axis=(1, 2), initial=0.0)
+                                     <= BUBBLE_RTOL * motion[idx])
+        pending = np.flatnonzero(~bad)                    # positions in idx
+        before = np.linalg.norm(fe[idx, 24:], axis=1)
+        length = 1.0
+        for _cut in range(9):
+            at = idx[pending]
+            trial = alpha[at] - length * step[pending]
+            f_t, K_t = _element_terms(elements[at], u, trial, G, w, lam[at], mu[at], model,
+                                      True)
+            better = np.linalg.norm(f_t[:, 24:], axis=1) <= BUBBLE_GROWTH * before[pending]
+            keep = better | settled[pending] | (_cut == 8)
+            alpha[at[keep]], fe[at[keep]], Ke[at[keep]] = trial[keep], f_t[keep], K_t[keep]
+            pending, length = pending[~keep], 0.5 * length
+            if not len(pending):
+                break
+        active[idx[settled | bad]] = False
+        if not active.any():
+            break
+    fe[active] = np.nan
+    return alpha, fe, Ke
+
+
+def condensed_terms(elements, u, G, w, lam, mu, model, tangent):
+    """Nodal forces (n_e, 24) and, with ``tangent``, the condensed tangents (n_e, 24, 24)."""
+    _, fe, Ke = bubble_newton(elements, u, G, w, lam, mu, model)
+    Kua = Ke[:, :24, 24:]
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(fe).all(axis=1)
+        Kaa = np.where(bad[:, None, None], np.eye(9), Ke[:, 24:, 24:])
+        solved = np.linalg.solve(Kaa, np.concatenate([fe[:, 24:, None],
+                                                      np.swapaxes(Kua, 1, 2)], axis=2))
+    f = fe[:, :24] - (Kua @ solved[:, :, :1])[..., 0]    # the residual's own α correction
+    f[bad] = np.nan
+    if not tangent:
+        return f, np.zeros((1, 24, 24))
+    return f, Ke[:, :24, :24] - Kua @ solved[:, :, 1:]
+
+def element_gradients(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> np.ndarray:
+    """(n_e, 8, 3, 3) displacement gradients at the Gauss points with the material's element:
+    the nodal ones (:func:`displacement_gradients`), plus each brick's bubbles at their
+    equilibrium for ``"q1-incompatible"`` — the strains the energy and the stress see."""
+    if not has_bubbles(material):
+        return displacement_gradients(mesh, u)
+    lam, mu = (np.ascontiguousarray(x, float) for x in material.lame(mesh.n_elements))
+    G, w = gauss_gradients(mesh, True)
+    elements = np.ascontiguousarray(mesh.elements, np.int64)
+    u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
+    alpha, _, _ = bubble_newton(elements, u, G, w, lam, mu, MODELS.index(model))
+    ue = np.concatenate([u[elements], alpha], axis=1)
+    return np.einsum("eai,qaj->eqij", ue, G)
+
+
