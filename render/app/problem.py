@@ -200,7 +200,7 @@ class ProblemParts:
     def _build_material(self, size: int) -> fem.Material:
         m, tissues = self.spec["material"], list(self.spec["tissues"].values())
         if not m["regions"] and not tissues:
-            return fem.Material(m["E"], m["nu"], m["rho"])
+            return fem.Material(m["E"], m["nu"], m["rho"], m["element"])
         h = self.get("hierarchy")
         mesh = h[size]
         values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
@@ -220,7 +220,7 @@ class ProblemParts:
             for k in ("E", "nu", "rho"):
                 if k in entry:
                     values[k][inside] = float(entry[k])
-        return fem.Material(**values)
+        return fem.Material(**values, element=m["element"])
 
     def fixed_dofs(self, size: int) -> np.ndarray:
         """The DOFs held on level ``size`` (none for a free body)."""

@@ -25,6 +25,7 @@ import tomllib
 from pathlib import Path
 
 from voxmodal.fem import VoxmodalError
+from voxmodal.fem.element import DEFAULT_ELEMENT, ELEMENTS
 from voxmodal.fem.hierarchy import DEFAULT_SIZES
 from voxmodal.fem.hyperelastic import MODELS as MATERIAL_MODELS
 from voxmodal.fem.material import MUSCLE_E, MUSCLE_NU, MUSCLE_RHO
@@ -34,19 +35,8 @@ from voxmodal.modal.eigen import SOLVERS
 from voxmodal.modal.nonlinear import MODELS as NONLINEAR_MODELS
 from voxmodal.render.lod import FRAME_BUDGET_S
 
-from .values import (
-    AT_LEAST_ONE,
-    FRACTION,
-    NON_NEGATIVE,
-    NUM,
-    POISSON,
-    POSITIVE,
-    VOXEL_SIZES,
-    check_nonlinear,
-    check_scalar,
-    region_entry,
-    tissue_entry,
-)
+from . import values
+from .values import NON_NEGATIVE, NUM, POSITIVE, check_scalar
 
 #: the mode count wherever one is not given (dynamics, playback, a modes analysis)
 DEFAULT_N_MODES = 20
@@ -66,7 +56,7 @@ SCHEMA: dict = {
     "volume": {
         "source": (str, None, "anconeus"),   # "anconeus", "inclusion" or a file path
         "spacing": ((list, *NUM), POSITIVE, None, NUM),
-        "shape": (list, AT_LEAST_ONE, None, int),
+        "shape": (list, values.AT_LEAST_ONE, None, int),
         "dtype": (str, None, None),
         "order": (str, ["C", "F"], "C"),    # raw files: C = x slowest, F = x fastest
         "surface_spacing": (NUM, POSITIVE, None),
@@ -77,15 +67,16 @@ SCHEMA: dict = {
     "regions": "named",   # name → {type = "box"|"sphere"|"plane"|"extreme"|"label", ...}
     "tissues": "tissues",  # name → {labels = [..], E, nu, rho}: the volume is a label map
     "mesh": {
-        "sizes": (list, VOXEL_SIZES, list(DEFAULT_SIZES), int),
-        "simulate": (int, VOXEL_SIZES, 4),
-        "show": (int, VOXEL_SIZES, 2),
+        "sizes": (list, values.VOXEL_SIZES, list(DEFAULT_SIZES), int),
+        "simulate": (int, values.VOXEL_SIZES, 4),
+        "show": (int, values.VOXEL_SIZES, 2),
         "strict": (bool, None, False),
     },
     "material": {
         "E": (NUM, POSITIVE, MUSCLE_E),
-        "nu": (NUM, POISSON, MUSCLE_NU),
+        "nu": (NUM, values.POISSON, MUSCLE_NU),
         "rho": (NUM, POSITIVE, MUSCLE_RHO),
+        "element": (str, list(ELEMENTS), DEFAULT_ELEMENT),   # the brick's technology
         "regions": (list, None, [], dict),   # [{region = "name", E = ..., nu = ..., rho = ...}]
     },
     "boundary": {
@@ -108,7 +99,7 @@ SCHEMA: dict = {
         "offset": (NUM, None, 0.0),
         "times": (list, NON_NEGATIVE, None, NUM),
         "values": (list, None, None, NUM),
-        "activation": (NUM, FRACTION, 1.0),
+        "activation": (NUM, values.FRACTION, 1.0),
         "angle_from_deg": (NUM, None, 60.0),
         "angle_to_deg": (NUM, None, 140.0),
         "muscle": (dict, None, {}),
@@ -146,27 +137,27 @@ SCHEMA: dict = {
 SUB_SCHEMAS = {
     ("analysis", "mesh"): {},
     ("analysis", "static"): {"forces": (list, None, [250.0, 500.0, 750.0, 1000.0], NUM),
-                             "sizes": (list, VOXEL_SIZES, None, int)},
-    ("analysis", "modes"): {"n": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                             "sizes": (list, values.VOXEL_SIZES, None, int)},
+    ("analysis", "modes"): {"n": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                             "max_freq_hz": (NUM, POSITIVE, None)},
     ("analysis", "dynamics"): {"duration": (NUM, POSITIVE, 0.5), "dt": (NUM, POSITIVE, 2e-3),
-                               "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                               "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                "static_correction": (bool, None, True)},
     ("analysis", "reference"): {"method": (str, ["newmark", "paper", "central"], "newmark"),
                                 "dt": (NUM, POSITIVE, None),
                                 "tolerance": (NUM, POSITIVE, 1e-3),
                                 "max_halvings": (int, NON_NEGATIVE, 4)},
-    ("analysis", "compare"): {"modes": (list, AT_LEAST_ONE, [5, 10, 20], int)},
+    ("analysis", "compare"): {"modes": (list, values.AT_LEAST_ONE, [5, 10, 20], int)},
     # forces, N (negative: against the load); snapshots: full StVK shapes in the basis, per sign
     ("analysis", "nonlinear"): {"forces": (list, None, [0.001, 0.005, 0.02, 0.05], NUM),
                                 "models": (list, list(NONLINEAR_MODELS),
                                            list(NONLINEAR_MODELS), str),
                                 "reference": (str, list(MATERIAL_MODELS), "stvk"),
-                                "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                                "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                 "derivative_modes": (int, NON_NEGATIVE, 6),
                                 "snapshots": (int, NON_NEGATIVE, 0)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
-                               "n_modes": (int, AT_LEAST_ONE, DEFAULT_N_MODES),
+                               "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),
                                # live: a window (pyvista) or a page on localhost (trame)
                                "live": (str, ["off", "window", "web"], "off"),
@@ -248,7 +239,7 @@ def _fill(data: dict, schema: dict, prefix: str) -> dict:
             if not isinstance(table, dict):
                 raise VoxmodalError(f"{path} = {table!r}: expected a table of named "
                                     f"{'regions' if spec == 'named' else 'tissues'}")
-            check = region_entry if spec == "named" else tissue_entry
+            check = values.region_entry if spec == "named" else values.tissue_entry
             for name in table:
                 if not (isinstance(name, str) and name.isidentifier()):
                     raise VoxmodalError(f"{path}: {name!r} is not a usable name (letters, "
@@ -333,7 +324,8 @@ def _check_analyses(scene: dict, data: dict) -> None:
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
     if analysis["compare"] is not None and not analysis["compare"]["modes"]:
         raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
-    check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"])
+    values.check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"],
+                    scene["material"]["element"])
     for key, value in scene["solver"]["options"].items():
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
             raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "
@@ -351,12 +343,12 @@ def _check_load(scene: dict) -> None:
             raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
         check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
     if load["type"] == "sampled":
-        times, values = load["times"], load["values"]
-        if times is None or values is None:
+        times, samples = load["times"], load["values"]
+        if times is None or samples is None:
             raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
-        if len(times) < 2 or len(times) != len(values) or any(
+        if len(times) < 2 or len(times) != len(samples) or any(
                 b <= a for a, b in zip(times, times[1:])):
-            raise VoxmodalError(f"load.times = {times}, load.values = {values}: a sampled "
+            raise VoxmodalError(f"load.times = {times}, load.values = {samples}: a sampled "
                                 "load needs ≥ 2 strictly increasing times, one value each")
     if load["type"] in ("ramp", "stern") and not load["t1"] > load["t0"]:
         raise VoxmodalError(f"load.t1 = {load['t1']}: a {load['type']} load needs t1 > t0 = "
