@@ -159,14 +159,6 @@ def _condensed(h: tuple[float, float, float], ratio: float) -> np.ndarray:
     return _frozen(K[:24, :24] - Kua @ np.linalg.solve(Kaa, Kua.T))
 
 
-def bubble_recovery(h, lam: float, mu: float) -> np.ndarray:
-    """(9, 24) R with α = R uₑ: the incompatible modes' amplitudes that minimise a brick's
-    energy for nodal displacements uₑ (−Kαα⁻¹ Kαu), in the brick's axes."""
-    A, B = _gauss_parts(_box(h), True)
-    K = lam * A + mu * B
-    return -np.linalg.solve(K[24:, 24:], K[24:, :24])
-
-
 def brick_terms(h, element: str, lam, mu) -> tuple[np.ndarray, np.ndarray]:
     """(weights (n_e, k), matrices (k, 24, 24)) with ``Ke = Σₜ weights[e, t] matrices[t]`` for
     bricks of edges ``h`` and Lamé parameters ``lam``, ``mu`` (scalars or one per brick).

@@ -40,13 +40,13 @@ import scipy.sparse as sp
 from .bc import BoundaryConditions
 from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
 from .errors import VoxmodalError
-from .incompatible import condensed_terms, element_gradients, has_bubbles, linear_bubbles
+from .incompatible import condensed_terms, element_gradients, has_bubbles
 from .material import Material
 from .mesh import VoxelMesh
 
 #: what other modules import from here
 __all__ = ["MODELS", "displacement_gradients", "element_gradients", "gauss_gradients",
-           "green_strain", "has_bubbles", "internal_force", "line_search", "linear_bubbles",
+           "green_strain", "has_bubbles", "internal_force", "line_search",
            "solve_nonlinear", "tangent", "volume_change", "NonlinearResult"]
 
 

@@ -4,7 +4,8 @@ solve its own equilibrium, so the internal force stays a function of the nodal d
 With ``"q1-incompatible"`` the displacement of a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with the bubbles
 Pₖ of :mod:`fem.element`; for given nodal u each brick's α solves ∂W/∂α = 0 by Newton's method
 (:func:`bubble_newton`), and the tangent is the condensed Kuu − Kuα Kαα⁻¹ Kαu — at rest exactly
-the linear element's K. Reduced models use the linear recovery instead (:func:`linear_bubbles`).
+the linear element's K. (Reduced StVK takes the element's K and the paper's brick's higher
+terms: :meth:`modal.nonlinear.ReducedStVK.from_basis` says why.)
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 
 from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
-from .element import bubble_recovery
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
@@ -31,26 +31,6 @@ def has_bubbles(material: Material) -> bool:
                             "builds 'q1' and 'q1-incompatible'): choose one of those for the "
                             "nonlinear reference")
     return material.element == "q1-incompatible"
-
-def linear_bubbles(mesh: VoxelMesh, material: Material, ue: np.ndarray,
-                   first: int = 0) -> np.ndarray:
-    """The bubble amplitudes (n, 3, 3, …) that minimise each brick's *linear* energy for its
-    nodal displacements ``ue`` (n, 8, 3, …) in world axes — bricks ``first`` … ``first + n −
-    1``: a reduced model's kinematics u = Σ Nₐ uₐ + Σ Pₖ αₖ(u), linear in u, whose tangent at
-    rest is the element's K."""
-    lam, mu = (x[first:first + len(ue)] for x in material.lame(mesh.n_elements))
-    R = np.asarray(mesh.direction, float)
-    ratio = np.round(lam / mu, 12)
-    tail = ue.shape[3:]
-    flat = ue.reshape(len(ue), 24, -1)
-    out = np.empty((len(ue), 9, flat.shape[2]))
-    for value in np.unique(ratio):
-        grid = bubble_recovery(mesh.h, float(value), 1.0)       # (9, 24) in the grid's axes
-        world = np.kron(np.eye(3), R) @ grid @ np.kron(np.eye(8), R.T)
-        idx = np.flatnonzero(ratio == value)
-        out[idx] = np.einsum("ij,ejc->eic", world, flat[idx])
-    return out.reshape(len(ue), 3, 3, *tail)
-
 
 def _descent_steps(Kaa: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Newton's steps (n, 3, 3) on the bubbles, each brick's Kαα shifted to be positive

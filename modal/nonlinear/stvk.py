@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from voxmodal import fem
-from voxmodal.fem.hyperelastic import gauss_gradients, has_bubbles, linear_bubbles
+from voxmodal.fem.hyperelastic import gauss_gradients, has_bubbles
 from voxmodal.fem.kernels import compiled
 
 from . import polynomial
@@ -100,11 +100,15 @@ class ReducedStVK:
                    chunk: int = 512) -> ReducedStVK:
         """Precompute the polynomial coefficients of ``mesh``'s StVK energy on ``basis``.
 
-        With the paper's brick (``"q1"``) the force is the full model's on u = U q exactly;
-        with ``"q1-incompatible"`` each brick's bubbles follow u linearly (the amplitudes that
-        minimise its linear energy, :func:`fem.hyperelastic.linear_bubbles`), so the model's
-        tangent at rest is Uᵀ K U of that element, and the full model (whose bubbles solve the
-        nonlinear brick) agrees to second order in q.
+        With the paper's brick (``"q1"``) the force is the full model's on u = U q exactly.
+        With ``"q1-incompatible"`` the full model's bubbles solve each brick's nonlinear
+        equilibrium, which no polynomial in q holds; the model then takes its cubic and quartic
+        terms from the paper's brick (objective: a rigid rotation still costs nothing at that
+        order) and its quadratic term from the element, Uᵀ K U, so its tangent at rest is the
+        element's. Measured on an 8-brick, one-brick-thick cantilever against the full
+        incompatible reference with a complete basis: 1.3% at a tip deflection of 43% of its
+        length, 0.14% at 13% (bubbles following u linearly instead: 20% and 4.3% — not
+        objective).
 
         Examples
         --------
@@ -125,8 +129,8 @@ class ReducedStVK:
         r = U.shape[1]
         iu, ju, _ = polynomial.pair_index(r)     # the pair order the tables assume
         half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
-        enhanced = has_bubbles(material)     # bubbles: u = N U q + P α(U q), linear in q
-        G, w = gauss_gradients(mesh, enhanced)
+        element_K = fem.assemble(mesh, material)[0] if has_bubbles(material) else None
+        G, w = gauss_gradients(mesh)
         lam, mu = material.lame(mesh.n_elements)
         Un = U.reshape(mesh.n_nodes, 3, r)
         K = np.zeros((r, r))
@@ -134,10 +138,7 @@ class ReducedStVK:
         B = np.zeros((iu.size, iu.size))
         for e0 in range(0, mesh.n_elements, chunk):
             el = mesh.elements[e0:e0 + chunk]
-            ue = Un[el]
-            if enhanced:
-                ue = np.concatenate([ue, linear_bubbles(mesh, material, ue, e0)], axis=1)
-            H = np.einsum("eaic,qaj->eqcij", ue, G).reshape(-1, r, 3, 3)
+            H = np.einsum("eaic,qaj->eqcij", Un[el], G).reshape(-1, r, 3, 3)
             s_lam = np.repeat(np.sqrt(w * lam[e0:e0 + chunk]), 8)
             s_mu = np.repeat(np.sqrt(2 * w * mu[e0:e0 + chunk]), 8)
             eps = 0.5 * (H + np.swapaxes(H, -1, -2))
@@ -147,6 +148,8 @@ class ReducedStVK:
             A += L.T @ Q
             B += Q.T @ Q
         cubic, quartic = polynomial.from_pair_forms(A, 0.5 * (B + B.T))
+        if element_K is not None:          # the element's quadratic term (see above)
+            K = U.T @ (element_K @ U)
         return cls(U, 0.5 * (K + K.T), cubic, quartic, time.perf_counter() - t0,
                    {"gauss_points": 8 * mesh.n_elements})
 

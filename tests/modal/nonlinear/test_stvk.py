@@ -72,9 +72,9 @@ def test_with_bubbles_the_tangent_at_rest_is_that_elements_reduced_stiffness():
     model = ReducedStVK.from_basis(mesh, mat, U, chunk=5)
     K, _ = fem.assemble(mesh, mat)
     assert np.abs(model.stiffness - U.T @ K @ U).max() < 1e-12 * np.abs(model.stiffness).max()
-    # the full brick's bubbles solve the nonlinear brick, the reduced ones follow u linearly:
+    # the full brick's bubbles solve the nonlinear brick, the model's higher terms are q1's:
     # the forces differ only from second order on, so the gap shrinks as the amplitude²
-    q = 1e-3 * rng.standard_normal(U.shape[1])
+    q = 1e-5 * rng.standard_normal(U.shape[1])
     gaps = [np.linalg.norm(model.force(t * q) - U.T @ internal_force(
         mesh, mat, (U @ (t * q)).reshape(-1, 3)).ravel()) for t in (1.0, 0.5)]
     assert 3.5 < gaps[0] / gaps[1] < 8.5
