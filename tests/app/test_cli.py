@@ -292,3 +292,21 @@ def test_a_signal_ends_a_run_with_one_line_and_no_temporary(tmp_path, sig, statu
     assert err.strip().splitlines()[-1].startswith(f"voxmodal: {word}")
     assert "Traceback" not in err
     assert not [p for p in tmp_path.rglob("*") if TAG in p.name]
+
+
+def test_the_element_flag_is_a_scene_key_validated_before_work(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:      # argparse's choices, as every listed flag
+        main(["static", "--sizes", "16", "--lods", "16", "--element", "q2", "--no-cache"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert stop.value.code == 2 and "--element: invalid choice: 'q2'" in err and "q1-bbar" in err
+    assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8",
+                 "--element", "q1-bbar"]) == 2
+    assert "'q1-bbar' has no nonlinear counterpart" in capsys.readouterr().err
+    deflection = {}
+    for element in ("q1", "q1-incompatible"):
+        assert main(["static", "--sizes", "16", "8", "--lods", "8", "--forces", "0.01",
+                     "--element", element, "--no-cache"]) == 0
+        row = [line.split() for line in capsys.readouterr().out.splitlines()
+               if line.strip().startswith("8x")][0]
+        deflection[element] = float(row[3])
+    assert deflection["q1-incompatible"] > 1.1 * deflection["q1"]   # unlocked: softer

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from voxmodal import fem
 from voxmodal.fem.cache import ArrayCache, NoDigest, digest, file_digest, read_arrays, write_arrays
 
 
@@ -114,3 +115,15 @@ def test_write_arrays_is_atomic(tmp_path):
     with pytest.raises(RuntimeError):
         write_arrays(tmp_path / "x.npz", {"ok": np.zeros(3), "bad": Boom()}, key="k")
     assert list(tmp_path.iterdir()) == []   # neither the target nor a temporary file
+
+
+def test_the_element_is_part_of_every_key():
+    from dataclasses import replace
+
+    from voxmodal.fem.cache import digest
+
+    mesh = fem.VoxelMesh.from_mask(np.ones((2, 1, 1), bool), 0.01)
+    q1, incompatible = fem.Material(element="q1"), fem.Material()
+    assert digest(q1) != digest(incompatible) == digest(replace(q1, element="q1-incompatible"))
+    ops = [fem.ElasticOperator.of(mesh, m) for m in (q1, incompatible)]
+    assert digest(ops[0]) != digest(ops[1])

@@ -127,3 +127,26 @@ def test_refusals_name_the_problem(block):
         internal_force(mesh, mat, np.zeros((mesh.n_nodes, 3)), "hooke")
     with pytest.raises(fem.VoxmodalError, match="the load is zero"):
         solve_nonlinear(mesh, mat, fem.BoundaryConditions.empty(mesh).fix([0, 1, 2, 3]))
+
+
+def test_a_nearly_incompressible_bar_stretches_as_the_closed_form_and_keeps_its_volume():
+    """Neo-Hookean, ν = 0.499, incompatible bricks, a 30% uniaxial stretch (symmetry planes,
+    dead end load): the nominal stress of the incompressible law, P = μ(λ − λ⁻²), gives the
+    stretch to 0.5%, and the volume changes by no more than twice the mean stress over the
+    bulk modulus allows."""
+    mesh = fem.VoxelMesh.from_mask(np.ones((4, 1, 1), bool), 0.01)
+    mat = fem.Material(E=1e5, nu=0.499, element="q1-incompatible")
+    lam, mu = mat.lame()
+    stretch = 1.3
+    P = mu * (stretch - stretch**-2)
+    bc = fem.BoundaryConditions.empty(mesh)
+    for axis in range(3):
+        bc = bc.fix(fem.select_nodes(mesh, plane_axis=axis, at=0.0), components=(axis,))
+    end = fem.select_nodes(mesh, plane_axis=0, at=0.04)
+    bc = bc.add_force(end, total=(P * 1e-4, 0, 0))
+    res = solve_nonlinear(mesh, mat, bc, model="neo-hookean", steps=4)
+    got = 1 + res.displacement[end, 0].mean() / 0.04
+    assert got == pytest.approx(stretch, rel=5e-3)
+    kappa = lam + 2 * mu / 3
+    mean_stress = P * got / 3                  # Cauchy σ ≈ P λ, uniaxial
+    assert abs(fem.hyperelastic.volume_change(mesh, res.displacement)) < 2 * mean_stress / kappa

@@ -140,3 +140,22 @@ def test_the_absolute_operator_bounds_the_assembled_absolute_matrix(phantom_hier
     ratio = np.linalg.norm(bound, axis=0) / np.linalg.norm(exact, axis=0)
     assert np.all((ratio >= 1) & (ratio < 2.5))
     assert 1 <= op.one_norm() / norm(K, 1) < 2.5
+
+
+@pytest.mark.parametrize("element", fem.element.ELEMENTS)
+def test_every_element_technology_applies_as_assembled(element):
+    """The same condensed brick in the operator as in K: a rotated grid, two Poisson ratios
+    (two matrices for the incompatible brick), a block, one vector, the diagonal, the node
+    blocks."""
+    mesh = rotated_box()
+    nu = np.where(np.arange(mesh.n_elements) % 2 == 0, 0.3, 0.45)
+    mat = fem.Material(E=np.linspace(5e4, 2e5, mesh.n_elements), nu=nu, element=element)
+    K, _ = fem.assemble(mesh, mat)
+    op = ElasticOperator.of(mesh, mat)
+    X = np.random.default_rng(4).standard_normal((mesh.n_dofs, 4))
+    for Y in (X, X[:, 0]):
+        np.testing.assert_allclose(op @ Y, K @ Y, rtol=0, atol=1e-13 * np.abs(K @ Y).max())
+    np.testing.assert_allclose(op.diagonal(), K.diagonal(), rtol=1e-13)
+    blocks = op.node_blocks()
+    dense = K.toarray()
+    np.testing.assert_allclose(blocks[3], dense[9:12, 9:12], rtol=1e-13)

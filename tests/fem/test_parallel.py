@@ -15,12 +15,17 @@ if fem.parallel.world().getRank() == 0:
 
 
 @needs_mpirun
-@pytest.mark.parametrize("ranks", [1, 3])
-def test_distributed_static_equals_serial(ranks):
-    got = run_snippet(ranks, SNIPPET)
+@pytest.mark.parametrize("ranks, element", [(1, "q1-incompatible"), (3, "q1-incompatible"),
+                                            (3, "q1")])
+def test_distributed_static_equals_serial(ranks, element):
+    from dataclasses import replace
+
+    got = run_snippet(ranks, "from dataclasses import replace\n"
+                      f"mat = replace(mat, element={element!r})\n" + SNIPPET)
     scope: dict = {}
     exec(BAR, scope)
-    u = fem.solve_static(scope["mesh"], scope["mat"], scope["bc"]).displacement
+    mat = replace(scope["mat"], element=element)
+    u = fem.solve_static(scope["mesh"], mat, scope["bc"]).displacement
     np.testing.assert_allclose(np.reshape(got["u"], (-1, 3)), u, rtol=1e-8,
                                atol=1e-12 * np.abs(u).max())
     assert got["residual"] < 1e-10
