@@ -60,7 +60,7 @@ def _stress(H, lam, mu, model):  # pragma: no cover - compiled
 
 
 @compiled(parallel=True)
-def _element_terms(elements, u, alpha, G, w, lam, mu, model, want_tangent):  # pragma: no cover
+def element_terms(elements, u, alpha, G, w, lam, mu, model, want_tangent):  # pragma: no cover
     # G: (8, n, 3) gradients of n = 8 nodes (+ 3 bubbles, whose amplitudes are ``alpha``)
     n_e, n = elements.shape[0], G.shape[1]
     fe = np.zeros((n_e, 3 * n))

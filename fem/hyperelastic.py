@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bc import BoundaryConditions
-from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
+from .continuum import MODELS, element_terms, displacement_gradients, gauss_gradients
 from .errors import VoxmodalError
 from .incompatible import condensed_terms, element_gradients, has_bubbles
 from .material import Material
@@ -63,7 +63,7 @@ def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
     if enhanced:
         fe, Ke = condensed_terms(*args, tangent)
     else:
-        fe, Ke = _element_terms(elements, u, np.zeros((len(elements), 0, 3)), *args[2:],
+        fe, Ke = element_terms(elements, u, np.zeros((len(elements), 0, 3)), *args[2:],
                                 tangent)
     dofs = (3 * elements[:, :, None] + np.arange(3)).reshape(-1, 24)
     return dofs, fe, Ke

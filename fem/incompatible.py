@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuum import MODELS, _element_terms, displacement_gradients, gauss_gradients
+from .continuum import MODELS, element_terms, displacement_gradients, gauss_gradients
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
@@ -53,7 +53,7 @@ def bubble_newton(elements, u, G, w, lam, mu, model):
     ue = u[elements]
     motion = np.abs(ue - ue.mean(axis=1, keepdims=True)).max(axis=(1, 2))
     active = np.ones(len(elements), bool)
-    fe, Ke = _element_terms(elements, u, alpha, G, w, lam, mu, model, True)
+    fe, Ke = element_terms(elements, u, alpha, G, w, lam, mu, model, True)
     for _ in range(BUBBLE_MAX_NEWTON):
         idx = np.flatnonzero(active)
         bad = ~np.isfinite(fe[idx]).all(axis=1)
@@ -69,7 +69,7 @@ def bubble_newton(elements, u, G, w, lam, mu, model):
         for _cut in range(9):
             at = idx[pending]
             trial = alpha[at] - length * step[pending]
-            f_t, K_t = _element_terms(elements[at], u, trial, G, w, lam[at], mu[at], model,
+            f_t, K_t = element_terms(elements[at], u, trial, G, w, lam[at], mu[at], model,
                                       True)
             better = np.linalg.norm(f_t[:, 24:], axis=1) <= BUBBLE_GROWTH * before[pending]
             keep = better | settled[pending] | (_cut == 8)

@@ -43,7 +43,7 @@ def test_the_pages_quote_and_tabulate_results():
 def test_every_quoted_number_is_its_json_s(page, spec):
     text = quoted.quote(spec)     # resolves to a number, formatted from the file itself
     value, _ = quoted.value_of(spec)
-    shown = float(text.replace(",", "").rstrip("%"))
+    shown = float(text.replace(",", "").rstrip("%")) / (100 if text.endswith("%") else 1)
     assert math.isclose(shown, value, rel_tol=0.05), (text, value)   # the value, rounded
 
 
