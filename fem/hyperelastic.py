@@ -38,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bc import BoundaryConditions
-from .continuum import MODELS, element_terms, displacement_gradients, gauss_gradients
+from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients
 from .errors import VoxmodalError
 from .incompatible import condensed_terms, element_gradients, has_bubbles
 from .material import Material

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuum import MODELS, element_terms, displacement_gradients, gauss_gradients
+from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
