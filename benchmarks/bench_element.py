@@ -1,6 +1,7 @@
 """What the element technology buys where real time plays: coarse levels (#36).
 
-Run: ``.venv/bin/python benchmarks/bench_element.py`` → ``results/element.json``. Rows:
+Run: ``.venv/bin/python benchmarks/bench_element.py`` → ``results/element.json`` and
+``results/element.png`` (``--plot`` redraws the figure from the saved file). Rows:
 
 * ``case = "cantilever"``: the FEniCS modal demo's beam (L = 20, B = 0.5, H = 1, E = 1e5,
   ρ = 1e-3, clamped) with ``n`` bricks through the bending thickness, each ``element`` and
@@ -25,7 +26,7 @@ import numpy as np
 import scipy.sparse.linalg as sla
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import best_of, save  # noqa: E402
+from common import RESULTS, best_of, load, save  # noqa: E402
 
 from voxmodal import fem, modal  # noqa: E402
 from voxmodal.fem.element import ELEMENTS  # noqa: E402
@@ -105,10 +106,37 @@ def cost_rows() -> list[dict]:
     return rows
 
 
+def plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    styles = {"q1": "o-", "q1-incompatible": "s-", "q1-bbar": "^--"}
+    for element, style in styles.items():
+        for nu, colour in ((0.0, "C0"), (0.45, "C1"), (0.499, "C3")):
+            pts = sorted((r["n"], abs(r["rel_error_beam"])) for r in rows
+                         if r["case"] == "cantilever" and r["element"] == element
+                         and r["nu"] == nu)
+            left.loglog(*zip(*pts), style, color=colour, label=f"{element}, ν = {nu}")
+        pts = sorted((r["level"], r["mean_freq_error"]) for r in rows
+                     if r["case"] == "phantom" and r["element"] == element)
+        right.loglog(*zip(*pts), style, label=element)
+    left.set(xlabel="bricks through the bending thickness", title="cantilever, 1st frequency",
+             ylabel="|error| vs Euler–Bernoulli")
+    right.set(xlabel="voxel size (level)", ylabel="mean error of the lowest 10 frequencies",
+              title="phantom, against 1× q1-incompatible")
+    left.legend(fontsize=6, ncol=3)
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main():
-    rows = cantilever_rows() + phantom_rows() + cost_rows()
-    save("element", rows)
-    return rows
+    if "--plot" not in sys.argv[1:]:
+        save("element", cantilever_rows() + phantom_rows() + cost_rows())
+    plot(load("element"), RESULTS / "element.png")
 
 
 if __name__ == "__main__":

@@ -104,3 +104,8 @@ def test_assembly_matches_scikit_fem(blob):
     K_ref = skfem_stiffness(blob, float(lam), float(mu))
     K = stiffness(blob, mat)
     assert abs(K - K_ref).max() < 1e-10 * abs(K).max()
+
+
+def test_a_penalty_like_bulk_modulus_warns_with_its_condition_estimate():
+    with pytest.warns(UserWarning, match=r"λ/μ = 5\.0e\+05 .* condition number"):
+        Material(nu=0.499999, element="q1-incompatible")
