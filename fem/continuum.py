@@ -13,6 +13,30 @@ from .kernels import compiled
 from .mesh import VoxelMesh
 
 MODELS = ("stvk", "neo-hookean")
+#: the compiled models: the two above, and the active muscle (neo-Hookean + fibres)
+_ACTIVE = 2
+
+
+def law_arrays(material, n_elements: int, model) -> tuple[np.ndarray, np.ndarray, int]:
+    """(per-brick properties (n_e, 5): λ, μ and the fibre a₀; the law's constants (5,); the
+    compiled model's number) for ``model``: a name of :data:`MODELS` or an
+    :class:`fem.muscle.ActiveMuscle`."""
+    from .errors import VoxmodalError
+    from .muscle import ActiveMuscle
+
+    lam, mu = material.lame(n_elements)
+    props = np.zeros((n_elements, 5))
+    props[:, 0], props[:, 1] = lam, mu
+    if isinstance(model, ActiveMuscle):
+        if len(model.fibres) != n_elements:
+            raise VoxmodalError(f"active muscle: {len(model.fibres)} fibres for a mesh of "
+                                f"{n_elements} bricks")
+        props[:, 2:] = model.fibres
+        return props, model.params(), _ACTIVE
+    if model not in MODELS:
+        raise VoxmodalError(f"model = {model!r}: allowed {list(MODELS)} or an "
+                            "fem.muscle.ActiveMuscle")
+    return props, np.zeros(5), MODELS.index(model)
 
 
 def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray, float]:
@@ -25,12 +49,46 @@ def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
 @compiled()
-def _stress(H, lam, mu, model):  # pragma: no cover - compiled
-    """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H.
+def _add_fibres(E, a0, params, S, D):  # pragma: no cover - compiled
+    """S += τ_f(λ)/λ² a₀⊗a₀ and ℂ += 2 g'(c) a₀⊗a₀⊗a₀⊗a₀, g(c) = τ_f(√c)/c, c = a₀·C a₀ = λ²
+    (:mod:`fem.muscle`); λ − 1 from a₀·E a₀ directly, not as a difference with 1."""
+    e = 0.0
+    for i in range(3):
+        for j in range(3):
+            e += a0[i] * E[i, j] * a0[j]
+    c = 1.0 + 2.0 * e
+    if c <= 0.0:
+        S[:, :] = np.nan
+        return
+    stretch = np.sqrt(c)
+    dl = 2.0 * e / (1.0 + stretch)                 # λ − 1
+    act, smax, width, p1, p2 = params[0], params[1], params[2], params[3], params[4]
+    fl = np.exp(-(dl / width) ** 2)
+    tau = smax * act * fl
+    dtau = smax * act * fl * (-2.0 * dl / width**2)
+    if dl > 0.0:
+        grow = np.exp(p2 * dl)
+        tau += smax * p1 * (grow - 1.0)
+        dtau += smax * p1 * p2 * grow
+    g = tau / c
+    dg = dtau / (2.0 * stretch * c) - tau / (c * c)
+    for i in range(3):
+        for j in range(3):
+            S[i, j] += g * a0[i] * a0[j]
+            for k in range(3):
+                for m in range(3):
+                    D[i, j, k, m] += 2.0 * dg * a0[i] * a0[j] * a0[k] * a0[m]
+
+
+@compiled()
+def _stress(H, props, params, model):  # pragma: no cover - compiled
+    """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H, for a
+    brick's ``props`` (λ, μ, a₀) and the law's ``params``.
 
     Everything is formed from H = F − I, never as a difference with I: at strains of 1e-7,
     ½(FᵀF − I) would keep only 9 digits (and Newton would stall there on small loads)."""
     eye = np.eye(3)
+    lam, mu = props[0], props[1]
     E = 0.5 * (H + H.T + H.T @ H)
     D = np.zeros((3, 3, 3, 3))
     if model == 0:
@@ -56,11 +114,14 @@ def _stress(H, lam, mu, model):  # pragma: no cover - compiled
                     for m in range(3):
                         D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
                                          * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
+        if model == 2:
+            _add_fibres(E, props[2:], params, S, D)
     return S, D
 
 
 @compiled(parallel=True)
-def element_terms(elements, u, alpha, G, w, lam, mu, model, want_tangent):  # pragma: no cover
+def element_terms(elements, u, alpha, G, w, props, params, model,
+                  want_tangent):  # pragma: no cover
     # G: (8, n, 3) gradients of n = 8 nodes (+ 3 bubbles, whose amplitudes are ``alpha``)
     n_e, n = elements.shape[0], G.shape[1]
     fe = np.zeros((n_e, 3 * n))
@@ -77,7 +138,7 @@ def element_terms(elements, u, alpha, G, w, lam, mu, model, want_tangent):  # pr
             g = G[q]
             H = ue.T @ g
             F = np.eye(3) + H
-            S, D = _stress(H, lam[e], mu[e], model)
+            S, D = _stress(H, props[e], params, model)
             P = F @ S
             for a in range(n):
                 for i in range(3):

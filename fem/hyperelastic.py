@@ -38,28 +38,26 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bc import BoundaryConditions
-from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients
+from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients, law_arrays
 from .errors import VoxmodalError
 from .incompatible import condensed_terms, element_gradients, has_bubbles
 from .material import Material
 from .mesh import VoxelMesh
+from .muscle import ActiveMuscle
 
 #: what other modules import from here
 __all__ = ["MODELS", "displacement_gradients", "element_gradients", "gauss_gradients",
-           "green_strain", "has_bubbles", "internal_force", "line_search",
+           "green_strain", "has_bubbles", "internal_force", "inverted_bricks", "line_search",
            "solve_nonlinear", "tangent", "volume_change", "NonlinearResult"]
 
 
-def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
-    if model not in MODELS:
-        raise VoxmodalError(f"model = {model!r}: allowed {list(MODELS)}")
+def _terms(mesh: VoxelMesh, material: Material, u, model, tangent: bool):
+    props, params, number = law_arrays(material, mesh.n_elements, model)
     enhanced = has_bubbles(material)
-    lam, mu = material.lame(mesh.n_elements)
-    lam, mu = np.ascontiguousarray(lam, float), np.ascontiguousarray(mu, float)
     G, w = gauss_gradients(mesh, enhanced)
     elements = np.ascontiguousarray(mesh.elements, np.int64)
     u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
-    args = elements, u, G, w, lam, mu, MODELS.index(model)
+    args = elements, u, G, w, props, params, number
     if enhanced:
         fe, Ke = condensed_terms(*args, tangent)
     else:
@@ -68,7 +66,7 @@ def _terms(mesh: VoxelMesh, material: Material, u, model: str, tangent: bool):
     dofs = (3 * elements[:, :, None] + np.arange(3)).reshape(-1, 24)
     return dofs, fe, Ke
 
-def internal_force(mesh: VoxelMesh, material: Material, u, model: str = "stvk",
+def internal_force(mesh: VoxelMesh, material: Material, u, model: str | ActiveMuscle = "stvk",
                    magnitude: bool = False):
     """(n_nodes, 3) internal nodal forces of displacement ``u`` (n_nodes, 3), newtons.
 
@@ -82,7 +80,8 @@ def internal_force(mesh: VoxelMesh, material: Material, u, model: str = "stvk",
     return f, np.bincount(dofs.ravel(), np.abs(fe).ravel(), minlength=mesh.n_dofs)
 
 
-def tangent(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> sp.csr_matrix:
+def tangent(mesh: VoxelMesh, material: Material, u,
+            model: str | ActiveMuscle = "stvk") -> sp.csr_matrix:
     """The consistent tangent stiffness ∂f/∂u at ``u`` (3N × 3N CSR)."""
     dofs, _, Ke = _terms(mesh, material, u, model, True)
     rows = np.repeat(dofs, 24, axis=1).ravel()
@@ -159,7 +158,7 @@ def line_search(residual, u, du, free, r, tries: int = 8, growth: float = 1e3):
 
 
 def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
-                    model: str = "stvk", steps: int = 10, rtol: float = 1e-9,
+                    model: str | ActiveMuscle = "stvk", steps: int = 10, rtol: float = 1e-9,
                     max_newton: int = 25, max_cuts: int = 12,
                     stops=()) -> NonlinearResult:
     """Static equilibrium f_int(u) = s·f_ext up to s = 1 (dead loads) by Newton's method, in
@@ -172,7 +171,13 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     better). A step whose Newton iteration does not get there in ``max_newton`` iterations is
     retried from the last equilibrium with half the increment (after a quick step the
     increment grows again); after ``max_cuts`` halvings it raises, naming the load factor
-    reached.
+    reached. An equilibrium with an inverted brick (det F ≤ 0 at a Gauss point, which StVK's
+    energy allows) is not accepted: the step is cut like one that did not converge.
+
+    With an :class:`~fem.muscle.ActiveMuscle` as ``model`` the activation rises with the load
+    factor too, a(s) = s · ``model.activation`` (continuation in activation; ``stops`` then give
+    the equilibria of an activation sweep), and the residual is measured against the larger of
+    ‖f_ext‖ and the full activation's internal force at rest.
     """
     stops = sorted(float(x) for x in stops)
     if any(not 0 < x < 1 for x in stops):
@@ -181,8 +186,13 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     f_ext = np.asarray(bc.forces, float).ravel()
     free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
     scale = np.linalg.norm(f_ext[free])
+    if isinstance(model, ActiveMuscle):
+        scale = max(scale, float(np.linalg.norm(internal_force(mesh, material,
+                                                               np.zeros((mesh.n_nodes, 3)),
+                                                               model))))
     if scale == 0:
-        raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs")
+        raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs (and no "
+                            "muscle is active)")
     u, s, increment, cuts = np.zeros(mesh.n_dofs), 0.0, 1.0 / steps, 0
     result = NonlinearResult(np.empty(0))
     loads = []
@@ -195,8 +205,10 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
         if not converged:
             cuts += 1
             if cuts > max_cuts:
-                raise VoxmodalError(f"Newton did not converge beyond load factor {s:.3g} "
-                                    f"(relative residual {history[-1]:.1e} with increment "
+                what = (f"activation {s * model.activation:.3g}"
+                        if isinstance(model, ActiveMuscle) else f"load factor {s:.3g}")
+                raise VoxmodalError(f"Newton did not converge beyond {what} (relative "
+                                    f"residual {history[-1]:.1e} with increment "
                                     f"{increment:.1e}): the reference stops here")
             increment *= 0.5
             continue
@@ -216,6 +228,9 @@ def _newton(mesh, material, model, f_ext, free, scale, u, s, rtol, max_newton):
     """Newton iterations at load factor ``s`` from ``u``: (converged, u, relative residuals,
     relative increments)."""
     from scipy.sparse.linalg import splu
+
+    if isinstance(model, ActiveMuscle):
+        model = model.with_activation(s * model.activation)
 
     def residual(v):
         return (s * f_ext - internal_force(mesh, material, v, model).ravel())[free]
@@ -239,4 +254,15 @@ def _newton(mesh, material, model, f_ext, free, scale, u, s, rtol, max_newton):
         u = u + step * du
         history.append(np.linalg.norm(r) / scale)
         increments.append(float(np.linalg.norm(step * du) / max(np.linalg.norm(u), 1e-300)))
+    if inverted_bricks(mesh, material, u, model):    # an equilibrium no body can reach
+        return False, u, history + [np.inf], increments
     return True, u, history, increments
+
+
+def inverted_bricks(mesh: VoxelMesh, material: Material, u, model="stvk") -> int:
+    """How many bricks of displacement ``u`` have det F ≤ 0 at a Gauss point (with the
+    element's bubbles, at their equilibrium)."""
+    H = element_gradients(mesh, material, np.asarray(u).reshape(-1, 3), model)
+    with np.errstate(invalid="ignore"):
+        J = np.linalg.det(np.eye(3) + H)
+    return int(np.sum(~np.all(J > 0, axis=1)))

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients
+from .continuum import displacement_gradients, element_terms, gauss_gradients, law_arrays
 from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 
 #: bubble Newton per brick: stop when the step is below this fraction of the brick's motion
+#: (or of its size: a brick at rest under an active stress has no motion to compare with)
 BUBBLE_RTOL = 1e-12
 BUBBLE_MAX_NEWTON = 50
 #: a bubble step is halved where it inverts the brick or raises its residual this much
@@ -43,7 +44,7 @@ def _descent_steps(Kaa: np.ndarray, r: np.ndarray) -> np.ndarray:
     return steps.reshape(-1, 3, 3), shift > 0
 
 
-def bubble_newton(elements, u, G, w, lam, mu, model):
+def bubble_newton(elements, u, G, w, props, params, model):
     """Each brick's bubble amplitudes (n_e, 3, 3) at its own equilibrium, and the (force,
     tangent) of the 33 parameters there. Newton's step is halved (up to 8 times) where it
     inverts the brick or raises the bubbles' residual :data:`BUBBLE_GROWTH`-fold. A brick
@@ -51,9 +52,10 @@ def bubble_newton(elements, u, G, w, lam, mu, model):
     cuts."""
     alpha = np.zeros((len(elements), 3, 3))
     ue = u[elements]
-    motion = np.abs(ue - ue.mean(axis=1, keepdims=True)).max(axis=(1, 2))
+    size = float(np.abs(G).max()) ** -1               # ~ the brick's smallest edge
+    motion = np.abs(ue - ue.mean(axis=1, keepdims=True)).max(axis=(1, 2)) + 1e-3 * size
     active = np.ones(len(elements), bool)
-    fe, Ke = element_terms(elements, u, alpha, G, w, lam, mu, model, True)
+    fe, Ke = element_terms(elements, u, alpha, G, w, props, params, model, True)
     for _ in range(BUBBLE_MAX_NEWTON):
         idx = np.flatnonzero(active)
         bad = ~np.isfinite(fe[idx]).all(axis=1)
@@ -69,8 +71,8 @@ def bubble_newton(elements, u, G, w, lam, mu, model):
         for _cut in range(9):
             at = idx[pending]
             trial = alpha[at] - length * step[pending]
-            f_t, K_t = element_terms(elements[at], u, trial, G, w, lam[at], mu[at], model,
-                                      True)
+            f_t, K_t = element_terms(elements[at], u, trial, G, w, props[at], params, model,
+                                     True)
             better = np.linalg.norm(f_t[:, 24:], axis=1) <= BUBBLE_GROWTH * before[pending]
             keep = better | settled[pending] | (_cut == 8)
             alpha[at[keep]], fe[at[keep]], Ke[at[keep]] = trial[keep], f_t[keep], K_t[keep]
@@ -84,9 +86,9 @@ def bubble_newton(elements, u, G, w, lam, mu, model):
     return alpha, fe, Ke
 
 
-def condensed_terms(elements, u, G, w, lam, mu, model, tangent):
+def condensed_terms(elements, u, G, w, props, params, model, tangent):
     """Nodal forces (n_e, 24) and, with ``tangent``, the condensed tangents (n_e, 24, 24)."""
-    _, fe, Ke = bubble_newton(elements, u, G, w, lam, mu, model)
+    _, fe, Ke = bubble_newton(elements, u, G, w, props, params, model)
     Kua = Ke[:, :24, 24:]
     with np.errstate(invalid="ignore"):
         bad = ~np.isfinite(fe).all(axis=1)
@@ -99,17 +101,17 @@ def condensed_terms(elements, u, G, w, lam, mu, model, tangent):
         return f, np.zeros((1, 24, 24))
     return f, Ke[:, :24, :24] - Kua @ solved[:, :, 1:]
 
-def element_gradients(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> np.ndarray:
+def element_gradients(mesh: VoxelMesh, material: Material, u, model="stvk") -> np.ndarray:
     """(n_e, 8, 3, 3) displacement gradients at the Gauss points with the material's element:
     the nodal ones (:func:`displacement_gradients`), plus each brick's bubbles at their
     equilibrium for ``"q1-incompatible"`` — the strains the energy and the stress see."""
     if not has_bubbles(material):
         return displacement_gradients(mesh, u)
-    lam, mu = (np.ascontiguousarray(x, float) for x in material.lame(mesh.n_elements))
+    props, params, number = law_arrays(material, mesh.n_elements, model)
     G, w = gauss_gradients(mesh, True)
     elements = np.ascontiguousarray(mesh.elements, np.int64)
     u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
-    alpha, _, _ = bubble_newton(elements, u, G, w, lam, mu, MODELS.index(model))
+    alpha, _, _ = bubble_newton(elements, u, G, w, props, params, number)
     ue = np.concatenate([u[elements], alpha], axis=1)
     return np.einsum("eai,qaj->eqij", ue, G)
 

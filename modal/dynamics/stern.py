@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from voxmodal.fem.muscle import TENSION_WIDTH, force_velocity, length_tension
+
 
 @dataclass(frozen=True)
 class SternMuscle:
@@ -39,7 +41,7 @@ class SternMuscle:
     a_ratio: float = 0.25          # a / P0l
     j: float = 2.5                 # b in muscle lengths per second
     Y: float = 0.8                 # contractile fraction of the attachment distance at L0
-    tension_width: float = 0.5     # width of the length–tension curve, in rest lengths
+    tension_width: float = TENSION_WIDTH   # of the length–tension curve, in rest lengths
     eccentric_max: float = 1.8
 
     def K_i(self, alpha):
@@ -62,8 +64,8 @@ class SternMuscle:
         """P0l: activation × P0 × length–tension factor at angle α."""
         A, A_l = self.K_i(alpha), self.K_l
         contractile = (A - (1 - self.Y) * A_l) / (self.Y * A_l)   # current/rest length
-        f_l = np.exp(-(((contractile - 1.0) / self.tension_width) ** 2))
-        return activation * self.max_isometric_force * f_l
+        return activation * self.max_isometric_force * length_tension(contractile,
+                                                                      self.tension_width)
 
     @property
     def max_shortening_speed(self) -> float:
@@ -72,14 +74,9 @@ class SternMuscle:
 
     def force(self, alpha, alpha_dot, activation=1.0):
         """Muscle force P (N) from Eq. 1; zero beyond the maximum shortening speed."""
-        P0l = self.isometric_force(alpha, activation)
-        a = self.a_ratio * P0l
         v_over_b = self.shortening_speed(alpha, alpha_dot) / self.j
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hill = a * ((P0l / np.where(a > 0, a, 1.0) + 1.0) / (v_over_b + 1.0) - 1.0)
-        P = np.where(v_over_b <= -1.0, np.inf, hill)
-        P = np.minimum(P, self.eccentric_max * P0l)
-        return np.maximum(P, 0.0)
+        return self.isometric_force(alpha, activation) * force_velocity(
+            v_over_b, self.a_ratio, self.eccentric_max)
 
 
 def stern_force(alpha, alpha_dot, activation=1.0, muscle: SternMuscle | None = None):
