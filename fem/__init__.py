@@ -2,9 +2,12 @@
 
 Data flows one way: a volume file (or a bundled phantom) → :class:`Volume` → :func:`segment`
 → :func:`build_hierarchy` (a :class:`VoxelMesh` per voxel size) → :func:`assemble` (K, M) →
-:func:`solve_static`. Internals (the element matrices, the octree helpers, PETSc conversions,
-the cache) stay importable from their modules (``fem.element``, ``fem.hierarchy``,
-``fem.petsc``, ``fem.cache``, ...).
+:func:`solve_static`. The brick's technology is part of the :class:`Material` (``element``:
+``"q1-incompatible"`` by default, ``"q1"`` the paper's, ``"q1-bbar"``; :mod:`fem.element`).
+Internals (the element matrices, the octree helpers, PETSc conversions, the cache) and the
+large-deformation reference (``fem.hyperelastic``, the active muscle in ``fem.muscle`` with
+its fibres from ``fem.fibres``) stay importable from their modules (``fem.element``,
+``fem.hierarchy``, ``fem.petsc``, ``fem.cache``, ...).
 
 A workflow on the bundled phantom's coarsest levels:
 
