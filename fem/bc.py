@@ -138,10 +138,16 @@ def attachment_conditions(mesh: VoxelMesh, fixed: np.ndarray, loaded: np.ndarray
     """Fix ``fixed`` nodes and pull the ``loaded`` nodes with a total ``force`` (N).
 
     The default direction is the muscle's line of action (insertion towards origin), as a
-    contracting muscle pulls its insertion.
+    contracting muscle pulls its insertion. A loaded node that is also held carries no share:
+    the whole ``force`` acts on the loaded nodes that can move (a held node's share would be
+    lost to its support).
     """
     d = line_of_action(mesh, fixed, loaded) if direction is None else np.asarray(direction, float)
     d = d / np.linalg.norm(d)
+    moving = np.setdiff1d(loaded, fixed)
+    if len(loaded) and not len(moving):
+        raise VoxmodalError(f"every one of the {len(np.unique(loaded))} loaded nodes is held: "
+                            "the load would move nothing")
     bc = BoundaryConditions.empty(mesh)
     bc = bc.fix(fixed) if len(fixed) else bc  # nothing held: a free body (the solve says so)
-    return bc.add_force(loaded, total=force * d, mesh=mesh, weighting=weighting)
+    return bc.add_force(moving, total=force * d, mesh=mesh, weighting=weighting)

@@ -14,8 +14,17 @@ from .errors import VoxmodalError
 
 
 def petsc_modules():
-    """Return ``(PETSc, SLEPc or None)``, with a clear error when petsc4py is missing."""
+    """Return ``(PETSc, SLEPc or None)``, with a clear error when petsc4py is missing.
+
+    PETSc starts without its signal handler: it would turn a SIGPIPE (a browser tab of the live
+    page closing mid-write) or a Ctrl-C into an abort of the whole process; Python's own
+    handlers answer those instead."""
     try:
+        import petsc4py
+
+        if not getattr(petsc4py, "_voxmodal_init", False) and "PETSc" not in dir(petsc4py):
+            petsc4py.init(["-no_signal_handler"])
+            petsc4py._voxmodal_init = True
         from petsc4py import PETSc
     except ImportError as exc:
         raise VoxmodalError("petsc4py is not installed: run `make test` / `make demo` to set "

@@ -195,7 +195,13 @@ def tissue_spec(text: str) -> tuple[str, dict]:
 
 
 def lengths(flag: str, text: str, body: str, count: int) -> list[float]:
-    """``count`` comma-separated numbers with one unit at the end (metres when none)."""
+    """``count`` comma-separated numbers with one unit at the end, in metres. A bare number
+    is refused (it was silently metres: ``box:0,0,0,10,10,10`` held a 10 m box on a volume in
+    millimetres), except zeros, which need none.
+
+    >>> lengths("--fix", "zmin:0", "0", 1)
+    [0.0]
+    """
     unit = next((u for u in sorted(UNITS, key=len, reverse=True) if body.endswith(u)), "")
     try:
         values = [float(v) * UNITS.get(unit, 1.0) for v in body[:len(body) - len(unit)]
@@ -205,6 +211,9 @@ def lengths(flag: str, text: str, body: str, count: int) -> list[float]:
     if len(values) != count:
         raise VoxmodalError(f"{flag} {text!r}: expected {count} number(s) and a unit "
                             f"(m, cm, mm, um)")
+    if not unit and any(values):
+        raise VoxmodalError(f"{flag} {text!r}: the lengths need a unit (m, cm, mm, um), e.g. "
+                            f"{text}mm — a bare number is not taken as metres")
     return values
 
 

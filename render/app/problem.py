@@ -229,7 +229,27 @@ class ProblemParts:
         if names and not len(held):
             raise fem.VoxmodalError(f"boundary.fixed = {names}: no node of the {size}x level "
                                     "lies in it")
+        if len(held) == self.get("hierarchy")[size].n_nodes:
+            described = [f"{n} = {self.spec['regions'][n]}" if n in self.spec["regions"] else n
+                         for n in names]
+            raise fem.VoxmodalError(f"boundary.fixed: {'; '.join(described)} holds every node "
+                                    f"of the {size}x level: nothing is left to move")
         return (3 * held[:, None] + np.arange(3)).ravel()
+
+    def support_summary(self, size: int, loaded: bool = True) -> str:
+        """What is held and loaded on level ``size``, for the stage log: node counts, loaded
+        nodes left out because they are held, and the load's direction."""
+        held = len(self.fixed_dofs(size)) // 3
+        text = f"{held} nodes held" if held else "free body: nothing held"
+        if loaded:
+            bc = self.unit_load(size)
+            pulled = np.flatnonzero(np.abs(bc.forces).sum(axis=1))
+            d = bc.forces.sum(axis=0)
+            left_out = self.memo[("left_out", size)]
+            text += (f", {len(pulled)} loaded" + (f" ({left_out} more are held: left out)"
+                                                  if left_out else "")
+                     + f", the load along ({d[0]:+.2f}, {d[1]:+.2f}, {d[2]:+.2f})")
+        return text
 
     def unit_load(self, size: int) -> fem.BoundaryConditions:
         """Fixed nodes and a total force of 1 N on the loaded nodes of level ``size``."""
@@ -245,13 +265,14 @@ class ProblemParts:
                 raise fem.VoxmodalError("load.direction = 'line_of_action' runs from the "
                                         "loaded to the held nodes, and boundary.fixed holds "
                                         "none: give load.direction as 3 numbers")
-            bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0,
-                                           None if d == "line_of_action" else d, b["weighting"])
-            if not np.any(bc.forces[~bc.fixed]):
+            if len(loaded) and not len(np.setdiff1d(loaded, fixed)):
                 raise fem.VoxmodalError(f"boundary.loaded = {b['loaded']}: every loaded node "
                                         f"of the {size}x level is held by boundary.fixed = "
                                         f"{b['fixed']}, so the load moves nothing")
+            bc = fem.attachment_conditions(mesh, fixed, loaded, 1.0,
+                                           None if d == "line_of_action" else d, b["weighting"])
             self.memo[("unit_load", size)] = bc
+            self.memo[("left_out", size)] = len(np.intersect1d(loaded, fixed))
         return self.memo[("unit_load", size)]
 
     def excitation(self) -> modal.Excitation:

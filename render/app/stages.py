@@ -158,7 +158,7 @@ class Runner(ProblemParts):
         worst = max(float(r["residual"].max()) for r in levels.values())
         status = "cached" if set(ran) == {"cached"} else "ran"
         return levels, status, (f"{len(forces)} load case(s) at {sizes}x, max residual "
-                                f"{worst:.1e}")
+                                f"{worst:.1e}; {self.support_summary(sizes[0])}")
 
     def _static_level(self, size: int, forces):
         def compute():
@@ -229,9 +229,9 @@ class Runner(ProblemParts):
                                              method=method, options=solver["options"],
                                              coordinates=mesh.nodes,
                                              progress=lambda k: bar.update(k - bar.n))
-            free = "" if len(fixed) else " (free body: nothing held)"
+            held = f" ({self.support_summary(size, loaded=False)})"
             solver_line = describe_solver(basis.meta)
-            return basis, (f"{basis.n_modes} modes up to {basis.freq_hz[-1]:.4g} Hz{free}, "
+            return basis, (f"{basis.n_modes} modes up to {basis.freq_hz[-1]:.4g} Hz{held}, "
                            f"max residual {basis.residuals.max():.1e}; {solver_line}")
 
         return self.cached("modes", compute, lambda b: b.arrays(), modal.ModalBasis.from_arrays)

@@ -251,8 +251,8 @@ def test_fix_zmin_clamps_exactly_one_node_layer(tmp_path, capsys):
     ref = modal.eigenmodes(K, M, 4, fixed_dofs=fem.BoundaryConditions.empty(mesh).fix(layer)
                            .fixed_dofs)
     np.testing.assert_allclose(basis.omega, ref.omega, rtol=1e-9)
-    # Euler–Bernoulli clamped–free: f1 = 1.875² / (2π L²) · sqrt(E I / (ρ A)); the coarse
-    # trilinear bricks are stiffer in bending, so slightly above, never below
+    # Euler–Bernoulli clamped–free: f1 = 1.875² / (2π L²) · sqrt(E I / (ρ A)); the clamp's
+    # held cross-section (no Poisson contraction there) makes it slightly above, never below
     L, a = 0.08, 0.008
     f1 = 1.875**2 / (2 * np.pi * L**2) * np.sqrt(1e6 * a**4 / 12 / (1000.0 * a**2))
     assert 1.0 < basis.freq_hz[0] / f1 < 1.15
@@ -261,10 +261,32 @@ def test_fix_zmin_clamps_exactly_one_node_layer(tmp_path, capsys):
 def test_bad_boundary_specs_are_named(capsys):
     for spec, message in (("top:3", "expected xmin…zmax"), ("box:1,2,3mm", "expected 6 number"),
                           ("zmin:deep", "expected 1 number"),
+                          ("box:0,0,0,10,10,10", "need a unit (m, cm, mm, um), e.g. box:0,0"),
+                          ("zmin:10", "not taken as metres"),
+                          ("box:-1,-1,-1,1,1,1m", "'lo': [-1.0, -1.0, -1.0], 'hi': [1.0, 1.0, "
+                                                  "1.0]} holds every node of the 16x level"),
                           ("wmin", "boundary region 'wmin' is not defined")):
         assert main(["modes", "--sizes", "16", "--lod", "16", "--fix", spec]) == 2
         err = capsys.readouterr().err
-        assert spec in err and message in err and len(err.splitlines()) == 1
+        assert (spec in err or spec.startswith("box:-1")) and message in err
+        assert len(err.splitlines()) == 1
+
+
+def test_the_log_says_what_is_held_and_loaded_and_no_force_is_lost(capsys):
+    args = ["static", "--sizes", "8", "--lods", "8", "--forces", "0.01", "--no-cache"]
+    assert main(args) == 0
+    line = [t for t in capsys.readouterr().out.splitlines() if "] static" in t][0]
+    held, loaded = (int(re.search(rf"(\d+) {w}", line).group(1)) for w in ("nodes held",
+                                                                             "loaded"))
+    assert held > 0 and loaded > 0 and "the load along (" in line and "left out" not in line
+    # a load region that overlaps the held one: the held nodes are left out, the force is not
+    assert main(args + ["--load", "origin", "--load", "insertion"]) == 0
+    line = [t for t in capsys.readouterr().out.splitlines() if "] static" in t][0]
+    assert f"{loaded} loaded ({held} more are held: left out)" in line
+    mesh = fem.VoxelMesh.from_mask(np.ones((3, 1, 1), bool), 0.01)
+    ends = [fem.select_nodes(mesh, plane_axis=0, at=x) for x in (0.0, 0.03)]
+    bc = fem.attachment_conditions(mesh, ends[0], np.concatenate(ends), 2.0, (1.0, 0, 0))
+    assert bc.forces[:, 0].sum() == pytest.approx(2.0) and not bc.forces[ends[0]].any()
 
 
 def test_demo_levels_are_scene_keys_validated_like_the_file(capsys, tmp_path):
