@@ -180,3 +180,25 @@ def test_ctrl_c_stops_the_server_cleanly(tmp_path, page):
         assert proc.wait(timeout=30) == 0
         tab.close()
     assert "Traceback" not in log.read_text()
+
+
+@pytest.mark.slow   # ~30 s: a server of its own and 12 tabs
+def test_the_server_survives_pages_that_open_and_close(tmp_path, page):
+    """Tabs closed while the server streams to them (it aborted on the first: PETSc's signal
+    handler turned the write's SIGPIPE into exit 59): it keeps serving, and a new page draws."""
+    with serving(tmp_path) as (url, proc, log):
+        browser = page.context.browser
+        for i in range(12):
+            tab = browser.new_page()
+            tab.goto(url, wait_until="load")
+            if i % 2:
+                tab.wait_for_selector("#readout")      # half of them once the stream runs
+            tab.close()
+            assert proc.poll() is None, log.read_text()[-2000:]
+        fresh = browser.new_page()
+        fresh.goto(url, wait_until="load")
+        fresh.wait_for_function("document.querySelector('#view img, #view canvas') !== null")
+        fresh.close()
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
