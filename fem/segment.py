@@ -87,6 +87,20 @@ def otsu(values: np.ndarray, bins: int = 256) -> float:
 _FRACTION = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*\*\s*(max|range)\s*$")
 
 
+def is_probability_map(data: np.ndarray) -> bool:
+    """Floating-point values in [0, 1], not only 0 and 1 (a binary mask is no probability).
+
+    >>> is_probability_map(np.array([0.0, 0.2, 1.0])), is_probability_map(np.array([0, 1.0]))
+    (True, False)
+    """
+    data = np.asarray(data)
+    if not np.issubdtype(data.dtype, np.floating) or not data.size:
+        return False
+    if data.min() < 0.0 or data.max() > 1.0:
+        return False
+    return bool(np.any((data > 0.0) & (data < 1.0)))
+
+
 def threshold_ok(threshold) -> bool:
     """Whether ``threshold`` is a form :func:`resolve_threshold` understands."""
     if isinstance(threshold, int | float) and not isinstance(threshold, bool):
@@ -101,24 +115,35 @@ def threshold_ok(threshold) -> bool:
 def resolve_threshold(threshold, density: np.ndarray, volume: Volume) -> tuple[float, str]:
     """The threshold in the volume's units and how it was chosen.
 
-    ``threshold`` is a number; ``"auto"`` — the level the volume states (a probability map's
-    0.5), else Otsu's method on the filtered density —; or a fraction of the intensity range,
-    ``"0.5*max"`` (of the maximum) or ``"0.3*range"`` (of min … max).
+    ``threshold`` is a number; ``"auto"`` — the level the volume states, else p = 0.5 for a
+    probability map (floating-point values in [0, 1] that are not just 0 and 1: Otsu lands
+    near p = 0.35 on real ones and keeps 18–23% too much tissue), else Otsu's method on the
+    filtered density —; or a fraction of the intensity range, ``"0.5*max"`` (of the maximum)
+    or ``"0.3*range"`` (of min … max). A number in the bottom 1% of the data's range is
+    warned about (0.5 on a 0–255 map keeps everything the blur touches).
 
     >>> d = np.linspace(0, 200, 11)
     >>> resolve_threshold("0.5*max", d, Volume(np.zeros((1, 1, 1))))
     (100.0, '0.5*max')
     """
-    if isinstance(threshold, int | float) and not isinstance(threshold, bool):
-        return float(threshold), "given"
     text = str(threshold).strip()
     try:
-        return float(text), "given"
+        value = float(threshold if isinstance(threshold, int | float)
+                      and not isinstance(threshold, bool) else text)
     except ValueError:
-        pass
+        value = None
+    if value is not None:
+        lo, hi = float(volume.data.min()), float(volume.data.max())
+        if hi > lo and value < lo + 0.01 * (hi - lo):
+            log.warning("%s: threshold %g lies in the bottom 1%% of the data's range [%g, %g]: "
+                        "for a fraction of the range give e.g. '0.5*max'", volume.source,
+                        value, lo, hi)
+        return value, "given"
     if text == "auto":
         if volume.level is not None:
             return float(volume.level), "the volume's own level"
+        if is_probability_map(volume.data):
+            return 0.5, "a probability map (values in [0, 1]): p = 0.5"
         return otsu(density), "Otsu"
     match = _FRACTION.match(text)
     if not match or not threshold_ok(text):

@@ -65,3 +65,18 @@ def test_a_probability_map_keeps_its_own_level():
     seg = segment(fem.anconeus_phantom())
     assert (seg.threshold, seg.threshold_rule) == (0.5, "the volume's own level")
     assert seg.n_voxels == 111162                              # Table 1's 1x count unchanged
+
+
+def test_a_floating_point_probability_map_is_cut_at_one_half(caplog):
+    n, r = 48, 15.0
+    x = np.indices((n, n, n)) - (n - 1) / 2
+    distance = np.sqrt((x**2).sum(axis=0))
+    prob = np.clip((r + 3.0 - distance) / 6.0, 0.0, 1.0)     # a 6-voxel partial-volume shell
+    seg = segment(Volume(prob, spacing=1e-3), sigma=0.0)
+    assert seg.threshold == 0.5 and "probability map" in seg.threshold_rule
+    assert abs(seg.n_voxels / (4 / 3 * np.pi * r**3) - 1) < 0.03
+    mask = segment(Volume((prob > 0.5).astype(float), spacing=1e-3), sigma=0.0)
+    assert mask.threshold_rule == "Otsu"                       # a binary mask is no probability
+    with caplog.at_level("WARNING"):
+        segment(Volume(np.round(255 * prob), spacing=1e-3), sigma=0.0, threshold=0.5)
+    assert "bottom 1% of the data's range [0, 255]" in caplog.text
