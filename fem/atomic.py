@@ -29,6 +29,23 @@ def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
     return removed
 
 
+def check_writable(directory: str | os.PathLike, what: str) -> None:
+    """Refuse, in one line naming ``what``, an output folder no file can be written to — before
+    the expensive stages, not after them. A folder still to be made counts by its nearest
+    existing parent.
+
+    >>> check_writable(tempfile.gettempdir(), "output.dir")
+    """
+    from .errors import VoxmodalError
+
+    folder = Path(directory).absolute()
+    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    if not existing.is_dir():
+        raise VoxmodalError(f"{what} = {directory}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise VoxmodalError(f"{what} = {directory}: {existing} is not writable")
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

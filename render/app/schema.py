@@ -73,9 +73,9 @@ SCHEMA: dict = {
         "strict": (bool, None, False),
     },
     "material": {
-        "E": (NUM, POSITIVE, MUSCLE_E),
+        "E": (NUM, values.YOUNG, MUSCLE_E),
         "nu": (NUM, values.POISSON, MUSCLE_NU),
-        "rho": (NUM, POSITIVE, MUSCLE_RHO),
+        "rho": (NUM, values.DENSITY, MUSCLE_RHO),
         "element": (str, list(ELEMENTS), DEFAULT_ELEMENT),   # the brick's technology
         "regions": (list, None, [], dict),   # [{region = "name", E = ..., nu = ..., rho = ...}]
     },
@@ -290,6 +290,10 @@ def _check_geometry(scene: dict) -> None:
         if "region" not in entry or set(entry) - {"region", "E", "nu", "rho"}:
             raise VoxmodalError(f"material.regions[{i}] = {entry!r}: expected a table with "
                                 "region and any of E, nu, rho")
+        for key, allowed in (("E", values.YOUNG), ("nu", values.POISSON),
+                             ("rho", values.DENSITY)):
+            if key in entry:
+                check_scalar(f"material.regions[{i}].{key}", entry[key], NUM, allowed)
     seen: dict = {}
     for name, t in scene["tissues"].items():
         for label in t["labels"]:
@@ -322,8 +326,7 @@ def _check_analyses(scene: dict, data: dict) -> None:
     given_modes = (data.get("analysis") or {}).get("modes")
     if isinstance(given_modes, dict) and {"n", "max_freq_hz"} <= set(given_modes):
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
-    if analysis["compare"] is not None and not analysis["compare"]["modes"]:
-        raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
+    values.check_steps(analysis)
     values.check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"],
                     scene["material"]["element"])
     for key, value in scene["solver"]["options"].items():
@@ -366,7 +369,7 @@ def load_scene(path: str | Path, mesh: dict | None = None) -> dict:
     command line's --simulate / --show); relative paths are from its folder."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except (FileNotFoundError, IsADirectoryError) as exc:
         why = "is a directory, not a" if isinstance(exc, IsADirectoryError) else "no such"
         raise VoxmodalError(f"{path}: {why} scene file") from None

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from voxmodal import fem, modal
-from voxmodal.fem.atomic import remove_stale_temporaries
+from voxmodal.fem.atomic import check_writable, remove_stale_temporaries
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.modal.eigen.solvers import describe_solver
 
@@ -55,6 +55,7 @@ class Runner(ProblemParts):
         self.results = Results(self.spec)
         if self.out is not None:
             echo(f"output directory: {self.out.resolve()}")
+            check_writable(self.out, "output.dir")
         for folder in (self.out, cache.dir):  # what a killed earlier run left half-written
             if folder is not None and self.rank == 0:
                 for path in remove_stale_temporaries(folder):

@@ -14,6 +14,9 @@ NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
 AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
 FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
 POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
+#: a tissue's Young's modulus and density: far outside, a solve only fails later, unnamed
+YOUNG = ("in [1, 1e12] Pa", lambda v: 1 <= v <= 1e12)
+DENSITY = ("in [1, 1e5] kg/m³", lambda v: 1 <= v <= 1e5)
 VOXEL_SIZES = ("a power of two ≥ 1", lambda v: v >= 1 and v & (v - 1) == 0)
 
 REGION_KEYS = {"box": {"lo", "hi"}, "sphere": {"center", "radius"}, "plane": {"point", "normal"},
@@ -94,9 +97,20 @@ def tissue_entry(path: str, t) -> dict:
         check_scalar(f"{path}.labels[{i}]", v, (int,), ("≥ 1", lambda x: x >= 1))
     for key in ("E", "nu", "rho"):
         if key in t:
-            ranges = {"E": POSITIVE, "nu": POISSON, "rho": POSITIVE}
+            ranges = {"E": YOUNG, "nu": POISSON, "rho": DENSITY}
             check_scalar(f"{path}.{key}", t[key], NUM, ranges[key])
     return dict(t)
+
+
+def check_steps(analysis: dict) -> None:
+    """The ``[analysis]`` tables' counts and times: a comparison with some mode count, a
+    dynamics duration of at least one step."""
+    if analysis["compare"] is not None and not analysis["compare"]["modes"]:
+        raise VoxmodalError("analysis.compare.modes = []: give at least one mode count")
+    dynamics = analysis["dynamics"]
+    if dynamics is not None and dynamics["duration"] < dynamics["dt"]:
+        raise VoxmodalError(f"analysis.dynamics.duration = {dynamics['duration']:g} s is "
+                            f"shorter than its step dt = {dynamics['dt']:g} s")
 
 
 def check_nonlinear(table: dict | None, models, playback: dict | None = None,

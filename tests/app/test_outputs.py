@@ -76,3 +76,34 @@ def test_results_npz_and_summary_name_their_units(run):
     assert not every, every
     summary = json.loads((out / "summary.json").read_text())
     assert summary["modes"]["freq_hz"] == pytest.approx(res.modes.freq_hz.tolist())
+
+
+def test_a_read_only_output_folder_and_a_bom_scene_are_answered_before_any_work(tmp_path,
+                                                                                 capsys):
+    import os
+
+    from voxmodal.render.app.cli import main
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert main(["modes", "--sizes", "16", "--lod", "16", "--out", str(blocker / "x"),
+                 "--no-cache"]) == 2
+    captured = capsys.readouterr()
+    assert f"output.dir = {blocker / 'x'}: {blocker} is a file, not a folder" in captured.err
+    assert "] modes" not in captured.out
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if not os.access(locked, os.W_OK):     # (root may write anywhere: then not this part)
+            assert main(["modes", "--sizes", "16", "--lod", "16", "--out", str(locked / "x"),
+                         "--no-cache"]) == 2
+            assert f"{locked} is not writable" in capsys.readouterr().err
+    finally:
+        locked.chmod(0o700)
+    scene = tmp_path / "bom.toml"
+    scene.write_bytes(b"\xef\xbb\xbf" + b'name = "bom"\n[mesh]\nsizes = [16]\nsimulate = 16\n'
+                      b'show = 16\n')
+    from voxmodal.render.app.schema import load_scene
+
+    assert load_scene(scene)["name"] == "bom"                 # a UTF-8 BOM is no error

@@ -393,3 +393,17 @@ def test_the_nonlinear_comparison_is_cached_under_its_inputs(tmp_path):
     assert run(data).status("nonlinear") == "ran"
     data["boundary"] = {"weighting": "area"}                 # another load pattern: again
     assert run(data).status("nonlinear") == "ran"
+
+
+def test_material_values_out_of_any_tissues_range_and_a_step_longer_than_the_run_are_named():
+    for scene, message in (
+            ({"material": {"E": 1e300}}, r"material.E = 1e\+300: .*in \[1, 1e12\] Pa"),
+            ({"material": {"rho": 1e-300}}, r"material.rho = 1e-300: .*in \[1, 1e5\] kg/m³"),
+            ({"material": {"regions": [{"region": "origin", "E": 0.5}]}},
+             r"material.regions\[0\].E = 0.5"),
+            ({"tissues": {"m": {"labels": [1], "E": 1e13}}},
+             r"tissues.m.E = 10000000000000.0: must be in \[1, 1e12\] Pa"),
+            ({"analysis": {"dynamics": {"duration": 1e-3, "dt": 2e-3}}},
+             r"duration = 0.001 s is shorter than its step dt = 0.002 s")):
+        with pytest.raises(VoxmodalError, match=message):
+            validate(scene)
