@@ -10,6 +10,7 @@ amplitude the steps are the linear Newmark's.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
@@ -25,10 +26,13 @@ from .hyperelastic import (
     gauss_gradients,
     green_strain,
     internal_force,
+    inverted_bricks,
     tangent,
 )
 from .material import Material
 from .mesh import VoxelMesh
+
+log = logging.getLogger(__name__)
 
 BETA, GAMMA = 0.25, 0.5
 
@@ -65,14 +69,42 @@ def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_ne
         r = (f - internal_force(mesh, material, x.reshape(-1, 3), model).ravel()
              - inertia)[free]
         scale = max(np.linalg.norm(f[free]), np.linalg.norm(inertia[free]), 1e-300)
+        if not np.all(np.isfinite(r)):
+            break                                  # an inverted brick: the step is cut
         if np.linalg.norm(r) <= rtol * scale:
+            if inverted_bricks(mesh, material, x, model):
+                break                              # StVK's energy allows it; no body does
             return x, it
         Kt = tangent(mesh, material, x.reshape(-1, 3), model)[free][:, free]
         x = x.copy()
         x[free] += splu((Kt + sp.diags(c * m[free])).tocsc()).solve(r)
-    raise VoxmodalError(f"Newmark step {k} (t = {k * dt:.4g} s): Newton left the relative "
-                        f"residual at {np.linalg.norm(r) / scale:.1e} after {max_newton} "
-                        "iterations: take a smaller dt")
+    raise StepFailed(f"Newton left the relative residual at {np.linalg.norm(r) / scale:.1e} "
+                     f"after {it} iterations")
+
+
+class StepFailed(VoxmodalError):
+    """A Newmark step whose Newton iteration did not converge (or inverted a brick)."""
+
+
+def _advance(args, history, state, t, dt, depth, max_cuts, k):
+    """Advance ``state`` (u, v, a) from ``t`` by ``dt``, halving the step where Newton fails,
+    at most ``max_cuts`` times: (state, Newton iterations, substeps)."""
+    mesh, material, model, free, m, f_unit, alpha, rtol, max_newton = args
+    u, v, a = state
+    try:
+        u_new, it = _step(mesh, material, model, free, m, history(t + dt) * f_unit, u, v, a,
+                          dt, alpha, rtol, max_newton, k)
+    except (StepFailed, RuntimeError) as failed:
+        if depth >= max_cuts:
+            raise VoxmodalError(f"Newmark step {k} (t = {t + dt:.4g} s): {failed} even at "
+                                f"dt = {dt:.3g} s ({2**depth} substeps): the reference stops "
+                                "here") from None
+        half, i1, n1 = _advance(args, history, state, t, dt / 2, depth + 1, max_cuts, k)
+        state, i2, n2 = _advance(args, history, half, t + dt / 2, dt / 2, depth + 1, max_cuts,
+                                 k)
+        return state, i1 + i2, n1 + n2
+    a_new, v_new = _kinematics(u_new, u, v, a, dt)
+    return (u_new, v_new, a_new), it, 1
 
 
 @dataclass
@@ -84,16 +116,19 @@ class NonlinearResponse:
     velocity: np.ndarray
     iterations: np.ndarray
     seconds: float
+    substeps: np.ndarray | None = None   # per step: 1, or how many halved steps it took
 
 
 def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                         history, dt: float, n_steps: int, model: str = "stvk",
                         alpha: float = 0.0, rtol: float = 1e-9,
-                        max_newton: int = 30) -> NonlinearResponse:
+                        max_newton: int = 30, max_cuts: int = 6) -> NonlinearResponse:
     """March ``n_steps`` of ``dt`` from rest under the load ``history(t) × bc.forces``.
 
-    Raises when a step's Newton iteration does not reach ``rtol`` (relative to the larger of
-    the load and the inertia force) — take a smaller ``dt``.
+    A step whose Newton iteration does not reach ``rtol`` (relative to the larger of the load
+    and the inertia force), or ends with an inverted brick, is cut in two halves and retried,
+    down to ``dt / 2**max_cuts``; ``substeps`` says how many each step took. Raises, naming
+    the step and the time, when even the smallest step fails.
     """
     if not (dt > 0 and n_steps >= 1):
         raise VoxmodalError(f"dt = {dt!r}, n_steps = {n_steps!r}: need dt > 0, n_steps ≥ 1")
@@ -105,15 +140,17 @@ def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditi
     u, v = np.zeros(n), np.zeros(n)
     a = np.zeros(n)
     a[free] = (history(0.0) * f_unit[free]) / m[free]
-    out_u, out_v, its = [u.reshape(-1, 3).copy()], [v.reshape(-1, 3).copy()], [0]
+    out_u, out_v, its, subs = [u.reshape(-1, 3).copy()], [v.reshape(-1, 3).copy()], [0], [1]
+    args = mesh, material, model, free, m, f_unit, alpha, rtol, max_newton
     for k in range(1, n_steps + 1):
-        f = history(k * dt) * f_unit
-        u_new, it = _step(mesh, material, model, free, m, f, u, v, a, dt, alpha, rtol,
-                          max_newton, k)
-        a, v = _kinematics(u_new, u, v, a, dt)
-        u = u_new
+        (u, v, a), it, substeps = _advance(args, history, (u, v, a), (k - 1) * dt, dt, 0,
+                                           max_cuts, k)
         out_u.append(u.reshape(-1, 3).copy())
         out_v.append(v.reshape(-1, 3).copy())
         its.append(it)
+        subs.append(substeps)
+    if max(subs) > 1:
+        log.info("nonlinear Newmark: %d of %d steps cut (up to %d substeps)",
+                 sum(s > 1 for s in subs), n_steps, max(subs))
     return NonlinearResponse(dt * np.arange(n_steps + 1), np.array(out_u), np.array(out_v),
-                             np.array(its), time.perf_counter() - t0)
+                             np.array(its), time.perf_counter() - t0, np.array(subs))

@@ -11,7 +11,8 @@ from voxmodal import fem
 from voxmodal.fem.assemble import lumped_mass_vector
 from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear, strain_energy
 
-MAT = fem.Material(E=1e6, nu=0.0, rho=1000.0)
+# the paper's brick: the scheme's properties do not depend on it, and it runs 5× faster here
+MAT = fem.Material(E=1e6, nu=0.0, rho=1000.0, element="q1")
 
 
 def energy_drift(dt, steps):
@@ -88,3 +89,22 @@ def test_mass_damping_only_takes_energy_out():
     work = abs(f @ res.displacement[-1].ravel())
     assert np.diff(energy).max() < 2e-3 * work     # never gains (beyond the scheme's drift)
     assert energy[-1] < energy[0] - 0.2 * work     # and loses a good part of it
+
+
+def test_a_step_newton_cannot_take_is_cut_and_retried():
+    """PL²/EI = 3 released at once with Newton held to 8 iterations: a 16 ms step fails (it
+    raised before), its quarters converge; the run cuts where it must, says so, and follows the
+    4 ms run; a failure at the smallest step names the step and the time."""
+    mesh, _, tip, load, EI = cantilever(n=2)
+    bc = load(3 * EI / 0.2**2)
+    cut = integrate_nonlinear(mesh, MAT, bc, lambda t: 1.0, dt=0.016, n_steps=5, max_newton=8)
+    fine = integrate_nonlinear(mesh, MAT, bc, lambda t: 1.0, dt=0.004, n_steps=20,
+                               max_newton=8)
+    assert cut.substeps[1] >= 4 and np.all(fine.substeps == 1)
+    reach = np.abs(fine.displacement[:, tip, 1]).max()
+    assert np.abs(cut.displacement[:, tip, 1] - fine.displacement[::4, tip, 1]).max() < (
+        0.05 * reach)
+    with pytest.raises(fem.VoxmodalError, match=r"Newmark step 1 \(t = 0.008 s\): Newton .* "
+                                                r"even at dt = 0.008 s \(2 substeps\)"):
+        integrate_nonlinear(mesh, MAT, bc, lambda t: 1.0, dt=0.016, n_steps=5, max_newton=8,
+                            max_cuts=1)
