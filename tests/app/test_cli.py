@@ -83,8 +83,10 @@ def test_compare_writes_errors_that_fall_with_more_modes(tmp_path, capsys):
 def test_compare_nonlinear_ranks_the_models_against_the_full_reference(tmp_path, capsys):
     import json
 
+    # the paper's brick, on which reduced StVK is the reference's own polynomial (the default
+    # element's path runs in the large_deformation scene's test)
     args = ["compare", "--nonlinear", "--sizes", "8", "--lod", "8", "--forces", "0.0005",
-            "-0.05", "--no-cache", "--out", str(tmp_path)]
+            "-0.05", "--no-cache", "--out", str(tmp_path), "--element", "q1"]
     assert main(args) == 0
     rec = json.loads((tmp_path / "nonlinear.json").read_text())
     err = {(r["amplitude_n"], r["model"]): r["rel_error"] for r in rec["rows"]}
@@ -96,12 +98,10 @@ def test_compare_nonlinear_ranks_the_models_against_the_full_reference(tmp_path,
     assert 0 < abs(small["volume_change"]) < 3 * small["max_strain"]
     # small load: every model near the reference (the linear ones by the strain, ~3%)
     assert max(err[(0.0005, m)] for m in ("linear", "modal", "warped")) < 0.1
-    # (its cubic and quartic terms are the paper's brick's, the reference's bubbles their own:
-    # 2.3e-5 here; on q1 it is the reference's polynomial, 1e-8)
-    assert err[(0.0005, "reduced-stvk")] < 1e-4
+    assert err[(0.0005, "reduced-stvk")] < 1e-5
     # a pull: tension stiffens the sheet, which only the nonlinear model knows (×2.8 off)
     assert min(err[(-0.05, m)] for m in ("linear", "modal", "warped")) > 1.0
-    assert err[(-0.05, "reduced-stvk")] < 0.02     # 1.4% (q1's higher terms on the element)
+    assert err[(-0.05, "reduced-stvk")] < 0.01
     assert "nonlinear comparison at 8x" in capsys.readouterr().out
     assert not (tmp_path / "compare.json").exists()     # not the modal-vs-direct comparison
     # one full snapshot per direction, halfway (at 8x the basis already holds them: the
