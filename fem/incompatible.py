@@ -65,6 +65,11 @@ def bubble_newton(elements, u, G, w, props, params, model):
             step[~bad], shifted[~bad] = _descent_steps(Ke[good, 24:, 24:], fe[good, 24:])
         settled = ~bad & ~shifted & (np.abs(step).max(axis=(1, 2), initial=0.0)
                                      <= BUBBLE_RTOL * motion[idx])
+        # or a residual at round-off of the brick's own forces (a brick at rest under an
+        # active stress: its Kαα may be indefinite, and there is nothing to solve)
+        with np.errstate(invalid="ignore"):
+            settled |= ~bad & (np.abs(fe[idx, 24:]).max(axis=1)
+                               <= 1e-13 * np.abs(fe[idx, :24]).max(axis=1))
         pending = np.flatnonzero(~bad)                    # positions in idx
         before = np.linalg.norm(fe[idx, 24:], axis=1)
         length = 1.0
