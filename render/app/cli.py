@@ -124,6 +124,8 @@ def scene_of(args) -> Scene:
         return Scene(spec)
     scene = base_scene(args)
     args.to_scene(scene, args)
+    if getattr(args, "direction", None) is not None:    # every command that loads takes one
+        scene.setdefault("load", {})["direction"] = list(args.direction)
     return Scene.from_dict(scene)
 
 

@@ -36,13 +36,14 @@ VIEW = [("--view", "output.view", "camera"),
 LEVELS = [("--simulate", "mesh.simulate", "voxel size simulated"),
           ("--show", "mesh.show", "voxel size shown")]
 LOD = [("--lod", "mesh.simulate", "voxel size of the level")]
+DIRECTION = ("--direction", None, "force direction, 3 numbers (default: the line of action, "
+                                  "from the loaded toward the held region)")
 COMMANDS = {  # name: (help, output help, flags)
     "mesh": ("segment a volume and build its voxel meshes", "directory for mesh_<size>.vtu", []),
     "static": ("static solve: origin fixed, force at the insertion", None, [
         ("--simulate", "mesh.simulate", "voxel size solved (without --lods)"),
         ("--lods", "analysis.static.sizes", "voxel sizes to solve"),
-        ("--forces", "analysis.static.forces", "total forces, N"),
-        ("--direction", None, "force direction (default: the line of action)")]),
+        ("--forces", "analysis.static.forces", "total forces, N"), DIRECTION]),
     "modes": ("lowest eigenmodes of one level (SLEPc)", "directory for modes_<size>.npz/.vtu",
               [*LOD, ("--n-modes", "analysis.modes.n", "number of modes"),
                ("--max-freq", "analysis.modes.max_freq_hz", "all modes below this, Hz "
@@ -52,6 +53,7 @@ COMMANDS = {  # name: (help, output help, flags)
     "compare": ("modal superposition against direct integration",
                 "directory for compare.json and compare.png", [
                     *LOD, ("--force", "load.magnitude", "sudden force at the insertion, N"),
+                    DIRECTION,
                     ("--duration", "analysis.dynamics.duration", "simulated time, s"),
                     ("--dt", "analysis.dynamics.dt", "output step and first reference step, s"),
                     ("--modes", "analysis.compare.modes", "mode counts compared"),
@@ -70,10 +72,10 @@ COMMANDS = {  # name: (help, output help, flags)
     "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [
         *LEVELS, ("--what", None, "pictures"),
         ("--forces", "analysis.static.forces", "total forces, N"),
-        ("--quantity", "output.quantity", "colour of the static panels"), *VIEW]),
+        ("--quantity", "output.quantity", "colour of the static panels"), DIRECTION, *VIEW]),
     "play": ("real-time playback from reduced modes", "output directory", [
         *LEVELS, ("--n-modes", "analysis.playback.n_modes", "modes played back"),
-        ("--force", "load.magnitude", "peak force at the insertion, N"),
+        ("--force", "load.magnitude", "peak force at the insertion, N"), DIRECTION,
         ("--freq", "load.freq_hz", "load frequency, Hz"),
         ("--dt", "analysis.playback.dt", "frame step, s"),
         ("--frames", "analysis.playback.frames", "frames"),
@@ -230,7 +232,6 @@ def static_scene(scene: dict, args) -> None:
     scene["analysis"]["static"]["sizes"] = lods
     scene["mesh"].update(sizes=sorted({*scene["mesh"]["sizes"], *lods}, reverse=True),
                          simulate=lods[0], show=lods[0])
-    scene["load"] = {"direction": args.direction or "line_of_action"}
 
 
 def modes_scene(scene: dict, args) -> None:

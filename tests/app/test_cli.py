@@ -334,3 +334,20 @@ def test_the_element_flag_is_a_scene_key_validated_before_work(tmp_path, capsys)
                if line.strip().startswith("8x")][0]
         deflection[element] = float(row[3])
     assert deflection["q1-incompatible"] > 1.1 * deflection["q1"]   # unlocked: softer
+
+
+def test_every_command_that_loads_takes_a_direction(tmp_path, capsys):
+    from voxmodal.render.app.cli import build_parser, scene_of
+
+    def scene(argv):
+        args = build_parser().parse_args(argv)
+        args.petsc = {}
+        return scene_of(args).spec
+
+    for argv in (["static"], ["compare"], ["render"], ["play"]):
+        assert scene([*argv, "--direction", "0", "0", "1"])["load"]["direction"] == [0, 0, 1]
+    assert scene(["play"])["load"]["direction"] == "line_of_action"
+    # the direction reaches the solve: along +z, the load's resultant is +z
+    assert main(["static", "--sizes", "8", "--lods", "8", "--forces", "0.01", "--direction",
+                 "0", "0", "1", "--no-cache"]) == 0
+    assert "the load along (+0.00, +0.00, +1.00)" in capsys.readouterr().out
