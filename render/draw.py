@@ -246,6 +246,39 @@ def mode_grid(surface: Surface, vectors: np.ndarray, freqs_hz: np.ndarray, path=
     return img
 
 
+def fibre_arrows(surface: Surface, directions: np.ndarray, potential: np.ndarray, path=None,
+                 window_size=(800, 600), view="xy", max_arrows: int = 600) -> np.ndarray:
+    """The muscle's fibres: arrows along each (sampled) brick's fibre over the faint body,
+    coloured by the harmonic potential (0 at the origin, 1 at the insertion).
+
+    Parameters
+    ----------
+    surface : the level's boundary (its mesh gives the bricks the fibres belong to)
+    directions : (n_e, 3) unit fibres per brick
+    potential : (n_nodes,) the potential they are the gradient of
+    max_arrows : at most this many bricks, evenly sampled
+
+    Returns
+    -------
+    (height, width, 3) uint8 image
+    """
+    pv = pyvista()
+    mesh = surface.mesh
+    pick = np.arange(0, mesh.n_elements, max(1, int(np.ceil(mesh.n_elements / max_arrows))))
+    cloud = pv.PolyData(mesh.element_centers()[pick])
+    cloud["fibre"] = directions[pick]
+    cloud["potential"] = potential[mesh.elements[pick]].mean(axis=1)
+    arrows = cloud.glyph(orient="fibre", scale=False, factor=1.6 * float(max(mesh.h)))
+    plotter = make_plotter(window_size=window_size)
+    plotter.add_mesh(surface.polydata(), color="lightgrey", opacity=0.25)
+    plotter.add_mesh(arrows, scalars="potential", cmap="viridis", clim=(0, 1),
+                     scalar_bar_args={"title": "fibre potential", "n_labels": 3})
+    frame_camera(plotter, _bounds(mesh.nodes), view)
+    img = screenshot(plotter, path)
+    plotter.close()
+    return img
+
+
 def animate(surface: Surface, frames: np.ndarray, path: str | os.PathLike, scale: float = 1.0,
             fps: int = 20, window_size=(640, 480), view="xy", clim=None,
             capture: bool = True, progress=None) -> list[np.ndarray]:

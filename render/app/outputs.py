@@ -83,6 +83,13 @@ def pictures(runner) -> list[Path]:
         runner.echo(f"          volume resampling: {image.size:,} voxels in {secs:.2f} s")
         files.append(out / "volume.png")
         draw.volume_render(image, origin, h[1].h, files[-1], view=view)
+    if "fibres" in pics:
+        fibres = runner.fibres(show)
+        if isinstance(fibres, str):
+            raise fem.VoxmodalError(f"output.pictures: 'fibres' needs fibres, and {fibres}")
+        files.append(out / "fibres.png")
+        draw.fibre_arrows(Surface.of(h[show]), fibres.directions, fibres.potential, files[-1],
+                          view=view)
     if "modes" in pics:
         basis = runner.get("modes")
         n = min(PICTURE_MODES, basis.n_modes)
@@ -292,10 +299,13 @@ def write_vtus(runner) -> list[Path]:
     h = runner.get("hierarchy")
     files = []
     if spec["analysis"]["mesh"] is not None:
-        files += [fem.write_vtu(h[s], out / f"mesh_{s}.vtu") for s in h.sizes]
+        for s in h.sizes:
+            point, cell = fibre_arrays(runner, s)
+            files.append(fem.write_vtu(h[s], out / f"mesh_{s}.vtu", point_data=point,
+                                       cell_data=cell))
     for s, st in values.get("static", {}).items():
         mesh, material = h[s], runner.material(s)
-        point, cell = {}, {}
+        point, cell = fibre_arrays(runner, s)
         for f, u in zip(st["forces"], st["displacement"]):
             point[f"displacement_{f:g}N_m"] = u
             cell[f"von_mises_{f:g}N_Pa"] = fem.von_mises(mesh, material, u)
@@ -316,6 +326,17 @@ def write_vtus(runner) -> list[Path]:
 
 
 MODE_NORMALIZATION = "mass-normalized: phi^T M phi = 1 (phi in m/sqrt(kg))"
+
+
+def fibre_arrays(runner, size: int) -> tuple[dict, dict]:
+    """(point, cell) arrays of the fibres on level ``size``: the harmonic potential and the
+    unit fibre direction per brick — or nothing, with the reason in the log, where the held
+    and loaded regions give none (e.g. they touch)."""
+    fibres = runner.fibres(size)
+    if isinstance(fibres, str):
+        runner.echo(f"          no fibres in the {size}x files: {fibres}")
+        return {}, {}
+    return {"fibre_potential": fibres.potential}, {"fibre_direction": fibres.directions}
 
 
 def write_series(mesh: fem.VoxelMesh, dyn: dict, out: Path) -> Path:

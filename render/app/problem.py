@@ -236,6 +236,21 @@ class ProblemParts:
                                     f"of the {size}x level: nothing is left to move")
         return (3 * held[:, None] + np.arange(3)).ravel()
 
+    def fibres(self, size: int):
+        """The muscle's fibres on level ``size`` (:func:`fem.fibres.harmonic_fibres` between
+        the held and the loaded regions), or the one-line reason there are none."""
+        if ("fibres", size) not in self.memo:
+            from voxmodal.fem.fibres import harmonic_fibres
+
+            b = self.spec["boundary"]
+            try:
+                self.memo[("fibres", size)] = harmonic_fibres(
+                    self.get("hierarchy")[size], self.nodes(b["fixed"], size),
+                    self.nodes(b["loaded"], size))
+            except fem.VoxmodalError as why:
+                self.memo[("fibres", size)] = str(why)
+        return self.memo[("fibres", size)]
+
     def support_summary(self, size: int, loaded: bool = True) -> str:
         """What is held and loaded on level ``size``, for the stage log: node counts, loaded
         nodes left out because they are held, and the load's direction."""

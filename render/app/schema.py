@@ -169,7 +169,7 @@ SUB_SCHEMAS = {
                                          "linear")},
 }
 
-PICTURES = ("wireframe", "static", "volume", "modes", "movie")
+PICTURES = ("wireframe", "static", "volume", "modes", "movie", "fibres")
 
 
 def spec_of(path: str) -> tuple:

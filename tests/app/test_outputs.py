@@ -107,3 +107,37 @@ def test_a_read_only_output_folder_and_a_bom_scene_are_answered_before_any_work(
     from voxmodal.render.app.schema import load_scene
 
     assert load_scene(scene)["name"] == "bom"                 # a UTF-8 BOM is no error
+
+
+def test_the_files_carry_the_fibres_and_a_picture_draws_them(tmp_path, capsys):
+    import pyvista as pv
+
+    from voxmodal import fem
+    from voxmodal.render.app.cli import main
+
+    assert main(["mesh", "--sizes", "8", "4", "--out", str(tmp_path)]) == 0
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(8, 4))
+    grid = pv.read(tmp_path / "mesh_4.vtu")
+    fibres, phi = grid.cell_data["fibre_direction"], grid.point_data["fibre_potential"]
+    np.testing.assert_allclose(np.linalg.norm(fibres, axis=1), 1.0, atol=1e-12)
+    assert np.all(phi[h.region_nodes("origin", 4)] == 0)
+    assert np.all(phi[h.region_nodes("insertion", 4)] == 1)
+    assert 0 <= phi.min() and phi.max() <= 1                 # a harmonic function's maximum
+    # from origin to insertion: on average along the line between them
+    line = h[4].nodes[h.region_nodes("insertion", 4)].mean(0) - h[4].nodes[
+        h.region_nodes("origin", 4)].mean(0)
+    assert np.mean(fibres @ line) / np.linalg.norm(line) > 0.8
+    assert main(["render", "--what", "fibres", "--sizes", "4", "--simulate", "4", "--show",
+                 "4", "--out", str(tmp_path / "pic")]) == 0
+    import imageio.v2 as imageio
+
+    image = imageio.imread(tmp_path / "pic" / "fibres.png")[..., :3].astype(int)
+    coloured = np.abs(image - image.mean(axis=2, keepdims=True)).max(axis=2) > 40
+    assert coloured.mean() > 0.01                             # the viridis arrows are drawn
+    # held and loaded regions that touch: the files are written without fibres, saying why
+    capsys.readouterr()
+    assert main(["mesh", "--sizes", "8", "--out", str(tmp_path / "touch"), "--fix", "origin",
+                 "--load", "origin"]) == 0
+    assert "no fibres in the 8x files: fibres: the origin and insertion regions touch" in (
+        capsys.readouterr().out)
+    assert "fibre_direction" not in pv.read(tmp_path / "touch" / "mesh_8.vtu").cell_data
