@@ -40,9 +40,12 @@ def segment_labels(volume: Volume, tissue_of_label: dict[int, int]) -> Segmentat
         raise VoxmodalError(f"{volume.source}: label(s) {missing} do not occur in the volume "
                             f"(it has {present.tolist()[:20]})")
     ignored = sorted(set(present.tolist()) - set(tissue_of_label) - {0})
-    if ignored:
+    if ignored:    # a screenful at most: an intensity image has thousands of "labels"
+        shown = str(ignored) if len(ignored) <= 12 else (
+            f"[{', '.join(map(str, ignored[:10]))}, … and {len(ignored) - 10} more] (is it a "
+            f"label map? it has {len(present)} distinct values)")
         log.warning("%s: labels %s are not in any tissue: treated as background",
-                    volume.source, ignored)
+                    volume.source, shown)
     mask, dropped = largest_component(np.isin(data, wanted))
     warn_implausible_size(volume, mask)
     return Segmentation(mask, mask.astype(np.float32), 0.5, volume.spacing, volume.origin,

@@ -51,7 +51,8 @@ COMMANDS = {  # name: (help, output help, flags)
                ("--method", "solver.method", "eigen-solver (block: fastest at fine levels)"),
                ("--free", None, "no fixed nodes (free-free body)")]),
     "compare": ("modal superposition against direct integration",
-                "directory for compare.json and compare.png", [
+                "directory for compare.json, compare.png and dynamics.pvd (one VTU file per "
+                "output step: duration/dt files of the simulated level)", [
                     *LOD, ("--force", "load.magnitude", "sudden force at the insertion, N"),
                     DIRECTION,
                     ("--duration", "analysis.dynamics.duration", "simulated time, s"),

@@ -159,10 +159,12 @@ class ProblemParts:
             return np.unique(np.concatenate([*found, self.nodes(rest, size)]))
         for name in names:
             if name not in h.regions:
+                held = name in self.spec["boundary"]["fixed"]
+                how = ("as --fix SPEC, or hold nothing (--free) for a free body" if held else
+                       "as --load SPEC")
                 raise fem.VoxmodalError(f"boundary region {name!r} is not defined for this "
                                         f"volume (defined: {sorted(h.regions)}); give it in "
-                                        "[regions] or as --fix SPEC, or hold nothing (--free) "
-                                        "for a free body")
+                                        f"[regions] or {how}")
         if not names:
             return np.zeros(0, np.int64)
         return np.unique(np.concatenate([h.region_nodes(n, size) for n in names]))

@@ -121,3 +121,22 @@ def test_playback_writes_its_frames_for_other_tools(tmp_path):
     assert len(frames) == 4
     poly = pv.read(tmp_path / frames[-1].get("file"))
     np.testing.assert_allclose(poly.point_data["displacement_m"], last, rtol=1e-6)
+
+
+def test_an_intensity_image_given_as_a_label_map_is_warned_in_a_screenful(tmp_path, caplog):
+    from voxmodal.fem.labels import segment_labels
+
+    data = np.arange(4000, dtype=np.int32).reshape(10, 20, 20) % 3000   # 3000 "labels"
+    with caplog.at_level(logging.WARNING):
+        segment_labels(fem.Volume(data, spacing=1e-3), {1: 0})
+    line = caplog.text.splitlines()[-1]
+    assert len(line) < 300 and "… and 2988 more] (is it a label map? it has 3000 distinct" in line
+
+
+def test_a_missing_load_region_advises_load_not_fix(capsys):
+    from voxmodal.render.app.cli import main
+
+    assert main(["static", "--sizes", "16", "--lods", "16", "--load", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert "boundary region 'nowhere' is not defined" in err and "as --load SPEC" in err
+    assert "--free" not in err
