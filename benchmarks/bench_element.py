@@ -11,6 +11,10 @@ Run: ``.venv/bin/python benchmarks/bench_element.py`` → ``results/element.json
   error against the 1× level of ``q1-incompatible`` (``max_freq_error``, ``mean_freq_error``),
   the insertion's displacement error (``static_error``), the 1× static solve mapped from the
   level (paper Sec. 4, ``mapping_l2_error``).
+* ``case = "geometry"``: what the 4× level's frequency error is made of. Its own voxels, each
+  split into 4³ (the 4× shape at the 1× brick size, held by the 4× support): the 4× level
+  against it is the element's (discretization) error (``element_freq_error``, max and mean),
+  it against the 1× level the coarse shape's and support's (``shape_freq_error``).
 * ``case = "cost"``: assembly at 1× (best of 3) and a 10-mode solve at 2× per element, with the
   ratio to ``q1`` in the same run.
 """
@@ -90,6 +94,36 @@ def phantom_rows() -> list[dict]:
     return rows
 
 
+def geometry_rows(split: int = 4) -> list[dict]:
+    h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(4, 1))
+    coarse = h[4]
+    mask = np.zeros(tuple(coarse.voxel_index.max(axis=0) + 1), bool)
+    mask[tuple(coarse.voxel_index.T)] = True
+    for axis in range(3):
+        mask = np.repeat(mask, split, axis=axis)
+    refined = fem.VoxelMesh.from_mask(mask, np.array(coarse.h) / split, origin=coarse.corner,
+                                      direction=np.array(coarse.direction))
+    held = np.flatnonzero(h.regions["origin"].grown(max(coarse.h)).contains(refined.nodes))
+
+    def lowest(mesh, nodes, material):
+        K, M = fem.assemble(mesh, material)
+        fixed = (3 * nodes[:, None] + np.arange(3)).ravel()
+        return modal.eigenmodes(K, M, 10, fixed_dofs=fixed).freq_hz
+
+    fine = lowest(h[1], h.region_nodes("origin", 1), fem.Material(element=BEST))
+    rows = []
+    for element in ELEMENTS:
+        mat = fem.Material(element=element)
+        shape = lowest(refined, held, mat)
+        level = lowest(coarse, h.region_nodes("origin", 4), mat)
+        e, s = np.abs(level / shape - 1), np.abs(shape / fine - 1)
+        rows.append({"case": "geometry", "element": element, "level": 4, "split": split,
+                     "element_freq_error": float(e.max()), "element_mean_error": float(e.mean()),
+                     "shape_freq_error": float(s.max()), "shape_mean_error": float(s.mean())})
+        print(rows[-1], flush=True)
+    return rows
+
+
 def cost_rows() -> list[dict]:
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=(2, 1))
     rows, base = [], {}
@@ -135,7 +169,7 @@ def plot(rows, path):
 
 def main():
     if "--plot" not in sys.argv[1:]:
-        save("element", cantilever_rows() + phantom_rows() + cost_rows())
+        save("element", cantilever_rows() + phantom_rows() + geometry_rows() + cost_rows())
     plot(load("element"), RESULTS / "element.png")
 
 

@@ -84,12 +84,7 @@ def pictures(runner) -> list[Path]:
         files.append(out / "volume.png")
         draw.volume_render(image, origin, h[1].h, files[-1], view=view)
     if "fibres" in pics:
-        fibres = runner.fibres(show)
-        if isinstance(fibres, str):
-            raise fem.VoxmodalError(f"output.pictures: 'fibres' needs fibres, and {fibres}")
-        files.append(out / "fibres.png")
-        draw.fibre_arrows(Surface.of(h[show]), fibres.directions, fibres.potential, files[-1],
-                          view=view)
+        files.append(fibre_picture(runner, show, out / "fibres.png", view))
     if "modes" in pics:
         basis = runner.get("modes")
         n = min(PICTURE_MODES, basis.n_modes)
@@ -326,6 +321,19 @@ def write_vtus(runner) -> list[Path]:
 
 
 MODE_NORMALIZATION = "mass-normalized: phi^T M phi = 1 (phi in m/sqrt(kg))"
+
+
+def fibre_picture(runner, size: int, path: Path, view: str) -> Path:
+    """fibres.png: the fibres of level ``size`` as arrows over the body."""
+    from voxmodal.render import draw
+    from voxmodal.render.surface import Surface
+
+    fibres = runner.fibres(size)
+    if isinstance(fibres, str):
+        raise fem.VoxmodalError(f"output.pictures: 'fibres' needs fibres, and {fibres}")
+    draw.fibre_arrows(Surface.of(runner.get("hierarchy")[size]), fibres.directions,
+                      fibres.potential, path, view=view)
+    return path
 
 
 def fibre_arrays(runner, size: int) -> tuple[dict, dict]:
