@@ -205,7 +205,8 @@ def reports(runner) -> list[Path]:
             "max_displacement_m": [float(np.linalg.norm(u, axis=1).max())
                                    for u in st["displacement"]],
             "max_strain": st["max_strain"].tolist(), "residual": st["residual"].tolist(),
-            "solver": str(st["solver"])} for s, st in levels.items()}
+            "solver": str(st["solver"]), "support": runner.support(s)}
+            for s, st in levels.items()}
         lines.append(static_table(levels))
         if max(float(st["max_strain"].max()) for st in levels.values()) > STRAIN_WARNING:
             lines.append(STRAIN_NOTE)
@@ -213,6 +214,7 @@ def reports(runner) -> list[Path]:
         b = values["modes"]
         summary["modes"] = {"size": size, "freq_hz": b.freq_hz.tolist(),
                             "residuals": b.residuals.tolist(), "n_rigid": b.n_rigid,
+                            "support": runner.support(size, loaded=False),
                             "solver": describe_solver(b.meta)}
         lines.append(modes_table(b))
     if "dynamics" in values:

@@ -253,18 +253,25 @@ class ProblemParts:
                 self.memo[("fibres", size)] = str(why)
         return self.memo[("fibres", size)]
 
-    def support_summary(self, size: int, loaded: bool = True) -> str:
-        """What is held and loaded on level ``size``, for the stage log: node counts, loaded
-        nodes left out because they are held, and the load's direction."""
-        held = len(self.fixed_dofs(size)) // 3
-        text = f"{held} nodes held" if held else "free body: nothing held"
+    def support(self, size: int, loaded: bool = True) -> dict:
+        """What is held and loaded on level ``size``: node counts, the loaded nodes left out
+        because they are held, and the unit load's direction (its resultant)."""
+        out = {"held_nodes": len(self.fixed_dofs(size)) // 3}
         if loaded:
             bc = self.unit_load(size)
-            pulled = np.flatnonzero(np.abs(bc.forces).sum(axis=1))
-            d = bc.forces.sum(axis=0)
-            left_out = self.memo[("left_out", size)]
-            text += (f", {len(pulled)} loaded" + (f" ({left_out} more are held: left out)"
-                                                  if left_out else "")
+            out.update(loaded_nodes=int(np.count_nonzero(np.abs(bc.forces).sum(axis=1))),
+                       loaded_but_held=int(self.memo[("left_out", size)]),
+                       direction=bc.forces.sum(axis=0).tolist())
+        return out
+
+    def support_summary(self, size: int, loaded: bool = True) -> str:
+        """:meth:`support` as a phrase of the stage log."""
+        s = self.support(size, loaded)
+        text = f"{s['held_nodes']} nodes held" if s["held_nodes"] else "free body: nothing held"
+        if loaded:
+            d, left_out = s["direction"], s["loaded_but_held"]
+            text += (f", {s['loaded_nodes']} loaded" + (f" ({left_out} more are held: left "
+                                                        "out)" if left_out else "")
                      + f", the load along ({d[0]:+.2f}, {d[1]:+.2f}, {d[2]:+.2f})")
         return text
 

@@ -272,7 +272,7 @@ def test_bad_boundary_specs_are_named(capsys):
         assert len(err.splitlines()) == 1
 
 
-def test_the_log_says_what_is_held_and_loaded_and_no_force_is_lost(capsys):
+def test_the_log_says_what_is_held_and_loaded_and_no_force_is_lost(tmp_path, capsys):
     args = ["static", "--sizes", "8", "--lods", "8", "--forces", "0.01", "--no-cache"]
     assert main(args) == 0
     line = [t for t in capsys.readouterr().out.splitlines() if "] static" in t][0]
@@ -283,6 +283,13 @@ def test_the_log_says_what_is_held_and_loaded_and_no_force_is_lost(capsys):
     assert main(args + ["--load", "origin", "--load", "insertion"]) == 0
     line = [t for t in capsys.readouterr().out.splitlines() if "] static" in t][0]
     assert f"{loaded} loaded ({held} more are held: left out)" in line
+    import json
+
+    assert main(args + ["--load", "origin", "--load", "insertion", "--out",
+                        str(tmp_path)]) == 0         # and the summary records it
+    support = json.loads((tmp_path / "summary.json").read_text())["static"]["8"]["support"]
+    assert (support["held_nodes"], support["loaded_nodes"], support["loaded_but_held"]) == (
+        held, loaded, held) and abs(np.linalg.norm(support["direction"]) - 1) < 1e-12
     mesh = fem.VoxelMesh.from_mask(np.ones((3, 1, 1), bool), 0.01)
     ends = [fem.select_nodes(mesh, plane_axis=0, at=x) for x in (0.0, 0.03)]
     bc = fem.attachment_conditions(mesh, ends[0], np.concatenate(ends), 2.0, (1.0, 0, 0))
