@@ -378,7 +378,8 @@ def test_auto_beyond_the_factor_solves_on_the_multigrid_of_the_scenes_levels(tmp
 def test_the_nonlinear_comparison_is_cached_under_its_inputs(tmp_path):
     data = {"mesh": {"sizes": [8], "simulate": 8, "show": 8}, "output": {"npz": False},
             "analysis": {"nonlinear": {"forces": [0.0005, -0.01], "n_modes": 8,
-                                       "derivative_modes": 2}}}
+                                       "derivative_modes": 2}},
+            "material": {"element": "q1"}}          # the caching, not the element, is tested
 
     def run(d):
         return Scene.from_dict(d).run(cache_dir=tmp_path / "cache", out_dir="",

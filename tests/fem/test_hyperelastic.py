@@ -62,7 +62,7 @@ def test_at_small_strain_both_are_linear_elasticity(block, model):
 
 def cantilever(n=4, length=0.2, thickness=0.02):
     mesh = fem.VoxelMesh.from_mask(np.ones((10 * n, n, n), bool), thickness / n)
-    mat = fem.Material(E=1e6, nu=0.0)
+    mat = fem.Material(E=1e6, nu=0.0, element="q1")   # EI is the mesh's own: any element
     clamp = np.flatnonzero(mesh.nodes[:, 0] < 1e-9)
     tip = np.flatnonzero(mesh.nodes[:, 0] > length - 1e-9)
 

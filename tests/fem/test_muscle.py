@@ -86,7 +86,7 @@ def test_the_incompatible_brick_stops_where_strong_compression_makes_its_bubbles
     for axis in range(3):
         bc = bc.fix(fem.select_nodes(mesh, plane_axis=axis, at=0.0), components=(axis,))
     with pytest.raises(fem.VoxmodalError, match=r"did not converge beyond activation 0\.1"):
-        solve_nonlinear(mesh, mat, bc, model=ActiveMuscle(fibres, 1.0), steps=4, max_cuts=5)
+        solve_nonlinear(mesh, mat, bc, model=ActiveMuscle(fibres, 1.0), steps=4, max_cuts=3)
 
 
 def _quiet():
