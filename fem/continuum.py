@@ -9,8 +9,10 @@ import numba
 import numpy as np
 
 from .element import GAUSS_POINTS, enhanced_gradients, shape_gradients
+from .errors import VoxmodalError
 from .kernels import compiled
 from .mesh import VoxelMesh
+from .muscle import ActiveMuscle
 
 MODELS = ("stvk", "neo-hookean")
 #: the compiled models: the two above, and the active muscle (neo-Hookean + fibres)
@@ -21,9 +23,6 @@ def law_arrays(material, n_elements: int, model) -> tuple[np.ndarray, np.ndarray
     """(per-brick properties (n_e, 5): λ, μ and the fibre a₀; the law's constants (5,); the
     compiled model's number) for ``model``: a name of :data:`MODELS` or an
     :class:`fem.muscle.ActiveMuscle`."""
-    from .errors import VoxmodalError
-    from .muscle import ActiveMuscle
-
     lam, mu = material.lame(n_elements)
     props = np.zeros((n_elements, 5))
     props[:, 0], props[:, 1] = lam, mu
@@ -114,7 +113,7 @@ def _stress(H, props, params, model):  # pragma: no cover - compiled
                     for m in range(3):
                         D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
                                          * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
-        if model == 2:
+        if model == _ACTIVE:
             _add_fibres(E, props[2:], params, S, D)
     return S, D
 

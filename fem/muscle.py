@@ -22,7 +22,7 @@ default material's ν = 0.45 (it is nearly incompressible), which the ``nu`` of 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -96,7 +96,7 @@ class ActiveMuscle:
                          self.passive_p2], float)
 
     def with_activation(self, activation: float) -> ActiveMuscle:
-        from dataclasses import replace
+        """This muscle at another activation (validated alike)."""
         return replace(self, activation=float(activation))
 
     def fibre_stress(self, stretch):
