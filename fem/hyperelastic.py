@@ -16,9 +16,10 @@ equilibrium is found by load stepping and Newton's method with a backtracking li
 The material's element technology carries over: with ``"q1-incompatible"`` the displacement of
 a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with Wilson's bubbles Pₖ (:mod:`fem.element`), and each brick's
 nine amplitudes α solve its own equilibrium ∂W/∂α = 0 by Newton's method for the given nodal u
-(:func:`bubble_amplitudes`), so the internal force stays a function of u alone; the tangent is
-the condensed Kuu − Kuα Kαα⁻¹ Kαu, at rest exactly the linear element's K. ``"q1-bbar"`` has no
-nonlinear counterpart here (its F-bar is not built) and is refused with one line.
+(:func:`fem.incompatible.bubble_newton`), so the internal force stays a function of u alone;
+the tangent is the condensed Kuu − Kuα Kαα⁻¹ Kαu, at rest exactly the linear element's K.
+``"q1-bbar"`` has no nonlinear counterpart here (its F-bar is not built) and is refused with
+one line.
 
 >>> import numpy as np
 >>> from voxmodal import fem

@@ -24,6 +24,7 @@ BUBBLE_MAX_NEWTON = 50
 #: a bubble step is halved where it inverts the brick or raises its residual this much
 BUBBLE_GROWTH = 10.0
 
+
 def has_bubbles(material: Material) -> bool:
     """Whether ``material``'s element has bubbles; a one-line error for one with no
     nonlinear counterpart."""
@@ -32,6 +33,7 @@ def has_bubbles(material: Material) -> bool:
                             "builds 'q1' and 'q1-incompatible'): choose one of those for the "
                             "nonlinear reference")
     return material.element == "q1-incompatible"
+
 
 def _descent_steps(Kaa: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Newton's steps (n, 3, 3) on the bubbles, each brick's Kαα shifted to be positive
@@ -70,7 +72,7 @@ def bubble_newton(elements, u, G, w, props, params, model):
         with np.errstate(invalid="ignore"):
             settled |= ~bad & (np.abs(fe[idx, 24:]).max(axis=1)
                                <= 1e-13 * np.abs(fe[idx, :24]).max(axis=1))
-        pending = np.flatnonzero(~bad)                    # positions in idx
+        pending = np.flatnonzero(~bad & ~settled)         # positions in idx: still moving
         before = np.linalg.norm(fe[idx, 24:], axis=1)
         length = 1.0
         for _cut in range(9):
@@ -79,7 +81,7 @@ def bubble_newton(elements, u, G, w, props, params, model):
             f_t, K_t = element_terms(elements[at], u, trial, G, w, props[at], params, model,
                                      True)
             better = np.linalg.norm(f_t[:, 24:], axis=1) <= BUBBLE_GROWTH * before[pending]
-            keep = better | settled[pending] | (_cut == 8)
+            keep = better | (_cut == 8)
             alpha[at[keep]], fe[at[keep]], Ke[at[keep]] = trial[keep], f_t[keep], K_t[keep]
             pending, length = pending[~keep], 0.5 * length
             if not len(pending):
@@ -106,6 +108,7 @@ def condensed_terms(elements, u, G, w, props, params, model, tangent):
         return f, np.zeros((1, 24, 24))
     return f, Ke[:, :24, :24] - Kua @ solved[:, :, 1:]
 
+
 def element_gradients(mesh: VoxelMesh, material: Material, u, model="stvk") -> np.ndarray:
     """(n_e, 8, 3, 3) displacement gradients at the Gauss points with the material's element:
     the nodal ones (:func:`displacement_gradients`), plus each brick's bubbles at their
@@ -119,5 +122,3 @@ def element_gradients(mesh: VoxelMesh, material: Material, u, model="stvk") -> n
     alpha, _, _ = bubble_newton(elements, u, G, w, props, params, number)
     ue = np.concatenate([u[elements], alpha], axis=1)
     return np.einsum("eai,qaj->eqij", ue, G)
-
-

@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from voxmodal import fem
+from voxmodal.fem.assemble import stiffness
 from voxmodal.fem.hyperelastic import gauss_gradients, has_bubbles
 from voxmodal.fem.kernels import compiled
 
@@ -129,7 +130,7 @@ class ReducedStVK:
         r = U.shape[1]
         iu, ju, _ = polynomial.pair_index(r)     # the pair order the tables assume
         half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
-        element_K = fem.assemble(mesh, material)[0] if has_bubbles(material) else None
+        element_K = stiffness(mesh, material) if has_bubbles(material) else None
         G, w = gauss_gradients(mesh)
         lam, mu = material.lame(mesh.n_elements)
         Un = U.reshape(mesh.n_nodes, 3, r)

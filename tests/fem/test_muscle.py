@@ -2,6 +2,8 @@
 isometric block's end force, a free block's contraction, the bulk bound on its volume — its
 consistent tangent and objectivity, and the activation sweep of the full reference."""
 
+import contextlib
+
 import numpy as np
 import pytest
 from scipy.optimize import fsolve
@@ -59,7 +61,7 @@ def closed_form_contraction(activation, lam, mu):
 @pytest.mark.parametrize("activation", [0.05, 1.0])
 def test_a_free_block_contracts_to_where_passive_and_active_balance(element, nu, activation):
     mesh, fibres = block()
-    with pytest.warns(UserWarning) if element == "q1" else _quiet():
+    with pytest.warns(UserWarning) if element == "q1" else contextlib.nullcontext():
         mat = fem.Material(E=1e5, nu=nu, element=element)
     bc = fem.BoundaryConditions.empty(mesh)
     for axis in range(3):                                   # symmetry planes: free to contract
@@ -88,10 +90,6 @@ def test_the_incompatible_brick_stops_where_strong_compression_makes_its_bubbles
     with pytest.raises(fem.VoxmodalError, match=r"did not converge beyond activation 0\.1"):
         solve_nonlinear(mesh, mat, bc, model=ActiveMuscle(fibres, 1.0), steps=4, max_cuts=3)
 
-
-def _quiet():
-    import contextlib
-    return contextlib.nullcontext()
 
 
 @pytest.mark.parametrize("element", ELEMENTS)
