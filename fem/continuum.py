@@ -48,7 +48,7 @@ def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
 @compiled()
-def _add_fibres(E, a0, params, S, D):  # pragma: no cover - compiled
+def _add_fibres(E, a0, params, S, D, want_tangent):  # pragma: no cover - compiled
     """S += τ_f(λ)/λ² a₀⊗a₀ and ℂ += 2 g'(c) a₀⊗a₀⊗a₀⊗a₀, g(c) = τ_f(√c)/c, c = a₀·C a₀ = λ²
     (:mod:`fem.muscle`); λ − 1 from a₀·E a₀ directly, not as a difference with 1."""
     e = 0.0
@@ -74,25 +74,61 @@ def _add_fibres(E, a0, params, S, D):  # pragma: no cover - compiled
     for i in range(3):
         for j in range(3):
             S[i, j] += g * a0[i] * a0[j]
+            if not want_tangent:
+                continue
             for k in range(3):
                 for m in range(3):
                     D[i, j, k, m] += 2.0 * dg * a0[i] * a0[j] * a0[k] * a0[m]
 
 
 @compiled()
-def _stress(H, props, params, model):  # pragma: no cover - compiled
+def _mm(A, B):  # pragma: no cover - compiled
+    """A @ B by loops: numba's ``@`` calls BLAS, whose call costs more than a 3×3 product
+    (the force kernel ran 5× slower with it)."""
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            for j in range(B.shape[1]):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@compiled()
+def _det(H):  # pragma: no cover - compiled
+    return (H[0, 0] * (H[1, 1] * H[2, 2] - H[1, 2] * H[2, 1])
+            - H[0, 1] * (H[1, 0] * H[2, 2] - H[1, 2] * H[2, 0])
+            + H[0, 2] * (H[1, 0] * H[2, 1] - H[1, 1] * H[2, 0]))
+
+
+@compiled()
+def _inverse(F, J):  # pragma: no cover - compiled
+    """F⁻¹ = cof(F)ᵀ / J by cofactors: no LU that could raise on a nearly singular trial F
+    (numba's inverse raises where NumPy's would), and J from H keeps its digits."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            a, b = (j + 1) % 3, (j + 2) % 3
+            c, d = (i + 1) % 3, (i + 2) % 3
+            out[i, j] = (F[a, c] * F[b, d] - F[a, d] * F[b, c]) / J
+    return out
+
+
+@compiled()
+def _stress(H, props, params, model, want_tangent):  # pragma: no cover - compiled
     """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H, for a
-    brick's ``props`` (λ, μ, a₀) and the law's ``params``.
+    brick's ``props`` (λ, μ, a₀) and the law's ``params`` (ℂ left zero unless
+    ``want_tangent``: the force alone is what a reduced model asks for most).
 
     Everything is formed from H = F − I, never as a difference with I: at strains of 1e-7,
     ½(FᵀF − I) would keep only 9 digits (and Newton would stall there on small loads)."""
     eye = np.eye(3)
     lam, mu = props[0], props[1]
-    E = 0.5 * (H + H.T + H.T @ H)
-    D = np.zeros((3, 3, 3, 3))
+    E = 0.5 * (H + H.T + _mm(H.T, H))
+    D = np.zeros((3, 3, 3, 3)) if want_tangent else np.zeros((1, 1, 1, 1))
     if model == 0:
         S = lam * np.trace(E) * eye + 2.0 * mu * E
-        for i in range(3):
+        for i in range(3 if want_tangent else 0):
             for j in range(3):
                 for k in range(3):
                     for m in range(3):
@@ -100,21 +136,22 @@ def _stress(H, props, params, model):  # pragma: no cover - compiled
                                          + mu * (eye[i, k] * eye[j, m] + eye[i, m] * eye[j, k]))
     else:
         tr = np.trace(H)
-        J_minus_1 = tr + 0.5 * (tr * tr - np.trace(H @ H)) + np.linalg.det(H)
-        if J_minus_1 <= -1.0:
+        J_minus_1 = tr + 0.5 * (tr * tr - np.trace(_mm(H, H))) + _det(H)
+        if not -1.0 < J_minus_1 < 1e300:       # inverted, or a NaN/inf trial: no inverse
             S = np.full((3, 3), np.nan)
             return S, D
-        Ci = np.linalg.inv(eye + 2.0 * E)
+        Fi = _inverse(eye + H, 1.0 + J_minus_1)
+        Ci = _mm(Fi, Fi.T)
         lnJ = np.log1p(J_minus_1)
-        S = Ci @ (2.0 * mu * E + lam * lnJ * eye)    # = μ(I − C⁻¹) + λ ln J C⁻¹
-        for i in range(3):
+        S = _mm(Ci, 2.0 * mu * E + lam * lnJ * eye)    # = μ(I − C⁻¹) + λ ln J C⁻¹
+        for i in range(3 if want_tangent else 0):
             for j in range(3):
                 for k in range(3):
                     for m in range(3):
                         D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
                                          * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
         if model == _ACTIVE:
-            _add_fibres(E, props[2:], params, S, D)
+            _add_fibres(E, props[2:], params, S, D, want_tangent)
     return S, D
 
 
@@ -135,10 +172,10 @@ def element_terms(elements, u, alpha, G, w, props, params, model,
                 ue[a, i] = alpha[e, a - 8, i]
         for q in range(8):
             g = G[q]
-            H = ue.T @ g
+            H = _mm(ue.T, g)
             F = np.eye(3) + H
-            S, D = _stress(H, props[e], params, model)
-            P = F @ S
+            S, D = _stress(H, props[e], params, model, want_tangent)
+            P = _mm(F, S)
             for a in range(n):
                 for i in range(3):
                     acc = 0.0

@@ -47,25 +47,69 @@ from .mesh import VoxelMesh
 from .muscle import ActiveMuscle
 
 #: what other modules import from here
-__all__ = ["MODELS", "displacement_gradients", "element_gradients", "gauss_gradients",
-           "green_strain", "has_bubbles", "internal_force", "inverted_bricks", "line_search",
-           "solve_nonlinear", "tangent", "volume_change", "NonlinearResult"]
+__all__ = ["MODELS", "BrickKernel", "displacement_gradients", "element_gradients",
+           "gauss_gradients", "green_strain", "has_bubbles", "internal_force", "inverted_bricks",
+           "line_search", "solve_nonlinear", "tangent", "volume_change", "NonlinearResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class BrickKernel:
+    """The compiled brick law of ``model`` on some bricks, with everything but the displacement
+    prepared once: what a reduced model evaluates on its few cubature bricks each step.
+
+    ``elements`` (n_e, 8) index the nodes of the displacement ``terms`` is given; for a subset
+    of a mesh's bricks (:meth:`of` with ``bricks``) they are renumbered onto the subset's own
+    ``nodes`` (indices into the mesh's), in order.
+    """
+
+    elements: np.ndarray
+    nodes: np.ndarray
+    G: np.ndarray
+    w: float
+    props: np.ndarray
+    params: np.ndarray
+    number: int
+    enhanced: bool
+
+    @classmethod
+    def of(cls, mesh: VoxelMesh, material: Material, model, bricks=None) -> BrickKernel:
+        """The kernel of ``mesh``'s bricks (all, or the indices ``bricks``) under ``model``."""
+        props, params, number = law_arrays(material, mesh.n_elements, model)
+        enhanced = has_bubbles(material)
+        G, w = gauss_gradients(mesh, enhanced)
+        elements = np.asarray(mesh.elements, np.int64)
+        nodes = np.arange(mesh.n_nodes)
+        if bricks is not None:
+            bricks = np.asarray(bricks, np.int64)
+            nodes, local = np.unique(elements[bricks], return_inverse=True)
+            elements, props = local.reshape(-1, 8), props[bricks]
+        return cls(np.ascontiguousarray(elements), nodes, G, w, np.ascontiguousarray(props),
+                   params, number, enhanced)
+
+    def terms(self, u, tangent: bool, params=None, bubbles=None):
+        """Each brick's nodal forces (n_e, 24) and, with ``tangent``, tangents (n_e, 24, 24),
+        at nodal displacements ``u`` (n_nodes, 3) with the law's ``params`` (default: the
+        model's own; an :class:`~fem.muscle.ActiveMuscle`'s ``params()`` at another
+        activation). With bubbles, each brick's own equilibrium condenses them — unless their
+        amplitudes ``bubbles`` (n_e, 3, 3) are given: then the forces and tangents of all 33
+        parameters there, (n_e, 33) and (n_e, 33, 33)."""
+        u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
+        params = self.params if params is None else params
+        args = self.elements, u, self.G, self.w, self.props, params, self.number
+        if self.enhanced and bubbles is None:
+            return condensed_terms(*args, tangent)
+        if bubbles is None:
+            bubbles = np.zeros((len(self.elements), 0, 3))
+        return element_terms(self.elements, u, np.ascontiguousarray(bubbles, float),
+                             *args[2:], tangent)
 
 
 def _terms(mesh: VoxelMesh, material: Material, u, model, tangent: bool):
-    props, params, number = law_arrays(material, mesh.n_elements, model)
-    enhanced = has_bubbles(material)
-    G, w = gauss_gradients(mesh, enhanced)
-    elements = np.ascontiguousarray(mesh.elements, np.int64)
-    u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
-    args = elements, u, G, w, props, params, number
-    if enhanced:
-        fe, Ke = condensed_terms(*args, tangent)
-    else:
-        fe, Ke = element_terms(elements, u, np.zeros((len(elements), 0, 3)), *args[2:],
-                                tangent)
-    dofs = (3 * elements[:, :, None] + np.arange(3)).reshape(-1, 24)
+    kernel = BrickKernel.of(mesh, material, model)
+    fe, Ke = kernel.terms(u, tangent)
+    dofs = (3 * kernel.elements[:, :, None] + np.arange(3)).reshape(-1, 24)
     return dofs, fe, Ke
+
 
 def internal_force(mesh: VoxelMesh, material: Material, u, model: str | ActiveMuscle = "stvk",
                    magnitude: bool = False):

@@ -31,6 +31,7 @@ from .hyperelastic import (
 )
 from .material import Material
 from .mesh import VoxelMesh
+from .muscle import ActiveMuscle
 
 log = logging.getLogger(__name__)
 
@@ -66,9 +67,11 @@ def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_ne
     for it in range(1, max_newton + 1):
         acc, vel = _kinematics(x, un, vn, an, dt)
         inertia = m * (acc + alpha * vel)
-        r = (f - internal_force(mesh, material, x.reshape(-1, 3), model).ravel()
-             - inertia)[free]
+        f_int = internal_force(mesh, material, x.reshape(-1, 3), model).ravel()
+        r = (f - f_int - inertia)[free]
         scale = max(np.linalg.norm(f[free]), np.linalg.norm(inertia[free]), 1e-300)
+        if isinstance(model, ActiveMuscle):    # the force the fibres pass to the supports
+            scale = max(scale, np.linalg.norm(np.delete(f_int, free)))
         if not np.all(np.isfinite(r)):
             break                                  # an inverted brick: the step is cut
         if np.linalg.norm(r) <= rtol * scale:
@@ -89,11 +92,11 @@ class StepFailed(VoxmodalError):
 def _advance(args, history, state, t, dt, depth, max_cuts, k):
     """Advance ``state`` (u, v, a) from ``t`` by ``dt``, halving the step where Newton fails,
     at most ``max_cuts`` times: (state, Newton iterations, substeps)."""
-    mesh, material, model, free, m, f_unit, alpha, rtol, max_newton = args
+    mesh, material, models, free, m, f_unit, alpha, rtol, max_newton = args
     u, v, a = state
     try:
-        u_new, it = _step(mesh, material, model, free, m, history(t + dt) * f_unit, u, v, a,
-                          dt, alpha, rtol, max_newton, k)
+        u_new, it = _step(mesh, material, models(t + dt), free, m, history(t + dt) * f_unit,
+                          u, v, a, dt, alpha, rtol, max_newton, k)
     except (StepFailed, RuntimeError) as failed:
         if depth >= max_cuts:
             raise VoxmodalError(f"Newmark step {k} (t = {t + dt:.4g} s): {failed} even at "
@@ -122,8 +125,11 @@ class NonlinearResponse:
 def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                         history, dt: float, n_steps: int, model: str = "stvk",
                         alpha: float = 0.0, rtol: float = 1e-9,
-                        max_newton: int = 30, max_cuts: int = 6) -> NonlinearResponse:
-    """March ``n_steps`` of ``dt`` from rest under the load ``history(t) × bc.forces``.
+                        max_newton: int = 30, max_cuts: int = 6,
+                        activation=None) -> NonlinearResponse:
+    """March ``n_steps`` of ``dt`` from rest under the load ``history(t) × bc.forces``; with
+    ``activation`` (a function of t) the :class:`~fem.muscle.ActiveMuscle` ``model`` is at
+    activation(t) at each step's end.
 
     A step whose Newton iteration does not reach ``rtol`` (relative to the larger of the load
     and the inertia force), or ends with an inverted brick, is cut in two halves and retried,
@@ -138,10 +144,16 @@ def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditi
     f_unit = np.asarray(bc.forces, float).ravel()
     n = mesh.n_dofs
     u, v = np.zeros(n), np.zeros(n)
+    if activation is not None and not isinstance(model, ActiveMuscle):
+        raise VoxmodalError("integrate_nonlinear: an activation history needs an "
+                            "fem.muscle.ActiveMuscle model")
+    models = (lambda t: model) if activation is None else (
+        lambda t: model.with_activation(activation(t)))
     a = np.zeros(n)
-    a[free] = (history(0.0) * f_unit[free]) / m[free]
+    rest = internal_force(mesh, material, np.zeros((mesh.n_nodes, 3)), models(0.0)).ravel()
+    a[free] = (history(0.0) * f_unit[free] - rest[free]) / m[free]
     out_u, out_v, its, subs = [u.reshape(-1, 3).copy()], [v.reshape(-1, 3).copy()], [0], [1]
-    args = mesh, material, model, free, m, f_unit, alpha, rtol, max_newton
+    args = mesh, material, models, free, m, f_unit, alpha, rtol, max_newton
     for k in range(1, n_steps + 1):
         (u, v, a), it, substeps = _advance(args, history, (u, v, a), (k - 1) * dt, dt, 0,
                                            max_cuts, k)

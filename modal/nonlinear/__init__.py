@@ -5,6 +5,10 @@ geometrically nonlinear reference of :mod:`fem.hyperelastic`.
   static shape and their modal derivatives (:func:`nonlinear_basis`), on which the StVK energy
   is an exact quartic polynomial (:class:`ReducedStVK`), solved by Newton in r coordinates
   (:func:`solve_reduced_static`, :func:`integrate_reduced`);
+* **the reduced active muscle** (:class:`ReducedActive`, :func:`train_active`): the active,
+  fibre-reinforced neo-Hookean muscle of :mod:`fem.muscle` on a basis trained on the full
+  reference's activation sweep, its force summed over a few hundred weighted bricks chosen by
+  non-negative least squares (cubature, An, Kim & James 2008);
 * **modal warping** (Choi & Ko 2005): the linear modal response, each node's displacement turned
   by the rotation its linearized rotation field implies (:class:`ModalWarping`).
 
@@ -33,11 +37,13 @@ True
 from .basis import (
     NonlinearBasis,
     mass_orthonormal,
+    mass_pca,
     nonlinear_basis,
     quadratic_force,
     static_snapshots,
 )
 from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain, snapshot_loads
+from .cubature import ReducedActive, bubble_basis, nnls_cubature, train_active
 from .solve import (
     LinearModal,
     ReducedResponse,
@@ -50,9 +56,10 @@ from .stvk import ReducedStVK
 from .warping import ModalWarping, rotation_basis, warp
 
 __all__ = [
-    "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedModels",
-    "ReducedResponse", "ReducedStVK", "ReducedStatic", "ReducedStepper", "compare_nonlinear",
-    "integrate_reduced", "mass_orthonormal", "max_green_strain", "nonlinear_basis",
+    "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedActive", "ReducedModels",
+    "ReducedResponse", "ReducedStVK", "ReducedStatic", "ReducedStepper", "bubble_basis",
+    "compare_nonlinear", "nnls_cubature", "train_active",
+    "integrate_reduced", "mass_orthonormal", "mass_pca", "max_green_strain", "nonlinear_basis",
     "quadratic_force", "rotation_basis", "snapshot_loads", "solve_reduced_static",
     "static_snapshots", "warp",
 ]

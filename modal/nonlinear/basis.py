@@ -65,11 +65,15 @@ class NonlinearBasis:
     vectors : (n_dofs, r), zero on fixed DOFs
     labels : the candidates' names before orthonormalization ("mode 0", "load", "d(0,load)")
     seconds : precomputation cost by part
+    coefficients : (c, r) the columns as combinations of the c weighted candidates (in the
+        order of ``labels``): what carries a per-candidate companion field, such as the
+        bubbles of the incompatible brick, onto the basis
     """
 
     vectors: np.ndarray
     labels: tuple = ()
     seconds: dict = field(default_factory=dict)
+    coefficients: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -84,13 +88,23 @@ def mass_orthonormal(V: np.ndarray, m: np.ndarray, size: int | None = None) -> n
     >>> mass_orthonormal(V, np.ones(3)).shape      # the second column adds nothing
     (3, 1)
     """
+    return V @ mass_pca(V, m, size)
+
+
+def mass_pca(V: np.ndarray, m: np.ndarray, size: int | None = None) -> np.ndarray:
+    """The (c, k) combinations C of :func:`mass_orthonormal`'s columns, V C.
+
+    >>> V = np.array([[3.0], [0.0]])
+    >>> mass_pca(V, np.ones(2)).tolist()
+    [[0.3333333333333333]]
+    """
     gram = V.T @ (m[:, None] * V)
     vals, vecs = np.linalg.eigh(0.5 * (gram + gram.T))
     order = np.argsort(vals)[::-1]
     vals, vecs = vals[order], vecs[:, order]
     keep = int(np.sum(vals > DEPENDENT * vals[0]))
     keep = keep if size is None else min(keep, size)
-    return V @ (vecs[:, :keep] / np.sqrt(vals[:keep]))
+    return vecs[:, :keep] / np.sqrt(vals[:keep])
 
 
 def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
@@ -151,9 +165,11 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
     for i, u in enumerate(snapshots.T):       # at unit mass norm, as the other candidates
         columns.append(u / np.sqrt(u @ (m * u)))
         labels.append(f"snapshot {i}")
-    U = mass_orthonormal(np.column_stack(columns), m, size)
+    V = np.column_stack(columns)
+    C = mass_pca(V, m, size)
+    U = V @ C
     U[bc.fixed_dofs] = 0.0
-    return NonlinearBasis(U, tuple(labels), seconds)
+    return NonlinearBasis(U, tuple(labels), seconds, C)
 
 
 def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,

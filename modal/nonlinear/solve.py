@@ -51,6 +51,13 @@ def _newton_iterations(model, residual_of, q, rtol, scale, max_newton, shift):
     return None
 
 
+def _activated(model, factor: float):
+    """``model`` at ``factor`` × its activation, for a model that has one (the reduced active
+    muscle: continuation in activation, as the full reference's); else ``model`` itself."""
+    ramp = getattr(model, "with_activation", None)
+    return model if ramp is None else ramp(factor * model.activation)
+
+
 @dataclass(frozen=True)
 class ReducedStatic:
     """Reduced coordinates at load factor 1, the load factors reached, Newton iterations."""
@@ -65,7 +72,9 @@ def solve_reduced_static(model, load: np.ndarray, steps: int = 4, rtol: float = 
                          max_newton: int = 30, max_cuts: int = 20) -> ReducedStatic:
     """Equilibrium ``model.force(q) = load`` (reduced dead load, e.g. Uᵀ f) by load stepping
     and Newton: an increment that fails is halved (after a quick one it grows by 1.5); after
-    ``max_cuts`` halvings it raises, naming the load factor reached.
+    ``max_cuts`` halvings it raises, naming the load factor reached. A model with an
+    activation (:class:`ReducedActive`) has it rise with the load factor, as the full
+    reference does (:func:`fem.hyperelastic.solve_nonlinear`).
 
     >>> import numpy as np
     >>> class Cubic:                       # f(q) = q + q³: a hardening spring
@@ -77,17 +86,21 @@ def solve_reduced_static(model, load: np.ndarray, steps: int = 4, rtol: float = 
     """
     t0 = time.perf_counter()
     load = np.asarray(load, float)
-    scale = max(float(np.linalg.norm(load)), 1e-300)
-    q, s, increment, cuts, iterations, loads = np.zeros(model.size), 0.0, 1.0 / steps, 0, 0, []
+    q = np.zeros(model.size)
+    scale = max(float(np.linalg.norm(load)), float(np.linalg.norm(model.force(q))), 1e-300)
+    s, increment, cuts, iterations, loads = 0.0, 1.0 / steps, 0, 0, []
     while s < 1.0 - 1e-12:
         target = min(1.0, s + increment)
-        out = _newton(model, lambda x, t=target: t * load - model.force(x), q, rtol, scale,
+        at = _activated(model, target)
+        out = _newton(at, lambda x, t=target, at=at: t * load - at.force(x), q, rtol, scale,
                       max_newton)
         if out is None:
             cuts += 1
             if cuts > max_cuts:
-                raise fem.VoxmodalError(f"reduced Newton did not converge beyond load factor "
-                                        f"{s:.3g}: the reduced model stops here")
+                what = (f"activation {s * model.activation:.3g}"
+                        if hasattr(model, "with_activation") else f"load factor {s:.3g}")
+                raise fem.VoxmodalError(f"reduced Newton did not converge beyond {what}: "
+                                        "the reduced model stops here")
             increment *= 0.5
             continue
         (q, its), s = out, target
@@ -115,9 +128,10 @@ class ReducedResponse:
 
 def integrate_reduced(model, load: np.ndarray, history, dt: float, n_steps: int,
                       alpha: float = 0.0, rtol: float = 1e-10,
-                      max_newton: int = 30) -> ReducedResponse:
+                      max_newton: int = 30, activation=None) -> ReducedResponse:
     """March ``n_steps`` of ``dt`` from rest: q̈ + α q̇ + f(q) = history(t)·load (identity mass,
-    mass-proportional damping α), implicit Newmark with Newton per step.
+    mass-proportional damping α), implicit Newmark with Newton per step; with ``activation``
+    (a function of t) the model (:class:`ReducedActive`) is at activation(t) at each step.
 
     Raises when a step's Newton iteration fails — take a smaller ``dt``.
 
@@ -135,22 +149,26 @@ def integrate_reduced(model, load: np.ndarray, history, dt: float, n_steps: int,
     t0 = time.perf_counter()
     load = np.asarray(load, float)
     c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
+    at = (lambda t: model) if activation is None else (lambda t: model.with_activation(
+        activation(t)))
     q, v = np.zeros(model.size), np.zeros(model.size)
-    a = history(0.0) * load - model.force(q)
+    a = history(0.0) * load - at(0.0).force(q)
     out_q, out_v, its = [q], [v], [0]
     for k in range(1, n_steps + 1):
         f = history(k * dt) * load
+        step_model = at(k * dt)
 
         def kinematics(x, q=q, v=v, a=a):
             acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
             return acc, v + dt * ((1 - GAMMA) * a + GAMMA * acc)
 
-        def residual(x, f=f, kinematics=kinematics):
+        def residual(x, f=f, kinematics=kinematics, step_model=step_model):
             acc, vel = kinematics(x)
-            return f - model.force(x) - acc - alpha * vel
+            return f - step_model.force(x) - acc - alpha * vel
 
-        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(model.force(q))), 1e-300)
-        out = _newton(model, residual, q + dt * v + dt**2 * (0.5 - BETA) * a, rtol, scale,
+        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(step_model.force(q))),
+                    1e-300)
+        out = _newton(step_model, residual, q + dt * v + dt**2 * (0.5 - BETA) * a, rtol, scale,
                       max_newton, shift=c)
         if out is None:
             raise fem.VoxmodalError(f"reduced Newmark step {k} (t = {k * dt:.4g} s): Newton "

@@ -1,0 +1,117 @@
+"""The reduced active muscle: its cubature, force and tangent against the full bricks', and
+its equilibria and ramps against the full active reference."""
+
+import numpy as np
+import pytest
+
+from voxmodal import fem, modal
+from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, tangent
+from voxmodal.fem.muscle import ActiveMuscle
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
+from voxmodal.modal.nonlinear.cubature import (
+    ReducedActive,
+    bubble_basis,
+    nnls_cubature,
+    train_active,
+)
+
+
+def bar(element, shape=(6, 2, 2)):
+    """A cantilevered muscle bar, 1 cm bricks, its fibres tilted in the x–z plane (so that
+    activation both shortens and bends it)."""
+    mesh = fem.VoxelMesh.from_mask(np.ones(shape, bool), 0.01)
+    mat = fem.Material(E=1e5, nu=0.45, rho=1060.0, element=element)
+    bc = fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0.0))
+    fibre = np.array([1.0, 0.0, 0.3]) / np.linalg.norm([1.0, 0.0, 0.3])
+    return mesh, mat, bc, ActiveMuscle(np.tile(fibre, (mesh.n_elements, 1)), 0.0,
+                                       sigma_max=2e4)
+
+
+def test_nnls_stops_at_its_tolerance_with_non_negative_weights():
+    rng = np.random.default_rng(1)
+    G = rng.random((60, 300))
+    b = G @ np.where(rng.random(300) < 0.2, rng.random(300), 0.0)      # ~60 columns
+    bricks, weights, error = nnls_cubature(G, b, rtol=1e-2)
+    assert np.all(weights > 0) and len(bricks) < 60
+    assert np.linalg.norm(G[:, bricks] @ weights - b) <= 1e-2 * np.linalg.norm(b)
+    assert error <= 1e-2
+    with pytest.raises(fem.VoxmodalError, match="bricks match the training forces") as exc:
+        nnls_cubature(G, b, rtol=1e-6, max_bricks=3)
+    assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("element", ["q1", "q1-incompatible"])
+def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
+    mesh, mat, bc, muscle = bar(element, (3, 2, 1))
+    muscle = muscle.with_activation(0.6)
+    rng = np.random.default_rng(2)
+    U = rng.normal(size=(mesh.n_dofs, 5)) * 1e-3
+    U[bc.fixed_dofs] = 0.0
+    bubbles = bubble_basis(mesh, mat, muscle, U) if element != "q1" else None
+    model = ReducedActive.from_cubature(mesh, mat, muscle, U, np.arange(mesh.n_elements),
+                                        np.ones(mesh.n_elements), bubbles)
+    K = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), muscle.with_activation(0.0))
+    # at rest, with the bubbles condensed linearly: exactly the element's stiffness
+    passive = model.with_activation(0.0)
+    assert np.allclose(passive.tangent(np.zeros(5)), U.T @ K @ U, rtol=1e-10,
+                       atol=1e-12 * np.abs(U.T @ K @ U).max())
+    q = rng.normal(size=5) * 2.0
+    if element == "q1":       # the full force of U q, summed over every brick
+        full = U.T @ internal_force(mesh, mat, (U @ q).reshape(-1, 3), muscle).ravel()
+        assert np.allclose(model.force(q), full, rtol=1e-10, atol=1e-12 * np.abs(full).max())
+    # the tangent is the force's derivative (central differences)
+    eps = 1e-6
+    fd = np.column_stack([(model.force(q + eps * e) - model.force(q - eps * e)) / (2 * eps)
+                          for e in np.eye(5)])
+    T = model.tangent(q)
+    assert np.abs(fd - T).max() < 1e-6 * np.abs(T).max()
+    assert np.allclose(T, T.T, atol=1e-9 * np.abs(T).max())
+
+
+@pytest.mark.parametrize("element", ["q1", "q1-incompatible"])
+def test_the_reduced_active_bar_is_within_5_percent_of_the_full_reference(element):
+    mesh, mat, bc, muscle = bar(element)
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
+    model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
+                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
+    assert model.n_bricks < mesh.n_elements and model.fit_error <= 2e-3
+    for a in (0.45, 1.0):          # one between the training activations, one on them
+        ref = solve_nonlinear(mesh, mat, bc, model=muscle.with_activation(a), steps=2)
+        res = modal.nonlinear.solve_reduced_static(model.with_activation(a), np.zeros(model.size))
+        u = (model.basis @ res.q).reshape(-1, 3)
+        shortening = -ref.displacement[:, 0].min()
+        assert shortening > 0.1 * 0.06 * a           # it contracts, by ≥ 10% of its length
+        assert np.linalg.norm(u - ref.displacement) < 0.05 * np.linalg.norm(ref.displacement)
+
+
+def test_an_activation_ramp_follows_the_full_dynamics():
+    mesh, mat, bc, muscle = bar("q1")
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
+    model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
+                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
+    ramp = lambda t: min(t / 0.05, 1.0)                      # noqa: E731 - 50 ms to a = 1
+    dt, n = 2.5e-3, 40
+    full = integrate_nonlinear(mesh, mat, bc, lambda t: 0.0, dt, n,
+                               model=muscle.with_activation(1.0), alpha=20.0, activation=ramp)
+    red = modal.nonlinear.integrate_reduced(model, np.zeros(model.size), lambda t: 0.0, dt, n,
+                                  alpha=20.0, activation=ramp)
+    u_red = np.einsum("dr,tr->td", model.basis, red.q)
+    u_full = full.displacement.reshape(n + 1, -1)
+    scale = np.linalg.norm(u_full, axis=1).max()
+    assert scale > 1e-3                                     # millimetres: it moves
+    assert np.linalg.norm(u_red - u_full, axis=1).max() < 0.05 * scale
+
+
+def test_bad_activations_are_one_line():
+    mesh, mat, bc, muscle = bar("q1", (2, 1, 1))
+    U = np.eye(mesh.n_dofs)[:, :3]
+    model = ReducedActive.from_cubature(mesh, mat, muscle, U, [0], [1.0])
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(fem.VoxmodalError, match="activation = .*: allowed 0 … 1"):
+            model.with_activation(bad)
+    with pytest.raises(fem.VoxmodalError, match="need values in"):
+        train_active(mesh, mat, bc, muscle, U, np.ones(3), activations=(0.0, 0.5))
+    with pytest.raises(fem.VoxmodalError, match="needs the basis's bubble amplitudes"):
+        ReducedActive.from_cubature(mesh, fem.Material(), muscle, U, [0], [1.0])
