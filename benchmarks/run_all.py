@@ -22,7 +22,7 @@ RESULTS = HERE / "results"
 #: (script, arguments) of ``make bench``
 QUICK = [("bench_mesh.py",), ("bench_assembly.py",), ("bench_eigen.py",), ("bench_dynamics.py",),
          ("bench_playback.py",), ("bench_mpi.py",), ("bench_mapping.py",), ("bench_large.py",),
-         ("bench_element.py",)]
+         ("bench_element.py",), ("bench_active.py", "--element", "q1")]
 #: and of ``make bench-all``: QUICK and everything else a results file holds
 ALL = QUICK + [("bench_gmg.py",), ("bench_gmg.py", "--fine", "1"),
                ("bench_mpi.py", "--methods", "block"),
@@ -31,7 +31,8 @@ ALL = QUICK + [("bench_gmg.py",), ("bench_gmg.py", "--fine", "1"),
                ("bench_nonlinear.py", "--snapshots"), ("bench_nonlinear.py", "--live-snapshots"),
                ("bench_large.py", "--modes", "5"), ("bench_large.py", "--modes", "10"),
                ("bench_large.py", "--gmg", "50", "--assembled-cycle"),
-               ("bench_large.py", "--gmg", "50", "--ranks", "2"), ("snap_through.py",)]
+               ("bench_large.py", "--gmg", "50", "--ranks", "2"), ("snap_through.py",),
+               ("bench_active.py", "--element", "q1-incompatible", "--top", "0.85")]
 
 
 def fit_exponent(x, y) -> float:

@@ -127,13 +127,14 @@ class ReducedResponse:
 
 
 def integrate_reduced(model, load: np.ndarray, history, dt: float, n_steps: int,
-                      alpha: float = 0.0, rtol: float = 1e-10,
-                      max_newton: int = 30, activation=None) -> ReducedResponse:
+                      alpha: float = 0.0, rtol: float = 1e-10, max_newton: int = 30,
+                      activation=None, max_cuts: int = 6) -> ReducedResponse:
     """March ``n_steps`` of ``dt`` from rest: q̈ + α q̇ + f(q) = history(t)·load (identity mass,
     mass-proportional damping α), implicit Newmark with Newton per step; with ``activation``
     (a function of t) the model (:class:`ReducedActive`) is at activation(t) at each step.
 
-    Raises when a step's Newton iteration fails — take a smaller ``dt``.
+    A step whose Newton iteration fails is halved and retried, down to dt / 2**``max_cuts``;
+    then it raises, naming the step.
 
     >>> import numpy as np
     >>> class Spring:                      # f(q) = ω² q, ω = 2π: period 1 s
@@ -148,39 +149,53 @@ def integrate_reduced(model, load: np.ndarray, history, dt: float, n_steps: int,
         raise fem.VoxmodalError(f"dt = {dt!r}, n_steps = {n_steps!r}: need dt > 0, n_steps ≥ 1")
     t0 = time.perf_counter()
     load = np.asarray(load, float)
-    c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
     at = (lambda t: model) if activation is None else (lambda t: model.with_activation(
         activation(t)))
     q, v = np.zeros(model.size), np.zeros(model.size)
     a = history(0.0) * load - at(0.0).force(q)
     out_q, out_v, its = [q], [v], [0]
+    step = (at, history, load, alpha, rtol, max_newton)
     for k in range(1, n_steps + 1):
-        f = history(k * dt) * load
-        step_model = at(k * dt)
-
-        def kinematics(x, q=q, v=v, a=a):
-            acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
-            return acc, v + dt * ((1 - GAMMA) * a + GAMMA * acc)
-
-        def residual(x, f=f, kinematics=kinematics, step_model=step_model):
-            acc, vel = kinematics(x)
-            return f - step_model.force(x) - acc - alpha * vel
-
-        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(step_model.force(q))),
-                    1e-300)
-        out = _newton(step_model, residual, q + dt * v + dt**2 * (0.5 - BETA) * a, rtol, scale,
-                      max_newton, shift=c)
-        if out is None:
-            raise fem.VoxmodalError(f"reduced Newmark step {k} (t = {k * dt:.4g} s): Newton "
-                                    "did not converge: take a smaller dt")
-        x, it = out
-        a, v = kinematics(x)
-        q = x
+        state, it = _advance(step, (q, v, a), (k - 1) * dt, dt, 0, max_cuts, k)
+        q, v, a = state
         out_q.append(q)
         out_v.append(v)
         its.append(it)
     return ReducedResponse(dt * np.arange(n_steps + 1), np.array(out_q), np.array(out_v),
                            np.array(its), time.perf_counter() - t0)
+
+
+def _advance(step, state, t, dt, depth, max_cuts, k):
+    """``state`` (q, v, a) advanced from ``t`` by ``dt``, halving the step where Newton fails
+    (as the full reference does, :func:`fem.nonlinear_dynamics.integrate_nonlinear`):
+    (state, Newton iterations)."""
+    at, history, load, alpha, rtol, max_newton = step
+    q, v, a = state
+    f, step_model = history(t + dt) * load, at(t + dt)
+    c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
+
+    def kinematics(x):
+        acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
+        return acc, v + dt * ((1 - GAMMA) * a + GAMMA * acc)
+
+    def residual(x):
+        acc, vel = kinematics(x)
+        return f - step_model.force(x) - acc - alpha * vel
+
+    scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(step_model.force(q))), 1e-300)
+    out = _newton(step_model, residual, q + dt * v + dt**2 * (0.5 - BETA) * a, rtol, scale,
+                  max_newton, shift=c)
+    if out is None:
+        if depth >= max_cuts:
+            raise fem.VoxmodalError(f"reduced Newmark step {k} (t = {t + dt:.4g} s): Newton "
+                                    f"did not converge even at dt = {dt:.3g} s: the reduced "
+                                    "model stops here")
+        half, i1 = _advance(step, state, t, dt / 2, depth + 1, max_cuts, k)
+        end, i2 = _advance(step, half, t + dt / 2, dt / 2, depth + 1, max_cuts, k)
+        return end, i1 + i2
+    x, it = out
+    acc, vel = kinematics(x)
+    return (x, vel, acc), it
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,7 +223,9 @@ class ReducedStepper:
     at the current q.
 
     The interface of :class:`modal.ModalStepper`: ``advance(amplitudes)`` (the load
-    ``amplitudes[0]`` × ``load`` at the step's end), ``q``, ``amp_prev``, ``reset()``.
+    ``amplitudes[0]`` × ``load`` at the step's end; for a model with an activation,
+    :class:`ReducedActive`, ``amplitudes[1]`` the activation there), ``q``, ``amp_prev``,
+    ``reset()``.
 
     >>> import numpy as np
     >>> class Spring:
@@ -238,32 +255,64 @@ class ReducedStepper:
         self._lu = None
         self._force_q = np.zeros(n)   # f_int(q), kept from the last converged iteration
 
-    def _factor(self, q):
+    def _factor(self, model, q):
         # LAPACK's getrf/getrs without scipy's wrappers (whose checks cost a fifth of a live
         # step): a singular or non-finite iteration matrix shows in the residual norm, which
         # ends the iteration
-        lu, piv, _ = dgetrf(self.model.tangent(q) + self.c * np.eye(self.model.size))
+        lu, piv, _ = dgetrf(model.tangent(q) + self.c * np.eye(self.model.size))
         self._lu = lu, piv
         self.factorizations += 1
 
     def advance(self, amplitudes, dt: float | None = None) -> None:
         """One step of ``dt`` (the stepper's; another length refactors) to the load
-        ``amplitudes[0]``·load; raises when even a fresh tangent does not converge."""
+        ``amplitudes[0]``·load. Where even a fresh tangent does not converge, the step is
+        taken as two halves (the amplitudes interpolated), down to a sixteenth; then it
+        raises."""
         if dt is not None and dt != self.dt:
-            self.dt, self._lu = dt, None
-            self.c = (1.0 + self.alpha * GAMMA * dt) / (BETA * dt**2)
-        dt, q, v, a = self.dt, self.q, self.v, self.a
+            self._set_dt(dt)
         amps = np.atleast_1d(np.asarray(amplitudes, float))
+        if self._step(amps):
+            return
+        whole, start = self.dt, np.resize(self.amp_prev, amps.shape)
+        try:
+            self._halves(start, amps, whole, 1)
+        finally:
+            self._set_dt(whole)
+
+    def _set_dt(self, dt: float) -> None:
+        self.dt, self._lu = dt, None
+        self.c = (1.0 + self.alpha * GAMMA * dt) / (BETA * dt**2)
+
+    def _halves(self, start, end, dt, depth) -> None:
+        self._set_dt(dt / 2)
+        for amps in (0.5 * (start + end), end):
+            if self._step(amps):
+                continue
+            if depth >= 4:
+                raise fem.VoxmodalError(f"the reduced model did not converge at a load of "
+                                        f"{end[0]:.3g} × its pattern even in steps of "
+                                        f"{dt / 2:.3g} s: beyond its range")
+            self._halves(self.amp_prev if amps is end else start, amps, dt / 2, depth + 1)
+            self._set_dt(dt / 2)
+
+    def _step(self, amps) -> bool:
+        """One Newmark step of the stepper's dt to ``amps``: whether it converged."""
+        dt, q, v, a = self.dt, self.q, self.v, self.a
         f = amps[0] * self.load
+        model = self.model
+        if len(amps) > 1 and hasattr(model, "with_activation"):   # the muscle's activation
+            model = model.with_activation(amps[1])
         x = q + dt * v + dt**2 * (0.5 - BETA) * a
         scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)), 1e-300)
         if self._lu is None:
-            self._factor(x)
+            self._factor(model, x)
         fresh, previous = False, np.inf
-        for _ in range(self.max_iterations):
+        for it in range(self.max_iterations):
             acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
             vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
-            force = self.model.force(x)
+            force = model.force(x)
+            if it == 0:     # an active muscle at rest: its own force sets the scale
+                scale = max(scale, math.sqrt(float(force @ force)))
             r = f - force - acc - self.alpha * vel
             norm = math.sqrt(float(r @ r))
             if not norm > self.rtol * scale:
@@ -271,12 +320,11 @@ class ReducedStepper:
                     break
                 self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
                 self._force_q = force
-                return
+                return True
             if norm > 0.25 * previous and not fresh:   # slow: the tangent moved, refactor
-                self._factor(x)
+                self._factor(model, x)
                 fresh = True
             previous = norm
             x = x + dgetrs(*self._lu, r)[0]
         self._lu = None
-        raise fem.VoxmodalError(f"the reduced model did not converge at a load of "
-                                f"{amps[0]:.3g} × its pattern: beyond its range")
+        return False

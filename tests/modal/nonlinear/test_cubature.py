@@ -102,6 +102,13 @@ def test_an_activation_ramp_follows_the_full_dynamics():
     scale = np.linalg.norm(u_full, axis=1).max()
     assert scale > 1e-3                                     # millimetres: it moves
     assert np.linalg.norm(u_red - u_full, axis=1).max() < 0.05 * scale
+    # the live stepper (modified Newton, the activation as its second amplitude) marches the
+    # same scheme
+    stepper = modal.nonlinear.ReducedStepper(model, np.zeros(model.size), dt, alpha=20.0,
+                                             rtol=1e-10)
+    for k in range(1, n + 1):
+        stepper.advance([0.0, ramp(k * dt)])
+    assert np.linalg.norm(stepper.q - red.q[-1]) < 1e-6 * np.linalg.norm(red.q[-1])
 
 
 def test_bad_activations_are_one_line():
