@@ -68,7 +68,8 @@ def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
     assert np.allclose(T, T.T, atol=1e-9 * np.abs(T).max())
 
 
-@pytest.mark.parametrize("element", ["q1", "q1-incompatible"])
+@pytest.mark.parametrize("element", [
+    "q1", pytest.param("q1-incompatible", marks=pytest.mark.slow)])   # its compile: ~10 s cold
 def test_the_reduced_active_bar_is_within_5_percent_of_the_full_reference(element):
     mesh, mat, bc, muscle = bar(element)
     K, M = fem.assemble(mesh, mat)
