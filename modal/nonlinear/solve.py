@@ -306,7 +306,7 @@ class ReducedStepper:
         scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)), 1e-300)
         if self._lu is None:
             self._factor(model, x)
-        fresh, previous = False, np.inf
+        previous = np.inf
         for it in range(self.max_iterations):
             acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
             vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
@@ -321,9 +321,8 @@ class ReducedStepper:
                 self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
                 self._force_q = force
                 return True
-            if norm > 0.25 * previous and not fresh:   # slow: the tangent moved, refactor
+            if norm > 0.25 * previous:   # slow: the tangent moved, refactor (Newton's)
                 self._factor(model, x)
-                fresh = True
             previous = norm
             x = x + dgetrs(*self._lu, r)[0]
         self._lu = None
