@@ -81,6 +81,7 @@ figures: $(STAMP)
 	$(VENV)/bin/voxmodal render --what volume --simulate 2 --show 1 --out $(FIG)
 	$(PY) benchmarks/live_pictures.py
 	$(PY) benchmarks/nonlinear_pictures.py
+	$(PY) benchmarks/active_pictures.py
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache dist docs/_build
