@@ -294,10 +294,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
                          model=muscle.with_activation(0.0), snapshots=snapshots)
     seconds.update(nb.seconds)
     t0 = time.perf_counter()
+    m = fem.lumped_mass_vector(mesh, material)
     bubbles = None
     if has_bubbles(material):
-        bubbles = _basis_bubbles(mesh, material, muscle, nb, snapshots, activations)
-    m = fem.lumped_mass_vector(mesh, material)
+        bubbles = _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations)
     q = nb.vectors.T @ (m[:, None] * snapshots)
     sweep = len(activations) - len(moved)           # the sweep's, in order: and between them
     q = np.column_stack([q, 0.5 * (q[:, 1:sweep] + q[:, :sweep - 1]), 0.5 * q[:, :1]])
@@ -309,11 +309,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
                                        bubbles, fit_error=error, seconds=seconds)
 
 
-def _basis_bubbles(mesh, material, muscle, nb, snapshots, activations):
+def _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations):
     """The basis columns' bubble amplitudes (n_e, 9, r): each column is Σ C[c, j] v_c over
     the candidates; the linear ones' bubbles are the condensation of the column itself, the
     snapshots' (the last s candidates, at unit mass norm) their equilibrium amplitudes."""
-    m = fem.lumped_mass_vector(mesh, material)
     scale = np.sqrt(np.einsum("ds,d,ds->s", snapshots, m, snapshots))
     weighted = snapshots / scale
     C = nb.coefficients[-snapshots.shape[1]:]                             # (s, r)
