@@ -82,8 +82,11 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--frames", "analysis.playback.frames", "frames"),
         ("--format", "output.movie", "movie format"),
         ("--interactive", None, "a live window: Stern muscle sliders, real time"),
-        ("--web", None, "the live view as a page on localhost (open the printed address)"),
-        ("--port", "analysis.playback.port", "port of --web"),
+        ("--web", None, "the live view as a page on localhost, drawn by the browser (WebGL2; "
+                        "open the printed address)"),
+        ("--web-server", None, "the live page rendered on the server (VTK; for browsers "
+                               "without WebGL2)"),
+        ("--port", "analysis.playback.port", "port of --web / --web-server"),
         ("--budget-ms", "analysis.playback.budget_ms", "frame budget of the live views: a "
                                                        "slower frame shows a coarser surface"),
         ("--model", "analysis.playback.model", "model of the live views (reduced-stvk, "
@@ -96,7 +99,8 @@ SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
-           "--web": dict(action="store_true"), "--nonlinear": dict(action="store_true"),
+           "--web": dict(action="store_true"), "--web-server": dict(action="store_true"),
+           "--nonlinear": dict(action="store_true"),
            "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
                           choices=[p for p in PICTURES if p != "movie"])}
 
@@ -257,11 +261,14 @@ def play_scene(scene: dict, args) -> None:
     # a raised cosine from 0 to the peak force: force/2 · (1 − cos 2πft)
     scene["load"].update(type="sinusoid", magnitude=args.force / 2, offset=args.force / 2,
                          phase_deg=-90.0)
-    if args.interactive and args.web:
-        raise VoxmodalError("--interactive and --web: give one (a window or a page)")
-    scene["analysis"]["playback"]["live"] = ("window" if args.interactive else
-                                             "web" if args.web else "off")
-    if args.interactive or args.web:
+    chosen = [flag for flag, on in (("--interactive", args.interactive), ("--web", args.web),
+                                    ("--web-server", args.web_server)) if on]
+    if len(chosen) > 1:
+        raise VoxmodalError(f"{' and '.join(chosen)}: give one (a window or a page)")
+    scene["analysis"]["playback"]["live"] = {"--interactive": "window", "--web": "web",
+                                             "--web-server": "web-server"}.get(
+        chosen[0] if chosen else "", "off")
+    if chosen:
         args.out = ""   # a live view writes no file (and says no output directory)
     scene["output"].update(npz=False, vtu=False)
 

@@ -1,5 +1,7 @@
-"""The scene's live views: ``analysis.playback.live = "window"`` (pyvista) or ``"web"`` (a
-page on localhost, trame). Both play the same :class:`render.live.LiveSession`, built here from
+"""The scene's live views: ``analysis.playback.live = "window"`` (pyvista), ``"web"`` (a page on
+localhost that the browser draws with WebGL2, :mod:`render.client`) or ``"web-server"`` (a page
+the server renders with VTK, trame: for browsers without WebGL2). All play the same
+:class:`render.live.LiveSession`, built here from
 the scene: the modes of ``mesh.simulate``, the surfaces of every level from ``mesh.show`` up
 to the simulated one (the coarser ones are the fallbacks of a missed frame budget), the
 ``[load]``'s muscle and joint-angle range, the ``[damping]``."""
@@ -22,10 +24,11 @@ def check_live(playback: dict) -> None:
     if playback["live"] == "window" and not has_display():
         raise fem.VoxmodalError("analysis.playback.live = 'window' needs a display; without "
                                 "one, use 'web' (a page on localhost) or a movie ('off')")
-    if playback["live"] == "web":
-        if importlib.util.find_spec("trame") is None:
-            raise fem.VoxmodalError("analysis.playback.live = 'web' needs trame: pip install "
-                                    "'voxmodal[live]'")
+    if playback["live"] in ("web", "web-server"):
+        need = "aiohttp" if playback["live"] == "web" else "trame"
+        if importlib.util.find_spec(need) is None:
+            raise fem.VoxmodalError(f"analysis.playback.live = '{playback['live']}' needs "
+                                    f"{need}: pip install 'voxmodal[live]'")
         with socket.socket() as probe:
             try:
                 probe.bind(("127.0.0.1", playback["port"]))
@@ -70,8 +73,14 @@ def run_live(runner) -> tuple[dict, str, str]:
         LiveWindow(session, runner.get("segmentation").density,
                    view=runner.spec["output"]["view"], off_screen=False).show()
         return {}, "ran", "live window closed"
-    from voxmodal.render.web import serve
+    view = runner.spec["output"]["view"]
+    if p["live"] == "web":
+        from voxmodal.render.client import serve_client
 
-    serve(session, port=p["port"], view=runner.spec["output"]["view"],
-          echo=runner.echo)
+        serve_client(session, port=p["port"], view=view,
+                     density=runner.get("segmentation").density, echo=runner.echo)
+    else:
+        from voxmodal.render.web import serve
+
+        serve(session, port=p["port"], view=view, echo=runner.echo)
     return {}, "ran", "live page served until stopped"

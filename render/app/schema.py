@@ -159,8 +159,9 @@ SUB_SCHEMAS = {
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),
-                               # live: a window (pyvista) or a page on localhost (trame)
-                               "live": (str, ["off", "window", "web"], "off"),
+                               # live: a window (pyvista) or a page on localhost, drawn by
+                               # the browser (web) or rendered by the server (web-server)
+                               "live": (str, ["off", "window", "web", "web-server"], "off"),
                                "port": (int, ("1024–65535", lambda v: 1024 <= v <= 65535),
                                         8080),
                                "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S),

@@ -33,9 +33,9 @@ def serving(folder: Path):
     (folder / "cwd").mkdir()
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}   # server-side, off-screen
     with open(log, "w") as out:
-        proc = subprocess.Popen([str(VOXMODAL), "play", "--web", "--port", str(port), "--sizes",
-                                 "8", "4", "--simulate", "8", "--show", "4", "--n-modes", "6",
-                                 "--no-cache"], stdout=out, stderr=subprocess.STDOUT, env=env,
+        proc = subprocess.Popen([str(VOXMODAL), "play", "--web-server", "--port", str(port),
+                                 "--sizes", "8", "4", "--simulate", "8", "--show", "4",
+                                 "--n-modes", "6", "--no-cache"], stdout=out, stderr=subprocess.STDOUT, env=env,
                                 cwd=folder / "cwd")
     try:
         deadline = time.time() + 120
