@@ -169,7 +169,7 @@ class LiveClient:
         app.router.add_get("/live.js", self._script)
         app.router.add_get("/ws", self._socket)
         app.router.add_get("/fallback", self._fall_back)
-        app.router.add_get("/favicon.ico", lambda request: web.Response(status=204))
+        app.router.add_get("/favicon.ico", self._no_icon)
         return app
 
     async def _page(self, request):
@@ -181,6 +181,11 @@ class LiveClient:
         from aiohttp import web
 
         return web.FileResponse(PAGE / "live.js", headers={"Cache-Control": "no-store"})
+
+    async def _no_icon(self, request):
+        from aiohttp import web
+
+        return web.Response(status=204)
 
     async def _socket(self, request):
         from aiohttp import web

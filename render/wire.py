@@ -66,9 +66,25 @@ def texture_codes(codes: np.ndarray) -> tuple[np.ndarray, int, int]:
     return flat, k4, rows
 
 
+def outward(triangles: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``triangles`` wound counter-clockwise seen from outside (a page culls back faces): the
+    closed surface's signed volume is positive, else every triangle is turned (a world affine
+    with a reflection flips the voxel faces' winding).
+
+    >>> import numpy as np
+    >>> points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    >>> outward(np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]]), points)[0].tolist()
+    [0, 2, 1]
+    """
+    a, b, c = (points[triangles[:, i]].astype(float) for i in range(3))
+    volume = np.einsum("ij,ij->", a, np.cross(b, c)) / 6
+    return triangles if volume > 0 else triangles[:, [0, 2, 1]]
+
+
 def level_message(index: int, level: ShownLevel) -> bytes:
     """The binary message that ships ``level`` (the ``index``-th shown level) to a page."""
-    triangles = level.surface.faces[:, [0, 1, 2, 0, 2, 3]].reshape(-1, 3).astype(np.uint32)
+    triangles = outward(level.surface.faces[:, [0, 1, 2, 0, 2, 3]].reshape(-1, 3),
+                        level.rest).astype(np.uint32)
     codes, k4, rows = texture_codes(level.codes)
     unit = np.zeros(k4, np.float32)
     unit[:len(level.unit)] = level.unit

@@ -17,9 +17,9 @@ import pytest
 from test_web import CHROMIUM, free_port, readout_number
 from test_wire import decoded_shape
 
-from voxmodal import fem
+from voxmodal import fem, modal
 from voxmodal.render.client import LiveClient, PageConnection
-from voxmodal.render.live import LiveSession
+from voxmodal.render.live import LiveModel, LiveSession
 from voxmodal.render.surface import Surface
 from voxmodal.render.wire import read_level
 
@@ -142,8 +142,10 @@ def level_over_socket(address: str, index: int) -> bytes:
         return pool.submit(lambda: asyncio.run(asyncio.wait_for(fetch(), 60))).result()
 
 
-def captured(page) -> tuple[dict, np.ndarray, np.ndarray]:
-    out = page.evaluate("window.voxmodal.capture()")
+def captured(page, path) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The points the page draws for its latest frame, u = Φq formed by ``path`` ("shader":
+    the GPU's vertex shader by transform feedback; "script": the page's own loop)."""
+    out = page.evaluate(f"window.voxmodal.capture('{path}')")
     data = np.array(out["output"], np.float32).reshape(-1, 4)
     return out, data[:, :3], data[:, 3]
 
@@ -160,14 +162,15 @@ def test_the_browser_draws_u_equal_to_phi_q_and_a_slider_pulls_the_insertion(pag
     page.mouse.click(track["x"] + 0.95 * track["width"], track["y"] + track["height"] / 2)
     page.wait_for_function("window.voxmodal.latencies.length > 0")
     time.sleep(2.0)
-    out, world, magnitude = captured(page)
-    assert out["size"] == 4 and len(world) == surface.n_points
-    want, want_mag = decoded_shape(level_over_socket(address, out["index"]),
-                                   np.array(out["q"]), out["scale"])
-    peak = np.abs(want - surface.points()).max()
-    assert peak > 1e-3 * np.ptp(surface.points())          # it has moved, visibly
-    np.testing.assert_allclose(world, want, atol=1e-4 * peak)
-    np.testing.assert_allclose(magnitude, want_mag, rtol=1e-4, atol=1e-6 * want_mag.max())
+    message = level_over_socket(address, 0)
+    for path in ("shader", "script"):
+        out, world, magnitude = captured(page, path)
+        assert out["size"] == 4 and len(world) == surface.n_points and out["path"] == path
+        want, want_mag = decoded_shape(message, np.array(out["q"]), out["scale"])
+        peak = np.abs(want - surface.points()).max()
+        assert peak > 1e-3 * np.ptp(surface.points())          # it has moved, visibly
+        np.testing.assert_allclose(world, want, atol=1e-4 * peak)
+        np.testing.assert_allclose(magnitude, want_mag, rtol=1e-4, atol=1e-6 * want_mag.max())
     # the insertion moves toward the origin: the default force's direction
     toward = (h[4].nodes[h.region_nodes("origin", 4)].mean(axis=0)
               - h[4].nodes[h.region_nodes("insertion", 4)].mean(axis=0))
@@ -180,6 +183,63 @@ def test_the_browser_draws_u_equal_to_phi_q_and_a_slider_pulls_the_insertion(pag
     maps = Path(f"/proc/{proc.pid}/maps").read_text()
     assert not [lib for lib in GL_LIBRARIES if lib in maps]        # no OpenGL on the server
     page.close()
+
+
+@contextlib.contextmanager
+def serving_here(client: LiveClient):
+    """``client``'s page served from a thread of this process (no modes to compute)."""
+    import threading
+
+    from aiohttp import web
+
+    port, loop = free_port(), asyncio.new_event_loop()
+    runner = web.AppRunner(client.app())
+
+    def run():
+        asyncio.set_event_loop(loop)
+        loop.run_until_complete(runner.setup())
+        loop.run_until_complete(web.TCPSite(runner, "127.0.0.1", port).start())
+        loop.run_forever()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        asyncio.run_coroutine_threadsafe(runner.cleanup(), loop).result(10)
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(10)
+
+
+def test_a_warped_model_is_drawn_warped_by_both_paths(live_parts, browser):
+    """R̄(Wq)Φq in the shader and in the page's script, against render/shown.py's kernel on
+    the same bytes, with the rotations large enough to matter."""
+    h, basis, pattern, _, _ = live_parts
+    muscle = modal.SternMuscle(max_isometric_force=0.01)
+    model = LiveModel(h, 8, [4, 8], basis, pattern, 1.0, 1e-4, muscle, warped=True)
+    client = LiveClient(LiveSession(model), echo=lambda line: None)
+    with serving_here(client) as address:
+        page = open_page(browser, address)
+        page.click("#btn-finer")
+        page.wait_for_function("window.voxmodal.level === 4")
+        track = page.locator("#slider-external_n").bounding_box()
+        page.mouse.click(track["x"] + 0.95 * track["width"], track["y"] + track["height"] / 2)
+        time.sleep(1.5)
+        rest = Surface.of(h[4]).points()
+        for path in ("shader", "script"):
+            out, world, magnitude = captured(page, path)
+            q = np.array(out["q"])
+            want, want_mag = decoded_shape(client.level_message(0), q, out["scale"])
+            header, parts = read_level(client.level_message(0))
+            k4, n = header["padded"], len(rest)
+            codes = parts["codes"][:3 * n * k4].reshape(3 * n, k4)[:, :len(q)]
+            straight = rest + (codes @ (q * parts["unit"][:len(q)])).reshape(-1, 3)
+            peak = np.abs(want - rest).max()
+            assert np.abs(want - straight).max() > 1e-3 * peak     # the warp is not nothing
+            np.testing.assert_allclose(world, want, atol=1e-4 * peak)
+            np.testing.assert_allclose(magnitude, want_mag, rtol=1e-4,
+                                       atol=1e-6 * want_mag.max())
+        page.close()
 
 
 def test_two_pages_play_their_own_sessions_and_closing_tabs_ends_only_theirs(page_server,

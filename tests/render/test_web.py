@@ -35,8 +35,8 @@ def serving(folder: Path):
     with open(log, "w") as out:
         proc = subprocess.Popen([str(VOXMODAL), "play", "--web-server", "--port", str(port),
                                  "--sizes", "8", "4", "--simulate", "8", "--show", "4",
-                                 "--n-modes", "6", "--no-cache"], stdout=out, stderr=subprocess.STDOUT, env=env,
-                                cwd=folder / "cwd")
+                                 "--n-modes", "6", "--no-cache"], stdout=out,
+                                stderr=subprocess.STDOUT, env=env, cwd=folder / "cwd")
     try:
         deadline = time.time() + 120
         while "live page: http://localhost" not in log.read_text():

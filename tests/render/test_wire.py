@@ -51,9 +51,15 @@ def test_a_level_message_carries_exactly_the_live_loops_arrays(live_parts, warpe
         assert header["index"] == index and header["size"] == level.size
         assert len(message) <= level_bytes(level) < len(message) + 1100
         np.testing.assert_array_equal(parts["rest"].reshape(-1, 3), level.rest)
-        tris = parts["triangles"].reshape(-1, 2, 3)      # each quad as two triangles
-        np.testing.assert_array_equal(tris[:, 0], level.surface.faces[:, :3])
-        np.testing.assert_array_equal(tris[:, 1], level.surface.faces[:, [0, 2, 3]])
+        tris = parts["triangles"].reshape(-1, 3)
+        assert len(tris) == 2 * len(level.surface.faces)      # each quad as two triangles
+        np.testing.assert_array_equal(np.sort(tris.reshape(-1, 6), axis=1),
+                                      np.sort(level.surface.faces[:, [0, 1, 2, 0, 2, 3]], axis=1))
+        # wound outward (the page culls back faces): the enclosed volume is the voxels'
+        a, b, c = (level.rest[tris[:, i]].astype(float) for i in range(3))
+        enclosed = np.einsum("ij,ij->", a, np.cross(b, c)) / 6
+        mesh = h[level.size]
+        assert enclosed == pytest.approx(mesh.n_elements * np.prod(mesh.h), rel=1e-5)
         q = np.random.default_rng(index).normal(size=basis.n_modes) * 1e-3
         points, mag = decoded_shape(message, q, model.scale)
         want_p, want_m = np.empty_like(points), np.empty_like(mag)
