@@ -14,10 +14,14 @@ Chromium page (the Debian package; SwiftShader's WebGL2 on the same 2 cores as t
 * ``bytes_per_frame``: websocket bytes received by the page over the frames (Playwright's
   frame events), after the first frames (``first_bytes``: the level the client page is sent
   once);
-* ``latency_ms``: a click on the external-force slider to the first screenshot of the view
-  that differs from the one before (both modes measured alike; it includes the screenshot's
-  own time and the muscle's first visible motion); ``pipeline_latency_ms`` (client only): the
-  page's input event to the first frame it draws with the new force, timed in the page.
+* ``latency_ms``: a click on the external-force slider (its pointer event, timed in the page)
+  to the first picture drawn with the new force (client: the first frame the page draws with
+  the server's acknowledgement of that control; server: the first readout pushed with the
+  new force, which travels with its frame's image);
+* ``motion_latency_ms``: the click to the first screenshot of the view that differs from the
+  one before by 20 pixels — both modes alike, but it includes the screenshot's own time and
+  the muscle's inertia (its first mode is slow: a visible motion takes a fraction of its
+  period), so it is no pipeline number.
 
     python benchmarks/bench_live_client.py [--seconds 10]
 """
@@ -91,18 +95,37 @@ def view_image(page) -> np.ndarray:
     return imageio.imread(io.BytesIO(page.locator("#view").screenshot()))[..., :3].astype(int)
 
 
-def latency(page) -> float:
-    """Slider click → the first screenshot of the view that differs from the one before."""
+#: in the page: the click's time, and when the server-rendered readout first shows the force
+TIMING = """(() => { window.__click = null; window.__shown = null;
+  document.addEventListener('pointerdown', () => { window.__click = performance.now(); }, true);
+  const readout = document.querySelector('#readout');
+  new MutationObserver(() => {
+    const m = readout.innerText.match(/external\\s+(-?[0-9.]+)/);
+    if (window.__click !== null && window.__shown === null && m && parseFloat(m[1]) > 40)
+      window.__shown = performance.now();
+  }).observe(readout, {childList: true, characterData: true, subtree: true}); })()"""
+
+
+def latencies(page, mode: str) -> tuple[float, float]:
+    """(click → first picture with the new force, click → first changed screenshot), ms."""
+    page.evaluate(TIMING)
     before = view_image(page)
-    box = page.locator("#slider-external_n" if page.locator("#slider-external_n").count() else
+    box = page.locator("#slider-external_n" if mode == "client" else
                        ".v-slider:has(input[name='slider-external_n']) .v-slider-track"
                        ).bounding_box()
     t0 = time.perf_counter()
     page.mouse.click(box["x"] + 0.95 * box["width"], box["y"] + box["height"] / 2)
+    motion = float("nan")
     while time.perf_counter() - t0 < 10:
         if (np.abs(view_image(page) - before).max(axis=2) > 40).sum() >= 20:
-            return 1e3 * (time.perf_counter() - t0)
-    return float("nan")
+            motion = 1e3 * (time.perf_counter() - t0)
+            break
+    page.wait_for_timeout(500)
+    if mode == "client":
+        shown = page.evaluate("window.voxmodal.latencies[0]")
+    else:
+        shown = page.evaluate("window.__shown === null ? null : window.__shown - window.__click")
+    return (float("nan") if shown is None else shown), motion
 
 
 def measure(browser, mode: str, case, cwd: Path, seconds: float) -> dict:
@@ -130,13 +153,12 @@ def measure(browser, mode: str, case, cwd: Path, seconds: float) -> dict:
         row = {"mode": mode, "shown": shown, "simulated": simulated, "modes": modes,
                "client_fps": (n1 - n0) / (t1 - t0), "frames_sent_per_s": (s1 - s0) / (t1 - t0),
                "server_cpu_ms_per_frame": 1e3 * (c1 - c0) / frames,
-               "bytes_per_frame": (b1 - b0) / frames, "latency_ms": latency(page)}
+               "bytes_per_frame": (b1 - b0) / frames}
+        row["latency_ms"], row["motion_latency_ms"] = latencies(page, mode)
         if mode == "client":
             stats = page.evaluate("window.voxmodal")
             row.update(first_bytes=stats["levelBytes"], renderer=stats["renderer"],
-                       pipeline_latency_ms=stats["latencies"][0] if stats["latencies"]
-                       else float("nan"),
-                       surface_points=int(page.locator("#readout").inner_text()
+                       path=stats["path"], surface_points=int(page.locator("#readout").inner_text()
                                           .split("(")[1].split()[0].replace(",", "")))
         page.close()
         return row
@@ -162,7 +184,8 @@ def main() -> None:
                 r = rows[-1]
                 print(f"{mode:6s} shown {r['shown']}x: {r['client_fps']:5.1f} fps in the page, "
                       f"server {r['server_cpu_ms_per_frame']:6.2f} ms CPU/frame, "
-                      f"{r['bytes_per_frame']:8.0f} B/frame, latency {r['latency_ms']:.0f} ms",
+                      f"{r['bytes_per_frame']:8.0f} B/frame, latency {r['latency_ms']:.0f} ms "
+                      f"(visible motion {r['motion_latency_ms']:.0f} ms)",
                       flush=True)
         browser.close()
     for shown in sorted({r["shown"] for r in rows}):
