@@ -304,8 +304,9 @@ def test_demo_levels_are_scene_keys_validated_like_the_file(capsys, tmp_path):
     assert not any(tmp_path.iterdir())                  # refused before any work
 
 
-@pytest.mark.parametrize("sig, status, word", [(signal.SIGINT, 130, "interrupted"),
-                                               (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.parametrize("sig, status, word", [
+    (signal.SIGINT, 130, "interrupted"),
+    pytest.param(signal.SIGTERM, 143, "terminated", marks=pytest.mark.slow)])   # ~8 s each
 def test_a_signal_ends_a_run_with_one_line_and_no_temporary(tmp_path, sig, status, word):
     """Signalled during the direct reference (after the modes are written): one line, its exit
     status, no traceback, no temporary file anywhere under the output folder."""

@@ -137,9 +137,10 @@ def test_per_region_material_stiffens_the_inclusion(tmp_path):
     assert peak(stiff) < peak(soft)
 
 
-#: the scenes that take longest (the paper's dynamic case ~30 s here, the Stern elbow ~6 s) run
-#: with the slow tests
-SLOW_SCENES = {"paper_dynamic", "stern_elbow"}
+#: the scenes that take longest (the default ~30 s here, the paper's dynamic case ~30 s, the
+#: large deformation ~15 s, the Stern elbow ~6 s) run with the slow tests; `make demo` runs
+#: the default scene itself
+SLOW_SCENES = {"paper_dynamic", "stern_elbow", "default", "large_deformation"}
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.stem in SLOW_SCENES

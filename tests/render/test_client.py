@@ -242,9 +242,8 @@ def test_a_warped_model_is_drawn_warped_by_both_paths(live_parts, browser):
         page.close()
 
 
-def test_two_pages_play_their_own_sessions_and_closing_tabs_ends_only_theirs(page_server,
-                                                                            browser):
-    address, proc, log = page_server
+def test_two_pages_play_their_own_sessions(page_server, browser):
+    address, _, _ = page_server
     first, second = open_page(browser, address), open_page(browser, address)
     first.click("#btn-pause")
     first.wait_for_function("document.querySelector('#readout').innerText.includes('PAUSED')")
@@ -258,6 +257,14 @@ def test_two_pages_play_their_own_sessions_and_closing_tabs_ends_only_theirs(pag
     second.wait_for_function("window.voxmodal.level === 4")
     time.sleep(0.5)
     assert first.evaluate("window.voxmodal.level") == 8
+    first.close()
+    second.close()
+
+
+@pytest.mark.slow   # ~8 s: tabs that load and close
+def test_closing_tabs_ends_only_their_sessions(page_server, browser):
+    address, proc, log = page_server
+    page = open_page(browser, address)
     for i in range(6):                     # tabs that close while frames are on their way
         tab = browser.new_page()
         tab.goto(f"http://{address}/", wait_until="load")
@@ -265,11 +272,10 @@ def test_two_pages_play_their_own_sessions_and_closing_tabs_ends_only_theirs(pag
             tab.wait_for_function("window.voxmodal && window.voxmodal.ready")
         tab.close()
     assert proc.poll() is None
-    t = second.evaluate("window.voxmodal.received")
+    t = page.evaluate("window.voxmodal.received")
     time.sleep(0.5)
-    assert second.evaluate("window.voxmodal.received") > t
-    first.close()
-    second.close()
+    assert page.evaluate("window.voxmodal.received") > t
+    page.close()
     assert "Traceback" not in log.read_text()
 
 
