@@ -1,5 +1,6 @@
 """The README's pictures of the live views: the desktop window (a real X window on Xvfb) and the
-page (``voxmodal play --web`` in headless Chromium), each with the muscle activated.
+page (``voxmodal play --web`` in headless Chromium, drawn by the page with WebGL2), each with the
+muscle activated.
 
 Run: ``.venv/bin/python benchmarks/live_pictures.py`` (part of ``make figures``); writes
 ``benchmarks/results/figures/live_window.png`` and ``live_page.png``.
@@ -66,10 +67,8 @@ def page_picture(path: Path) -> None:
                                         args=["--no-sandbox"])
             page = browser.new_page(viewport={"width": 1200, "height": 900})
             page.goto(f"http://127.0.0.1:{port}/", wait_until="load")
-            page.wait_for_selector("#readout")
-            track = page.locator(".v-slider:has(input[name='slider-activation']) "
-                                 ".v-slider-track")
-            box = track.bounding_box()
+            page.wait_for_function("window.voxmodal && window.voxmodal.ready", timeout=120_000)
+            box = page.locator("#slider-activation").bounding_box()
             page.mouse.click(box["x"] + box["width"] - 1, box["y"] + box["height"] / 2)
             time.sleep(4.0)
             page.screenshot(path=str(path))
