@@ -167,7 +167,8 @@ def boundary_spec(flag: str, text: str, name: str) -> tuple[str, dict | None]:
         return name, {"type": "sphere", "center": v[:3], "radius": v[3]}
     if kind == "mask":
         if not rest:
-            raise VoxmodalError(f"{flag} {text!r}: expected mask:FILE (a volume on the same grid)")
+            raise VoxmodalError(f"{flag} {text!r}: expected mask:FILE (a volume on the body's "
+                                "world grid)")
         return name, {"type": "mask", "file": str(Path(rest).absolute())}
     if kind == "label":
         try:

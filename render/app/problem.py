@@ -179,11 +179,18 @@ class ProblemParts:
                 raise fem.VoxmodalError(f"regions.{name} selects by label, but the volume is "
                                         "not a label map (give [tissues] or --tissue)")
             return label_nodes(self.get("hierarchy")[size], seg.labels, spec["labels"])
-        mask = fem.read_volume(spec["file"]).data
-        if mask.shape != seg.mask.shape:
-            raise fem.VoxmodalError(f"{spec['file']}: a mask of shape {mask.shape} for a "
-                                    f"volume of shape {seg.mask.shape}: it must be on the "
-                                    "volume's grid")
+        from voxmodal.fem.volume import on_grid_of
+
+        grid = fem.Volume(seg.mask, seg.spacing, seg.origin, direction=seg.direction)
+        other = fem.read_volume(spec["file"], spacing=seg.spacing)
+        if spec["file"].lower().endswith(".npy"):     # no geometry: on the volume's grid
+            if other.shape != grid.shape:
+                raise fem.VoxmodalError(f"{spec['file']}: a mask of shape {other.shape} for a "
+                                        f"volume of shape {grid.shape}: an .npy mask carries no"
+                                        " geometry, so it must have the volume's shape")
+            mask = other.data
+        else:
+            mask = on_grid_of(other, grid)             # by world position, not by shape
         return label_nodes(self.get("hierarchy")[size], (mask != 0).astype(np.int8), [1])
 
     def tissue_of_label(self) -> dict[int, int]:

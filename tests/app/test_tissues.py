@@ -98,9 +98,19 @@ def test_a_mask_file_region_holds_the_voxels_it_marks(tmp_path):
         basis = modal.ModalBasis.from_arrays(data)
     held = np.all(basis.vectors.reshape(-1, 3, 3) == 0, axis=(1, 2))
     assert held.sum() == 3 * 5 * 5                  # the nodes of two layers of 4 × 4 bricks
-    wrong = np.zeros((3, 3, 3), np.uint8)
-    fem.write_volume(fem.Volume(wrong), tmp_path / "wrong.nii")
-    args[args.index(f"mask:{tmp_path / 'end.nii'}")] = f"mask:{tmp_path / 'wrong.nii'}"
+    # the same voxels written flipped (its first voxel at the bar's far end, axis reversed)
+    # hold the same end: a mask is matched by world position, not by array shape
+    flipped = fem.Volume(end[::-1].copy(), spacing=1e-3, origin=((lab.shape[0] - 1) * 1e-3, 0, 0),
+                         direction=((-1, 0, 0), (0, 1, 0), (0, 0, 1)))
+    fem.write_volume(flipped, tmp_path / "flipped.nii")
+    args[args.index(f"mask:{tmp_path / 'end.nii'}")] = f"mask:{tmp_path / 'flipped.nii'}"
+    assert main(args) == 0
+    with np.load(tmp_path / "out" / "modes_1.npz") as data:
+        again = modal.ModalBasis.from_arrays(data)
+    assert np.array_equal(np.all(again.vectors.reshape(-1, 3, 3) == 0, axis=(1, 2)), held)
+    off = fem.Volume(end, spacing=1e-3, origin=(0.4e-3, 0, 0))     # off the grid: refused
+    fem.write_volume(off, tmp_path / "off.nii")
+    args[args.index(f"mask:{tmp_path / 'flipped.nii'}")] = f"mask:{tmp_path / 'off.nii'}"
     assert main(args) == 2
 
 
@@ -140,3 +150,17 @@ def test_a_missing_load_region_advises_load_not_fix(capsys):
     err = capsys.readouterr().err
     assert "boundary region 'nowhere' is not defined" in err and "as --load SPEC" in err
     assert "--free" not in err
+
+
+def test_labels_beyond_float32s_integers_stay_apart(tmp_path):
+    """Labels 2^24 and 2^24 + 1 (one float32) are two tissues, voxel for voxel, through the
+    file and the label segmentation."""
+    from voxmodal.fem.labels import segment_labels
+
+    lab = np.zeros((12, 6, 6), np.int32)
+    lab[1:11, 1:5, 1:5] = 2**24 + 1
+    lab[1:4, 1:5, 1:5] = 2**24
+    fem.write_volume(fem.Volume(lab, spacing=1e-3), tmp_path / "big.nii")
+    volume = fem.read_volume(tmp_path / "big.nii")
+    seg = segment_labels(volume, {2**24 + 1: 0})
+    assert seg.n_voxels == 7 * 4 * 4 and set(np.unique(seg.labels)) == {0, 2**24 + 1}

@@ -128,3 +128,45 @@ def test_the_levels_of_a_turned_volume_nest_and_interpolate_exactly():
 
     dist, _ = cKDTree(h[2].nodes).query(h[4].nodes)
     assert dist.max() < 1e-12
+
+
+def test_rounded_direction_cosines_are_a_rotation_and_a_real_shear_is_not(tmp_path):
+    """A scanner's cosines rounded to 5 decimals (|cos| between axes ~1e-5) read as the
+    nearest rotation; a 1° shear is still refused."""
+    affine = np.eye(4)
+    affine[:3, :3] = np.round(rotation(33.0), 5)
+    write_native(tmp_path / "rounded.nii", blob(), affine)
+    d = np.asarray(fem.read_volume(tmp_path / "rounded.nii").direction)
+    np.testing.assert_allclose(d.T @ d, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(d, rotation(33.0), atol=1e-4)
+    affine[:3, 1] += np.radians(1.0) * affine[:3, 0]
+    write_native(tmp_path / "shear1.nii", blob(), affine)
+    with pytest.raises(fem.VoxmodalError, match=r"sheared by 1(\.\d*)?°"):
+        fem.read_volume(tmp_path / "shear1.nii")
+
+
+def test_a_second_grid_lands_on_the_voxels_it_covers_in_the_world():
+    from voxmodal.fem.volume import on_grid_of
+
+    base = fem.Volume(blob(), spacing=(1e-3, 2e-3, 1e-3), origin=(0.01, 0.0, -0.02),
+                      direction=rotation(20.0))
+    # the same voxels stored flipped along the volume's first axis and with y, z swapped
+    flipped = np.flip(base.data, axis=0).transpose(0, 2, 1)
+    R = np.asarray(base.direction)
+    last = base.affine[:3] @ np.array([8, 0, 0, 1.0])
+    other = fem.Volume(flipped, spacing=(1e-3, 1e-3, 2e-3), origin=tuple(last),
+                       direction=np.column_stack([-R[:, 0], R[:, 2], R[:, 1]]))
+    np.testing.assert_array_equal(on_grid_of(other, base), base.data)
+    # a crop: a 3-voxel box starting at voxel (2, 1, 1) lands there, zeros elsewhere
+    crop = fem.Volume(np.ones((3, 3, 3)), base.spacing,
+                      tuple(base.affine[:3] @ np.array([2, 1, 1, 1.0])), direction=R)
+    placed = on_grid_of(crop, base)
+    assert placed.sum() == 27 and placed[2:5, 1:4, 1:4].all()
+    for bad, why in [(fem.Volume(base.data, base.spacing, tuple(base.affine[:3] @ np.array(
+                          [0.5, 0, 0, 1.0])), direction=R), r"0\.5 of a voxel off"),
+                     (fem.Volume(base.data, (1e-3, 1e-3, 1e-3), base.origin, direction=R),
+                      r"does not lie on the volume's \(spacing 1, 1, 1 mm"),
+                     (fem.Volume(base.data, base.spacing, base.origin,
+                                 direction=rotation(25.0)), "does not lie on the volume's")]:
+        with pytest.raises(fem.VoxmodalError, match=why):
+            on_grid_of(bad, base)
