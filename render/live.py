@@ -33,6 +33,10 @@ from .shown import ShownLevel
 
 #: how fast the joint follows its slider (s): a first-order lag, so α̇ stays finite
 ANGLE_TIME_CONSTANT_S = 0.15
+#: how fast an active muscle's activation follows its slider (s): the first-order activation
+#: dynamics of muscle models (Zajac 1989: 10–50 ms); a step from rest to full activation
+#: within one frame is no muscle, and no Newton iteration takes it
+ACTIVATION_TIME_CONSTANT_S = 0.04
 #: the modal step of live views (s): fixed, so its exact step matrices are formed once (a
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
@@ -82,7 +86,10 @@ class LiveModel:
     angle_range_deg : the joint angle slider's range
     nonlinear : a :class:`modal.nonlinear.ReducedStVK` of level ``simulated`` to play instead
         of the linear modes: shown at true scale (scale 1), mass damping α only, refused unless
-        it holds static equilibrium at both ends of the force range
+        it holds static equilibrium at both ends of the force range; or a
+        :class:`modal.nonlinear.ReducedActive` (the active muscle): its activation slider
+        activates the muscle itself (no Stern force, no joint), the external force slider
+        pulls the insertion, at true scale
     warped : play the linear modes with modal warping (u = R̄(Wq)Φq on the shown points,
         :mod:`modal.nonlinear.warping`): at true scale, refused like ``nonlinear`` when the
         extreme forces' warped static shapes invert a brick
@@ -104,6 +111,7 @@ class LiveModel:
                                     "not both")
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha = nonlinear, float(alpha)
+        self.active = nonlinear is not None and hasattr(nonlinear, "with_activation")
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self.warping = None
         if warped:
@@ -126,6 +134,9 @@ class LiveModel:
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force
         self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
+        self.colour_max = peak or 1.0          # |u| of the colour map's top, m
+        if self.active:     # the muscle's own force: the external slider's range only
+            self.max_force = self.max_external
         if nonlinear is not None or warped:
             self.scale = 1.0                    # a nonlinear shape does not scale
             self.reduced_load = self.vectors.T @ np.asarray(pattern, float)
@@ -138,28 +149,40 @@ class LiveModel:
         from voxmodal.fem.hyperelastic import displacement_gradients
 
         mesh = self.hierarchy[self.simulated]
-        kind = "warped modes" if self.nonlinear is None else "reduced StVK"
-        for force in (self.max_force, -self.max_external):
+        kind = ("warped modes" if self.nonlinear is None else
+                "the reduced active muscle" if self.active else "reduced StVK")
+        ends = [(self.max_force, None), (-self.max_external, None)]
+        if self.active:          # fully activated and pulled either way
+            ends = [(f, 1.0) for f in (self.max_external, -self.max_external)]
+        peaks = []
+        for force, activation in ends:
             try:
-                H = displacement_gradients(mesh, self.static_displacement(force).ravel())
+                u = self.static_displacement(force, activation)
+                H = displacement_gradients(mesh, u.ravel())
                 worst = float(np.linalg.det(np.eye(3) + H).min())
+                peaks.append(float(np.linalg.norm(u, axis=1).max()))
             except fem.VoxmodalError:
                 worst = -np.inf
             if not worst > MIN_JACOBIAN:
+                what = "full activation and " if activation else ""
                 raise fem.VoxmodalError(
-                    f"{kind} at the live view's force {force:.4g} N (muscle maximum + "
+                    f"{kind} at the live view's {what}force {force:.4g} N (muscle maximum + "
                     f"external range) give no valid static shape (min det F {worst:.2g} ≤ "
                     f"{MIN_JACOBIAN}): lower load.muscle.max_isometric_force, or play the "
                     "linear model")
+        self.colour_max = max(peaks) or 1.0
 
-    def static_displacement(self, force: float) -> np.ndarray:
+    def static_displacement(self, force: float, activation: float | None = None) -> np.ndarray:
         """(n_nodes, 3) static displacement of the simulated level under ``force`` (N) on the
         pattern, as this model plays it (true scale): the modes' static share, warped for a
-        warped model, or the reduced StVK equilibrium (raises if it has none)."""
+        warped model, or the reduced StVK or active equilibrium (at ``activation``, default
+        0; raises if it has none)."""
         if self.nonlinear is not None:
             from voxmodal.modal.nonlinear import solve_reduced_static
 
-            q = solve_reduced_static(self.nonlinear, force * self.reduced_load).q
+            model = (self.nonlinear.with_activation(activation or 0.0) if self.active else
+                     self.nonlinear)
+            q = solve_reduced_static(model, force * self.reduced_load).q
             return (self.nonlinear.basis @ q).reshape(-1, 3)
         q = force * self.model.modal_patterns[:, 0] / self.basis.eigenvalues
         return self.node_displacement(self.simulated, q)
@@ -170,11 +193,13 @@ class LiveModel:
             return self.model.stepper(STEP_S)
         from voxmodal.modal.nonlinear import ReducedStepper
 
-        return ReducedStepper(self.nonlinear.single(), self.reduced_load, STEP_S, self.alpha,
-                              rtol=LIVE_RTOL)
+        model = self.nonlinear if self.active else self.nonlinear.single()
+        return ReducedStepper(model, self.reduced_load, STEP_S, self.alpha, rtol=LIVE_RTOL)
 
     @property
     def description(self) -> str:
+        if self.active:
+            return f"reduced active muscle, {self.nonlinear.size} columns"
         if self.nonlinear is not None:
             return f"reduced StVK, {self.nonlinear.size} columns"
         return f"{self.basis.n_modes} modes{', warped' if self.warping is not None else ''}"
@@ -256,6 +281,7 @@ class LiveSession:
         self.message = ""
         self.angle = np.deg2rad(self.controls.angle_deg)
         self.angle_rate = 0.0
+        self.activation = 0.0   # an active model's activation (it follows its slider)
         self.sim_time = 0.0
         self.dropped = 0.0     # wall time not simulated because stepping was too slow
         self.muscle_force = 0.0
@@ -283,21 +309,29 @@ class LiveSession:
         new = target + (self.angle - target) * np.exp(-dt / ANGLE_TIME_CONSTANT_S)
         self.angle_rate, self.angle = (new - self.angle) / dt, new
         c = self.controls
-        self.muscle_force = float(self.model.muscle.force(self.angle, self.angle_rate,
-                                                          c.activation))
+        self.muscle_force = 0.0 if self.model.active else float(   # active: its own fibres
+            self.model.muscle.force(self.angle, self.angle_rate, c.activation))
         self._owed += dt
         n = int(self._owed / STEP_S + 1e-9)
         if n > MAX_STEPS_PER_FRAME:           # slower than real time: drop what is owed
             self.dropped += (n - MAX_STEPS_PER_FRAME) * STEP_S
             self._owed -= (n - MAX_STEPS_PER_FRAME) * STEP_S
             n = MAX_STEPS_PER_FRAME
-        start = float(self.stepper.amp_prev[0])
+        if self.model.active:
+            self.activation = c.activation + (self.activation - c.activation) * np.exp(
+                -dt / ACTIVATION_TIME_CONSTANT_S)
+        # the load (and an active model's activation) linear from the last frame's to this
+        end = np.array([self.force, self.activation] if self.model.active else [self.force])
+        start = np.resize(np.asarray(self.stepper.amp_prev, float), len(end))
         try:
             with blas_threads(1):       # small products: one thread (see fem.threads)
-                for j in range(1, n + 1):   # the load linear from the last frame's to this
-                    self.stepper.advance([start + (self.force - start) * j / n])
+                for j in range(1, n + 1):
+                    self.stepper.advance(start + (end - start) * j / n)
         except fem.VoxmodalError as exc:    # a nonlinear model beyond its range: stop there
-            self.controls.paused, self.message = True, f"{exc}; paused (r: back to rest)"
+            hint = ("; an active muscle that overshoots its trained states wants more damping "
+                    "(damping.alpha ≈ 20/s)" if self.model.active else "")
+            self.controls.paused = True
+            self.message = f"{exc}{hint}; paused (r: back to rest)"
             return 0.0
         self._owed -= n * STEP_S
         self.sim_time += n * STEP_S
@@ -335,8 +369,11 @@ class LiveSession:
                 f"shown {lvl.size}x ({lvl.n_points:,} points, {mode})\n"
                 f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}"
                 f"{f' ({self.dropped:.1f} s behind the clock)' if self.dropped else ''}   force "
-                f"{newtons(self.force):>6} N (muscle {newtons(self.muscle_force)} + external "
-                f"{newtons(c.external_n)})   joint {np.rad2deg(self.angle):5.1f} deg\n"
+                f"{newtons(self.force):>6} N ("
+                + (f"activation {self.activation:.2f}" if m.active else
+                   f"muscle {newtons(self.muscle_force)}")
+                + f" + external {newtons(c.external_n)})   "
+                f"joint {np.rad2deg(self.angle):5.1f} deg\n"
                 f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
                 f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
                 f"scale {m.scale:.3g}" + (f"\n{self.message}" if self.message else ""))

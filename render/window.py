@@ -64,7 +64,7 @@ class LiveWindow:
         model = session.model
         self.plotter = p = draw.make_plotter(window_size=window_size, off_screen=off_screen,
                                              multi_samples=0)
-        clim = (0.0, model.peak_per_newton * model.max_force or 1.0)
+        clim = (0.0, model.colour_max)
         self.polys, self.actors, self.ghosts, self.arrays = [], [], [], []
         for i, lvl in enumerate(model.levels):
             poly = lvl.surface.polydata(None, **{SCALARS: np.zeros(lvl.n_points, np.float32)})
@@ -109,6 +109,8 @@ class LiveWindow:
                  "angle_deg": (angles, c.angle_deg, "joint angle (deg)", 0.36),
                  "external_n": ((-m.max_external, m.max_external), c.external_n,
                                 "external force (N)", 0.70)}
+        if m.active:          # the active muscle has no joint (yet): its slider would lie
+            del specs["angle_deg"]
         sliders = {}
         for name, (rng, value, title, x) in specs.items():
             sliders[name] = self.plotter.add_slider_widget(

@@ -10,8 +10,8 @@ the page (``render/page/live.js``) reads, little-endian.
   level also its rotations' unit and codes.
 * binary frame (kind 2, :func:`frame_message`): uint32 kind, seq (the last controls applied),
   level, flags (1 paused, 2 auto level); float32 simulated time, time behind the clock, force,
-  muscle force, external force, joint angle (deg), server step (ms); float32 q (the model's
-  columns) — 44 + 4r bytes.
+  muscle force (an active model: its activation), external force, joint angle (deg), server
+  step (ms); float32 q (the model's columns) — 44 + 4r bytes.
 """
 
 from __future__ import annotations
@@ -151,7 +151,9 @@ def frame_message(session: LiveSession, seq: int, step_s: float) -> bytes:
     c = session.controls
     flags = (FLAG_PAUSED if c.paused else 0) | (FLAG_AUTO if session.policy.auto else 0)
     head = FRAME_HEADER.pack(FRAME, seq, session.policy.index, flags, session.sim_time,
-                             session.dropped, session.force, session.muscle_force,
+                             session.dropped, session.force,
+                             session.activation if session.model.active else
+                             session.muscle_force,
                              c.external_n, math.degrees(session.angle), 1e3 * step_s)
     return head + np.asarray(session.stepper.q, "<f4").tobytes()
 
@@ -179,15 +181,16 @@ def model_info(model: LiveModel, view: str, budget_s: float) -> dict:
     colours = (255 * colormaps["viridis"](np.linspace(0, 1, 256))[:, :3]).round()
     return {"type": "model", "simulated": model.simulated, "description": model.description,
             "scale": model.scale, "columns": int(model.vectors.shape[1]),
-            "clim": model.peak_per_newton * model.max_force or 1.0,
+            "clim": model.colour_max, "active": model.active,
             "levels": [{"size": lvl.size, "n_points": lvl.n_points, "bytes": level_bytes(lvl),
                         "warped": lvl.warped} for lvl in model.levels],
             # [low, high, step, start]: the joint starts at the muscle's rest angle
             "sliders": {"activation": [0.0, 1.0, 0.01, 0.0],
-                        "angle_deg": [*model.angle_range_deg, 0.5,
-                                      math.degrees(model.muscle.rest_angle)],
                         "external_n": [-model.max_external, model.max_external,
-                                       model.max_external / 100, 0.0]},
+                                       model.max_external / 100, 0.0],
+                        **({} if model.active else {"angle_deg": [
+                            *model.angle_range_deg, 0.5,
+                            math.degrees(model.muscle.rest_angle)]})},
             "camera": {"center": ((lo + hi) / 2).tolist(),
                        "radius": float(np.linalg.norm(hi - lo) / 2 + margin),
                        "direction": direction, "up": up},

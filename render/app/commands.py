@@ -89,8 +89,9 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--port", "analysis.playback.port", "port of --web / --web-server"),
         ("--budget-ms", "analysis.playback.budget_ms", "frame budget of the live views: a "
                                                        "slower frame shows a coarser surface"),
-        ("--model", "analysis.playback.model", "model of the live views (reduced-stvk, "
-                                               "warped: large deformation at true scale)"),
+        ("--model", "analysis.playback.model", "model of the live views at true scale: "
+                                               "reduced-stvk, warped (large deformation) or "
+                                               "active (the muscle contracts by activation)"),
         *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default

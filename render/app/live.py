@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import importlib.util
 import socket
+from dataclasses import replace
+
+import numpy as np
 
 from voxmodal import fem, modal
 from voxmodal.render.live import LiveModel, LiveSession, force_range
 
 from .schema import setting
+
+#: the live active muscle's external slider reaches this fraction of the muscle's own maximal
+#: force (σ_max × mean cross-section): on the phantom 0.8 N against its 40 N
+ACTIVE_EXTERNAL_FRACTION = 0.02
 
 
 def check_live(playback: dict) -> None:
@@ -45,7 +52,7 @@ def live_session(runner) -> LiveSession:
     shown = [s for s in h.sizes if m["show"] <= s <= m["simulate"]]
     basis = runner.get("modes").truncated(p["n_modes"])
     muscle = modal.SternMuscle(**load["muscle"])
-    nonlinear = None
+    nonlinear, max_external = None, None
     if p["model"] == "reduced-stvk":
         from voxmodal.modal.nonlinear import ReducedModels, snapshot_loads
 
@@ -54,12 +61,41 @@ def live_session(runner) -> LiveSession:
         loads = snapshot_loads(force_range(muscle), nl["snapshots"])
         nonlinear = ReducedModels.build(h[size], runner.material(size), runner.unit_load(size),
                                         basis, nl["derivative_modes"], loads).stvk
+    if p["model"] == "active":
+        nonlinear, max_external = active_model(runner, basis)
     model = LiveModel(h, m["simulate"], shown, basis,
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
-                      muscle, scale=spec["output"]["scale"],
+                      muscle, max_external, scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
                       nonlinear=nonlinear, warped=p["model"] == "warped")
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
+
+
+def active_model(runner, basis: modal.ModalBasis):
+    """(the reduced active muscle of the simulated level, the external slider's range in N).
+
+    Fibres by the harmonic potential from the held to the loaded nodes, Blemker's fibre law on
+    the scene's material, trained on the full reference's activation sweep
+    (:func:`modal.nonlinear.train_active`). The external range is
+    :data:`ACTIVE_EXTERNAL_FRACTION` of the muscle's own maximal force, σ_max times its mean
+    cross-section (volume over the distance between its attachments): a pull the contracting
+    muscle can answer, not the Stern muscle's 60 N applied from outside."""
+    from voxmodal.fem.fibres import harmonic_fibres
+    from voxmodal.fem.muscle import ActiveMuscle
+    from voxmodal.modal.nonlinear import train_active
+
+    size = runner.spec["mesh"]["simulate"]
+    mesh, bc = runner.get("hierarchy")[size], runner.unit_load(size)
+    held = np.flatnonzero(bc.fixed.any(axis=1))
+    loaded = np.flatnonzero(np.abs(bc.forces).sum(axis=1) > 0)
+    muscle = ActiveMuscle(harmonic_fibres(mesh, held, loaded).directions)
+    # the fixed nodes hold the origin; the activation loads the muscle (no external load)
+    reduced = train_active(mesh, runner.material(size), replace(bc, forces=0 * bc.forces),
+                           muscle, basis.vectors, basis.omega)
+    length = float(np.linalg.norm(mesh.nodes[held].mean(axis=0) -
+                                  mesh.nodes[loaded].mean(axis=0)))
+    volume = runner.get("segmentation").tissue_volume
+    return reduced, ACTIVE_EXTERNAL_FRACTION * muscle.sigma_max * volume / max(length, 1e-9)
 
 
 def run_live(runner) -> tuple[dict, str, str]:

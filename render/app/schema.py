@@ -165,8 +165,9 @@ SUB_SCHEMAS = {
                                "port": (int, ("1024–65535", lambda v: 1024 <= v <= 65535),
                                         8080),
                                "budget_ms": (NUM, POSITIVE, 1000 * FRAME_BUDGET_S),
-                               # live only: reduced StVK or warped modes at true scale
-                               "model": (str, ["linear", "warped", "reduced-stvk"],
+                               # live only, at true scale: reduced StVK, warped modes or the
+                               # reduced active muscle (its activation slider contracts it)
+                               "model": (str, ["linear", "warped", "reduced-stvk", "active"],
                                          "linear")},
 }
 

@@ -229,6 +229,9 @@ function start() {
     }
     $("bar-legend").style.background = `linear-gradient(${stops.join(",")})`;
     $("legend-top").textContent = info.clim.toPrecision(3);
+    for (const input of document.querySelectorAll("#sliders input")) {   // this model's only
+      if (!(input.id.slice(7) in info.sliders)) input.parentElement.style.display = "none";
+    }
     for (const [name, [lo, hi, step, value]] of Object.entries(info.sliders)) {
       const input = $(`slider-${name}`);
       Object.assign(input, {min: lo, max: hi, step: step});
@@ -642,7 +645,9 @@ function start() {
       `points, ${f.auto ? "auto" : "fixed"}), drawn by this page (u = Φq: ${level.path})\n` +
       `t = ${f.time.toFixed(2).padStart(6)} s${f.paused ? "  PAUSED" : ""}` +
       `${f.dropped > 0 ? ` (${f.dropped.toFixed(1)} s behind the clock)` : ""}   force ` +
-      `${newtons(f.force).padStart(6)} N (muscle ${newtons(f.muscle)} + external ` +
+      `${newtons(f.force).padStart(6)} N (` + (model.active ?
+        `activation ${f.muscle.toFixed(2)}` :
+        `muscle ${newtons(f.muscle)}`) + ` + external ` +
       `${newtons(f.external)})   joint ${f.angle.toFixed(1).padStart(5)} deg\n` +
       `frame: server step ${f.stepMs.toFixed(2)} ms, ${Math.round(perFrame)} B per frame   ` +
       `scale ${Number(model.scale.toPrecision(3))}   ${stats.renderer}` +

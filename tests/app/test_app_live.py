@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from voxmodal import fem
 from voxmodal.fem import lumped_mass_vector
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.fem.hyperelastic import solve_nonlinear
@@ -44,3 +45,55 @@ def test_live_snapshots_train_on_the_sliders_range():
         return np.linalg.norm(U @ (U.T @ (m * u)) - u) / np.linalg.norm(u)
 
     assert missed(trained.model.nonlinear.basis) < 1e-6 < missed(plain.model.nonlinear.basis)
+
+
+def active_session():
+    data = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
+            "damping": {"alpha": 20.0},
+            "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
+    runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
+    return runner, live_session(runner)
+
+
+@pytest.mark.slow   # ~10 s: a training on the full reference, 4 s of live stepping
+def test_the_live_active_muscle_contracts_at_true_scale_to_its_reduced_equilibrium():
+    from voxmodal.render.app.live import ACTIVE_EXTERNAL_FRACTION
+    from voxmodal.render.live import LiveModel, LiveSession
+
+    runner, session = active_session()
+    model = session.model
+    assert model.active and model.scale == 1.0 and "reduced active muscle" in model.description
+    # the external slider: 2% of the muscle's own σ_max × mean cross-section, not Stern's 60 N
+    seg, bc = runner.get("segmentation"), runner.unit_load(16)
+    ends = [runner.get("hierarchy")[16].nodes[m].mean(axis=0)
+            for m in (bc.fixed.any(axis=1), np.abs(bc.forces).sum(axis=1) > 0)]
+    own = 0.3e6 * seg.tissue_volume / np.linalg.norm(ends[0] - ends[1])
+    assert model.max_external == pytest.approx(ACTIVE_EXTERNAL_FRACTION * own)
+    assert 20 < own < 200                      # tens of newtons: a small muscle's force
+
+    class Clock:
+        now = 0.0
+
+        def __call__(self):
+            return self.now
+
+    clock = Clock()
+    live = LiveSession(model, clock=clock)
+    live.controls.activation = 1.0
+    for _ in range(240):            # 4 s: the activation follows its slider, the motion dies
+        clock.now += 1 / 60
+        live.advance()
+    assert not live.message and live.activation == pytest.approx(1.0, abs=1e-6)
+    u = (model.nonlinear.basis @ live.stepper.q).reshape(-1, 3)
+    static = model.static_displacement(0.0, 1.0)
+    np.testing.assert_allclose(u, static, atol=2e-2 * np.abs(static).max())
+    # it shortens: the insertion moves toward the held origin by millimetres, at scale 1
+    mesh, bc = runner.get("hierarchy")[16], runner.unit_load(16)
+    held, loaded = bc.fixed.any(axis=1), np.abs(bc.forces).sum(axis=1) > 0
+    toward = mesh.nodes[held].mean(axis=0) - mesh.nodes[loaded].mean(axis=0)
+    pull = u[loaded] @ (toward / np.linalg.norm(toward))
+    assert pull.mean() > 1e-3
+    with pytest.raises(fem.VoxmodalError, match=r"the reduced active muscle at the live view's "
+                                                r"full activation and force"):
+        LiveModel(runner.get("hierarchy"), 16, [8, 16], model.basis, bc.forces.ravel(), 20.0,
+                  0.0, max_external=60.0, nonlinear=model.nonlinear)   # 60 N from outside
