@@ -372,8 +372,8 @@ class LiveSession:
                 f"{newtons(self.force):>6} N ("
                 + (f"activation {self.activation:.2f}" if m.active else
                    f"muscle {newtons(self.muscle_force)}")
-                + f" + external {newtons(c.external_n)})   "
-                f"joint {np.rad2deg(self.angle):5.1f} deg\n"
+                + f" + external {newtons(c.external_n)})"
+                + ("" if m.active else f"   joint {np.rad2deg(self.angle):5.1f} deg") + "\n"
                 f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
                 f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
                 f"scale {m.scale:.3g}" + (f"\n{self.message}" if self.message else ""))

@@ -648,7 +648,8 @@ function start() {
       `${newtons(f.force).padStart(6)} N (` + (model.active ?
         `activation ${f.muscle.toFixed(2)}` :
         `muscle ${newtons(f.muscle)}`) + ` + external ` +
-      `${newtons(f.external)})   joint ${f.angle.toFixed(1).padStart(5)} deg\n` +
+      `${newtons(f.external)})` +
+      (model.active ? "" : `   joint ${f.angle.toFixed(1).padStart(5)} deg`) + "\n" +
       `frame: server step ${f.stepMs.toFixed(2)} ms, ${Math.round(perFrame)} B per frame   ` +
       `scale ${Number(model.scale.toPrecision(3))}   ${stats.renderer}` +
       (message ? `\n${message}` : "");
