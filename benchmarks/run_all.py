@@ -22,7 +22,8 @@ RESULTS = HERE / "results"
 #: (script, arguments) of ``make bench``
 QUICK = [("bench_mesh.py",), ("bench_assembly.py",), ("bench_eigen.py",), ("bench_dynamics.py",),
          ("bench_playback.py",), ("bench_mpi.py",), ("bench_mapping.py",), ("bench_large.py",),
-         ("bench_element.py",), ("bench_active.py", "--element", "q1")]
+         ("bench_element.py",), ("bench_active.py", "--element", "q1"),
+         ("bench_live_active.py",)]
 #: and of ``make bench-all``: QUICK and everything else a results file holds
 ALL = QUICK + [("bench_gmg.py",), ("bench_gmg.py", "--fine", "1"),
                ("bench_mpi.py", "--methods", "block"),

@@ -41,13 +41,20 @@ ACTIVATION_TIME_CONSTANT_S = 0.04
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
 STEP_S = 1 / 240
+#: the live active muscle's step (s), relative residual and refactor ratio. Fully activated at
+#: rest its reduced tangent is indefinite (an eigenvalue of −2.1e6 on the 16× phantom) beyond
+#: the Newmark shift 1/(β dt²) = 2.3e5 of 1/240 s, and there Newton halves most steps; and its
+#: tangent costs several forces. From rest to full activation on the 16× phantom
+#: (benchmarks/bench_live_active.py): 49 forces + 16 tangents, 23 ms of stepping per 1/60 s
+#: frame, with the general setting; 70 forces + 0.1 tangents, 12–13 ms (real time) with this
+ACTIVE_STEP_S, ACTIVE_RTOL, ACTIVE_REFACTOR_RATIO = 1 / 720, 1e-3, 0.5
 #: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
 #: a picture shows, and each iteration less is a force evaluation less per frame
 LIVE_RTOL = 1e-4
-#: at most this many steps per frame: a model that steps slower than real time (a large
-#: reduced StVK on a loaded machine) would owe more time every frame and never catch up; the
-#: rest is dropped and the readout says that simulated time runs slow
-MAX_STEPS_PER_FRAME = 96        # 0.4 s: frames down to 2.5 per second keep real time
+#: at most this much simulated time per frame: a model that steps slower than real time (a
+#: large reduced StVK on a loaded machine) would owe more time every frame and never catch up;
+#: the rest is dropped and the readout says that simulated time runs slow
+MAX_FRAME_S = 0.4               # frames down to 2.5 per second keep real time
 #: the display scale makes the largest force's static displacement this fraction of the body
 DISPLAY_FRACTION = 0.15
 #: a nonlinear live model is refused if its extreme forces squash a brick below this volume
@@ -112,6 +119,7 @@ class LiveModel:
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha = nonlinear, float(alpha)
         self.active = nonlinear is not None and hasattr(nonlinear, "with_activation")
+        self.step_s = ACTIVE_STEP_S if self.active else STEP_S    # the live step, s
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self.warping = None
         if warped:
@@ -190,11 +198,14 @@ class LiveModel:
     def stepper(self):
         """The stepper of the live view: exact modal steps, or the reduced StVK's Newmark."""
         if self.nonlinear is None:
-            return self.model.stepper(STEP_S)
+            return self.model.stepper(self.step_s)
         from voxmodal.modal.nonlinear import ReducedStepper
 
-        model = self.nonlinear if self.active else self.nonlinear.single()
-        return ReducedStepper(model, self.reduced_load, STEP_S, self.alpha, rtol=LIVE_RTOL)
+        if self.active:
+            return ReducedStepper(self.nonlinear, self.reduced_load, self.step_s, self.alpha,
+                                  rtol=ACTIVE_RTOL, refactor_ratio=ACTIVE_REFACTOR_RATIO)
+        return ReducedStepper(self.nonlinear.single(), self.reduced_load, self.step_s,
+                              self.alpha, rtol=LIVE_RTOL)
 
     @property
     def description(self) -> str:
@@ -300,7 +311,8 @@ class LiveSession:
 
     def advance(self) -> float:
         """Step the model by the wall-clock time since the last call; returns the simulated
-        time added (whole steps of :data:`STEP_S`)."""
+        time added (whole steps of the model's step, :data:`STEP_S` or
+        :data:`ACTIVE_STEP_S`)."""
         now = self.clock()
         dt, self._last = now - self._last, now
         if self.controls.paused or dt <= 0:
@@ -312,11 +324,12 @@ class LiveSession:
         self.muscle_force = 0.0 if self.model.active else float(   # active: its own fibres
             self.model.muscle.force(self.angle, self.angle_rate, c.activation))
         self._owed += dt
-        n = int(self._owed / STEP_S + 1e-9)
-        if n > MAX_STEPS_PER_FRAME:           # slower than real time: drop what is owed
-            self.dropped += (n - MAX_STEPS_PER_FRAME) * STEP_S
-            self._owed -= (n - MAX_STEPS_PER_FRAME) * STEP_S
-            n = MAX_STEPS_PER_FRAME
+        step = self.model.step_s
+        n, most = int(self._owed / step + 1e-9), int(round(MAX_FRAME_S / step))
+        if n > most:           # slower than real time: drop what is owed
+            self.dropped += (n - most) * step
+            self._owed -= (n - most) * step
+            n = most
         if self.model.active:
             self.activation = c.activation + (self.activation - c.activation) * np.exp(
                 -dt / ACTIVATION_TIME_CONSTANT_S)
@@ -333,9 +346,9 @@ class LiveSession:
             self.controls.paused = True
             self.message = f"{exc}{hint}; paused (r: back to rest)"
             return 0.0
-        self._owed -= n * STEP_S
-        self.sim_time += n * STEP_S
-        return n * STEP_S
+        self._owed -= n * step
+        self.sim_time += n * step
+        return n * step
 
     def frame(self, points: np.ndarray, magnitude: np.ndarray | None = None) -> ShownLevel:
         """Advance, then write the deformed points (and |u|, m) of :attr:`level` in place.

@@ -219,8 +219,9 @@ class LinearModal:
 class ReducedStepper:
     """Step-by-step implicit Newmark of a reduced model for live playback: the same scheme as
     :func:`integrate_reduced`, with the iteration matrix K_t + c I factored once and reused
-    (modified Newton) until an iteration cuts the residual less than 4-fold, then refactored
-    at the current q.
+    (modified Newton) until an iteration cuts the residual by less than ``refactor_ratio``
+    (default 4-fold), then refactored at the current q — a model whose tangent costs many
+    forces (the active muscle's) does better with a laxer ratio.
 
     The interface of :class:`modal.ModalStepper`: ``advance(amplitudes)`` (the load
     ``amplitudes[0]`` × ``load`` at the step's end; for a model with an activation,
@@ -239,11 +240,12 @@ class ReducedStepper:
     """
 
     def __init__(self, model, load: np.ndarray, dt: float, alpha: float = 0.0,
-                 rtol: float = 1e-8, max_iterations: int = 30):
+                 rtol: float = 1e-8, max_iterations: int = 30, refactor_ratio: float = 0.25):
         if not dt > 0:
             raise fem.VoxmodalError(f"dt = {dt!r}: need dt > 0")
         self.model, self.load, self.dt, self.alpha = model, np.asarray(load, float), dt, alpha
         self.rtol, self.max_iterations = rtol, max_iterations
+        self.refactor_ratio = refactor_ratio
         self.c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
         self.factorizations = 0
         self.reset()
@@ -321,7 +323,7 @@ class ReducedStepper:
                 self.q, self.v, self.a, self.amp_prev = x, vel, acc, amps
                 self._force_q = force
                 return True
-            if norm > 0.25 * previous:   # slow: the tangent moved, refactor (Newton's)
+            if norm > self.refactor_ratio * previous:   # slow: the tangent moved, refactor
                 self._factor(model, x)
             previous = norm
             x = x + dgetrs(*self._lu, r)[0]

@@ -191,13 +191,13 @@ def test_the_reduced_stvk_live_view_settles_at_its_true_scale_static_shape(live_
 
 
 def test_a_model_slower_than_real_time_drops_time_instead_of_spiralling(live_model, clock):
-    """A frame of 2 s of wall time steps at most MAX_STEPS_PER_FRAME; the rest is dropped and
+    """A frame of 2 s of wall time simulates at most MAX_FRAME_S; the rest is dropped and
     said, so a slow model cannot owe more time every frame."""
-    from voxmodal.render.live import MAX_STEPS_PER_FRAME
+    from voxmodal.render.live import MAX_FRAME_S
 
     session = LiveSession(live_model, clock=clock)
     play(session, 10.0, 2.0)                       # five frames of two seconds each
-    assert session.sim_time == pytest.approx(5 * MAX_STEPS_PER_FRAME * STEP_S)
+    assert session.sim_time == pytest.approx(5 * MAX_FRAME_S)
     assert session.sim_time + session.dropped == pytest.approx(10.0, abs=STEP_S)
     assert "behind the clock" in session.readout()
 

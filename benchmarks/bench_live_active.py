@@ -1,0 +1,103 @@
+"""The live active muscle's stepping cost → ``results/live_active.json``.
+
+``voxmodal play --model active`` on the phantom simulated at 16× (damping α = 20/s): a live
+session (its own clock, one BLAS thread, as the live views step) from rest to full
+activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the active
+stepper (step, relative residual, refactor ratio) — the live views' general one and the
+active muscle's own (:data:`render.live.ACTIVE_STEP_S` …) — in the same process, twice:
+milliseconds of stepping per 1/60 s frame (under 16.7: real time), and the force and
+tangent evaluations per frame.
+
+    python benchmarks/bench_live_active.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from common import save
+
+from voxmodal.fem.cache import ArrayCache
+from voxmodal.modal.nonlinear import ReducedStepper
+from voxmodal.render import live
+from voxmodal.render.app import Scene
+from voxmodal.render.app.live import live_session
+from voxmodal.render.app.stages import Runner
+
+SCENE = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
+         "damping": {"alpha": 20.0},
+         "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
+SETTINGS = {"general": (live.STEP_S, live.LIVE_RTOL, 0.25),
+            "active": (live.ACTIVE_STEP_S, live.ACTIVE_RTOL, live.ACTIVE_REFACTOR_RATIO)}
+FRAMES = 180
+
+
+class Counted:
+    """The reduced model, counting its force and tangent evaluations."""
+
+    def __init__(self, model, root=None):
+        self.model, self.root, self.forces, self.tangents = model, root or self, 0, 0
+
+    size = property(lambda self: self.model.size)
+    activation = property(lambda self: self.model.activation)
+
+    def with_activation(self, a):
+        return Counted(self.model.with_activation(a), self.root)
+
+    def force(self, q):
+        self.root.forces += 1
+        return self.model.force(q)
+
+    def tangent(self, q):
+        self.root.tangents += 1
+        return self.model.tangent(q)
+
+
+class Clock:
+    now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def run(model, name: str, setting) -> dict:
+    step, rtol, ratio = setting
+    counted = Counted(model.nonlinear)
+    model.step_s = step
+    model.stepper = lambda: ReducedStepper(counted, model.reduced_load, step, model.alpha,
+                                           rtol=rtol, refactor_ratio=ratio)
+    clock = Clock()
+    session = live.LiveSession(model, clock=clock)
+    session.controls.activation = 1.0
+    costs = []
+    for _ in range(FRAMES):
+        clock.now += 1 / 60
+        t0 = time.perf_counter()
+        session.advance()
+        costs.append(time.perf_counter() - t0)
+    ms = 1e3 * np.array(costs)
+    return {"setting": name, "step_s": step, "rtol": rtol, "refactor_ratio": ratio,
+            "ms_per_frame": float(ms.mean()), "contraction_ms_per_frame": float(ms[:30].mean()),
+            "held_ms_per_frame": float(ms[60:].mean()),
+            "forces_per_frame": counted.forces / FRAMES,
+            "tangents_per_frame": counted.tangents / FRAMES,
+            "real_time": bool(ms.mean() < 1e3 / 60), "paused": session.message or None}
+
+
+def main() -> None:
+    runner = Runner(Scene.from_dict(SCENE), ArrayCache(None), None, lambda *_: None)
+    model = live_session(runner).model
+    rows = []
+    for repeat in range(2):
+        for name, setting in SETTINGS.items():
+            rows.append({"repeat": repeat, **run(model, name, setting)})
+            r = rows[-1]
+            print(f"{name:8s}: {r['ms_per_frame']:5.1f} ms of stepping per 1/60 s frame, "
+                  f"{r['forces_per_frame']:.0f} forces + {r['tangents_per_frame']:.1f} "
+                  f"tangents", flush=True)
+    save("live_active", rows)
+
+
+if __name__ == "__main__":
+    main()
