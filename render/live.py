@@ -45,8 +45,8 @@ STEP_S = 1 / 240
 #: rest its reduced tangent is indefinite (an eigenvalue of −2.1e6 on the 16× phantom) beyond
 #: the Newmark shift 1/(β dt²) = 2.3e5 of 1/240 s, and there Newton halves most steps; and its
 #: tangent costs several forces. From rest to full activation on the 16× phantom
-#: (benchmarks/bench_live_active.py): 49 forces + 16 tangents, 23 ms of stepping per 1/60 s
-#: frame, with the general setting; 70 forces + 0.1 tangents, 12–13 ms (real time) with this
+#: (benchmarks/bench_live_active.py): 49 forces + 16 tangents, 20 ms of stepping per 1/60 s
+#: frame, with the general setting; 70 forces + 0.1 tangents, 10 ms (real time) with this
 ACTIVE_STEP_S, ACTIVE_RTOL, ACTIVE_REFACTOR_RATIO = 1 / 720, 1e-3, 0.5
 #: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
 #: a picture shows, and each iteration less is a force evaluation less per frame
