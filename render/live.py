@@ -172,12 +172,13 @@ class LiveModel:
             except fem.VoxmodalError:
                 worst = -np.inf
             if not worst > MIN_JACOBIAN:
-                what = "full activation and " if activation else ""
+                what, fix = (("full activation and ", "the tissue is too soft for its fibres' "
+                              "active stress (raise material.E)") if activation else
+                             ("", "lower load.muscle.max_isometric_force"))
                 raise fem.VoxmodalError(
-                    f"{kind} at the live view's {what}force {force:.4g} N (muscle maximum + "
-                    f"external range) give no valid static shape (min det F {worst:.2g} ≤ "
-                    f"{MIN_JACOBIAN}): lower load.muscle.max_isometric_force, or play the "
-                    "linear model")
+                    f"{kind} at the live view's {what}force {force:.4g} N (the sliders' "
+                    f"extreme) give no valid static shape (min det F {worst:.2g} ≤ "
+                    f"{MIN_JACOBIAN}): {fix}, or play the linear model")
         self.colour_max = max(peaks) or 1.0
 
     def static_displacement(self, force: float, activation: float | None = None) -> np.ndarray:
