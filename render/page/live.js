@@ -280,7 +280,7 @@ function start() {
 
   function deformShader(level, frame) {
     gl.useProgram(deformProgram);
-    setModalUniforms(deformProgram, level, frame, 1);
+    setModalUniforms(deformProgram, level, frame);
     gl.bindVertexArray(level.restArray);
     gl.bindTransformFeedback(gl.TRANSFORM_FEEDBACK, feedback);
     gl.bindBufferBase(gl.TRANSFORM_FEEDBACK_BUFFER, 0, level.deformed);
@@ -344,7 +344,7 @@ function start() {
     level.deformedFor = null;
   }
 
-  function setModalUniforms(prog, level, frame, mode) {   // q and the codes of one frame
+  function setModalUniforms(prog, level, frame) {   // q and the codes of one frame
     const k4 = level.unit.length, q = new Float32Array(k4), qw = new Float32Array(k4);
     for (let j = 0; j < frame.q.length; j++) {
       q[j] = frame.q[j] * level.unit[j];
@@ -354,7 +354,7 @@ function start() {
     gl.uniform4fv(at("q"), q);
     gl.uniform4fv(at("qw"), qw);
     gl.uniform1f(at("scale"), model.scale);
-    gl.uniform1i(at("mode"), level.warped ? 2 : mode);
+    gl.uniform1i(at("mode"), level.warped ? 2 : 1);
     gl.uniform1i(at("codes"), 0);
     gl.uniform1i(at("rotationCodes"), 1);
     gl.activeTexture(gl.TEXTURE0);
