@@ -27,7 +27,7 @@ import numpy as np
 
 from voxmodal import fem
 
-from .live import LiveSession
+from .live import LiveSession, quiet_resets
 from .wire import (
     CAMERAS,
     CLIENT_FPS,
@@ -237,16 +237,8 @@ class LiveClient:
 
 
 async def quiet_disconnects(app=None) -> None:
-    """A page that goes while a frame is on its way is no error: the loop's handler drops
-    connection resets (the fallback's trame tasks raise them unretrieved) and reports the
-    rest as before."""
-    loop = asyncio.get_running_loop()
-
-    def handler(loop, context):
-        if not isinstance(context.get("exception"), ConnectionError):
-            loop.default_exception_handler(context)
-
-    loop.set_exception_handler(handler)
+    """The app's start-up hook: :func:`render.live.quiet_resets` on its loop."""
+    quiet_resets(asyncio.get_running_loop())
 
 
 def free_port() -> int:

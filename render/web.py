@@ -10,13 +10,26 @@ surface points in place and pushes the new image; the page only sends slider val
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 
-from .live import LiveSession
+from .live import LiveSession, quiet_resets
 from .window import LiveWindow
 
 #: how often the server pushes a frame to the page (a page is also limited by the network)
 WEB_FPS = 30.0
+#: what wslink logs when it answers a page that has just closed: no error of ours
+DISCONNECTS = ("ConnectionResetError", "Cannot write to closing transport")
+
+
+class QuietDisconnects(logging.Filter):
+    """Drops wslink's error lines for a page that closed while it was being answered (wslink
+    logs "Exception raised", the exception and its traceback as three records); the lines of
+    any other error still show, less their "Exception raised" header."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        return not (text == "Exception raised" or any(d in text for d in DISCONNECTS))
 
 
 class LiveWeb:
@@ -34,6 +47,9 @@ class LiveWeb:
         from trame.app import get_server
 
         self.session = session
+        protocol = logging.getLogger("wslink.protocol")
+        if not any(isinstance(f, QuietDisconnects) for f in protocol.filters):
+            protocol.addFilter(QuietDisconnects())
         self.window = LiveWindow(session, density, window_size=(960, 640), view=view,
                                  off_screen=True, widgets=False)
         self.server = server or get_server(f"voxmodal-{id(self)}", client_type="vue3")
@@ -85,7 +101,9 @@ class LiveWeb:
         ctrl.on_server_ready.add(self._start_loop)
 
     def _start_loop(self, **_) -> None:
-        asyncio.get_event_loop().create_task(self._loop())
+        loop = asyncio.get_event_loop()
+        quiet_resets(loop)
+        loop.create_task(self._loop())
 
     async def _loop(self) -> None:
         state, ctrl = self.server.state, self.server.controller

@@ -5,16 +5,14 @@ shader output is read back and compared with u = Φq formed here from the same b
 import asyncio
 import contextlib
 import json
-import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_web import CHROMIUM, free_port, readout_number
+from test_web import CHROMIUM, free_port, launched, readout_number
 from test_wire import decoded_shape
 
 from voxmodal import fem, modal
@@ -75,26 +73,12 @@ def serving_page(folder: Path, *extra, hide_opengl=True):
     """``voxmodal play --web`` on the phantom's 8x level (shown at 4x and 8x) with OpenGL's
     Python modules hidden; its log in ``folder``."""
     port = free_port()
-    log = folder / "server.log"
-    (folder / "cwd").mkdir()
-    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
     args = ["play", "--web", "--port", str(port), "--sizes", "8", "4", "--simulate", "8",
             "--show", "4", "--n-modes", "6", "--no-cache", *extra]
     command = ([sys.executable, "-c", NO_OPENGL, *args] if hide_opengl else
                [str(Path(sys.executable).with_name("voxmodal")), *args])
-    with open(log, "w") as out:
-        proc = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env,
-                                cwd=folder / "cwd")
-    try:
-        deadline = time.time() + 120
-        while "live page: http://localhost" not in log.read_text():
-            if proc.poll() is not None or time.time() > deadline:
-                pytest.fail(f"the live page did not start:\n{log.read_text()}")
-            time.sleep(0.2)
+    with launched(command, folder) as (proc, log):
         yield f"127.0.0.1:{port}", proc, log
-    finally:
-        if proc.poll() is None:
-            proc.kill()
 
 
 def open_page(browser, address: str):

@@ -25,28 +25,36 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def serving(folder: Path):
-    """``voxmodal play --web`` on the phantom's 8x level (shown at 4x and 8x), its log in
-    ``folder``; killed afterwards if still running."""
-    port = free_port()
+def launched(command: list[str], folder: Path):
+    """A live page's server (``command``) run off-screen in ``folder``, its log there; yields
+    (process, log) once it prints its address, and kills it afterwards if still running."""
     log = folder / "server.log"
     (folder / "cwd").mkdir()
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}   # server-side, off-screen
     with open(log, "w") as out:
-        proc = subprocess.Popen([str(VOXMODAL), "play", "--web-server", "--port", str(port),
-                                 "--sizes", "8", "4", "--simulate", "8", "--show", "4",
-                                 "--n-modes", "6", "--no-cache"], stdout=out,
-                                stderr=subprocess.STDOUT, env=env, cwd=folder / "cwd")
+        proc = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env,
+                                cwd=folder / "cwd")
     try:
         deadline = time.time() + 120
         while "live page: http://localhost" not in log.read_text():
             if proc.poll() is not None or time.time() > deadline:
                 pytest.fail(f"the live page did not start:\n{log.read_text()}")
             time.sleep(0.2)
-        yield f"http://127.0.0.1:{port}/", proc, log
+        yield proc, log
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@contextlib.contextmanager
+def serving(folder: Path):
+    """``voxmodal play --web-server`` on the phantom's 8x level (shown at 4x and 8x), its log
+    in ``folder``."""
+    port = free_port()
+    with launched([str(VOXMODAL), "play", "--web-server", "--port", str(port), "--sizes", "8",
+                   "4", "--simulate", "8", "--show", "4", "--n-modes", "6", "--no-cache"],
+                  folder) as (proc, log):
+        yield f"http://127.0.0.1:{port}/", proc, log
 
 
 @contextlib.contextmanager
@@ -202,3 +210,4 @@ def test_the_server_survives_pages_that_open_and_close(tmp_path, page):
         assert proc.poll() is None
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=30) == 0
+    assert "Traceback" not in log.read_text()      # a closed tab is no error
