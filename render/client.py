@@ -27,7 +27,8 @@ import numpy as np
 
 from voxmodal import fem
 
-from .live import LiveSession, quiet_resets
+from .live import LiveSession
+from .serving import free_port, port_free, quiet_resets
 from .wire import (
     CAMERAS,
     CLIENT_FPS,
@@ -239,27 +240,6 @@ class LiveClient:
 async def quiet_disconnects(app=None) -> None:
     """The app's start-up hook: :func:`render.live.quiet_resets` on its loop."""
     quiet_resets(asyncio.get_running_loop())
-
-
-def free_port() -> int:
-    """A port free on localhost now."""
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def port_free(port: int) -> bool:
-    """Whether nothing listens on ``port`` of localhost."""
-    import socket
-
-    with socket.socket() as probe:
-        try:
-            probe.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 def serve_client(session: LiveSession, port: int, view: str = "iso", density=None,

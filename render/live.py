@@ -229,17 +229,6 @@ class LiveModel:
         return self._prolongations[size] @ u
 
 
-def quiet_resets(loop) -> None:
-    """A live page that goes while a frame is on its way is no error: ``loop``'s exception
-    handler drops connection resets (aiohttp's and wslink's tasks raise them unretrieved) and
-    reports everything else as before."""
-    def handler(loop, context):
-        if not isinstance(context.get("exception"), ConnectionError):
-            loop.default_exception_handler(context)
-
-    loop.set_exception_handler(handler)
-
-
 def force_range(muscle: modal.SternMuscle, max_external: float | None = None
                 ) -> tuple[float, float]:
     """The live view's force range along the load pattern (N): from the external slider's

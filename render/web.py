@@ -13,7 +13,8 @@ import asyncio
 import logging
 import time
 
-from .live import LiveSession, quiet_resets
+from .live import LiveSession
+from .serving import quiet_resets
 from .window import LiveWindow
 
 #: how often the server pushes a frame to the page (a page is also limited by the network)
