@@ -1,3 +1,4 @@
+import os
 import re
 import signal
 import subprocess
@@ -313,7 +314,9 @@ def test_a_signal_ends_a_run_with_one_line_and_no_temporary(tmp_path, sig, statu
     voxmodal = Path(sys.executable).with_name("voxmodal")
     proc = subprocess.Popen([str(voxmodal), "compare", "--sizes", "2", "--lod", "2", "--no-cache",
                              "--out", str(tmp_path / "out")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+                            stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                            # unbuffered: the stage line arrives when printed, not at exit
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
     for line in proc.stdout:            # the stage log: signal once the modes are done
         if "] modes" in line:
             break
