@@ -47,7 +47,7 @@ uniform isampler2D codes;
 uniform isampler2D rotationCodes;
 uniform vec4 q[QUADS];     // q_j times column j's unit: metres per code
 uniform vec4 qw[QUADS];    // the same for the rotations: radians per code
-uniform int mode;          // 0: the rest shape (ghost), 1: linear, 2: warped
+uniform int mode;          // 1: linear, 2: warped (the ghost is drawn by DRAW_VERTEX)
 uniform float scale;
 uniform mat4 clip;
 in vec3 rest;
@@ -85,11 +85,8 @@ vec3 warp(vec3 w, vec3 u) {    // R̄(ω)u, R̄ = ∫₀¹ R(sω) ds (render/sho
 }
 
 void main() {
-  vec3 u = vec3(0.0);
-  if (mode > 0) {
-    u = rows(codes, false);
-    if (mode == 2) u = warp(rows(rotationCodes, true), u);
-  }
+  vec3 u = rows(codes, false);
+  if (mode == 2) u = warp(rows(rotationCodes, true), u);
   magnitude = length(u);
   world = rest + scale * u;
   gl_Position = clip * vec4(world, 1.0);
