@@ -68,7 +68,9 @@ def browsing(url: str):
         browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         page = browser.new_page(viewport={"width": 1200, "height": 1000})
         page.goto(url, wait_until="load")
-        page.wait_for_selector("#readout")
+        # a locator's wait returns no element handle: wait_for_selector once found the readout
+        # on a busy CI machine and then hung for 30 s handing its handle over
+        page.locator("#readout").wait_for()
         page.wait_for_function("document.querySelector('#view img, #view canvas') !== null")
         try:
             yield page
@@ -183,7 +185,7 @@ def test_ctrl_c_stops_the_server_cleanly(tmp_path, page):
     with serving(tmp_path) as (url, proc, log):
         tab = page.context.browser.new_page()
         tab.goto(url, wait_until="load")
-        tab.wait_for_selector("#readout")
+        tab.locator("#readout").wait_for()
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=30) == 0
         tab.close()
@@ -200,7 +202,7 @@ def test_the_server_survives_pages_that_open_and_close(tmp_path, page):
             tab = browser.new_page()
             tab.goto(url, wait_until="load")
             if i % 2:
-                tab.wait_for_selector("#readout")      # half of them once the stream runs
+                tab.locator("#readout").wait_for()    # half of them once the stream runs
             tab.close()
             assert proc.poll() is None, log.read_text()[-2000:]
         fresh = browser.new_page()
