@@ -29,6 +29,7 @@ import scipy.sparse.linalg as sla
 
 from .element import GAUSS_POINTS, shape_gradients
 from .errors import VoxmodalError
+from .hyperelastic import volume_change
 from .mesh import VoxelMesh
 
 #: the potential's solve must reach this relative residual
@@ -130,3 +131,48 @@ def harmonic_fibres(mesh: VoxelMesh, origin: np.ndarray, insertion: np.ndarray) 
         _, nearest = cKDTree(centres[~flat]).query(centres[flat])
         directions[flat] = directions[~flat][nearest]
     return Fibres(directions, phi, residual)
+
+
+def belly_measures(mesh: VoxelMesh, u: np.ndarray, origin: np.ndarray,
+                   insertion: np.ndarray) -> dict[str, float]:
+    """How a muscle's shape changed under the displacement ``u`` (n_nodes, 3), in fractions,
+    unchanged by a rigid motion.
+
+    * ``shortening``: 1 − d/d₀, d the distance between the two attachments' centres (d₀ at
+      rest: the line of action's length);
+    * ``bulging``: t/t₀ − 1 of the mid-belly (the nodes within 10% of d₀ of the middle at
+      rest), t its thickness: its extent along its thinnest direction across the line of
+      action, at rest and deformed;
+    * ``volume_change``: (V − V₀)/V₀ of the bricks (:func:`fem.hyperelastic.volume_change`).
+
+    >>> from voxmodal import fem
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((10, 4, 2), bool), 0.01)
+    >>> x = mesh.nodes
+    >>> o, i = (np.flatnonzero(np.isclose(x[:, 0], v)) for v in (0.0, 0.1))
+    >>> u = np.column_stack([-0.2 * x[:, 0], 0 * x[:, 1], 0.1 * (x[:, 2] - 0.01)])
+    >>> m = belly_measures(mesh, u, o, i)        # 20% shorter, 10% thicker, 12% less volume
+    >>> [round(m[k], 6) for k in ("shortening", "bulging", "volume_change")]
+    [0.2, 0.1, -0.12]
+    """
+    x = mesh.nodes + u
+    axis0 = mesh.nodes[insertion].mean(axis=0) - mesh.nodes[origin].mean(axis=0)
+    axis = x[insertion].mean(axis=0) - x[origin].mean(axis=0)
+    length = float(np.linalg.norm(axis0))
+    if length == 0:
+        raise VoxmodalError("belly_measures: the origin and insertion have the same centre")
+    along = (mesh.nodes - mesh.nodes[origin].mean(axis=0)) @ (axis0 / length)
+    belly = np.abs(along - 0.5 * length) <= (0.1 + 1e-9) * length   # whole node layers
+    if belly.sum() < 2:
+        raise VoxmodalError("belly_measures: no mid-belly nodes between the attachments")
+    rest = thickness(mesh.nodes[belly], axis0)
+    return {"shortening": 1.0 - float(np.linalg.norm(axis)) / length,
+            "bulging": thickness(x[belly], axis) / rest - 1.0 if rest > 0 else 0.0,
+            "volume_change": float(volume_change(mesh, u))}
+
+
+def thickness(points: np.ndarray, axis: np.ndarray) -> float:
+    """The extent of ``points`` along their thinnest direction across ``axis``."""
+    across = np.linalg.svd(np.asarray(axis, float)[None, :])[2][1:]   # orthonormal, ⟂ axis
+    flat = (points - points.mean(axis=0)) @ across.T
+    _, vectors = np.linalg.eigh(flat.T @ flat)
+    return float(np.ptp(flat @ vectors[:, 0]))

@@ -248,7 +248,7 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
                  muscle: ActiveMuscle, modes: np.ndarray, omega: np.ndarray,
                  activations=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0), size: int = 30,
                  derivative_modes: int = 4, rtol: float = CUBATURE_RTOL,
-                 states=None, state_activations=()) -> ReducedActive:
+                 states=None, state_activations=(), reference=None) -> ReducedActive:
     """Train the reduced active model of ``muscle`` on the full reference.
 
     1. The full reference sweeps the activation from 0 to max(``activations``)
@@ -265,6 +265,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     the muscle off its equilibria (trained on static equilibria alone, the reduced model was
     14% off along a 50 ms ramp of the phantom).
 
+    ``reference``: that sweep already solved (a :class:`fem.hyperelastic.NonlinearResult` of
+    ``muscle`` at activation max(``activations``), ``bc``, its ``stops`` at the others), used
+    instead of solving it again in 1.
+
     Raises, naming the activation, where the full reference stops.
     """
     states = np.zeros((mesh.n_dofs, 0)) if states is None else np.asarray(states, float)
@@ -280,8 +284,12 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     seconds = {}
     t0 = time.perf_counter()
     full = muscle.with_activation(top)
-    ref = solve_nonlinear(mesh, material, bc, model=full, steps=4,
-                          stops=[a / top for a in activations if a < top])
+    ref = reference if reference is not None else solve_nonlinear(
+        mesh, material, bc, model=full, steps=4, stops=[a / top for a in activations if a < top])
+    missing = [a for a in activations if np.abs(ref.loads * top - a).min() > 1e-9]
+    if missing:
+        raise fem.VoxmodalError(f"train_active: the reference sweep holds no equilibrium at "
+                                f"activation {missing[0]:g}")
     snapshots = np.column_stack([ref.displacements[int(np.argmin(abs(ref.loads - a / top)))]
                                  .ravel() for a in activations])
     seconds["reference"] = time.perf_counter() - t0

@@ -69,7 +69,12 @@ COMMANDS = {  # name: (help, output help, flags)
                     ("--snapshots", "analysis.nonlinear.snapshots",
                      "full StVK solutions per direction joining the reduced StVK basis"),
                     ("--nonlinear-reference", "analysis.nonlinear.reference",
-                     "material model of the full reference")]),
+                     "material model of the full reference"),
+                    ("--active", None, "instead: the muscle contracting by its own activation "
+                                       "(origin held, insertion free): the full active "
+                                       "reference, the reduced active muscle, the linear model"),
+                    ("--activations", "analysis.active.activations", "activations of --active, "
+                                                                     "in (0, 1]")]),
     "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [
         *LEVELS, ("--what", None, "pictures"),
         ("--forces", "analysis.static.forces", "total forces, N"),
@@ -101,7 +106,7 @@ SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),
            "--free": dict(action="store_true"), "--interactive": dict(action="store_true"),
            "--web": dict(action="store_true"), "--web-server": dict(action="store_true"),
-           "--nonlinear": dict(action="store_true"),
+           "--nonlinear": dict(action="store_true"), "--active": dict(action="store_true"),
            "--what": dict(nargs="+", default=["wireframe", "static", "modes"],
                           choices=[p for p in PICTURES if p != "movie"])}
 
@@ -278,13 +283,20 @@ def play_scene(scene: dict, args) -> None:
 
 def compare_scene(scene: dict, args) -> None:
     """voxmodal compare: modal against direct integration, or (--nonlinear) each model's
-    static solution against the full nonlinear reference."""
+    static solution against the full nonlinear reference, or (--active) the muscle's own
+    contraction by each model against the full active reference."""
     analysis = scene["analysis"]
-    if args.nonlinear:
+    if args.nonlinear and args.active:
+        raise VoxmodalError("--nonlinear and --active: give one")
+    if args.nonlinear or args.active:
         for table in ("compare", "reference", "dynamics"):
             analysis.pop(table, None)
-    else:
+    if not args.nonlinear:
         analysis.pop("nonlinear", None)
+    if not args.active:
+        analysis.pop("active", None)
+    elif args.out:
+        scene["output"]["pictures"] = ["active"]
 
 
 BUILDERS = {"compare": compare_scene, "mesh": mesh_scene, "static": static_scene,

@@ -74,24 +74,28 @@ def live_session(runner) -> LiveSession:
 def active_model(runner, basis: modal.ModalBasis):
     """(the reduced active muscle of the simulated level, the external slider's range in N).
 
-    Fibres by the harmonic potential from the held to the loaded nodes, Blemker's fibre law on
-    the scene's material, trained on the full reference's activation sweep
-    (:func:`modal.nonlinear.train_active`). The external range is
+    Trained (:func:`modal.nonlinear.train_active`) on the full reference's activation sweep of
+    the scene's ``active`` stage — computed once, then read from the cache — with its fibres
+    (the harmonic potential from the held to the loaded nodes), Blemker's fibre law on the
+    scene's material and ``analysis.active.element``'s brick. The external range is
     :data:`ACTIVE_EXTERNAL_FRACTION` of the muscle's own maximal force, σ_max times its mean
     cross-section (volume over the distance between its attachments): a pull the contracting
     muscle can answer, not the Stern muscle's 60 N applied from outside."""
-    from voxmodal.fem.fibres import harmonic_fibres
     from voxmodal.fem.muscle import ActiveMuscle
     from voxmodal.modal.nonlinear import train_active
 
+    from .studies import active_material, sweep_result
+
     size = runner.spec["mesh"]["simulate"]
     mesh, bc = runner.get("hierarchy")[size], runner.unit_load(size)
-    held = np.flatnonzero(bc.fixed.any(axis=1))
-    loaded = np.flatnonzero(np.abs(bc.forces).sum(axis=1) > 0)
-    muscle = ActiveMuscle(harmonic_fibres(mesh, held, loaded).directions)
+    value = runner.get("active")
+    muscle = ActiveMuscle(runner.fibres(size).directions)
     # the fixed nodes hold the origin; the activation loads the muscle (no external load)
-    reduced = train_active(mesh, runner.material(size), replace(bc, forces=0 * bc.forces),
-                           muscle, basis.vectors, basis.omega)
+    reduced = train_active(mesh, active_material(runner, size), replace(bc, forces=0 * bc.forces),
+                           muscle, basis.vectors, basis.omega,
+                           activations=value["training_activations"],
+                           reference=sweep_result(value))
+    held, loaded = bc.fixed.any(axis=1), np.abs(bc.forces).sum(axis=1) > 0
     length = float(np.linalg.norm(mesh.nodes[held].mean(axis=0) -
                                   mesh.nodes[loaded].mean(axis=0)))
     volume = runner.get("segmentation").tissue_volume

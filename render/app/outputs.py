@@ -16,21 +16,14 @@ from voxmodal.fem.cache import write_arrays
 from voxmodal.fem.static import STRAIN_WARNING
 from voxmodal.modal.eigen.solvers import describe_solver
 
+from .problem import mapped
 from .schema import PICTURE_MODES, setting
+from .studies import ARRAYS, active_picture, active_table, fibre_picture
 from .table import format_table, progress_bar
 
 STRAIN_NOTE = (f"note: strains above {STRAIN_WARNING:.0%} — the paper's linear, infinitesimal-"
                "strain theory does not hold at these loads for this material; the displacements"
                " are those of the linear model, not of real tissue.")
-
-
-def mapped(runner, u: np.ndarray, to: int) -> np.ndarray:
-    """A simulated-level displacement on level ``to``, by the simulated bricks' shape functions."""
-    simulated = runner.spec["mesh"]["simulate"]
-    if simulated == to:
-        return u
-    P, _ = fem.prolongation_matrix(runner.get("hierarchy"), simulated, to)
-    return P @ u
 
 
 def nodal_average(mesh: fem.VoxelMesh, per_voxel: np.ndarray) -> np.ndarray:
@@ -85,6 +78,8 @@ def pictures(runner) -> list[Path]:
         draw.volume_render(image, origin, h[1].h, files[-1], view=view)
     if "fibres" in pics:
         files.append(fibre_picture(runner, show, out / "fibres.png", view))
+    if "active" in pics:
+        files.append(active_picture(runner, out / "active.png", view))
     if "modes" in pics:
         basis = runner.get("modes")
         n = min(PICTURE_MODES, basis.n_modes)
@@ -234,6 +229,9 @@ def reports(runner) -> list[Path]:
     if "nonlinear" in values:
         summary["nonlinear"] = values["nonlinear"]
         lines.append(nonlinear_table(values["nonlinear"]))
+    if "active" in values:
+        summary["active"] = {k: v for k, v in values["active"].items() if k not in ARRAYS}
+        lines.append(active_table(values["active"]))
     if "playback" in values:
         summary["playback"] = values["playback"]
     for line in lines:
@@ -244,7 +242,8 @@ def reports(runner) -> list[Path]:
 
 
 def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
-    """summary.json/.txt, compare.json/.png, results.npz, modes_<s>.npz, VTUs."""
+    """summary.json/.txt, compare.json/.png, nonlinear.json, active.json, results.npz,
+    modes_<s>.npz, VTUs."""
     spec, out, values = runner.spec, runner.out, runner.results.values
     files = [write_json(out / "summary.json", summary)]
     if spec["output"]["tables"] and lines:
@@ -257,8 +256,9 @@ def write_files(runner, summary: dict, lines: list[str]) -> list[Path]:
         files.append(write_json(out / "compare.json", summary["compare"]))
         files.append(plot_error_vs_time(values["compare"], float(values["reference"]["seconds"]),
                                         out / "compare.png"))
-    if "nonlinear" in values:
-        files.append(write_json(out / "nonlinear.json", summary["nonlinear"]))
+    for name in ("nonlinear", "active"):
+        if name in values:
+            files.append(write_json(out / f"{name}.json", summary[name]))
     if spec["output"]["npz"]:
         files += write_npz(runner)
     if spec["output"]["vtu"]:
@@ -271,7 +271,7 @@ def write_npz(runner) -> list[Path]:
     out, values = runner.out, runner.results.values
     size = runner.spec["mesh"]["simulate"]
     arrays, files = {}, []
-    if "static" in values or "modes" in values or "dynamics" in values:
+    if {"static", "modes", "dynamics", "active"} & set(values):
         arrays["node_coordinates_m"] = runner.get("hierarchy")[size].nodes
     if "static" in values and size in values["static"]:
         arrays["static_forces_N"] = values["static"][size]["forces"]
@@ -284,6 +284,9 @@ def write_npz(runner) -> list[Path]:
     if "dynamics" in values:
         arrays["dynamics_times_s"] = values["dynamics"]["times"]
         arrays["dynamics_displacement_m"] = values["dynamics"]["displacement"]
+    if "active" in values:       # the full reference's shapes
+        arrays["active_activations"] = sorted({r["activation"] for r in values["active"]["rows"]})
+        arrays["active_displacement_m"] = values["active"]["full"]
     if arrays:
         files.append(save_npz(out / "results.npz", arrays))
     return files
@@ -323,19 +326,6 @@ def write_vtus(runner) -> list[Path]:
 
 
 MODE_NORMALIZATION = "mass-normalized: phi^T M phi = 1 (phi in m/sqrt(kg))"
-
-
-def fibre_picture(runner, size: int, path: Path, view: str) -> Path:
-    """fibres.png: the fibres of level ``size`` as arrows over the body."""
-    from voxmodal.render import draw
-    from voxmodal.render.surface import Surface
-
-    fibres = runner.fibres(size)
-    if isinstance(fibres, str):
-        raise fem.VoxmodalError(f"output.pictures: 'fibres' needs fibres, and {fibres}")
-    draw.fibre_arrows(Surface.of(runner.get("hierarchy")[size]), fibres.directions,
-                      fibres.potential, path, view=view)
-    return path
 
 
 def fibre_arrays(runner, size: int) -> tuple[dict, dict]:

@@ -310,3 +310,12 @@ class ProblemParts:
         """The scene's load on the simulated level: unit pattern × history."""
         bc = self.unit_load(self.spec["mesh"]["simulate"])
         return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))
+
+
+def mapped(runner, u: np.ndarray, to: int) -> np.ndarray:
+    """A simulated-level displacement on level ``to``, by the simulated bricks' shape functions."""
+    simulated = runner.spec["mesh"]["simulate"]
+    if simulated == to:
+        return u
+    P, _ = fem.prolongation_matrix(runner.get("hierarchy"), simulated, to)
+    return P @ u

@@ -12,7 +12,7 @@ from .table import format_table
 
 #: every stage of the pipeline, in the order of the data flow
 STAGES = ("volume", "segmentation", "hierarchy", "matrices", "static", "modes", "dynamics",
-          "reference", "compare", "nonlinear", "playback", "pictures")
+          "reference", "compare", "nonlinear", "active", "playback", "pictures")
 #: why a stage did not run, in the stage log
 WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
            "modes": "no modal analysis, dynamics, playback or mode picture asked for",
@@ -20,6 +20,7 @@ WHY_NOT = {"static": "no static analysis or static/volume picture asked for",
            "reference": "no direct reference or comparison asked for (modal only)",
            "compare": "no comparison asked for",
            "nonlinear": "no nonlinear comparison asked for",
+           "active": "no active muscle (analysis.active or the active picture) asked for",
            "playback": "no playback asked for",
            "pictures": "no picture asked for"}
 
@@ -42,7 +43,8 @@ class Results:
     The stages' values are attributes: ``.static`` (per voxel size: forces, displacement,
     max_strain, residual), ``.modes`` (a :class:`modal.ModalBasis`), ``.dynamics``,
     ``.reference``, ``.compare`` (rows), ``.nonlinear`` (rows against the full nonlinear
-    reference), ``.playback`` (frame rates), ``.hierarchy``.
+    reference), ``.active`` (the activation sweep: rows per activation and model, the full
+    reference's displacements), ``.playback`` (frame rates), ``.hierarchy``.
     """
 
     scene: dict

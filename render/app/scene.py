@@ -56,14 +56,17 @@ class Scene:
         a, pics = self.spec["analysis"], set(self.spec["output"]["pictures"])
         reference = a["reference"] is not None or a["compare"] is not None
         dynamics = a["dynamics"] is not None or "movie" in pics
+        active = a["active"] is not None or "active" in pics
         return {
             "static": a["static"] is not None or bool({"static", "volume"} & pics),
             "modes": (a["modes"] is not None or dynamics or reference or "modes" in pics
-                      or a["playback"] is not None or a["nonlinear"] is not None),
+                      or a["playback"] is not None or a["nonlinear"] is not None
+                      or (active and setting(self.spec, "active")["reduced"])),
             "dynamics": dynamics,
             "reference": reference,
             "compare": a["compare"] is not None,
             "nonlinear": a["nonlinear"] is not None,
+            "active": active,
             "playback": a["playback"] is not None,
             "pictures": bool(pics),
         }
@@ -113,6 +116,8 @@ class Scene:
             counts.append(max(a["compare"]["modes"]))
         if a["nonlinear"] is not None:
             counts.append(a["nonlinear"]["n_modes"])
+        if w["active"] and setting(self.spec, "active")["reduced"]:
+            counts.append(setting(self.spec, "active")["n_modes"])
         return max(counts) if counts else setting(self.spec, "modes")["n"]
 
     def times(self) -> tuple[float, int]:
@@ -158,6 +163,9 @@ class Scene:
                                                   setting(spec, "reference"))
         keys["nonlinear"] = "nonlinear-" + digest(keys["modes"], geometry(simulate), b,
                                                   load["direction"], spec["analysis"]["nonlinear"])
+        active = setting(spec, "active")        # no load: only where the fibres end
+        keys["active"] = "active-" + digest(keys["modes"] if active["reduced"] else None,
+                                            geometry(simulate), b, active)
         return keys
 
     def run(self, cache_dir: str | Path | None = CACHE_DIR, use_cache: bool = True,

@@ -19,7 +19,6 @@ voxmodal.fem.errors.VoxmodalError: analysis.static.forces[1] = 'heavy': expected
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import tomllib
 from pathlib import Path
@@ -42,6 +41,10 @@ from .values import NON_NEGATIVE, NUM, POSITIVE, check_scalar
 DEFAULT_N_MODES = 20
 #: how many modes the "modes" picture draws (and computes, when nothing else needs more)
 PICTURE_MODES = 6
+#: the active muscle's brick: the incompatible brick's full reference stopped at activation 0.93
+#: on the phantom's 8x level and crawled at 4x (a = 0.1 after 7 min of halved steps), where
+#: the plain brick reaches a = 1 at both (docs/theory.md, "The active muscle's brick")
+ACTIVE_ELEMENT = "q1"
 #: the bundled volumes ``volume.source`` may name instead of a file
 BUNDLED = ("anconeus", "inclusion")
 #: where the command line and Scene.run keep cached stages by default
@@ -113,6 +116,8 @@ SCHEMA: dict = {
         "compare": (dict, None, None),      # {modes = [5, 10, 20]}
         # {forces = [...], models = [...]}: static, against the full nonlinear reference
         "nonlinear": (dict, None, None),
+        # {activations = [...]}: the muscle contracting by itself, full and reduced models
+        "active": (dict, None, None),
         "playback": (dict, None, None),     # {frames = 90, n_modes = 20, live = "window"}
     },
     "solver": {
@@ -156,6 +161,11 @@ SUB_SCHEMAS = {
                                 "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                 "derivative_modes": (int, NON_NEGATIVE, 6),
                                 "snapshots": (int, NON_NEGATIVE, 0)},
+    ("analysis", "active"): {"activations": (list, values.ACTIVATION, [0.1, 0.25, 0.5, 1.0], NUM),
+                             "reduced": (bool, None, True),   # train the reduced model too
+                             "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
+                             # the active muscle's brick (live too): see ACTIVE_ELEMENT
+                             "element": (str, ["q1", "q1-incompatible"], ACTIVE_ELEMENT)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),
@@ -171,7 +181,7 @@ SUB_SCHEMAS = {
                                          "linear")},
 }
 
-PICTURES = ("wireframe", "static", "volume", "modes", "movie", "fibres")
+PICTURES = ("wireframe", "static", "volume", "modes", "movie", "fibres", "active")
 
 
 def spec_of(path: str) -> tuple:
@@ -267,7 +277,7 @@ def validate(data: dict) -> dict:
     scene = _fill(data, SCHEMA, "")
     _check_geometry(scene)
     _check_analyses(scene, data)
-    _check_load(scene)
+    values.check_load(scene, SternMuscle)
     return scene
 
 
@@ -331,39 +341,12 @@ def _check_analyses(scene: dict, data: dict) -> None:
     values.check_steps(analysis)
     values.check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"],
                     scene["material"]["element"])
+    values.check_active(analysis["active"])
     for key, value in scene["solver"]["options"].items():
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):
             raise VoxmodalError(f"solver.options: {key!r} is not a PETSc option name (without "
                                 "the -modal_ prefix, e.g. eps_ncv)")
         check_scalar(f"solver.options.{key}", value, (str, int, float, bool), None)
-
-
-def _check_load(scene: dict) -> None:
-    """The load's history and direction, and the muscle model's parameters."""
-    load = scene["load"]
-    fields = {f.name for f in dataclasses.fields(SternMuscle)}
-    for key, value in load["muscle"].items():
-        if key not in fields:
-            shown = key if str(key).isprintable() else repr(key)
-            raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
-        check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
-    if load["type"] == "sampled":
-        times, samples = load["times"], load["values"]
-        if times is None or samples is None:
-            raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
-        if len(times) < 2 or len(times) != len(samples) or any(
-                b <= a for a, b in zip(times, times[1:])):
-            raise VoxmodalError(f"load.times = {times}, load.values = {samples}: a sampled "
-                                "load needs ≥ 2 strictly increasing times, one value each")
-    if load["type"] in ("ramp", "stern") and not load["t1"] > load["t0"]:
-        raise VoxmodalError(f"load.t1 = {load['t1']}: a {load['type']} load needs t1 > t0 = "
-                            f"{load['t0']}")
-    d = load["direction"]
-    if isinstance(d, str) and d != "line_of_action":
-        raise VoxmodalError(f"load.direction = {d!r}: allowed values are 'line_of_action' or "
-                            "an array of 3 numbers")
-    if isinstance(d, list) and (len(d) != 3 or not any(d)):
-        raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
 
 
 def load_scene(path: str | Path, mesh: dict | None = None) -> dict:

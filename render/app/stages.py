@@ -301,30 +301,14 @@ class Runner(ProblemParts):
                                                    "reference"
 
     def _nonlinear(self):
-        import json
+        from .studies import nonlinear_study
 
-        from voxmodal.modal.nonlinear import ReducedModels, compare_nonlinear, snapshot_loads
+        return nonlinear_study(self)
 
-        nl = self.spec["analysis"]["nonlinear"]
-        size = self.spec["mesh"]["simulate"]
+    def _active(self):
+        from .studies import active_study
 
-        def compute():
-            mesh = self.get("hierarchy")[size]
-            basis = self.get("modes").truncated(nl["n_modes"])
-            loads = snapshot_loads(nl["forces"], nl["snapshots"])
-            models = ReducedModels.build(mesh, self.material(size), self.unit_load(size),
-                                         basis, nl["derivative_modes"], loads)
-            rows = compare_nonlinear(models, nl["forces"], nl["models"], nl["reference"])
-            reached = max((r["amplitude_n"] for r in rows if r["converged"]
-                           and r["model"] == nl["reference"]), default=None, key=abs)
-            return ({"size": size, "reference": nl["reference"], "rows": rows,
-                     "columns": models.stvk.size, "snapshot_loads_n": list(loads),
-                     "precompute_seconds": models.seconds},
-                    f"{len(nl['models'])} model(s) at {len(nl['forces'])} force(s) against "
-                    f"{nl['reference']}; reference reached {reached} N")
-
-        return self.cached("nonlinear", compute, lambda v: {"json": np.array(json.dumps(v))},
-                           lambda a: json.loads(str(a["json"])))
+        return active_study(self)
 
     def _playback(self):
         from voxmodal.render.playback import play_offscreen, playback_model

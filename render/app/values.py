@@ -4,6 +4,7 @@ is allowed (used by :mod:`render.app.schema`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from voxmodal.fem import VoxmodalError
@@ -13,6 +14,7 @@ POSITIVE = ("> 0", lambda v: v > 0)
 NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
 AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
 FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
+ACTIVATION = ("in (0, 1]", lambda v: 0 < v <= 1)
 POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
 #: a tissue's Young's modulus and density: far outside, a solve only fails later, unnamed
 YOUNG = ("in [1, 1e12] Pa", lambda v: 1 <= v <= 1e12)
@@ -113,6 +115,13 @@ def check_steps(analysis: dict) -> None:
                             f"shorter than its step dt = {dynamics['dt']:g} s")
 
 
+def check_active(table: dict | None) -> None:
+    """The ``[analysis.active]`` table (filled), if present: some activations."""
+    if table is not None and not table["activations"]:
+        raise VoxmodalError("analysis.active.activations = []: give at least one activation "
+                            "in (0, 1]")
+
+
 def check_nonlinear(table: dict | None, models, playback: dict | None = None,
                     element: str = "q1") -> None:
     """The ``[analysis.nonlinear]`` table (filled), if present: forces nonzero, some models,
@@ -137,3 +146,31 @@ def check_nonlinear(table: dict | None, models, playback: dict | None = None,
     if table["derivative_modes"] > table["n_modes"]:
         raise VoxmodalError(f"analysis.nonlinear.derivative_modes = "
                             f"{table['derivative_modes']}: at most n_modes = {table['n_modes']}")
+
+
+def check_load(scene: dict, muscle_class) -> None:
+    """The load's history and direction, and the muscle model's parameters."""
+    load = scene["load"]
+    fields = {f.name for f in dataclasses.fields(muscle_class)}
+    for key, value in load["muscle"].items():
+        if key not in fields:
+            shown = key if str(key).isprintable() else repr(key)
+            raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
+        check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
+    if load["type"] == "sampled":
+        times, samples = load["times"], load["values"]
+        if times is None or samples is None:
+            raise VoxmodalError("load.type = 'sampled' needs load.times and load.values")
+        if len(times) < 2 or len(times) != len(samples) or any(
+                b <= a for a, b in zip(times, times[1:])):
+            raise VoxmodalError(f"load.times = {times}, load.values = {samples}: a sampled "
+                                "load needs ≥ 2 strictly increasing times, one value each")
+    if load["type"] in ("ramp", "stern") and not load["t1"] > load["t0"]:
+        raise VoxmodalError(f"load.t1 = {load['t1']}: a {load['type']} load needs t1 > t0 = "
+                            f"{load['t0']}")
+    d = load["direction"]
+    if isinstance(d, str) and d != "line_of_action":
+        raise VoxmodalError(f"load.direction = {d!r}: allowed values are 'line_of_action' or "
+                            "an array of 3 numbers")
+    if isinstance(d, list) and (len(d) != 3 or not any(d)):
+        raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")

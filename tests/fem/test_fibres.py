@@ -56,3 +56,27 @@ def test_missing_touching_and_unreachable_regions_are_one_line():
     left = fem.select_nodes(apart, plane_axis=0, at=0.0)
     with pytest.raises(fem.VoxmodalError, match=r"1 part\(s\) of the body \(12 nodes\) touch"):
         harmonic_fibres(apart, left[:2], left[2:])
+
+
+def test_belly_measures_are_zero_for_a_rigid_motion_and_exact_for_a_stretch():
+    """A turned and shifted bar has not changed shape (objectivity); a homogeneous stretch
+    along the line of action and a thickening across it are read back exactly, whichever
+    way the body lies."""
+    from voxmodal.fem.fibres import belly_measures
+
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) @ np.array([[c, -s, 0], [s, c, 0],
+                                                                 [0, 0, 1]])
+    mesh = fem.VoxelMesh.from_mask(np.ones((10, 4, 2), bool), 0.01, direction=R)
+    local = (mesh.nodes - mesh.nodes[0]) @ R             # along, across, thin
+    origin = np.flatnonzero(local[:, 0] < 1e-9)
+    insertion = np.flatnonzero(local[:, 0] > 0.1 - 1e-9)
+    Q = np.array([[np.cos(1.1), -np.sin(1.1), 0], [np.sin(1.1), np.cos(1.1), 0], [0, 0, 1]])
+    rigid = mesh.nodes @ Q.T + [0.3, -0.2, 0.1] - mesh.nodes
+    m = belly_measures(mesh, rigid, origin, insertion)
+    assert max(abs(m[k]) for k in m) < 1e-12
+    stretch = np.diag([0.7, 1.0, 1.25])                   # 30% shorter, 25% thicker
+    u = (local @ stretch - local) @ R.T
+    m = belly_measures(mesh, u, origin, insertion)
+    assert abs(m["shortening"] - 0.3) < 1e-12 and abs(m["bulging"] - 0.25) < 1e-12
+    assert abs(m["volume_change"] - (0.7 * 1.25 - 1)) < 1e-12

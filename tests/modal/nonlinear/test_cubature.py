@@ -123,3 +123,30 @@ def test_bad_activations_are_one_line():
         train_active(mesh, mat, bc, muscle, U, np.ones(3), activations=(0.0, 0.5))
     with pytest.raises(fem.VoxmodalError, match="needs the basis's bubble amplitudes"):
         ReducedActive.from_cubature(mesh, fem.Material(), muscle, U, [0], [1.0])
+
+
+def test_a_sweep_already_solved_trains_the_same_model():
+    """``reference=``: the sweep the caller solved (with its stops) gives the model that
+    solving it inside gives; a sweep without an equilibrium at a training activation is
+    refused by name."""
+    mesh, mat, bc, muscle = bar("q1")
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
+    kw = dict(activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
+    inside = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega, **kw)
+    sweep = solve_nonlinear(mesh, mat, bc, model=muscle.with_activation(1.0), steps=4,
+                            stops=[0.3, 0.45, 0.6])        # 0.45: a stop not trained on
+    given = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega, reference=sweep,
+                         **kw)
+    assert given.n_bricks == inside.n_bricks
+
+    def shape(model, a):
+        q = modal.nonlinear.solve_reduced_static(model.with_activation(a), np.zeros(model.size)).q
+        return model.basis @ q
+
+    for a in (0.45, 1.0):
+        assert np.linalg.norm(shape(given, a) - shape(inside, a)) < 1e-6 * np.linalg.norm(
+            shape(inside, a))
+    coarse = solve_nonlinear(mesh, mat, bc, model=muscle.with_activation(1.0), steps=4)
+    with pytest.raises(fem.VoxmodalError, match="no equilibrium at activation 0.3"):
+        train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega, reference=coarse, **kw)

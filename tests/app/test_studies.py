@@ -1,0 +1,105 @@
+"""render.app.studies: the active muscle's sweep in a scene — each stored equilibrium checked
+against the active muscle's own equations, the models ranked, the stage cached, the refusals
+one line each."""
+
+import json
+
+import numpy as np
+import pytest
+
+from voxmodal import fem
+from voxmodal.fem.fibres import harmonic_fibres
+from voxmodal.fem.hyperelastic import internal_force
+from voxmodal.fem.muscle import ActiveMuscle
+from voxmodal.render.app.scene import Scene
+
+
+def active_scene(out, **active) -> dict:
+    return {"mesh": {"sizes": [8], "simulate": 8, "show": 8},
+            "analysis": {"active": {"activations": [0.25, 1.0], "n_modes": 12, **active}},
+            "output": {"dir": str(out), "pictures": ["active"]}}
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("active")
+    lines = []
+    res = Scene.from_dict(active_scene(tmp / "out")).run(cache_dir=tmp / "cache",
+                                                         echo=lines.append)
+    return tmp, res, lines
+
+
+def test_each_stored_shape_is_an_equilibrium_of_the_active_muscle(swept):
+    """The full reference's fields, put back into the material law at their activation: the
+    internal force vanishes on the free DOFs (to 1e-8 of the activation's force at rest)."""
+    _, res, _ = swept
+    h = res.hierarchy
+    mesh = h[8]
+    origin, insertion = h.region_nodes("origin", 8), h.region_nodes("insertion", 8)
+    muscle = ActiveMuscle(harmonic_fibres(mesh, origin, insertion).directions)
+    material = fem.Material(element="q1")                    # the scene's, on the active brick
+    free = np.setdiff1d(np.arange(mesh.n_nodes), origin)
+    value = res.active
+    acts = sorted({r["activation"] for r in value["rows"]})
+    assert acts == [0.25, 1.0] and value["full"].shape == (2, mesh.n_nodes, 3)
+    for a, u in zip(acts, value["full"]):
+        at_rest = np.linalg.norm(internal_force(mesh, material, 0 * u,
+                                                muscle.with_activation(a)))
+        f = internal_force(mesh, material, u, muscle.with_activation(a))
+        assert np.linalg.norm(f[free]) < 1e-8 * at_rest
+        assert np.abs(u).max() > 1e-3                          # millimetres: it contracts
+
+
+def test_the_reduced_model_follows_and_the_linear_one_does_not(swept):
+    """The issue's 5% for the reduced active muscle at every activation; the old way (the
+    activation's rest force on the linear model) is off by more than its own size at a = 1;
+    the full muscle shortens more with more activation."""
+    tmp, res, lines = swept
+    rows = {(r["activation"], r["model"]): r for r in res.active["rows"]}
+    for a in (0.25, 1.0):
+        assert rows[a, "reduced-active"]["rel_error"] < 0.05
+    assert rows[1.0, "linear"]["rel_error"] > 1.0
+    assert 0 < rows[0.25, "full"]["shortening"] < rows[1.0, "full"]["shortening"]
+    assert rows[0.25, "reduced-active"]["trained"] and not rows[0.25, "linear"]["trained"]
+    written = json.loads((tmp / "out" / "active.json").read_text())
+    assert written["rows"] == res.active["rows"] and "full" not in written
+    arrays = np.load(tmp / "out" / "results.npz")
+    assert np.array_equal(arrays["active_displacement_m"], res.active["full"])
+    assert any(line.startswith("active muscle at 8x") for line in lines)
+    assert (tmp / "out" / "active.png").stat().st_size > 0
+
+
+def test_a_rerun_reads_the_sweep_from_the_cache(swept):
+    tmp, res, _ = swept
+    again = Scene.from_dict(active_scene(tmp / "out")).run(cache_dir=tmp / "cache",
+                                                           echo=lambda *_: None)
+    assert again.status("active") == "cached"
+    assert again.active["rows"] == res.active["rows"]
+    assert np.array_equal(again.active["full"], res.active["full"])
+
+
+@pytest.mark.parametrize("active, message", [
+    ({"activations": []}, r"analysis.active.activations = \[\]"),
+    ({"activations": [0.0, 0.5]}, r"analysis.active.activations\[0\] = 0.0"),
+    ({"activations": [1.5]}, r"analysis.active.activations\[0\] = 1.5"),
+    ({"element": "q1-bbar"}, "analysis.active.element = 'q1-bbar'"),
+])
+def test_bad_active_tables_are_refused_by_key(tmp_path, active, message):
+    with pytest.raises(fem.VoxmodalError, match=message):
+        Scene.from_dict(active_scene(tmp_path, **active))
+
+
+def test_an_activation_the_reference_cannot_reach_is_named(tmp_path, monkeypatch):
+    """The reference's own stop (its message names the activation it reached) reaches the
+    user under the scene's key, and nothing is written."""
+    import voxmodal.fem.hyperelastic as hyperelastic
+
+    def stops(*args, **kwargs):
+        raise fem.VoxmodalError("Newton did not converge beyond activation 0.929")
+
+    monkeypatch.setattr(hyperelastic, "solve_nonlinear", stops)
+    with pytest.raises(fem.VoxmodalError, match=r"analysis.active.activations = \[0.25, 1.0\]"
+                                                r": Newton did not converge beyond activation"):
+        Scene.from_dict(active_scene(tmp_path / "out")).run(cache_dir=None,
+                                                            echo=lambda *_: None)
+    assert not (tmp_path / "out" / "summary.json").exists()
