@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from .assemble import lumped_mass_vector
 from .bc import BoundaryConditions
@@ -27,6 +26,7 @@ from .hyperelastic import (
     green_strain,
     internal_force,
     inverted_bricks,
+    symmetric_lu,
     tangent,
 )
 from .material import Material
@@ -80,7 +80,7 @@ def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_ne
             return x, it
         Kt = tangent(mesh, material, x.reshape(-1, 3), model)[free][:, free]
         x = x.copy()
-        x[free] += splu((Kt + sp.diags(c * m[free])).tocsc()).solve(r)
+        x[free] += symmetric_lu(Kt + sp.diags(c * m[free])).solve(r)
     raise StepFailed(f"Newton left the relative residual at {np.linalg.norm(r) / scale:.1e} "
                      f"after {it} iterations")
 
