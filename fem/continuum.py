@@ -63,12 +63,14 @@ def _add_fibres(E, a0, params, S, D, want_tangent):  # pragma: no cover - compil
     dl = 2.0 * e / (1.0 + stretch)                 # λ − 1
     act, smax, width, p1, p2 = params[0], params[1], params[2], params[3], params[4]
     fl = np.exp(-(dl / width) ** 2)
-    tau = smax * act * fl
-    dtau = smax * act * fl * (-2.0 * dl / width**2)
+    nominal = smax * act * fl                      # P_f(λ): the Hill curves act on force
+    dnominal = smax * act * fl * (-2.0 * dl / width**2)
     if dl > 0.0:
         grow = np.exp(p2 * dl)
-        tau += smax * p1 * (grow - 1.0)
-        dtau += smax * p1 * p2 * grow
+        nominal += smax * p1 * (grow - 1.0)
+        dnominal += smax * p1 * p2 * grow
+    tau = stretch * nominal                        # τ_f = λ P_f (Blemker et al. 2005)
+    dtau = nominal + stretch * dnominal
     g = tau / c
     dg = dtau / (2.0 * stretch * c) - tau / (c * c)
     for i in range(3):

@@ -6,15 +6,21 @@ stretch λ (w = 0.5 rest lengths) and the force–velocity factor of Hill's hype
 
 The material (:class:`ActiveMuscle`, the ``"active"`` model of :mod:`fem.hyperelastic`) is the
 compressible neo-Hookean matrix of the :class:`~fem.Material` (μ, λ) plus a fibre term along
-each brick's reference fibre direction a₀. Its Kirchhoff stress along the fibre is
+each brick's reference fibre direction a₀. Hill's curves act on the fibres' force, i.e. on
+their nominal (first Piola–Kirchhoff) stress
 
-    τ_f(λ) = a · σ_max · f_L(λ) + σ_max · P₁ (exp(P₂(λ − 1)) − 1)   (the second for λ > 1 only),
+    P_f(λ) = a · σ_max · f_L(λ) + σ_max · P₁ (exp(P₂(λ − 1)) − 1)   (the second for λ > 1 only),
 
-so that S_f = τ_f(λ)/λ² · a₀ ⊗ a₀ with λ² = a₀·C a₀: hyperelastic for a fixed activation a
-(W_f = ∫ τ_f(λ)/λ dλ), with a symmetric tangent. At rest (λ = 1, J = 1) the fibres carry exactly
-a · σ_max. Parameters after Blemker, Pinsky & Delp (2005, J. Biomech. 38: 657): specific tension
-σ_max = 0.3 MPa, passive fibre P₁ = 0.05, P₂ = 6.6; their matrix is stiffer in bulk than the
-default material's ν = 0.45 (it is nearly incompressible), which the ``nu`` of the material sets.
+and the Kirchhoff stress along the fibre is τ_f = λ P_f (Blemker, Pinsky & Delp 2005: the
+Cauchy fibre stress σ_max f λ/λ_ofl at J = 1, λ_ofl = 1), so that S_f = τ_f(λ)/λ² · a₀ ⊗ a₀ with
+λ² = a₀·C a₀: hyperelastic for a fixed activation a (W_f = ∫ P_f dλ), with a symmetric
+tangent. At rest (λ = 1, J = 1) the fibres carry exactly a · σ_max, and f_L's flat top gives
+the active fibre no stiffness there: with τ_f = a σ_max f_L instead (a Cauchy stress on the
+Hill curve) the fibre force would fall as the fibre lengthens — a negative stiffness of
+−a σ_max, three times the matrix's E, that made the fully activated muscle at rest unstable.
+Parameters after Blemker et al. (J. Biomech. 38: 657): specific tension σ_max = 0.3 MPa,
+passive fibre P₁ = 0.05, P₂ = 6.6; their matrix is nearly incompressible, which the ``nu`` of
+the material sets (the default scene's 0.49).
 
 >>> round(float(length_tension(1.0)), 6), round(float(length_tension(1.5)), 6)
 (1.0, 0.367879)
@@ -100,9 +106,9 @@ class ActiveMuscle:
         return replace(self, activation=float(activation))
 
     def fibre_stress(self, stretch):
-        """τ_f(λ), Pa: the fibres' Kirchhoff stress at stretch ``stretch``."""
+        """τ_f(λ) = λ P_f(λ), Pa: the fibres' Kirchhoff stress at stretch ``stretch``."""
         lam = np.asarray(stretch, float)
         passive = np.where(lam > 1.0, self.passive_p1 * np.expm1(self.passive_p2 * (lam - 1.0)),
                            0.0)
-        return self.sigma_max * (self.activation * length_tension(lam, self.tension_width)
-                                 + passive)
+        return lam * self.sigma_max * (self.activation * length_tension(lam, self.tension_width)
+                                       + passive)

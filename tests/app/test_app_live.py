@@ -96,4 +96,4 @@ def test_the_live_active_muscle_contracts_at_true_scale_to_its_reduced_equilibri
     with pytest.raises(fem.VoxmodalError, match=r"the reduced active muscle at the live view's "
                                                 r"full activation and force"):
         LiveModel(runner.get("hierarchy"), 16, [8, 16], model.basis, bc.forces.ravel(), 20.0,
-                  0.0, max_external=60.0, nonlinear=model.nonlinear)   # 60 N from outside
+                  0.0, max_external=600.0, nonlinear=model.nonlinear)   # 600 N from outside

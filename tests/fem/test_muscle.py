@@ -50,7 +50,7 @@ def closed_form_contraction(activation, lam, mu):
         def equations(v, a=a):
             l1, l2 = v
             lnJ = np.log(l1 * l2 * l2)
-            tau = a * 0.3e6 * np.exp(-(((l1 - 1) / 0.5) ** 2))
+            tau = l1 * a * 0.3e6 * np.exp(-(((l1 - 1) / 0.5) ** 2))     # τ_f = λ P_f
             return [mu * (1 - l1**-2) + lam * lnJ / l1**2 + tau / l1**2,
                     mu * (1 - l2**-2) + lam * lnJ / l2**2]
         x = fsolve(equations, x, xtol=1e-12)
@@ -72,16 +72,16 @@ def test_a_free_block_contracts_to_where_passive_and_active_balance(element, nu,
     assert 1 + res.displacement[end, 0].mean() / 0.04 == pytest.approx(l1, rel=1e-9)
     volume = fem.hyperelastic.volume_change(mesh, res.displacement)
     assert volume == pytest.approx(l1 * l2 * l2 - 1, rel=1e-6, abs=1e-12)
-    # the bulk term holds the volume: at a = 1, 0.3% (ν = 0.499) and 2.8% (ν = 0.49)
-    assert abs(volume) < (0.01 if nu >= 0.499 else 0.03)
-    assert res.loads[-1] == 1.0 and (activation < 0.5 or l1 < 0.5)   # a = 1: 59% shorter
+    # the bulk term holds the volume: at a = 1, 0.2% (ν = 0.499) and 1.9% (ν = 0.49)
+    assert abs(volume) < (0.005 if nu >= 0.499 else 0.025)
+    assert res.loads[-1] == 1.0 and (activation < 0.5 or l1 < 0.51)   # a = 1: 49% shorter
 
 
 def test_the_incompatible_brick_stops_where_strong_compression_makes_its_bubbles_unstable():
     """A known limit of incompatible-mode (enhanced-strain) bricks at finite strain (Wriggers &
     Reese 1996): in strong compression of a nearly incompressible body the bubbles' stiffness
-    vanishes and the condensed tangent blows up. At ν = 0.499 the free block gets to 29%
-    shortening (a = 0.14); the reference then says where it stopped, in one line."""
+    vanishes and the condensed tangent blows up. At ν = 0.499 the free block gets to 28%
+    shortening (a = 0.19); the reference then says where it stopped, in one line."""
     mesh, fibres = block()
     mat = fem.Material(E=1e5, nu=0.499, element="q1-incompatible")
     bc = fem.BoundaryConditions.empty(mesh)
