@@ -20,10 +20,10 @@ Blemker et al. law of :mod:`fem.muscle`. Models:
 Rows (``case = "static"`` per activation a ∈ {0.1, 0.25, 0.5, 1}; ``case = "ramp"``: a rising
 linearly to 1 over 50 ms (to ``--top`` where the reference cannot reach a = 1), 100 ms in 1 ms
 steps, damping α = 20/s): ``rel_error`` ‖u − u_ref‖ / ‖u_ref‖ (the ramp's largest over time
-against the reference's largest), ``volume_change``, ``shortening`` (the insertion's mean
-displacement toward the origin over the rest length), ``bulging`` (the mid-belly thickness's
-relative change), ``seconds_per_step`` (static: per Newton iteration; ramp: per time step;
-``steps_per_s`` of the live stepper on one core for the reduced model), ``converged``.
+against the reference's largest), ``volume_change``, ``shortening`` and ``bulging``
+(:func:`fem.fibres.belly_measures`: the attachments' distance, the mid-belly's thickness),
+``seconds_per_step`` (static: per Newton iteration; ramp: per time step; ``steps_per_s`` of
+the live stepper on one core for the reduced model), ``converged``.
 ``case = "cost"``: the reduced model's precomputation by part. A reference that stops says at
 which activation, and the larger ones are not compared.
 """
@@ -43,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, load, save  # noqa: E402
 
 from voxmodal import fem, modal  # noqa: E402
-from voxmodal.fem.fibres import harmonic_fibres  # noqa: E402
+from voxmodal.fem.fibres import belly_measures, harmonic_fibres  # noqa: E402
 from voxmodal.fem.hyperelastic import (  # noqa: E402
     internal_force,
     solve_nonlinear,
@@ -76,20 +76,6 @@ def problem(level: int, element: str):
     return mesh, material, bc, ActiveMuscle(fibres.directions), origin, insertion
 
 
-def measures(mesh, u, origin, insertion) -> dict:
-    """Shortening along the line of action and the mid-belly's thickness change."""
-    axis = mesh.nodes[insertion].mean(axis=0) - mesh.nodes[origin].mean(axis=0)
-    length = float(np.linalg.norm(axis))
-    axis /= length
-    along = (mesh.nodes - mesh.nodes[origin].mean(axis=0)) @ axis
-    belly = np.abs(along - 0.5 * length) < 0.1 * length
-    x = mesh.nodes + u
-    thick = np.ptp(mesh.nodes[belly, 2])
-    return {"shortening": float(-(u[insertion] @ axis).mean() / length),
-            "bulging": float(np.ptp(x[belly, 2]) / thick - 1.0),
-            "volume_change": volume_change(mesh, u)}
-
-
 def static_rows(mesh, material, bc, muscle, models, origin, insertion, top) -> list[dict]:
     rows = []
     for a in [x for x in ACTIVATIONS if x < top] + [top]:
@@ -105,7 +91,7 @@ def static_rows(mesh, material, bc, muscle, models, origin, insertion, top) -> l
                 (n, solve(a)) for n, solve in models.items()]:
             rows.append({"activation": a, "case": "static", "model": name,
                          "rel_error": float(np.linalg.norm(u - u_ref) / np.linalg.norm(u_ref)),
-                         **measures(mesh, u, origin, insertion), "seconds_per_step": seconds,
+                         **belly_measures(mesh, u, origin, insertion), "seconds_per_step": seconds,
                          "converged": True})
     return rows
 
