@@ -41,13 +41,12 @@ ACTIVATION_TIME_CONSTANT_S = 0.04
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
 STEP_S = 1 / 240
-#: the live active muscle's step (s), relative residual and refactor ratio. Fully activated at
-#: rest its reduced tangent is indefinite (an eigenvalue of −2.1e6 on the 16× phantom) beyond
-#: the Newmark shift 1/(β dt²) = 2.3e5 of 1/240 s, and there Newton halves most steps; and its
-#: tangent costs several forces. From rest to full activation on the 16× phantom
-#: (benchmarks/bench_live_active.py): 49 forces + 16 tangents, 20 ms of stepping per 1/60 s
-#: frame, with the general setting; 70 forces + 0.1 tangents, 10 ms (real time) with this
-ACTIVE_STEP_S, ACTIVE_RTOL, ACTIVE_REFACTOR_RATIO = 1 / 720, 1e-3, 0.5
+#: the live active muscle's step (s), relative residual and refactor ratio: its tangent costs
+#: several forces, so a step that converges on an old factor is what pays. From rest to full
+#: activation on the 16× phantom (benchmarks/bench_live_active.py): the general setting
+#: refactors about once a step; this one reuses its factor for the contraction and the hold
+#: (1/720 s steps took twice this one's time, 1/240 s steps refactored as often as the general)
+ACTIVE_STEP_S, ACTIVE_RTOL, ACTIVE_REFACTOR_RATIO = 1 / 360, 1e-3, 0.5
 #: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
 #: a picture shows, and each iteration less is a force evaluation less per frame
 LIVE_RTOL = 1e-4

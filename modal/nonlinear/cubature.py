@@ -191,7 +191,8 @@ class ReducedActive:
     def force(self, q: np.ndarray) -> np.ndarray:
         """f̃(q) = Σ wₑ Uₑᵀ fₑ(Uₑ q), (r,)."""
         fe, _ = self._terms(q, False)
-        return self.rows.T @ (fe * self.weights[:, None]).ravel()
+        with np.errstate(invalid="ignore"):     # an inverted brick: NaN, the caller's to see
+            return self.rows.T @ (fe * self.weights[:, None]).ravel()
 
     def tangent(self, q: np.ndarray) -> np.ndarray:
         """∂f̃/∂q = Σ wₑ Uₑᵀ Kₑ Uₑ, (r, r)."""
