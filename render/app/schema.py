@@ -41,9 +41,9 @@ from .values import NON_NEGATIVE, NUM, POSITIVE, check_scalar
 DEFAULT_N_MODES = 20
 #: how many modes the "modes" picture draws (and computes, when nothing else needs more)
 PICTURE_MODES = 6
-#: the active muscle's brick: the incompatible brick's full reference stopped at activation 0.93
-#: on the phantom's 8x level and crawled at 4x (a = 0.1 after 7 min of halved steps), where
-#: the plain brick reaches a = 1 at both (docs/theory.md, "The active muscle's brick")
+#: the active muscle's brick: with the incompatible one the full reference's sweep to a = 1 on
+#: the phantom's 8x level took 20x as long (108 s against 5.6 s, ν = 0.49), and its Newmark
+#: reference of an activation ramp diverged within 8 ms (benchmarks/results/active.json)
 ACTIVE_ELEMENT = "q1"
 #: the bundled volumes ``volume.source`` may name instead of a file
 BUNDLED = ("anconeus", "inclusion")
@@ -93,7 +93,9 @@ SCHEMA: dict = {
     },
     "load": {
         "type": (str, ["step", "ramp", "sinusoid", "sampled", "stern"], "step"),
-        "magnitude": (NUM, None, 0.05),     # N: strains < 5% on the phantom
+        # N: strains < 5% on the phantom, yet the linear model is far off the nonlinear
+        # reference there (docs/guide.md); the default scene pulls 0.2 mN
+        "magnitude": (NUM, None, 0.05),
         "direction": ((list, str), None, "line_of_action", NUM),
         "t0": (NUM, NON_NEGATIVE, 0.0),
         "t1": (NUM, NON_NEGATIVE, 0.1),
