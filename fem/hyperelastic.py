@@ -206,7 +206,7 @@ def line_search(residual, u, du, free, r, tries: int = 8, growth: float = 1e3):
 def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                     model: str | ActiveMuscle = "stvk", steps: int = 10, rtol: float = 1e-9,
                     max_newton: int = 25, max_cuts: int = 12,
-                    stops=()) -> NonlinearResult:
+                    stops=(), progress=None) -> NonlinearResult:
     """Static equilibrium f_int(u) = s·f_ext up to s = 1 (dead loads) by Newton's method, in
     ``steps`` equal load increments to start with; the steps also land on each load factor in
     ``stops`` (0 < s < 1), whose equilibria are then among ``displacements`` at ``loads``.
@@ -224,6 +224,8 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     factor too, a(s) = s · ``model.activation`` (continuation in activation; ``stops`` then give
     the equilibria of an activation sweep), and the residual is measured against the larger of
     ‖f_ext‖ and the full activation's internal force at rest.
+
+    ``progress``, if given, is called with the load factor reached after every equilibrium.
     """
     stops = sorted(float(x) for x in stops)
     if any(not 0 < x < 1 for x in stops):
@@ -263,6 +265,8 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
         result.displacements.append(u.reshape(-1, 3).copy())
         result.residuals.append(history)
         result.increments.append(steps_taken)
+        if progress is not None:
+            progress(s)
         if len(history) <= 6:
             increment *= 1.5
     result.loads = np.array(loads)

@@ -25,7 +25,7 @@ from voxmodal import fem
 
 from .problem import mapped
 from .schema import setting
-from .table import format_table
+from .table import format_table, progress_bar
 
 #: the activations the reduced active model trains on (besides the requested ones): the
 #: requested ones it is then measured at are predictions wherever they are not among these
@@ -146,8 +146,10 @@ def sweep(runner, size: int, table: dict) -> tuple[dict, np.ndarray]:
     stops = sorted({a for a in [*asked, *training] if a < top})
     t0 = time.perf_counter()
     try:
-        ref = solve_nonlinear(mesh, material, free, model=muscle.with_activation(top),
-                              steps=4, stops=[a / top for a in stops])
+        with progress_bar(f"activation reached, % of {top:g}", 100) as bar:
+            ref = solve_nonlinear(mesh, material, free, model=muscle.with_activation(top),
+                                  steps=4, stops=[a / top for a in stops],
+                                  progress=lambda s: bar.update(round(100 * s) - bar.n))
     except fem.VoxmodalError as exc:
         raise fem.VoxmodalError(f"analysis.active.activations = {asked}: {exc}") from None
     seconds = {"reference": time.perf_counter() - t0}

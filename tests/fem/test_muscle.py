@@ -127,8 +127,10 @@ def test_an_activation_sweep_lands_on_its_stops():
     bc = fem.BoundaryConditions.empty(mesh)
     for axis in range(3):
         bc = bc.fix(fem.select_nodes(mesh, plane_axis=axis, at=0.0), components=(axis,))
+    seen = []
     res = solve_nonlinear(mesh, mat, bc, model=ActiveMuscle(fibres, 1.0), steps=2,
-                          stops=[0.25, 0.5])
+                          stops=[0.25, 0.5], progress=seen.append)
+    assert seen == res.loads.tolist() and seen[-1] == 1.0 and {0.25, 0.5} <= set(seen)
     end = fem.select_nodes(mesh, plane_axis=0, at=0.04)
     for a in (0.25, 0.5):
         u = res.displacements[int(np.argmin(abs(res.loads - a)))]
