@@ -1,6 +1,6 @@
 """The live active muscle's stepping cost → ``results/live_active.json``.
 
-``voxmodal play --model active`` on the phantom simulated at 16× (damping α = 20/s): a live
+``voxmodal play --model active`` on the phantom simulated at 16× (the default damping): a live
 session (its own clock, one BLAS thread, as the live views step) from rest to full
 activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the active
 stepper (step, relative residual, refactor ratio) — the live views' general one and the
@@ -26,7 +26,6 @@ from voxmodal.render.app.live import live_session
 from voxmodal.render.app.stages import Runner
 
 SCENE = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
-         "damping": {"alpha": 20.0},
          "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
 SETTINGS = {"general": (live.STEP_S, live.LIVE_RTOL, 0.25),
             "active": (live.ACTIVE_STEP_S, live.ACTIVE_RTOL, live.ACTIVE_REFACTOR_RATIO)}
@@ -66,7 +65,7 @@ def run(model, name: str, setting) -> dict:
     counted = Counted(model.nonlinear)
     model.step_s = step
     model.stepper = lambda: ReducedStepper(counted, model.reduced_load, step, model.alpha,
-                                           rtol=rtol, refactor_ratio=ratio)
+                                           rtol=rtol, refactor_ratio=ratio, beta=model.beta)
     clock = Clock()
     session = live.LiveSession(model, clock=clock)
     session.controls.activation = 1.0

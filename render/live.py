@@ -116,7 +116,7 @@ class LiveModel:
             raise fem.VoxmodalError("a live model is warped linear modes or reduced StVK, "
                                     "not both")
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
-        self.nonlinear, self.alpha = nonlinear, float(alpha)
+        self.nonlinear, self.alpha, self.beta = nonlinear, float(alpha), float(beta)
         self.active = nonlinear is not None and hasattr(nonlinear, "with_activation")
         self.step_s = ACTIVE_STEP_S if self.active else STEP_S    # the live step, s
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
@@ -203,9 +203,10 @@ class LiveModel:
 
         if self.active:
             return ReducedStepper(self.nonlinear, self.reduced_load, self.step_s, self.alpha,
-                                  rtol=ACTIVE_RTOL, refactor_ratio=ACTIVE_REFACTOR_RATIO)
+                                  rtol=ACTIVE_RTOL, refactor_ratio=ACTIVE_REFACTOR_RATIO,
+                                  beta=self.beta)
         return ReducedStepper(self.nonlinear.single(), self.reduced_load, self.step_s,
-                              self.alpha, rtol=LIVE_RTOL)
+                              self.alpha, rtol=LIVE_RTOL, beta=self.beta)
 
     @property
     def description(self) -> str:
@@ -342,7 +343,7 @@ class LiveSession:
                     self.stepper.advance(start + (end - start) * j / n)
         except fem.VoxmodalError as exc:    # a nonlinear model beyond its range: stop there
             hint = ("; an active muscle that overshoots its trained states wants more damping "
-                    "(damping.alpha ≈ 20/s)" if self.model.active else "")
+                    "(damping.beta, damping.alpha)" if self.model.active else "")
             self.controls.paused = True
             self.message = f"{exc}{hint}; paused (r: back to rest)"
             return 0.0

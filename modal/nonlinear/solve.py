@@ -221,7 +221,10 @@ class ReducedStepper:
     :func:`integrate_reduced`, with the iteration matrix K_t + c I factored once and reused
     (modified Newton) until an iteration cuts the residual by less than ``refactor_ratio``
     (default 4-fold), then refactored at the current q — a model whose tangent costs many
-    forces (the active muscle's) does better with a laxer ratio.
+    forces (the active muscle's) does better with a laxer ratio. Damping is Rayleigh's on the
+    identity mass and the model's rest tangent K₀ (its passive one for a muscle): α q̇ + β K₀ q̇,
+    as the linear modes have it — β is what damps the stiff columns the average-acceleration
+    scheme keeps ringing.
 
     The interface of :class:`modal.ModalStepper`: ``advance(amplitudes)`` (the load
     ``amplitudes[0]`` × ``load`` at the step's end; for a model with an activation,
@@ -237,17 +240,26 @@ class ReducedStepper:
     >>> for _ in range(500): s.advance([1.0])
     >>> round(float(s.q[0]), 4)
     2.0
+    >>> s = ReducedStepper(Spring(), np.array([4 * np.pi**2]), 1e-3, beta=0.1)
+    >>> for _ in range(6000): s.advance([1.0])     # ζ = βω/2 = 0.31: it settles on 1
+    >>> round(float(s.q[0]), 4)
+    1.0
     """
 
     def __init__(self, model, load: np.ndarray, dt: float, alpha: float = 0.0,
-                 rtol: float = 1e-8, max_iterations: int = 30, refactor_ratio: float = 0.25):
+                 rtol: float = 1e-8, max_iterations: int = 30, refactor_ratio: float = 0.25,
+                 beta: float = 0.0):
         if not dt > 0:
             raise fem.VoxmodalError(f"dt = {dt!r}: need dt > 0")
         self.model, self.load, self.dt, self.alpha = model, np.asarray(load, float), dt, alpha
         self.rtol, self.max_iterations = rtol, max_iterations
         self.refactor_ratio = refactor_ratio
-        self.c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)
+        self.beta, self.rest_stiffness = float(beta), None
+        if self.beta:   # Rayleigh's β on the rest tangent (the passive one, for a muscle)
+            rest = model.with_activation(0.0) if hasattr(model, "with_activation") else model
+            self.rest_stiffness = np.asarray(rest.tangent(np.zeros(model.size)), float)
         self.factorizations = 0
+        self._set_dt(dt)
         self.reset()
 
     def reset(self) -> None:
@@ -261,7 +273,10 @@ class ReducedStepper:
         # LAPACK's getrf/getrs without scipy's wrappers (whose checks cost a fifth of a live
         # step): a singular or non-finite iteration matrix shows in the residual norm, which
         # ends the iteration
-        lu, piv, _ = dgetrf(model.tangent(q) + self.c * np.eye(self.model.size))
+        matrix = model.tangent(q) + self.c * np.eye(self.model.size)
+        if self.beta:
+            matrix = matrix + (GAMMA / (BETA * self.dt)) * self.beta * self.rest_stiffness
+        lu, piv, _ = dgetrf(matrix)
         self._lu = lu, piv
         self.factorizations += 1
 
@@ -304,7 +319,10 @@ class ReducedStepper:
         model = self.model
         if len(amps) > 1 and hasattr(model, "with_activation"):   # the muscle's activation
             model = model.with_activation(amps[1])
-        x = q + dt * v + dt**2 * (0.5 - BETA) * a
+        # the last position as the first guess: extrapolating by v and a carried the stiff
+        # modes' oscillation into trial states where a cubature brick inverts (the active
+        # muscle's Newton then halved steps even at rest)
+        x = q.copy()
         scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)), 1e-300)
         if self._lu is None:
             self._factor(model, x)
@@ -316,6 +334,8 @@ class ReducedStepper:
             if it == 0:     # an active muscle at rest: its own force sets the scale
                 scale = max(scale, math.sqrt(float(force @ force)))
             r = f - force - acc - self.alpha * vel
+            if self.beta:
+                r = r - self.beta * (self.rest_stiffness @ vel)
             norm = math.sqrt(float(r @ r))
             if not norm > self.rtol * scale:
                 if not math.isfinite(norm):

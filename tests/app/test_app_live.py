@@ -47,9 +47,9 @@ def test_live_snapshots_train_on_the_sliders_range():
     assert missed(trained.model.nonlinear.basis) < 1e-6 < missed(plain.model.nonlinear.basis)
 
 
-def active_session():
+def active_session(damping=None):
     data = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
-            "damping": {"alpha": 20.0},
+            "damping": {"alpha": 20.0} if damping is None else damping,
             "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
     runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
     return runner, live_session(runner)
@@ -97,3 +97,33 @@ def test_the_live_active_muscle_contracts_at_true_scale_to_its_reduced_equilibri
                                                 r"full activation and force"):
         LiveModel(runner.get("hierarchy"), 16, [8, 16], model.basis, bc.forces.ravel(), 20.0,
                   0.0, max_external=600.0, nonlinear=model.nonlinear)   # 600 N from outside
+
+
+@pytest.mark.slow   # ~10 s: a training, 2 s of live stepping
+def test_at_the_default_damping_the_live_muscle_contracts_without_pausing():
+    """The scene's Rayleigh damping (α = 1/s, β = 1e-4 s on the rest tangent): full activation
+    from rest plays on (without β the stiff columns rang, the muscle overshot its trained
+    states and the view paused within a second), and the muscle has shortened."""
+    from voxmodal.render.live import LiveSession
+
+    runner, session = active_session(damping={})
+    assert session.model.beta == 1e-4 and session.model.alpha == 1.0
+
+    class Clock:
+        now = 0.0
+
+        def __call__(self):
+            return self.now
+
+    clock = Clock()
+    live = LiveSession(session.model, clock=clock)
+    live.controls.activation = 1.0
+    for _ in range(120):
+        clock.now += 1 / 60
+        live.advance()
+    assert not live.message and not live.controls.paused
+    mesh, bc = runner.get("hierarchy")[16], runner.unit_load(16)
+    u = (session.model.nonlinear.basis @ live.stepper.q).reshape(-1, 3)
+    held, loaded = bc.fixed.any(axis=1), np.abs(bc.forces).sum(axis=1) > 0
+    toward = mesh.nodes[held].mean(axis=0) - mesh.nodes[loaded].mean(axis=0)
+    assert (u[loaded] @ (toward / np.linalg.norm(toward))).mean() > 1e-3
