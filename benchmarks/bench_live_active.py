@@ -2,9 +2,10 @@
 
 ``voxmodal play --model active`` on the phantom simulated at 16× (the default damping): a live
 session (its own clock, one BLAS thread, as the live views step) from rest to full
-activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the active
-stepper (step, relative residual, refactor ratio) — the live views' general one and the
-active muscle's own (:data:`render.live.ACTIVE_STEP_S` …) — in the same process, twice:
+activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the
+stepper (step, relative residual, refactor ratio) — the live views' own
+(:data:`render.live.STEP_S`, :data:`render.live.LIVE_RTOL`), which the active muscle plays
+since its damping has β, and the finer steps it took before — in the same process, twice:
 milliseconds of stepping per 1/60 s frame (under 16.7: real time), and the force and
 tangent evaluations per frame.
 
@@ -27,8 +28,8 @@ from voxmodal.render.app.stages import Runner
 
 SCENE = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
          "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
-SETTINGS = {"general": (live.STEP_S, live.LIVE_RTOL, 0.25),
-            "active": (live.ACTIVE_STEP_S, live.ACTIVE_RTOL, live.ACTIVE_REFACTOR_RATIO)}
+SETTINGS = {"live": (live.STEP_S, live.LIVE_RTOL, 0.25),      # what every live model plays
+            "fine steps": (1 / 720, 1e-3, 0.5)}   # the active muscle's own, before damping β
 FRAMES = 180
 
 

@@ -41,12 +41,6 @@ ACTIVATION_TIME_CONSTANT_S = 0.04
 #: matrix exponential per frame would wake the threaded BLAS, whose spinning workers slow the
 #: software rasterizer's draw by 40% here)
 STEP_S = 1 / 240
-#: the live active muscle's step (s), relative residual and refactor ratio: its tangent costs
-#: several forces, so a step that converges on an old factor is what pays. From rest to full
-#: activation on the 16× phantom (benchmarks/bench_live_active.py): the general setting
-#: refactors about once a step; this one reuses its factor for the contraction and the hold
-#: (1/720 s steps took twice this one's time, 1/240 s steps refactored as often as the general)
-ACTIVE_STEP_S, ACTIVE_RTOL, ACTIVE_REFACTOR_RATIO = 1 / 360, 1e-3, 0.5
 #: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
 #: a picture shows, and each iteration less is a force evaluation less per frame
 LIVE_RTOL = 1e-4
@@ -118,7 +112,7 @@ class LiveModel:
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha, self.beta = nonlinear, float(alpha), float(beta)
         self.active = nonlinear is not None and hasattr(nonlinear, "with_activation")
-        self.step_s = ACTIVE_STEP_S if self.active else STEP_S    # the live step, s
+        self.step_s = STEP_S                                      # the live step, s
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self.warping = None
         if warped:
@@ -201,12 +195,11 @@ class LiveModel:
             return self.model.stepper(self.step_s)
         from voxmodal.modal.nonlinear import ReducedStepper
 
-        if self.active:
-            return ReducedStepper(self.nonlinear, self.reduced_load, self.step_s, self.alpha,
-                                  rtol=ACTIVE_RTOL, refactor_ratio=ACTIVE_REFACTOR_RATIO,
-                                  beta=self.beta)
-        return ReducedStepper(self.nonlinear.single(), self.reduced_load, self.step_s,
-                              self.alpha, rtol=LIVE_RTOL, beta=self.beta)
+        # one setting for every reduced model: on the 16x active phantom it beat finer steps
+        # with a laxer tolerance (benchmarks/bench_live_active.py)
+        model = self.nonlinear if self.active else self.nonlinear.single()
+        return ReducedStepper(model, self.reduced_load, self.step_s, self.alpha, rtol=LIVE_RTOL,
+                              beta=self.beta)
 
     @property
     def description(self) -> str:
@@ -312,8 +305,7 @@ class LiveSession:
 
     def advance(self) -> float:
         """Step the model by the wall-clock time since the last call; returns the simulated
-        time added (whole steps of the model's step, :data:`STEP_S` or
-        :data:`ACTIVE_STEP_S`)."""
+        time added (whole steps of :data:`STEP_S`)."""
         now = self.clock()
         dt, self._last = now - self._last, now
         if self.controls.paused or dt <= 0:
