@@ -64,7 +64,8 @@ def force_velocity(v_over_b, a_ratio: float, eccentric_max: float):
 @dataclass(frozen=True, eq=False)
 class ActiveMuscle:
     """The fibre term of the active muscle: unit reference ``fibres`` (n_e, 3), one per brick
-    (world axes), the ``activation`` a ∈ [0, 1] and the law's constants (module docstring).
+    (world axes) — a zero row for a brick without fibres, which stays the passive matrix (a
+    tendon, say) — the ``activation`` a ∈ [0, 1] and the law's constants (module docstring).
 
     >>> m = ActiveMuscle(np.array([[1.0, 0, 0]]), activation=0.5)
     >>> m.params().tolist()
@@ -83,9 +84,13 @@ class ActiveMuscle:
         if f.ndim != 2 or f.shape[1] != 3:
             raise VoxmodalError(f"fibres: expected one 3-vector per brick, got shape {f.shape}")
         norm = np.linalg.norm(f, axis=1)
-        if not np.all(np.isfinite(f)) or np.any(np.abs(norm - 1.0) > 1e-6):
-            bad = int(np.flatnonzero(~np.isfinite(norm) | (np.abs(norm - 1) > 1e-6))[0])
-            raise VoxmodalError(f"fibres[{bad}] = {f[bad].tolist()}: expected a unit vector")
+        wrong = ~np.isfinite(norm) | ((np.abs(norm - 1.0) > 1e-6) & (norm != 0.0))
+        if np.any(wrong):
+            bad = int(np.flatnonzero(wrong)[0])
+            raise VoxmodalError(f"fibres[{bad}] = {f[bad].tolist()}: expected a unit vector "
+                                "(or zeros: no fibres there)")
+        if len(f) and not norm.any():
+            raise VoxmodalError("fibres: every brick's is zero: no brick can contract")
         object.__setattr__(self, "fibres", np.ascontiguousarray(f))
         if not 0.0 <= float(self.activation) <= 1.0:
             raise VoxmodalError(f"activation = {self.activation}: allowed 0 … 1")

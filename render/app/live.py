@@ -81,15 +81,14 @@ def active_model(runner, basis: modal.ModalBasis):
     :data:`ACTIVE_EXTERNAL_FRACTION` of the muscle's own maximal force, σ_max times its mean
     cross-section (volume over the distance between its attachments): a pull the contracting
     muscle can answer, not the Stern muscle's 60 N applied from outside."""
-    from voxmodal.fem.muscle import ActiveMuscle
     from voxmodal.modal.nonlinear import train_active
 
-    from .studies import active_material, sweep_result
+    from .studies import active_material, active_muscle, sweep_result
 
     size = runner.spec["mesh"]["simulate"]
     mesh, bc = runner.get("hierarchy")[size], runner.unit_load(size)
     value = runner.get("active")
-    muscle = ActiveMuscle(runner.fibres(size).directions)
+    muscle = active_muscle(runner, size)
     # the fixed nodes hold the origin; the activation loads the muscle (no external load)
     reduced = train_active(mesh, active_material(runner, size), replace(bc, forces=0 * bc.forces),
                            muscle, basis.vectors, basis.omega,

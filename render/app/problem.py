@@ -206,6 +206,13 @@ class ProblemParts:
             self.memo[("material", size)] = self._build_material(size)
         return self.memo[("material", size)]
 
+    def brick_tissues(self, size: int) -> np.ndarray:
+        """(n_e,) index into ``tissues`` of each brick of level ``size`` (by majority)."""
+        from voxmodal.fem.labels import element_tissue
+
+        return element_tissue(self.get("hierarchy")[size], self.get("segmentation").labels,
+                              self.tissue_of_label(), len(self.spec["tissues"]))
+
     def _build_material(self, size: int) -> fem.Material:
         m, tissues = self.spec["material"], list(self.spec["tissues"].values())
         if not m["regions"] and not tissues:
@@ -214,10 +221,7 @@ class ProblemParts:
         mesh = h[size]
         values = {k: np.full(mesh.n_elements, float(m[k])) for k in ("E", "nu", "rho")}
         if tissues:
-            from voxmodal.fem.labels import element_tissue
-
-            which = element_tissue(mesh, self.get("segmentation").labels,
-                                   self.tissue_of_label(), len(tissues))
+            which = self.brick_tissues(size)
             for k in ("E", "nu", "rho"):
                 values[k] = np.array([float(t.get(k, m[k])) for t in tissues])[which]
         centers = mesh.element_centers()

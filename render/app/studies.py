@@ -125,21 +125,37 @@ def active_material(runner, size: int) -> fem.Material:
     return replace(runner.material(size), element=setting(runner.spec, "active")["element"])
 
 
+def active_muscle(runner, size: int):
+    """The active muscle of level ``size``: the fibres of :meth:`ProblemParts.fibres`, zero in
+    the bricks of tissues not in ``analysis.active.tissues`` (when it names some)."""
+    from voxmodal.fem.muscle import ActiveMuscle
+
+    fibres = runner.fibres(size)
+    if isinstance(fibres, str):
+        raise fem.VoxmodalError(f"analysis.active needs the muscle's fibres, and {fibres}")
+    directions = fibres.directions
+    names = setting(runner.spec, "active")["tissues"]
+    if names:
+        wanted = [list(runner.spec["tissues"]).index(n) for n in names]
+        directions = np.where(np.isin(runner.brick_tissues(size), wanted)[:, None],
+                              directions, 0.0)
+        if not directions.any():
+            raise fem.VoxmodalError(f"analysis.active.tissues = {names}: no brick of the "
+                                    f"{size}x level is of them")
+    return ActiveMuscle(directions)
+
+
 def sweep(runner, size: int, table: dict) -> tuple[dict, np.ndarray]:
     """The full reference's sweep to max(activations), then the other models at each."""
     from voxmodal.fem.fibres import belly_measures
     from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear
-    from voxmodal.fem.muscle import ActiveMuscle
 
     mesh, material = runner.get("hierarchy")[size], active_material(runner, size)
-    fibres = runner.fibres(size)
-    if isinstance(fibres, str):
-        raise fem.VoxmodalError(f"analysis.active needs the muscle's fibres, and {fibres}")
+    muscle = active_muscle(runner, size)
     b = runner.spec["boundary"]
     origin, insertion = runner.nodes(b["fixed"], size), runner.nodes(b["loaded"], size)
     bc = runner.unit_load(size)
     free = replace(bc, forces=0 * bc.forces)      # held at its origin, no load: it contracts
-    muscle = ActiveMuscle(fibres.directions)
     asked = sorted(set(float(a) for a in table["activations"]))
     top = asked[-1]
     training = sorted({a for a in TRAINING_ACTIVATIONS if a < top} | {top})

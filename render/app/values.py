@@ -115,11 +115,18 @@ def check_steps(analysis: dict) -> None:
                             f"shorter than its step dt = {dynamics['dt']:g} s")
 
 
-def check_active(table: dict | None) -> None:
-    """The ``[analysis.active]`` table (filled), if present: some activations."""
-    if table is not None and not table["activations"]:
+def check_active(table: dict | None, tissues: dict) -> None:
+    """The ``[analysis.active]`` table (filled), if present: some activations; the tissues
+    that contract are the scene's."""
+    if table is None:
+        return
+    if not table["activations"]:
         raise VoxmodalError("analysis.active.activations = []: give at least one activation "
                             "in (0, 1]")
+    unknown = [t for t in table["tissues"] if t not in tissues]
+    if unknown:
+        known = f"the scene's: {sorted(tissues)}" if tissues else "the volume is no label map"
+        raise VoxmodalError(f"analysis.active.tissues: {unknown[0]!r} is no tissue ({known})")
 
 
 def check_nonlinear(table: dict | None, models, playback: dict | None = None,

@@ -103,3 +103,63 @@ def test_an_activation_the_reference_cannot_reach_is_named(tmp_path, monkeypatch
         Scene.from_dict(active_scene(tmp_path / "out")).run(cache_dir=None,
                                                             echo=lambda *_: None)
     assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def own_volume_scene(tmp_path, **active) -> dict:
+    """benchmarks/own_volume.py's labelled forearm (muscle 50 kPa, tendon 5 MPa) at 4x."""
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).parents[2] / "benchmarks" / "own_volume.py"
+    spec = importlib.util.spec_from_file_location("own_volume", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    volume, _ = module.write(tmp_path / "own")
+    return {"volume": {"source": str(volume)},
+            "tissues": {"muscle": {"labels": [1], "E": 50e3},
+                        "tendon": {"labels": [2], "E": 5e6, "nu": 0.45, "rho": 1120.0}},
+            "regions": {"proximal": {"type": "extreme", "axis": "z", "side": "min",
+                                     "depth": 2e-3},
+                        "distal": {"type": "extreme", "axis": "z", "side": "max",
+                                   "depth": 2e-3}},
+            "boundary": {"fixed": ["proximal"], "loaded": ["distal"]},
+            "mesh": {"sizes": [4], "simulate": 4, "show": 4},
+            "analysis": {"active": {"activations": [0.5], "reduced": False, **active}},
+            "output": {"dir": ""}}
+
+
+def test_only_the_named_tissues_contract(tmp_path):
+    """``analysis.active.tissues = ["muscle"]``: the tendon bricks (told apart here by their
+    own Young's modulus) carry no fibre, every muscle brick does; the sweep then shortens the
+    body less than when the tendons contract too."""
+    from voxmodal.fem.cache import ArrayCache
+    from voxmodal.render.app.stages import Runner
+    from voxmodal.render.app.studies import active_muscle
+
+    def runner(**active):
+        return Runner(Scene.from_dict(own_volume_scene(tmp_path, **active)), ArrayCache(None),
+                      "", lambda *_: None)
+
+    only = runner(tissues=["muscle"])
+    tendon = np.asarray(only.material(4).E) == 5e6
+    fibres = active_muscle(only, 4).fibres
+    assert 0 < tendon.sum() < len(tendon)
+    assert np.all(fibres[tendon] == 0.0)
+    assert np.allclose(np.linalg.norm(fibres[~tendon], axis=1), 1.0)
+    every = runner()
+    assert np.allclose(np.linalg.norm(active_muscle(every, 4).fibres, axis=1), 1.0)
+
+    def shortening(r):
+        return next(row["shortening"] for row in r.get("active")["rows"]
+                    if row["model"] == "full")
+
+    assert 0 < shortening(only) < shortening(every)
+
+
+def test_active_tissues_must_be_the_scenes(tmp_path):
+    with pytest.raises(fem.VoxmodalError, match=r"analysis.active.tissues: 'bone' is no "
+                                                r"tissue \(the scene's: \['muscle', 'tendon'\]\)"):
+        Scene.from_dict(own_volume_scene(tmp_path, tissues=["bone"]))
+    with pytest.raises(fem.VoxmodalError, match=r"'muscle' is no tissue \(the volume is no "
+                                                r"label map\)"):
+        Scene.from_dict(active_scene(tmp_path, tissues=["muscle"]))

@@ -42,6 +42,35 @@ def test_an_isometric_block_carries_a_sigma_max_A_at_its_ends(element):
     assert np.abs(f[inside]).max() < 1e-9 * 0.6 * 0.3e6 * 0.02**2   # u = 0 is its equilibrium
 
 
+def test_a_brick_without_fibres_is_the_passive_matrix():
+    """Fibres in the first half of a bar only: at rest its internal force is a σ_max A out of
+    the active half's two end faces — the far end gets nothing — and in any state the passive
+    half's bricks give exactly the neo-Hookean force."""
+    mesh, fibres = block(4)
+    active = mesh.element_centers()[:, 0] < 0.02
+    fibres[~active] = 0.0
+    mat = fem.Material(E=1e5, nu=0.49, element="q1")
+    muscle = ActiveMuscle(fibres, 0.6)
+    f = internal_force(mesh, mat, np.zeros((mesh.n_nodes, 3)), muscle)
+    faces = {x: fem.select_nodes(mesh, plane_axis=0, at=x) for x in (0.0, 0.02, 0.04)}
+    end = 0.6 * 0.3e6 * 0.02**2
+    assert f[faces[0.0], 0].sum() == pytest.approx(-end, rel=1e-9)
+    assert f[faces[0.02], 0].sum() == pytest.approx(end, rel=1e-9)
+    assert np.abs(f[faces[0.04]]).max() < 1e-9 * end
+    # deformed: the bar's force is its active half's (a muscle) plus its passive half's
+    # (neo-Hookean), each computed on its own mesh and added at the shared nodes
+    u = 1e-3 * np.random.default_rng(1).standard_normal((mesh.n_nodes, 3))
+    total = internal_force(mesh, mat, u, muscle)
+    summed = np.zeros_like(total)
+    for x0, model in ((0.0, ActiveMuscle(np.tile([1.0, 0, 0], (8, 1)), 0.6)),
+                      (0.02, "neo-hookean")):
+        half = fem.VoxelMesh.from_mask(np.ones((2, 2, 2), bool), 0.01, origin=(x0, 0, 0))
+        at = np.array([np.flatnonzero(np.all(np.isclose(mesh.nodes, x), axis=1))[0]
+                       for x in half.nodes])
+        np.add.at(summed, at, internal_force(half, mat, u[at], model))
+    np.testing.assert_allclose(total, summed, rtol=0, atol=1e-12 * np.abs(total).max())
+
+
 def closed_form_contraction(activation, lam, mu):
     """The free fibre-aligned block's stretches (λ₁ along, λ₂ across) from the documented law:
     S₁₁ = μ(1 − λ₁⁻²) + λ ln J λ₁⁻² + τ_f(λ₁) λ₁⁻² = 0, S₂₂ = μ(1 − λ₂⁻²) + λ ln J λ₂⁻² = 0."""
@@ -142,8 +171,10 @@ def test_bad_muscle_values_are_one_line():
     _, fibres = block(1)
     with pytest.raises(fem.VoxmodalError, match=r"activation = 1.5: allowed 0 … 1"):
         ActiveMuscle(fibres, 1.5)
-    with pytest.raises(fem.VoxmodalError, match=r"fibres\[1\] = \[0.0, 0.0, 0.0\]: expected a"):
-        ActiveMuscle(np.array([[1.0, 0, 0], [0.0, 0, 0]]))
+    with pytest.raises(fem.VoxmodalError, match=r"fibres\[1\] = \[0.5, 0.0, 0.0\]: expected a"):
+        ActiveMuscle(np.array([[1.0, 0, 0], [0.5, 0, 0]]))
+    with pytest.raises(fem.VoxmodalError, match="every brick's is zero"):
+        ActiveMuscle(np.zeros((2, 3)))
     with pytest.raises(fem.VoxmodalError, match="sigma_max = -1: allowed 0 … 2e"):
         ActiveMuscle(fibres, 0.5, sigma_max=-1.0)
     mesh, _ = block(2)
