@@ -128,6 +128,7 @@ def own_volume_scene(tmp_path, **active) -> dict:
             "output": {"dir": ""}}
 
 
+@pytest.mark.slow   # ~5 s: two sweeps of a label map
 def test_only_the_named_tissues_contract(tmp_path):
     """``analysis.active.tissues = ["muscle"]``: the tendon bricks (told apart here by their
     own Young's modulus) carry no fibre, every muscle brick does; the sweep then shortens the
