@@ -311,7 +311,7 @@ def symmetric_lu(A: sp.spmatrix):
     """SuperLU of a symmetric (possibly indefinite) tangent, in its symmetric mode: a minimum
     degree ordering of A + Aᵀ and diagonal pivots where they are not tiny: on the phantom's
     active sweep to a = 1 at 4x (8,628 DOF) about 30% less time than SuperLU's default
-    ordering, with the same 123 Newton iterations and the same equilibria."""
+    ordering, with the same Newton iterations and the same equilibria."""
     from scipy.sparse.linalg import splu
 
     return splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=1e-3,
