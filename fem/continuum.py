@@ -47,7 +47,7 @@ def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray
              for x in GAUSS_POINTS for y in GAUSS_POINTS for z in GAUSS_POINTS]
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
-@compiled()
+@compiled(inline="always")
 def _add_fibres(E, a0, params, S, D, want_tangent):  # pragma: no cover - compiled
     """S += τ_f(λ)/λ² a₀⊗a₀ and ℂ += 2 g'(c) a₀⊗a₀⊗a₀⊗a₀, g(c) = τ_f(√c)/c, c = a₀·C a₀ = λ²
     (:mod:`fem.muscle`); λ − 1 from a₀·E a₀ directly, not as a difference with 1."""
@@ -83,78 +83,109 @@ def _add_fibres(E, a0, params, S, D, want_tangent):  # pragma: no cover - compil
                     D[i, j, k, m] += 2.0 * dg * a0[i] * a0[j] * a0[k] * a0[m]
 
 
-@compiled()
-def _mm(A, B):  # pragma: no cover - compiled
-    """A @ B by loops: numba's ``@`` calls BLAS, whose call costs more than a 3×3 product
-    (the force kernel ran 5× slower with it)."""
-    out = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            for j in range(B.shape[1]):
-                out[i, j] += a * B[k, j]
-    return out
-
-
-@compiled()
+@compiled(inline="always")
 def _det(H):  # pragma: no cover - compiled
     return (H[0, 0] * (H[1, 1] * H[2, 2] - H[1, 2] * H[2, 1])
             - H[0, 1] * (H[1, 0] * H[2, 2] - H[1, 2] * H[2, 0])
             + H[0, 2] * (H[1, 0] * H[2, 1] - H[1, 1] * H[2, 0]))
 
 
-@compiled()
-def _inverse(F, J):  # pragma: no cover - compiled
-    """F⁻¹ = cof(F)ᵀ / J by cofactors: no LU that could raise on a nearly singular trial F
-    (numba's inverse raises where NumPy's would), and J from H keeps its digits."""
-    out = np.empty((3, 3))
+@compiled(inline="always")
+def _law(H, props, params, model, want_tangent, S, D, work):  # pragma: no cover - compiled
+    """Second Piola S (3, 3) and, with ``want_tangent``, ℂ = ∂S/∂E (3, 3, 3, 3) into ``S`` and
+    ``D`` at one point of displacement gradient H, for a brick's ``props`` (λ, μ, a₀) and the
+    law's ``params``; ``work`` (3, 3, 3) is scratch. S is NaN where the point is inverted.
+
+    Nothing is allocated: a kernel calls this at every Gauss point (allocating its 3 × 3
+    temporaries took 5× the arithmetic). Everything is formed from H = F − I, never as a
+    difference with I: at strains of 1e-7, ½(FᵀF − I) would keep only 9 digits (and Newton
+    would stall there on small loads)."""
+    E, Fi, Ci = work[0], work[1], work[2]
+    lam, mu = props[0], props[1]
     for i in range(3):
         for j in range(3):
-            a, b = (j + 1) % 3, (j + 2) % 3
-            c, d = (i + 1) % 3, (i + 2) % 3
-            out[i, j] = (F[a, c] * F[b, d] - F[a, d] * F[b, c]) / J
-    return out
-
-
-@compiled()
-def _stress(H, props, params, model, want_tangent):  # pragma: no cover - compiled
-    """Second Piola S and ℂ = ∂S/∂E (3,3,3,3) at one point of displacement gradient H, for a
-    brick's ``props`` (λ, μ, a₀) and the law's ``params`` (ℂ left zero unless
-    ``want_tangent``: the force alone is what a reduced model asks for most).
-
-    Everything is formed from H = F − I, never as a difference with I: at strains of 1e-7,
-    ½(FᵀF − I) would keep only 9 digits (and Newton would stall there on small loads)."""
-    eye = np.eye(3)
-    lam, mu = props[0], props[1]
-    E = 0.5 * (H + H.T + _mm(H.T, H))
-    D = np.zeros((3, 3, 3, 3)) if want_tangent else np.zeros((1, 1, 1, 1))
+            acc = H[i, j] + H[j, i]
+            for k in range(3):
+                acc += H[k, i] * H[k, j]
+            E[i, j] = 0.5 * acc
     if model == 0:
-        S = lam * np.trace(E) * eye + 2.0 * mu * E
-        for i in range(3 if want_tangent else 0):
+        tr = E[0, 0] + E[1, 1] + E[2, 2]
+        for i in range(3):
             for j in range(3):
-                for k in range(3):
+                S[i, j] = 2.0 * mu * E[i, j] + (lam * tr if i == j else 0.0)
+                for k in range(3 if want_tangent else 0):
                     for m in range(3):
-                        D[i, j, k, m] = (lam * eye[i, j] * eye[k, m]
-                                         + mu * (eye[i, k] * eye[j, m] + eye[i, m] * eye[j, k]))
-    else:
-        tr = np.trace(H)
-        J_minus_1 = tr + 0.5 * (tr * tr - np.trace(_mm(H, H))) + _det(H)
-        if not -1.0 < J_minus_1 < 1e300:       # inverted, or a NaN/inf trial: no inverse
-            S = np.full((3, 3), np.nan)
-            return S, D
-        Fi = _inverse(eye + H, 1.0 + J_minus_1)
-        Ci = _mm(Fi, Fi.T)
-        lnJ = np.log1p(J_minus_1)
-        S = _mm(Ci, 2.0 * mu * E + lam * lnJ * eye)    # = μ(I − C⁻¹) + λ ln J C⁻¹
-        for i in range(3 if want_tangent else 0):
-            for j in range(3):
-                for k in range(3):
-                    for m in range(3):
-                        D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
-                                         * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
-        if model == _ACTIVE:
-            _add_fibres(E, props[2:], params, S, D, want_tangent)
-    return S, D
+                        D[i, j, k, m] = (lam * (i == j) * (k == m)
+                                         + mu * ((i == k) * (j == m) + (i == m) * (j == k)))
+        return
+    tr = H[0, 0] + H[1, 1] + H[2, 2]
+    tr_hh = 0.0
+    for i in range(3):
+        for j in range(3):
+            tr_hh += H[i, j] * H[j, i]
+    J_minus_1 = tr + 0.5 * (tr * tr - tr_hh) + _det(H)
+    if not -1.0 < J_minus_1 < 1e300:       # inverted, or a NaN/inf trial: no inverse
+        S[:, :] = np.nan
+        if want_tangent:
+            D[:, :, :, :] = np.nan
+        return
+    J = 1.0 + J_minus_1
+    for i in range(3):                     # F⁻¹ = cof(F)ᵀ / J: no LU to raise on a bad trial
+        for j in range(3):
+            a, b, c, d = (j + 1) % 3, (j + 2) % 3, (i + 1) % 3, (i + 2) % 3
+            Fi[i, j] = ((H[a, c] + (a == c)) * (H[b, d] + (b == d))
+                        - (H[a, d] + (a == d)) * (H[b, c] + (b == c))) / J
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Fi[i, k] * Fi[j, k]
+            Ci[i, j] = acc
+    lnJ = np.log1p(J_minus_1)
+    for i in range(3):                     # S = C⁻¹(2μE + λ ln J I) = μ(I − C⁻¹) + λ ln J C⁻¹
+        for j in range(3):
+            acc = lam * lnJ * Ci[i, j]
+            for k in range(3):
+                acc += 2.0 * mu * Ci[i, k] * E[k, j]
+            S[i, j] = acc
+            for k in range(3 if want_tangent else 0):
+                for m in range(3):
+                    D[i, j, k, m] = (lam * Ci[i, j] * Ci[k, m] + (mu - lam * lnJ)
+                                     * (Ci[i, k] * Ci[j, m] + Ci[i, m] * Ci[j, k]))
+    if model == _ACTIVE:
+        _add_fibres(E, props[2:], params, S, D, want_tangent)
+
+
+@compiled(inline="always")
+def _first_piola(H, S, P):  # pragma: no cover - compiled
+    """P = F S, F = I + H."""
+    for i in range(3):
+        for j in range(3):
+            acc = S[i, j]
+            for m in range(3):
+                acc += H[i, m] * S[m, j]
+            P[i, j] = acc
+
+
+@compiled(inline="always")
+def _moduli(H, S, D, FD, A):  # pragma: no cover - compiled
+    """A_iJkL = ∂P_iJ/∂F_kL = δik S_JL + F_iM ℂ_MJNL F_kN into ``A``; ``FD`` scratch."""
+    for i in range(3):
+        for J in range(3):
+            for N in range(3):
+                for L in range(3):
+                    acc = D[i, J, N, L]
+                    for M in range(3):
+                        acc += H[i, M] * D[M, J, N, L]
+                    FD[i, J, N, L] = acc
+    for i in range(3):
+        for J in range(3):
+            for k in range(3):
+                for L in range(3):
+                    acc = (S[J, L] if i == k else 0.0) + FD[i, J, k, L]
+                    for N in range(3):
+                        acc += FD[i, J, N, L] * H[k, N]
+                    A[i, J, k, L] = acc
 
 
 @compiled(parallel=True)
@@ -165,7 +196,9 @@ def element_terms(elements, u, alpha, G, w, props, params, model,
     fe = np.zeros((n_e, 3 * n))
     Ke = np.zeros((n_e if want_tangent else 1, 3 * n, 3 * n))
     for e in numba.prange(n_e):
-        ue = np.empty((n, 3))
+        ue, H, S, P = np.empty((n, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+        work, B = np.empty((3, 3, 3)), np.empty((n, 3, 3, 3))
+        D, FD, A = np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3))
         for a in range(8):
             for i in range(3):
                 ue[a, i] = u[elements[e, a], i]
@@ -174,10 +207,14 @@ def element_terms(elements, u, alpha, G, w, props, params, model,
                 ue[a, i] = alpha[e, a - 8, i]
         for q in range(8):
             g = G[q]
-            H = _mm(ue.T, g)
-            F = np.eye(3) + H
-            S, D = _stress(H, props[e], params, model, want_tangent)
-            P = _mm(F, S)
+            for i in range(3):
+                for j in range(3):
+                    acc = 0.0
+                    for a in range(n):
+                        acc += ue[a, i] * g[a, j]
+                    H[i, j] = acc
+            _law(H, props[e], params, model, want_tangent, S, D, work)
+            _first_piola(H, S, P)
             for a in range(n):
                 for i in range(3):
                     acc = 0.0
@@ -186,35 +223,77 @@ def element_terms(elements, u, alpha, G, w, props, params, model,
                     fe[e, 3 * a + i] += w * acc
             if not want_tangent:
                 continue
-            # A_iJkL = δik S_JL + F_iM ℂ_MJNL F_kN
-            FD = np.zeros((3, 3, 3, 3))   # F_iM ℂ_MJNL F_kN
-            for i in range(3):
-                for J in range(3):
-                    for N in range(3):
-                        for L in range(3):
-                            acc = 0.0
-                            for M in range(3):
-                                acc += F[i, M] * D[M, J, N, L]
-                            FD[i, J, N, L] = acc
-            A = np.zeros((3, 3, 3, 3))
-            for i in range(3):
-                for J in range(3):
+            _moduli(H, S, D, FD, A)
+            for a in range(n):           # B_aikL = g_aJ A_iJkL, then Ke += w B_aikL g_bL
+                for i in range(3):
                     for k in range(3):
                         for L in range(3):
-                            acc = S[J, L] if i == k else 0.0
-                            for N in range(3):
-                                acc += FD[i, J, N, L] * F[k, N]
-                            A[i, J, k, L] = acc
-            for a in range(n):
-                for b in range(n):
-                    for i in range(3):
-                        for k in range(3):
                             acc = 0.0
                             for J in range(3):
-                                for L in range(3):
-                                    acc += g[a, J] * A[i, J, k, L] * g[b, L]
+                                acc += g[a, J] * A[i, J, k, L]
+                            B[a, i, k, L] = acc
+            for a in range(n):
+                for i in range(3):
+                    for b in range(n):
+                        for k in range(3):
+                            acc = 0.0
+                            for L in range(3):
+                                acc += B[a, i, k, L] * g[b, L]
                             Ke[e, 3 * a + i, 3 * b + k] += w * acc
     return fe, Ke
+
+
+@compiled()
+def point_terms(gradients, q, weights, props, params, model,
+                want_tangent):  # pragma: no cover - compiled
+    """A reduced model's terms summed over weighted points: each point p has the basis's
+    displacement gradient ``gradients[p]`` (9, r) (row 3i + J: ∂u_i/∂X_J), its ``weights[p]``
+    and ``props[p]``. Returns the reduced force Σ_p w_p G_pᵀ vec P(G_p q) (r,) and, with
+    ``want_tangent``, w_p A_p G_p (n_p, 9, r), whose product with the stacked G_p is the
+    reduced tangent (left to BLAS). NaN where a point is inverted."""
+    n_p, r = gradients.shape[0], gradients.shape[2]
+    f = np.zeros(r)
+    AG = np.zeros((n_p if want_tangent else 0, 9, r))
+    H, S, P, work = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3, 3))
+    D, FD, A = np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3))
+    h = np.empty(9)
+    for p in range(n_p):
+        Gp = gradients[p]
+        h[:] = 0.0
+        for c in range(r):       # nine sums side by side: one sum at a time waits on each add
+            qc = q[c]
+            for x in range(9):
+                h[x] += Gp[x, c] * qc
+        for x in range(9):
+            H[x // 3, x % 3] = h[x]
+        _law(H, props[p], params, model, want_tangent, S, D, work)
+        _first_piola(H, S, P)
+        w = weights[p]
+        for x in range(9):
+            s = w * P[x // 3, x % 3]
+            for c in range(r):
+                f[c] += s * Gp[x, c]
+        if not want_tangent:
+            continue
+        _moduli(H, S, D, FD, A)
+        for x in range(9):
+            for y in range(9):
+                s = w * A[x // 3, x % 3, y // 3, y % 3]
+                for c in range(r):
+                    AG[p, x, c] += s * Gp[y, c]
+    return f, AG
+
+
+@compiled(parallel=True)
+def point_stresses(H, props, params, model):  # pragma: no cover - compiled
+    """First Piola stresses (n_p, 3, 3) at displacement gradients ``H`` (n_p, 3, 3)."""
+    out = np.empty_like(H)
+    for p in numba.prange(H.shape[0]):
+        S, D, work = np.empty((3, 3)), np.empty((1, 1, 1, 1)), np.empty((3, 3, 3))
+        _law(H[p], props[p], params, model, False, S, D, work)
+        _first_piola(H[p], S, out[p])
+    return out
+
 
 def displacement_gradients(mesh: VoxelMesh, u) -> np.ndarray:
     """(n_e, 8 Gauss points, 3, 3) displacement gradients H = ∇u (reference configuration)."""
@@ -222,3 +301,23 @@ def displacement_gradients(mesh: VoxelMesh, u) -> np.ndarray:
     return np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
 
 
+
+
+@compiled(parallel=True)
+def point_derivatives(H, dH, props, params, model):  # pragma: no cover - compiled
+    """The first Piola stresses' derivatives A : dH (n_p, 3, 3) at displacement gradients
+    ``H`` in the directions ``dH`` (both (n_p, 3, 3)): the tangent applied to one direction."""
+    out = np.empty_like(H)
+    for p in numba.prange(H.shape[0]):
+        S, D, work = np.empty((3, 3)), np.empty((3, 3, 3, 3)), np.empty((3, 3, 3))
+        FD, A = np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3))
+        _law(H[p], props[p], params, model, True, S, D, work)
+        _moduli(H[p], S, D, FD, A)
+        for i in range(3):
+            for J in range(3):
+                acc = 0.0
+                for k in range(3):
+                    for L in range(3):
+                        acc += A[i, J, k, L] * dH[p, k, L]
+                out[p, i, J] = acc
+    return out

@@ -56,7 +56,7 @@ __all__ = ["MODELS", "BrickKernel", "displacement_gradients", "element_gradients
 @dataclass(frozen=True, eq=False)
 class BrickKernel:
     """The compiled brick law of ``model`` on some bricks, with everything but the displacement
-    prepared once: what a reduced model evaluates on its few cubature bricks each step.
+    prepared once: what the bubbles' condensation and the full model's passes evaluate.
 
     ``elements`` (n_e, 8) index the nodes of the displacement ``terms`` is given; for a subset
     of a mesh's bricks (:meth:`of` with ``bricks``) they are renumbered onto the subset's own
