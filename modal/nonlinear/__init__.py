@@ -43,7 +43,8 @@ from .basis import (
     static_snapshots,
 )
 from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain, snapshot_loads
-from .cubature import ReducedActive, bubble_basis, nnls_cubature, train_active
+from .cubature import ReducedActive, bubble_basis, train_active
+from .nnls import nnls_cubature
 from .solve import (
     LinearModal,
     ReducedResponse,

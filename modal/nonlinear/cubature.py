@@ -1,29 +1,25 @@
-"""The reduced active muscle: its internal force on a few weighted bricks (cubature).
+"""The reduced active muscle: its internal force on a few weighted Gauss points (cubature).
 
 On a basis U the reduced internal force is Σₑ Uₑᵀ fₑ(Uₑ q), a pass over every brick of the
 mesh; for St. Venant–Kirchhoff it is a polynomial in q (:mod:`.stvk`), for the active,
 neo-Hookean muscle of :mod:`fem.muscle` it is not. Cubature (An, Kim & James 2008; the
 energy-conserving sampling and weighting of Farhat, Avery, Chapman & Cortial 2014) keeps a few
-bricks 𝓔 and weights wₑ ≥ 0 with
+points 𝓟 and weights w_p ≥ 0 with
 
-    f̃(q) = Σ_{e∈𝓔} wₑ Uₑᵀ fₑ(Uₑ q)  ≈  Uᵀ f(U q)
+    f̃(q) = Σ_{p∈𝓟} w_p G_pᵀ vec P(G_p q)  ≈  Uᵀ f(U q)
 
 on training states, found by non-negative least squares that stops as soon as the training
-forces are matched to ``rtol`` (:func:`nnls_cubature`). Each term is a brick's exact force, so
-the reduced force is objective, vanishes with the full one and has the symmetric tangent
-Σ wₑ Uₑᵀ Kₑ Uₑ; a step costs a few hundred bricks, not the mesh.
+forces are matched to ``rtol`` (:func:`nnls_cubature`). G_p (9 × r) is the basis's
+displacement gradient at the point and P the first Piola stress. The candidates are the
+bricks' Gauss points, not whole bricks: a point costs an eighth of a brick, and on a small
+mesh the fit that wanted 181 of 205 bricks wants a fraction of their points. Each term is a
+material point's exact stress, so the reduced force is objective, vanishes with the full one
+and has the symmetric tangent Σ w_p G_pᵀ A_p G_p (A = ∂P/∂F); a step costs a few hundred
+points, not the mesh.
 
 The muscle's force is affine in its activation, f = f₀(u) + a f₁(u) (the active stress is
 a · σ_max f_L), so the training rows hold both parts at every state and one set of weights
 serves every activation (:meth:`ReducedActive.with_activation`).
-
->>> import numpy as np
->>> rng = np.random.default_rng(0)
->>> G = rng.random((40, 200))                       # 200 candidate bricks
->>> b = G[:, [3, 50, 120]] @ [2.0, 0.5, 1.0]       # a sum of three of them
->>> bricks, weights, error = nnls_cubature(G, b, rtol=1e-8)
->>> sorted(bricks[np.argsort(weights)[-3:]].tolist()), bool(error <= 1e-8)
-([3, 50, 120], True)
 """
 
 from __future__ import annotations
@@ -34,8 +30,15 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from voxmodal import fem
+from voxmodal.fem.continuum import (
+    law_arrays,
+    point_derivatives,
+    point_stresses,
+    point_terms,
+)
 from voxmodal.fem.hyperelastic import (
     BrickKernel,
+    gauss_gradients,
     has_bubbles,
     internal_force,
     solve_nonlinear,
@@ -44,124 +47,74 @@ from voxmodal.fem.incompatible import bubble_newton
 from voxmodal.fem.muscle import ActiveMuscle
 
 from .basis import nonlinear_basis
+from .nnls import CUBATURE_RTOL, nnls_cubature
 
-#: relative error of the training forces the cubature stops at (Farhat et al. use 1e-2 … 1e-3)
-CUBATURE_RTOL = 2e-3
-
-
-def nnls_cubature(G: np.ndarray, b: np.ndarray, rtol: float = CUBATURE_RTOL,
-                  max_bricks: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """Sparse w ≥ 0 with ‖G w − b‖ ≤ ``rtol`` ‖b‖: Lawson & Hanson's active-set NNLS stopped
-    early. Each pass adds the column most aligned with the residual, then solves least squares
-    on the chosen ones, stepping back (and dropping columns) where a weight would turn negative.
-
-    Parameters
-    ----------
-    G : (m, n) the candidates' contributions (one column per brick, rows the training forces)
-    b : (m,) their sum to match
-    rtol : relative residual to stop at
-    max_bricks : most columns kept (default: min(m, n))
-
-    Returns
-    -------
-    bricks : (k,) the chosen columns
-    weights : (k,) their weights, > 0
-    error : the relative residual reached; raises if it stays above ``rtol``
-    """
-    G, b = np.asarray(G, float), np.asarray(b, float)
-    m, n = G.shape
-    limit = min(m, n) if max_bricks is None else int(max_bricks)
-    scale = float(np.linalg.norm(b))
-    if scale == 0 or not np.isfinite(G).all() or not np.isfinite(b).all():
-        raise fem.VoxmodalError("cubature: the training forces are zero or not finite")
-    w = np.zeros(n)
-    chosen: list[int] = []
-    residual = b.copy()
-    while np.linalg.norm(residual) > rtol * scale and len(chosen) < limit:
-        gradient = G.T @ residual
-        gradient[chosen] = -np.inf
-        j = int(np.argmax(gradient))
-        if gradient[j] <= 0:
-            break                          # the NNLS optimum: no column lowers the residual
-        chosen.append(j)
-        while True:
-            z = np.linalg.lstsq(G[:, chosen], b, rcond=None)[0]
-            if np.all(z > 0):
-                w[chosen] = z
-                break
-            old = w[chosen]
-            neg = z <= 0
-            step = np.min(old[neg] / (old[neg] - z[neg]))
-            w[chosen] = old + step * (z - old)
-            chosen = [c for c in chosen if w[c] > 1e-14 * max(w.max(), 1e-300)]
-            w[np.setdiff1d(np.arange(n), chosen)] = 0.0
-            if not chosen:
-                break
-        residual = b - G[:, chosen] @ w[chosen]
-    error = float(np.linalg.norm(residual) / scale)
-    if error > rtol:
-        raise fem.VoxmodalError(f"cubature: {len(chosen)} bricks match the training forces "
-                                f"to {error:.1e} only (rtol {rtol:g}): give more bricks or a "
-                                "larger rtol")
-    bricks = np.array(chosen, np.int64)
-    return bricks, w[bricks], error
+#: tangent directions per training state the cubature also matches (:func:`training_forces`)
+TANGENT_PROBES = 1
+#: most entries of the cubature fit's matrix (8 bytes each): beyond, fewer candidate points
+MAX_FIT_ENTRIES = 4e7
 
 
 @dataclass(frozen=True, eq=False)
 class ReducedActive:
     """The active muscle on the basis ``basis`` (n_dofs, r, mass-orthonormal), its force and
-    tangent summed over the cubature bricks of ``kernel`` with ``weights``; the interface of
-    :class:`ReducedStVK` (``force``, ``tangent``, ``size``), plus the activation.
+    tangent summed over weighted Gauss points (the cubature ``points``, each a brick's Gauss
+    point 8e + g); the interface of :class:`ReducedStVK` (``force``, ``tangent``, ``size``),
+    plus the activation.
 
-    With the incompatible brick the bubbles are reduced too: each basis column carries its
-    bubble amplitudes (``bubbles``, (n_e, 9, r): the linear condensation of a linear candidate,
-    the equilibrium amplitudes of a snapshot), and the reduced equations are Galerkin's on the
-    33 parameters of a brick — the incompatible brick's energy minimized over the enriched
-    subspace, with no bubble Newton per evaluation.
+    A point needs only the basis's displacement gradient there, ``gradients[p]`` (9, r): the
+    force and tangent are Σ_p w_p G_pᵀ vec P(G_p q) and Σ_p w_p G_pᵀ A_p G_p, one compiled pass
+    (:func:`fem.continuum.point_terms`) and one matrix product. With the incompatible brick
+    the bubbles are reduced too: each basis column carries its bubble amplitudes (``bubbles``
+    of :meth:`from_cubature`, (n_e, 9, r): the linear condensation of a linear candidate, the
+    equilibrium amplitudes of a snapshot), which enter G_p as the bubbles' gradients do, and the
+    reduced equations are Galerkin's on the enriched subspace — no bubble Newton per
+    evaluation.
 
     Attributes
     ----------
     basis : (n_dofs, r)
-    kernel : the cubature bricks' law (:class:`fem.hyperelastic.BrickKernel`)
-    rows : (k·p, r) the basis on the cubature bricks' p parameters (24, or 33 with bubbles)
-    local : (3·n_local, r) the basis on those bricks' nodes
-    local_bubbles : (9k, r) or None: their bubble amplitudes
-    weights : (k,)
+    points : (k,) the cubature points, 8 × brick + Gauss point
+    gradients : (k, 9, r) the basis's displacement gradient at each
+    weights : (k,) their cubature weights (1: the Gauss point's own weight)
+    props : (k, 5) the law's per-point properties (λ, μ, fibre)
     params : the muscle law's constants; ``params[0]`` the activation
+    number : the compiled law (:func:`fem.continuum.law_arrays`)
+    gauss_weight : a Gauss point's own weight (its share of a brick's volume), m³
     fit_error : the relative error of the training forces
     seconds : the precomputation by part
     """
 
     basis: np.ndarray
-    kernel: BrickKernel
-    rows: np.ndarray
-    local: np.ndarray
-    local_bubbles: np.ndarray | None
+    points: np.ndarray
+    gradients: np.ndarray
     weights: np.ndarray
+    props: np.ndarray
     params: np.ndarray
+    number: int
+    gauss_weight: float
     fit_error: float = 0.0
     seconds: dict = field(default_factory=dict)
 
     @classmethod
     def from_cubature(cls, mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
-                      basis: np.ndarray, bricks, weights, bubbles=None,
+                      basis: np.ndarray, points, weights, bubbles=None,
                       **extra) -> ReducedActive:
         """The model of ``muscle`` on ``basis`` (and its ``bubbles``, (n_e, 9, r), with the
-        incompatible brick) with the cubature ``bricks`` and ``weights``."""
-        kernel = BrickKernel.of(mesh, material, muscle, bricks)
-        if kernel.enhanced and bubbles is None:
+        incompatible brick) with the cubature ``points`` (8 × brick + Gauss point; all eight
+        of bricks ``b``: :func:`brick_points`) and ``weights``."""
+        points = np.asarray(points, np.int64)
+        if has_bubbles(material) and bubbles is None:
             raise fem.VoxmodalError("reduced active model: the incompatible brick needs the "
                                     "basis's bubble amplitudes")
-        node_dofs = (3 * kernel.nodes[:, None] + np.arange(3)).ravel()
-        local = np.ascontiguousarray(basis[node_dofs])
-        rows = local[(3 * kernel.elements[:, :, None] + np.arange(3)).reshape(len(bricks), 24)]
-        local_bubbles = None
-        if kernel.enhanced:
-            local_bubbles = np.ascontiguousarray(np.asarray(bubbles)[np.asarray(bricks)]
-                                                 .reshape(-1, basis.shape[1]))
-            rows = np.concatenate([rows, local_bubbles.reshape(len(bricks), 9, -1)], axis=1)
-        return cls(basis, kernel, np.ascontiguousarray(rows.reshape(-1, basis.shape[1])),
-                   local, local_bubbles, np.asarray(weights, float), muscle.params(), **extra)
+        if points.ndim != 1 or len(points) != len(np.atleast_1d(weights)) or (
+                len(points) and not 0 <= points.min() <= points.max() < 8 * mesh.n_elements):
+            raise fem.VoxmodalError(f"cubature points: need {len(np.atleast_1d(weights))} "
+                                    f"indices in [0, {8 * mesh.n_elements})")
+        props, params, number = law_arrays(material, mesh.n_elements, muscle)
+        gradients, w = point_gradients(mesh, material, basis, bubbles, points)
+        return cls(basis, points, gradients, np.asarray(weights, float),
+                   np.ascontiguousarray(props[points // 8]), params, number, w, **extra)
 
     @property
     def size(self) -> int:
@@ -172,8 +125,13 @@ class ReducedActive:
         return float(self.params[0])
 
     @property
+    def n_points(self) -> int:
+        return len(self.points)
+
+    @property
     def n_bricks(self) -> int:
-        return len(self.weights)
+        """The bricks the cubature points lie in."""
+        return len(np.unique(self.points // 8))
 
     def with_activation(self, activation: float) -> ReducedActive:
         """The same model at another activation a ∈ [0, 1]."""
@@ -184,22 +142,52 @@ class ReducedActive:
         return replace(self, params=params)
 
     def _terms(self, q, tangent):
-        alpha = (None if self.local_bubbles is None
-                 else (self.local_bubbles @ q).reshape(-1, 3, 3))
-        return self.kernel.terms(self.local @ q, tangent, self.params, alpha)
+        return point_terms(self.gradients, np.ascontiguousarray(q, float),
+                           self.weights * self.gauss_weight, self.props, self.params,
+                           self.number, tangent)
 
     def force(self, q: np.ndarray) -> np.ndarray:
-        """f̃(q) = Σ wₑ Uₑᵀ fₑ(Uₑ q), (r,)."""
-        fe, _ = self._terms(q, False)
-        with np.errstate(invalid="ignore"):     # an inverted brick: NaN, the caller's to see
-            return self.rows.T @ (fe * self.weights[:, None]).ravel()
+        """f̃(q) = Σ_p w_p G_pᵀ vec P(G_p q), (r,); NaN where a point inverts (the caller's
+        to see)."""
+        return self._terms(q, False)[0]
 
     def tangent(self, q: np.ndarray) -> np.ndarray:
-        """∂f̃/∂q = Σ wₑ Uₑᵀ Kₑ Uₑ, (r, r)."""
-        _, Ke = self._terms(q, True)
-        p = Ke.shape[1]
-        KU = (Ke * self.weights[:, None, None]) @ self.rows.reshape(len(self.weights), p, -1)
-        return self.rows.T @ KU.reshape(-1, self.size)
+        """∂f̃/∂q = Σ_p w_p G_pᵀ A_p G_p, (r, r)."""
+        _, AG = self._terms(q, True)
+        return self.gradients.reshape(-1, self.size).T @ AG.reshape(-1, self.size)
+
+
+def brick_points(bricks) -> np.ndarray:
+    """The Gauss points 8b + g (g = 0 … 7) of the bricks ``bricks``.
+
+    >>> brick_points([0, 2]).tolist()
+    [0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23]
+    """
+    return (8 * np.asarray(bricks, np.int64)[:, None] + np.arange(8)).ravel()
+
+
+def point_gradients(mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
+                    bubbles=None, points=None) -> tuple[np.ndarray, float]:
+    """(the basis's displacement gradients (k, 9, r) at the Gauss ``points`` (default: all,
+    8 × brick + Gauss point), row 3i + J ∂u_i/∂X_J, the bubbles' share included with the
+    incompatible brick; a Gauss point's weight)."""
+    enhanced = has_bubbles(material)
+    G, w = gauss_gradients(mesh, enhanced)
+    points = np.arange(8 * mesh.n_elements) if points is None else np.asarray(points, np.int64)
+    basis = np.asarray(basis, float)
+    r = basis.shape[1]
+    out = np.empty((len(points), 9, r))
+    for start in range(0, len(points), 4096):        # bounded temporaries on a large mesh
+        chunk = points[start:start + 4096]
+        bricks = chunk // 8
+        dofs = 3 * np.asarray(mesh.elements)[bricks][:, :, None] + np.arange(3)
+        nodal = basis[dofs]                                               # (c, 8, 3, r)
+        if enhanced:
+            nodal = np.concatenate([nodal, np.asarray(bubbles)[bricks].reshape(-1, 3, 3, r)],
+                                   axis=1)
+        out[start:start + len(chunk)] = np.einsum("paj,pair->pijr", G[chunk % 8],
+                                                  nodal).reshape(-1, 9, r)
+    return out, w
 
 
 def bubble_basis(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
@@ -221,35 +209,68 @@ def bubble_basis(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMusc
     return np.concatenate(out, axis=2)
 
 
-def training_forces(kernel: BrickKernel, muscle: ActiveMuscle, basis: np.ndarray,
-                    bubbles, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(G, b) of the cubature fit over all of ``kernel``'s bricks: for each state q (columns
-    of ``q``), the bricks' reduced forces of the passive part f₀ (a = 0) and of the active part
-    f₁, a block of r rows each, scaled to unit ‖b‖ so that every state and part weighs alike."""
-    dofs = (3 * kernel.elements[:, :, None] + np.arange(3)).reshape(-1, 24)
-    rows = basis[dofs]                                                   # (n_e, 24, r)
-    if bubbles is not None:
-        rows = np.concatenate([rows, bubbles], axis=1)
-    blocks = []
+def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
+                    basis: np.ndarray, bubbles, q: np.ndarray, points=None,
+                    probes: int = TANGENT_PROBES) -> tuple[np.ndarray, np.ndarray]:
+    """(G, b) of the cubature fit over the Gauss ``points`` (default: all of ``mesh``'s).
+
+    For each state q (columns of ``q``): the points' reduced forces of the passive part f₀
+    (a = 0) and of the active part f₁, and the two parts' tangents applied to ``probes``
+    directions v of the basis (seeded, so a rerun trains the same model), K̃(q) v — a block of
+    r rows each, scaled to unit ‖b‖ so that every state and part weighs alike. The forces
+    alone leave a sparse set of single points free to be soft in directions no training state
+    took (a point has no stiffness against a brick's hourglass shapes: on the bar of
+    ``tests/modal/nonlinear/test_cubature.py`` 26 points met the forces to 2e-3 and the ramp
+    they were not trained on to 7.7%; with one probe per state, 45 points and 3.2%). ``b`` is
+    the sum over all points, so that a fit over fewer candidates is measured against the
+    whole mesh.
+    """
+    props, _, number = law_arrays(material, mesh.n_elements, muscle)
+    every, w = point_gradients(mesh, material, basis, bubbles)
+    points = np.arange(len(every)) if points is None else np.asarray(points, np.int64)
+    props = np.ascontiguousarray(props[np.arange(len(every)) // 8])
+    laws = muscle.with_activation(0.0).params(), muscle.with_activation(1.0).params()
+    rng = np.random.default_rng(0)
+    rows, sums = [], []
     for x in np.asarray(q).T:
-        u = (basis @ x).reshape(-1, 3)
-        alpha = None if bubbles is None else (bubbles @ x).reshape(-1, 3, 3)
-        f0 = kernel.terms(u, False, muscle.with_activation(0.0).params(), alpha)[0]
-        f1 = kernel.terms(u, False, muscle.with_activation(1.0).params(), alpha)[0] - f0
-        for fe in (f0, f1):
-            g = np.einsum("eir,ei->re", rows, fe)
-            norm = float(np.linalg.norm(g.sum(axis=1)))
+        H = np.ascontiguousarray((every @ x).reshape(-1, 3, 3))
+        P0 = point_stresses(H, props, laws[0], number)
+        parts = [P0, point_stresses(H, props, laws[1], number) - P0]
+        for _ in range(probes):
+            dH = np.ascontiguousarray((every @ rng.standard_normal(len(x))).reshape(-1, 3, 3))
+            A0 = point_derivatives(H, dH, props, laws[0], number)
+            parts += [A0, point_derivatives(H, dH, props, laws[1], number) - A0]
+        for P in parts:
+            g = w * np.einsum("pxr,px->rp", every, P.reshape(-1, 9))
+            total = g.sum(axis=1)
+            norm = float(np.linalg.norm(total))
             if norm > 0:
-                blocks.append(g / norm)
-    G = np.concatenate(blocks)
-    return G, G.sum(axis=1)
+                rows.append(g[:, points] / norm)
+                sums.append(total / norm)
+    return np.concatenate(rows), np.concatenate(sums)
+
+
+def candidate_points(n_points: int, n_rows: int, budget: float = MAX_FIT_ENTRIES) -> np.ndarray:
+    """The Gauss points the cubature may choose from: all of them where the fit's matrix
+    (``n_rows`` × ``n_points``) stays within ``budget`` entries, else an even stride through
+    them (a different Gauss point of each brick in turn) — deterministic, so a rerun trains
+    the same model.
+
+    >>> candidate_points(16, 10).tolist() == list(range(16))
+    True
+    >>> candidate_points(16, 10, budget=60).tolist()
+    [0, 3, 6, 9, 12, 15]
+    """
+    stride = max(1, int(np.ceil(n_points * n_rows / budget)))
+    return np.arange(0, n_points, stride)
 
 
 def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
                  muscle: ActiveMuscle, modes: np.ndarray, omega: np.ndarray,
                  activations=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0), size: int = 30,
                  derivative_modes: int = 4, rtol: float = CUBATURE_RTOL,
-                 states=None, state_activations=(), reference=None) -> ReducedActive:
+                 states=None, state_activations=(), reference=None,
+                 probes: int = TANGENT_PROBES) -> ReducedActive:
     """Train the reduced active model of ``muscle`` on the full reference.
 
     1. The full reference sweeps the activation from 0 to max(``activations``)
@@ -258,8 +279,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     2. The basis: the linear ``modes`` (ω-weighted), the linear response to the activation's
        rest force, their modal derivatives and the snapshots, mass-PCA'd to ``size`` columns
        (:func:`nonlinear_basis`); with the incompatible brick each column's bubbles too.
-    3. The cubature: bricks and weights matching the reduced passive and active forces at the
-       snapshots and halfway between them (:func:`nnls_cubature`).
+    3. The cubature: Gauss points and weights matching the reduced passive and active forces
+       at the snapshots and halfway between them, and their tangents in ``probes`` directions
+       there (:func:`training_forces`, :func:`nnls_cubature`); on a large mesh the candidates
+       are an even stride through the points (:func:`candidate_points`).
 
     ``states`` (n_dofs, s) are further full-reference displacements at ``state_activations``
     that join the snapshots in 2. and 3.: a full activation ramp's, say, where inertia carries
@@ -310,12 +333,12 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     q = nb.vectors.T @ (m[:, None] * snapshots)
     sweep = len(activations) - len(moved)           # the sweep's, in order: and between them
     q = np.column_stack([q, 0.5 * (q[:, 1:sweep] + q[:, :sweep - 1]), 0.5 * q[:, :1]])
-    kernel = BrickKernel.of(mesh, material, full)
-    G, b = training_forces(kernel, muscle, nb.vectors, bubbles, q)
-    bricks, weights, error = nnls_cubature(G, b, rtol)
+    candidates = candidate_points(8 * mesh.n_elements, 2 * (1 + probes) * nb.size * q.shape[1])
+    G, b = training_forces(mesh, material, full, nb.vectors, bubbles, q, candidates, probes)
+    chosen, weights, error = nnls_cubature(G, b, rtol)
     seconds["cubature"] = time.perf_counter() - t0
-    return ReducedActive.from_cubature(mesh, material, full, nb.vectors, bricks, weights,
-                                       bubbles, fit_error=error, seconds=seconds)
+    return ReducedActive.from_cubature(mesh, material, full, nb.vectors, candidates[chosen],
+                                       weights, bubbles, fit_error=error, seconds=seconds)
 
 
 def _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations):

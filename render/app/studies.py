@@ -116,8 +116,9 @@ def detail(value: dict) -> str:
     return (f"activation 0 → {top['activation']:g} at {value['size']}x ({value['element']}): "
             f"shortening {top['shortening']:.1%}, volume change {top['volume_change']:+.2%}, "
             f"{value['equilibria']} equilibria in {value['seconds']['reference']:.1f} s"
-            + (f"; reduced model on {value['columns']} columns, {value['cubature_bricks']} "
-               "bricks" if "columns" in value else ""))
+            + (f"; reduced model on {value['columns']} columns, {value['cubature_points']} "
+               f"cubature points in {value['cubature_bricks']} bricks" if "columns" in value
+               else ""))
 
 
 def active_material(runner, size: int) -> fem.Material:
@@ -220,8 +221,8 @@ def reduced_model(runner, mesh, material, free, muscle, ref, training, n_modes, 
     reduced = train_active(mesh, material, free, muscle, basis.vectors, basis.omega,
                            activations=training, reference=ref)
     seconds["training"] = time.perf_counter() - t0
-    value.update(columns=reduced.size, cubature_bricks=reduced.n_bricks,
-                 fit_error=reduced.fit_error)
+    value.update(columns=reduced.size, cubature_points=reduced.n_points,
+                 cubature_bricks=reduced.n_bricks, fit_error=reduced.fit_error)
 
     def solve(i, a):
         res = solve_reduced_static(reduced.with_activation(a), np.zeros(reduced.size))

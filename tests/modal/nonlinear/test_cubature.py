@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 from voxmodal import fem, modal
+from voxmodal.fem.continuum import law_arrays, point_derivatives, point_stresses
 from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, tangent
 from voxmodal.fem.muscle import ActiveMuscle
 from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
 from voxmodal.modal.nonlinear.cubature import (
     ReducedActive,
+    brick_points,
     bubble_basis,
-    nnls_cubature,
     train_active,
 )
 
@@ -27,17 +28,19 @@ def bar(element, shape=(6, 2, 2)):
                                        sigma_max=2e4)
 
 
-def test_nnls_stops_at_its_tolerance_with_non_negative_weights():
-    rng = np.random.default_rng(1)
-    G = rng.random((60, 300))
-    b = G @ np.where(rng.random(300) < 0.2, rng.random(300), 0.0)      # ~60 columns
-    bricks, weights, error = nnls_cubature(G, b, rtol=1e-2)
-    assert np.all(weights > 0) and len(bricks) < 60
-    assert np.linalg.norm(G[:, bricks] @ weights - b) <= 1e-2 * np.linalg.norm(b)
-    assert error <= 1e-2
-    with pytest.raises(fem.VoxmodalError, match="bricks match the training forces") as exc:
-        nnls_cubature(G, b, rtol=1e-6, max_bricks=3)
-    assert "\n" not in str(exc.value)
+def test_the_points_tangent_in_a_direction_is_the_stress_derivative():
+    """point_derivatives (A : dH, what the cubature's tangent rows use) against central
+    differences of point_stresses, on the active law at strains of 10%."""
+    mesh, mat, _, muscle = bar("q1", (2, 1, 1))
+    props, params, number = law_arrays(mat, mesh.n_elements, muscle.with_activation(0.7))
+    props = np.repeat(props, 8, axis=0)
+    rng = np.random.default_rng(5)
+    H, dH = rng.normal(size=(16, 3, 3)) * 0.1, rng.normal(size=(16, 3, 3))
+    eps = 1e-6
+    fd = (point_stresses(H + eps * dH, props, params, number)
+          - point_stresses(H - eps * dH, props, params, number)) / (2 * eps)
+    exact = point_derivatives(H, dH, props, params, number)
+    assert np.abs(fd - exact).max() < 1e-6 * np.abs(exact).max()
 
 
 @pytest.mark.parametrize("element", ["q1", "q1-incompatible"])
@@ -48,8 +51,9 @@ def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
     U = rng.normal(size=(mesh.n_dofs, 5)) * 1e-3
     U[bc.fixed_dofs] = 0.0
     bubbles = bubble_basis(mesh, mat, muscle, U) if element != "q1" else None
-    model = ReducedActive.from_cubature(mesh, mat, muscle, U, np.arange(mesh.n_elements),
-                                        np.ones(mesh.n_elements), bubbles)
+    model = ReducedActive.from_cubature(mesh, mat, muscle, U,
+                                        brick_points(np.arange(mesh.n_elements)),
+                                        np.ones(8 * mesh.n_elements), bubbles)
     K = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), muscle.with_activation(0.0))
     # at rest, with the bubbles condensed linearly: exactly the element's stiffness
     passive = model.with_activation(0.0)
@@ -76,7 +80,7 @@ def test_the_reduced_active_bar_is_within_5_percent_of_the_full_reference(elemen
     modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
     model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
                          activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
-    assert model.n_bricks < mesh.n_elements and model.fit_error <= 2e-3
+    assert model.n_points < 8 * mesh.n_elements and model.fit_error <= 2e-3
     for a in (0.45, 1.0):          # one between the training activations, one on them
         ref = solve_nonlinear(mesh, mat, bc, model=muscle.with_activation(a), steps=2)
         res = modal.nonlinear.solve_reduced_static(model.with_activation(a), np.zeros(model.size))
