@@ -15,7 +15,7 @@ Blemker et al. law of :mod:`fem.muscle`. Models:
 * ``reduced-active``: :class:`modal.nonlinear.ReducedActive`, trained on the reference's sweep
   to a ∈ {0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1} and on every 8th state of a faster full ramp
   (to a = 1 in 20 ms; the compared ramp takes 50 ms), a basis of ``--size`` columns and its
-  cubature bricks.
+  cubature points.
 
 Rows (``case = "static"`` per activation a ∈ {0.1, 0.25, 0.5, 1}; ``case = "ramp"``: a rising
 linearly to 1 over 50 ms (to ``--top`` where the reference cannot reach a = 1), 100 ms in 1 ms
@@ -23,7 +23,8 @@ steps, damping α = 20/s): ``rel_error`` ‖u − u_ref‖ / ‖u_ref‖ (the ra
 against the reference's largest), ``volume_change``, ``shortening`` and ``bulging``
 (:func:`fem.fibres.belly_measures`: the attachments' distance, the mid-belly's thickness),
 ``seconds_per_step`` (static: per Newton iteration; ramp: per time step; ``steps_per_s`` of
-the live stepper on one core for the reduced model), ``converged``.
+the live stepper on one core for the reduced model, Newton to 1e-8, ``steps_per_s_live`` to
+the live view's tolerance), ``converged``.
 ``case = "cost"``: the reduced model's precomputation by part. A reference that stops says at
 which activation, and the larger ones are not compared.
 """
@@ -60,6 +61,7 @@ from voxmodal.modal.nonlinear import (  # noqa: E402
     solve_reduced_static,
     train_active,
 )
+from voxmodal.render.live import LIVE_RTOL  # noqa: E402
 
 ACTIVATIONS = (0.1, 0.25, 0.5, 1.0)
 TRAINING = (0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0)
@@ -124,6 +126,7 @@ def ramp_rows(mesh, material, bc, muscle, reduced, modes, warping, rest, top) ->
                      "volume_change": volume_change(mesh, u[-1].reshape(-1, 3)),
                      "seconds_per_step": float(seconds), "converged": True})
     rows[-1]["steps_per_s"] = stepper_rate(reduced, ramp)
+    rows[-1]["steps_per_s_live"] = stepper_rate(reduced, ramp, LIVE_RTOL)
     return rows
 
 
@@ -138,9 +141,10 @@ def training_ramp(mesh, material, bc, muscle, top):
     return full.displacement[keep].reshape(len(keep), -1).T, [ramp(t) for t in full.times[keep]]
 
 
-def stepper_rate(reduced, ramp) -> float:
-    """Live steps per second of the reduced model's stepper (modified Newton) on one core."""
-    stepper = ReducedStepper(reduced, np.zeros(reduced.size), DT, alpha=ALPHA)
+def stepper_rate(reduced, ramp, rtol: float = 1e-8) -> float:
+    """Steps per second of the reduced model's live stepper (modified Newton) on one core,
+    Newton to ``rtol``."""
+    stepper = ReducedStepper(reduced, np.zeros(reduced.size), DT, alpha=ALPHA, rtol=rtol)
     n = int(round(DURATION / DT))
     with blas_threads(1):
         import numba
@@ -204,7 +208,8 @@ def run(level: int, element: str, size: int, top: float) -> list[dict]:
         return [{**common, **r} for r in rows]
     rows += ramp_rows(mesh, material, bc, muscle, reduced, modes, warping, rest, top)
     rows.append({"case": "cost", "model": "reduced-active", "size": reduced.size,
-                 "cubature_bricks": reduced.n_bricks, "fit_error": reduced.fit_error,
+                 "cubature_points": reduced.n_points, "cubature_bricks": reduced.n_bricks,
+                 "fit_error": reduced.fit_error,
                  "modes_seconds": t_modes, "training_ramp_seconds": t_ramp, "seconds": train,
                  **{
                      f"{k}_seconds": v for k, v in reduced.seconds.items()}})
