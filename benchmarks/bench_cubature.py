@@ -3,7 +3,7 @@ forces and tangent probes, and what a reduced force costs (#37).
 
 Run: ``.venv/bin/python benchmarks/bench_cubature.py`` → ``results/cubature.json``.
 
-A cantilevered bar of 6 × 2 × 2 bricks (1 cm, E = 100 kPa, ν = 0.45), its fibres tilted in the
+A cantilevered bar of 6 × 2 × 2 bricks (1 cm, the plain brick, E = 100 kPa, ν = 0.45), its fibres tilted in the
 x–z plane so that activation both shortens and bends it (σ_max = 20 kPa), trained on static
 equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives), then compared with the full
 reference along a ramp it was not trained on: a rising to 1 over 50 ms, 100 ms in 2.5 ms
@@ -42,7 +42,7 @@ def ramp(t: float) -> float:
 
 def tilted_bar():
     mesh = fem.VoxelMesh.from_mask(np.ones((6, 2, 2), bool), 0.01)
-    material = fem.Material(E=1e5, nu=0.45, rho=1060.0)
+    material = fem.Material(E=1e5, nu=0.45, rho=1060.0, element="q1")
     bc = fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0.0))
     fibre = np.array([1.0, 0.0, 0.3]) / np.linalg.norm([1.0, 0.0, 0.3])
     return mesh, material, bc, ActiveMuscle(np.tile(fibre, (mesh.n_elements, 1)), 0.0,
