@@ -3,10 +3,11 @@ forces and tangent probes, and what a reduced force costs (#37).
 
 Run: ``.venv/bin/python benchmarks/bench_cubature.py`` → ``results/cubature.json``.
 
-A cantilevered bar of 6 × 2 × 2 bricks (1 cm, the plain brick, E = 100 kPa, ν = 0.45), its fibres tilted in the
-x–z plane so that activation both shortens and bends it (σ_max = 20 kPa), trained on static
-equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives), then compared with the full
-reference along a ramp it was not trained on: a rising to 1 over 50 ms, 100 ms in 2.5 ms
+A cantilevered bar of 6 × 2 × 2 bricks (1 cm, the plain brick, E = 100 kPa, ν = 0.45), its
+fibres tilted in the x–z plane so that activation both shortens and bends it (σ_max =
+20 kPa), trained on static equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives),
+then compared with the full reference along a ramp it was not trained on: a rising to 1 over
+50 ms, 100 ms in 2.5 ms
 steps, α = 20/s. Rows per (``probes``, ``rtol``): the cubature's ``points`` and ``bricks``,
 ``ramp_error`` (the largest ‖u − u_ref‖ over the ramp against the reference's largest ‖u_ref‖),
 ``static_error`` at a = 0.45 (between the training activations). The row ``model = "all
