@@ -19,8 +19,9 @@ Blemker et al. law of :mod:`fem.muscle`. Models:
 
 Rows (``case = "static"`` per activation a ∈ {0.1, 0.25, 0.5, 1}; ``case = "ramp"``: a rising
 linearly to 1 over 50 ms (to ``--top`` where the reference cannot reach a = 1), 100 ms in 1 ms
-steps, damping α = 20/s): ``rel_error`` ‖u − u_ref‖ / ‖u_ref‖ (the ramp's largest over time
-against the reference's largest), ``volume_change``, ``shortening`` and ``bulging``
+steps, damping α = 20/s; the reduced row adds what limits it, :func:`ramp_floors`):
+``rel_error`` ‖u − u_ref‖ / ‖u_ref‖ (the ramp's largest over time against the reference's
+largest), ``volume_change``, ``shortening`` and ``bulging``
 (:func:`fem.fibres.belly_measures`: the attachments' distance, the mid-belly's thickness),
 ``seconds_per_step`` (static: per Newton iteration; ramp: per time step; ``steps_per_s`` of
 the live stepper on one core for the reduced model, Newton to 1e-8, ``steps_per_s_live`` to
@@ -46,6 +47,7 @@ from common import RESULTS, load, save  # noqa: E402
 from voxmodal import fem, modal  # noqa: E402
 from voxmodal.fem.fibres import belly_measures, harmonic_fibres  # noqa: E402
 from voxmodal.fem.hyperelastic import (  # noqa: E402
+    has_bubbles,
     internal_force,
     solve_nonlinear,
     volume_change,
@@ -61,6 +63,7 @@ from voxmodal.modal.nonlinear import (  # noqa: E402
     solve_reduced_static,
     train_active,
 )
+from voxmodal.modal.nonlinear.cubature import ReducedActive, brick_points  # noqa: E402
 from voxmodal.render.live import LIVE_RTOL  # noqa: E402
 
 ACTIVATIONS = (0.1, 0.25, 0.5, 1.0)
@@ -127,7 +130,30 @@ def ramp_rows(mesh, material, bc, muscle, reduced, modes, warping, rest, top) ->
                      "seconds_per_step": float(seconds), "converged": True})
     rows[-1]["steps_per_s"] = stepper_rate(reduced, ramp)
     rows[-1]["steps_per_s_live"] = stepper_rate(reduced, ramp, LIVE_RTOL)
+    rows[-1].update(ramp_floors(mesh, material, muscle, reduced, u_ref, ramp))
     return rows
+
+
+def ramp_floors(mesh, material, muscle, reduced, u_ref, ramp) -> dict:
+    """What limits the reduced ramp: ``projection_error``, the reference's states' distance
+    from the basis's span (mass-orthogonal projection), and ``all_points_rel_error``, the
+    ramp of the model on every Gauss point at its own weight (no cubature; the plain brick
+    only, whose basis carries no bubbles)."""
+    n = len(u_ref) - 1
+    scale = np.linalg.norm(u_ref, axis=1).max()
+    m = fem.lumped_mass_vector(mesh, material)
+    U = reduced.basis
+    projected = (u_ref @ (m[:, None] * U)) @ U.T
+    out = {"projection_error": float(np.linalg.norm(u_ref - projected, axis=1).max() / scale)}
+    if not has_bubbles(material):
+        every = ReducedActive.from_cubature(mesh, material, muscle.with_activation(1.0), U,
+                                            brick_points(np.arange(mesh.n_elements)),
+                                            np.ones(8 * mesh.n_elements))
+        red = integrate_reduced(every, np.zeros(every.size), lambda t: 0.0, DT, n,
+                                alpha=ALPHA, activation=ramp)
+        out["all_points_rel_error"] = float(np.linalg.norm(red.q @ U.T - u_ref, axis=1).max()
+                                            / scale)
+    return out
 
 
 def training_ramp(mesh, material, bc, muscle, top):

@@ -51,8 +51,9 @@ from .nnls import CUBATURE_RTOL, nnls_cubature
 
 #: tangent directions per training state the cubature also matches (:func:`training_forces`)
 TANGENT_PROBES = 1
-#: most entries of the cubature fit's matrix (8 bytes each): beyond, fewer candidate points
-MAX_FIT_ENTRIES = 4e7
+#: most entries of the cubature fit's matrix (8 bytes each: 800 MB; the 4× phantom's all
+#: 13,840 points need 4.3e7): beyond, fewer candidate points
+MAX_FIT_ENTRIES = 1e8
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,17 +253,21 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
 
 def candidate_points(n_points: int, n_rows: int, budget: float = MAX_FIT_ENTRIES) -> np.ndarray:
     """The Gauss points the cubature may choose from: all of them where the fit's matrix
-    (``n_rows`` × ``n_points``) stays within ``budget`` entries, else an even stride through
-    them (a different Gauss point of each brick in turn) — deterministic, so a rerun trains
-    the same model.
+    (``n_rows`` × ``n_points``) stays within ``budget`` entries, else as many as fit, drawn
+    at random (seeded: a rerun trains the same model). Not a stride: every second point of
+    the flat numbering 8 × brick + g is the lower half of every brick, and on the 4× phantom
+    the fit over that set stopped at 2.3e-2.
 
     >>> candidate_points(16, 10).tolist() == list(range(16))
     True
-    >>> candidate_points(16, 10, budget=60).tolist()
-    [0, 3, 6, 9, 12, 15]
+    >>> kept = candidate_points(16, 10, budget=60)
+    >>> len(kept), bool(np.all(np.diff(kept) > 0))
+    (6, True)
     """
-    stride = max(1, int(np.ceil(n_points * n_rows / budget)))
-    return np.arange(0, n_points, stride)
+    if n_points * n_rows <= budget:
+        return np.arange(n_points)
+    keep = max(1, int(budget // max(n_rows, 1)))
+    return np.sort(np.random.default_rng(0).choice(n_points, size=keep, replace=False))
 
 
 def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
