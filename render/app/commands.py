@@ -43,7 +43,10 @@ COMMANDS = {  # name: (help, output help, flags)
     "static": ("static solve: origin fixed, force at the insertion", None, [
         ("--simulate", "mesh.simulate", "voxel size solved (without --lods)"),
         ("--lods", "analysis.static.sizes", "voxel sizes to solve"),
-        ("--forces", "analysis.static.forces", "total forces, N"), DIRECTION]),
+        ("--forces", "analysis.static.forces", "total forces, N (default: the forces whose "
+                                               "linear solves reach --strains)"),
+        ("--strains", "analysis.static.strains", "largest principal strains the default "
+                                                 "forces reach (0.00025 … 0.001)"), DIRECTION]),
     "modes": ("lowest eigenmodes of one level (SLEPc)", "directory for modes_<size>.npz/.vtu",
               [*LOD, ("--n-modes", "analysis.modes.n", "number of modes"),
                ("--max-freq", "analysis.modes.max_freq_hz", "all modes below this, Hz "
@@ -259,7 +262,7 @@ def modes_scene(scene: dict, args) -> None:
 def render_scene(scene: dict, args) -> None:
     """voxmodal render: the pictures of --what (static solves only if drawn)."""
     if not {"static", "volume"} & set(args.what):
-        del scene["analysis"]["static"]
+        scene.get("analysis", {}).pop("static", None)
     scene["output"].update(pictures=args.what, npz=False, vtu=False)
 
 

@@ -153,8 +153,10 @@ class Scene:
         dyn, times = setting(spec, "dynamics"), self.times()
         modes = [geometry(simulate, loaded=False), b["fixed"], self.n_modes(),
                  spec["analysis"]["modes"], spec["solver"]]
-        keys = {f"static-{s}": "static-" + digest(geometry(s), b, load["direction"],
-                                                  spec["analysis"]["static"])
+        static = spec["analysis"]["static"]
+        first = self.static_sizes()[:1] if static and static["forces"] is None else []
+        keys = {f"static-{s}": "static-" + digest(geometry(s), b, load["direction"], static,
+                                                  *[geometry(f) for f in first])
                 for s in self.static_sizes()}
         keys["modes"] = "modes-" + digest(*modes)
         keys["dynamics"] = "dynamics-" + digest(keys["modes"], geometry(simulate), b, load,

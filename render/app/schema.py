@@ -140,10 +140,16 @@ SCHEMA: dict = {
     },
 }
 
+#: analysis.static.strains: the largest principal strains the default static loads reach
+STRAINS = [2.5e-4, 5e-4, 7.5e-4, 1e-3]
 # The tables of [analysis]: their keys and defaults (a present table is filled from these).
 SUB_SCHEMAS = {
     ("analysis", "mesh"): {},
-    ("analysis", "static"): {"forces": (list, None, [250.0, 500.0, 750.0, 1000.0], NUM),
+    # forces, N; without them, the forces whose linear solves reach these largest principal
+    # strains (on the first level solved): loads that fit any body, as the paper's 250-1000 N
+    # fit no soft tissue
+    ("analysis", "static"): {"forces": (list, None, None, NUM),
+                             "strains": (list, POSITIVE, STRAINS, NUM),
                              "sizes": (list, values.VOXEL_SIZES, None, int)},
     ("analysis", "modes"): {"n": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                             "max_freq_hz": (NUM, POSITIVE, None)},
@@ -327,8 +333,15 @@ def _check_analyses(scene: dict, data: dict) -> None:
     mesh, analysis = scene["mesh"], scene["analysis"]
     static = analysis["static"]
     if static is not None:
-        if not static["forces"]:
+        if static["forces"] is not None and not static["forces"]:
             raise VoxmodalError("analysis.static.forces = []: give at least one force")
+        given = (data.get("analysis") or {}).get("static") or {}
+        if "forces" in given and given.get("strains", STRAINS) != STRAINS:
+            raise VoxmodalError("analysis.static: give forces or strains, not both (strains "
+                                "set the forces when none are given)")
+        if static["forces"] is None and not static["strains"]:
+            raise VoxmodalError("analysis.static.strains = []: give at least one strain (or "
+                                "analysis.static.forces)")
         if static["sizes"] is not None:
             bad = [s for s in static["sizes"] if s not in mesh["sizes"]] or \
                 ([] if static["sizes"] else ["(none)"])

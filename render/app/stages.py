@@ -14,6 +14,7 @@ import numpy as np
 from voxmodal import fem, modal
 from voxmodal.fem.atomic import check_writable, remove_stale_temporaries
 from voxmodal.fem.cache import ArrayCache
+from voxmodal.fem.parallel import allreduce_max, world
 from voxmodal.modal.eigen.solvers import describe_solver
 
 from .problem import (
@@ -36,6 +37,7 @@ from .results import (
 )
 from .schema import setting
 from .table import progress_bar
+from .values import strain_forces
 
 
 class Runner(ProblemParts):
@@ -150,32 +152,35 @@ class Runner(ProblemParts):
 
     # -- analyses ---------------------------------------------------------------------------
     def _static(self):
-        sizes = self.scene.static_sizes()
-        forces = setting(self.spec, "static")["forces"]
-        levels, ran = {}, []
-        for size in sizes:
-            levels[size], status = self._static_level(size, forces)
+        sizes, table = self.scene.static_sizes(), setting(self.spec, "static")
+        forces, levels, ran = table["forces"], {}, []
+        for size in sizes:      # without forces, the first level's strains set every level's
+            levels[size], status = self._static_level(size, forces, table["strains"])
+            forces = levels[size]["forces"].tolist()
             ran.append(status)
         worst = max(float(r["residual"].max()) for r in levels.values())
         status = "cached" if set(ran) == {"cached"} else "ran"
-        return levels, status, (f"{len(forces)} load case(s) at {sizes}x, max residual "
+        scaled = "" if table["forces"] else (f" ({forces[0]:.3g}–{forces[-1]:.3g} N: largest "
+                                             f"strains {table['strains']})")
+        return levels, status, (f"{len(forces)} load case(s) at {sizes}x{scaled}, max residual "
                                 f"{worst:.1e}; {self.support_summary(sizes[0])}")
 
-    def _static_level(self, size: int, forces):
+    def _static_level(self, size: int, forces, strains):
         def compute():
             if self.parallel:
-                return self._static_distributed(size, forces), f"on {self.size} ranks"
+                return self._static_distributed(size, forces, strains), f"on {self.size} ranks"
             bc = self.unit_load(size)
             mesh = self.get("hierarchy")[size]
             K, _ = self.get("matrices", size)
             rows = []
-            with fem.StaticSolver(mesh, self.material(size), bc, K) as solver:
-                for f in forces:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", UserWarning)  # the report states it
-                        rows.append(solver.solve(fem.BoundaryConditions(bc.fixed, bc.values,
-                                                                        f * bc.forces)))
-            return {"forces": np.array(forces, float), "dofs": np.array(mesh.n_dofs),
+            with fem.StaticSolver(mesh, self.material(size), bc, K) as solver, \
+                    warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)      # the report states it
+                forces_n = forces or strain_forces(strains, solver.solve(bc).max_strain)
+                for f in forces_n:
+                    rows.append(solver.solve(fem.BoundaryConditions(bc.fixed, bc.values,
+                                                                    f * bc.forces)))
+            return {"forces": np.array(forces_n, float), "dofs": np.array(mesh.n_dofs),
                     "displacement": np.array([r.displacement for r in rows]),
                     "max_strain": np.array([r.max_strain for r in rows]),
                     "residual": np.array([r.residual for r in rows]),
@@ -187,10 +192,18 @@ class Runner(ProblemParts):
         value, status, _ = self.cached(f"static-{size}", compute, lambda v: v, dict)
         return value, status
 
-    def _static_distributed(self, size: int, forces) -> dict:
+    def _static_distributed(self, size: int, forces, strains) -> dict:
         bc = self.unit_load(size)
         mesh = self.get("hierarchy")[size]
         out, residuals, seconds = [], [], []
+
+        def strain(u):      # on rank 0, which holds the solution; everywhere, with the max
+            return allreduce_max(world(), float(fem.principal_strain_max(
+                fem.voxel_strains(mesh, u)).max()) if u is not None else 0.0)
+
+        if not forces:
+            forces = strain_forces(strains, strain(fem.distributed_static(
+                mesh, self.material(size), bc)[0]))
         for f in forces:
             t0 = time.perf_counter()
             u, res = fem.distributed_static(mesh, self.material(size), fem.BoundaryConditions(
@@ -198,8 +211,7 @@ class Runner(ProblemParts):
             seconds.append(time.perf_counter() - t0)
             out.append(u)
             residuals.append(res)
-        strains = [float(fem.principal_strain_max(fem.voxel_strains(mesh, u)).max())
-                   if u is not None else 0.0 for u in out]
+        strains = [strain(u) for u in out]
         return {"forces": np.array(forces, float), "residual": np.array(residuals),
                 "dofs": np.array(mesh.n_dofs),
                 "displacement": np.array(out) if self.rank == 0 else np.zeros(0),

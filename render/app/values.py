@@ -181,3 +181,16 @@ def check_load(scene: dict, muscle_class) -> None:
                             "an array of 3 numbers")
     if isinstance(d, list) and (len(d) != 3 or not any(d)):
         raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
+
+
+def strain_forces(strains, unit_strain: float) -> list[float]:
+    """The forces, N, whose linear solves reach the largest principal ``strains``, from the
+    strain of 1 N (``unit_strain``): the linear strain grows with the force.
+
+    >>> strain_forces([1e-3, 2e-3], 4e-4)
+    [2.5, 5.0]
+    """
+    if not unit_strain > 0:
+        raise VoxmodalError("analysis.static.strains: a 1 N load strains nothing here; give "
+                            "analysis.static.forces")
+    return [float(s) / unit_strain for s in strains]

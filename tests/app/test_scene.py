@@ -53,6 +53,28 @@ def run(data, tmp_path, **kw):
                                      echo=lambda *_: None, **kw)
 
 
+def test_static_loads_default_to_the_strains_they_reach(tmp_path):
+    """Without forces, each level's loads are the ones whose linear solves reach the stated
+    largest strains on the first level: exactly those strains there, and twice the forces for
+    a body twice as stiff — loads that fit any body (the paper's 250-1000 N strained this one
+    by about 170)."""
+    strains = [2e-4, 1e-3]
+    out = {}
+    for E in (1e5, 2e5):
+        res = run(small({"analysis": {"static": {"strains": strains, "sizes": [8]}},
+                         "material": {"E": E}}), tmp_path / str(E))
+        out[E] = res.static[8]
+    assert np.allclose(out[1e5]["max_strain"], strains, rtol=1e-9)
+    assert np.allclose(out[2e5]["forces"], 2 * out[1e5]["forces"], rtol=1e-9)
+    f = out[1e5]["forces"]
+    assert np.isclose(f[1] / f[0], 5.0, rtol=1e-12) and 0 < f[0] < 1.0
+    with pytest.raises(VoxmodalError, match=r"analysis.static.strains\[0\] = -0.001: must "
+                                            r"be > 0"):
+        validate({"analysis": {"static": {"strains": [-1e-3]}}})
+    with pytest.raises(VoxmodalError, match=r"give forces or strains, not both"):
+        validate({"analysis": {"static": {"strains": [1e-3], "forces": [1.0]}}})
+
+
 def test_static_only_scene_never_computes_modes(tmp_path):
     res = run(small({"analysis": {"static": {"forces": [1.0, 2.0]}}}), tmp_path)
     assert res.status("static") == "ran"
