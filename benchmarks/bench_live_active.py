@@ -1,6 +1,7 @@
 """The live active muscle's stepping cost → ``results/live_active.json``.
 
-``voxmodal play --model active`` on the phantom simulated at 16× (the default damping): a live
+``voxmodal play --model active`` on the phantom simulated at 16× (``--simulate 8``: at 8×; the
+default damping): a live
 session (its own clock, one BLAS thread, as the live views step) from rest to full
 activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the
 stepper (step, relative residual, refactor ratio) — the live views' own
@@ -9,15 +10,16 @@ since its damping has β, and the finer steps it took before — in the same pro
 milliseconds of stepping per 1/60 s frame (under 16.7: real time), and the force and
 tangent evaluations per frame.
 
-    python benchmarks/bench_live_active.py
+    python benchmarks/bench_live_active.py [--simulate 8]
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
-from common import save
+from common import load, save
 
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.modal.nonlinear import ReducedStepper
@@ -86,17 +88,26 @@ def run(model, name: str, setting) -> dict:
 
 
 def main() -> None:
-    runner = Runner(Scene.from_dict(SCENE), ArrayCache(None), None, lambda *_: None)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--simulate", type=int, default=16, choices=(16, 8),
+                        help="the level simulated (rows of other levels are kept)")
+    simulate = parser.parse_args().simulate
+    scene = {**SCENE, "mesh": {**SCENE["mesh"], "simulate": simulate}}
+    runner = Runner(Scene.from_dict(scene), ArrayCache(None), None, lambda *_: None)
     model = live_session(runner).model
     rows = []
     for repeat in range(2):
         for name, setting in SETTINGS.items():
-            rows.append({"repeat": repeat, **run(model, name, setting)})
+            rows.append({"simulate": simulate, "repeat": repeat, **run(model, name, setting)})
             r = rows[-1]
             print(f"{name:8s}: {r['ms_per_frame']:5.1f} ms of stepping per 1/60 s frame, "
                   f"{r['forces_per_frame']:.0f} forces + {r['tangents_per_frame']:.1f} "
                   f"tangents", flush=True)
-    save("live_active", rows)
+    try:
+        old = [r for r in load("live_active") if r.get("simulate", 16) != simulate]
+    except FileNotFoundError:
+        old = []
+    save("live_active", old + rows, merged=bool(old))
 
 
 if __name__ == "__main__":
