@@ -49,6 +49,8 @@ from voxmodal.fem.muscle import ActiveMuscle
 from .basis import nonlinear_basis
 from .nnls import CUBATURE_RTOL, nnls_cubature
 
+#: what the cubature chooses: single Gauss points, or whole bricks (all eight at one weight)
+CUBATURE_KINDS = ("points", "bricks")
 #: tangent directions per training state the cubature also matches (:func:`training_forces`)
 TANGENT_PROBES = 1
 #: most entries of the cubature fit's matrix (8 bytes each: 800 MB; the 4× phantom's all
@@ -212,7 +214,8 @@ def bubble_basis(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMusc
 
 def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
                     basis: np.ndarray, bubbles, q: np.ndarray, points=None,
-                    probes: int = TANGENT_PROBES) -> tuple[np.ndarray, np.ndarray]:
+                    probes: int = TANGENT_PROBES,
+                    bricks: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(G, b) of the cubature fit over the Gauss ``points`` (default: all of ``mesh``'s).
 
     For each state q (columns of ``q``): the points' reduced forces of the passive part f₀
@@ -224,11 +227,13 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
     ``tests/modal/nonlinear/test_cubature.py`` 26 points met the forces to 2e-3 and the ramp
     they were not trained on to 7.7%; with one probe per state, 45 points and 3.2%). ``b`` is
     the sum over all points, so that a fit over fewer candidates is measured against the
-    whole mesh.
+    whole mesh. With ``bricks`` a column is a brick's eight points at one weight, and
+    ``points`` index bricks.
     """
     props, _, number = law_arrays(material, mesh.n_elements, muscle)
     every, w = point_gradients(mesh, material, basis, bubbles)
-    points = np.arange(len(every)) if points is None else np.asarray(points, np.int64)
+    points = (np.arange(len(every) // (8 if bricks else 1)) if points is None
+              else np.asarray(points, np.int64))
     props = np.ascontiguousarray(props[np.arange(len(every)) // 8])
     laws = muscle.with_activation(0.0).params(), muscle.with_activation(1.0).params()
     rng = np.random.default_rng(0)
@@ -246,6 +251,8 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
             total = g.sum(axis=1)
             norm = float(np.linalg.norm(total))
             if norm > 0:
+                if bricks:
+                    g = g.reshape(len(g), -1, 8).sum(axis=2)
                 rows.append(g[:, points] / norm)
                 sums.append(total / norm)
     return np.concatenate(rows), np.concatenate(sums)
@@ -275,7 +282,7 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
                  activations=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0), size: int = 30,
                  derivative_modes: int = 4, rtol: float = CUBATURE_RTOL,
                  states=None, state_activations=(), reference=None,
-                 probes: int = TANGENT_PROBES) -> ReducedActive:
+                 probes: int = TANGENT_PROBES, cubature: str = "points") -> ReducedActive:
     """Train the reduced active model of ``muscle`` on the full reference.
 
     1. The full reference sweeps the activation from 0 to max(``activations``)
@@ -286,8 +293,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
        (:func:`nonlinear_basis`); with the incompatible brick each column's bubbles too.
     3. The cubature: Gauss points and weights matching the reduced passive and active forces
        at the snapshots and halfway between them, and their tangents in ``probes`` directions
-       there (:func:`training_forces`, :func:`nnls_cubature`); on a large mesh the candidates
-       are an even stride through the points (:func:`candidate_points`).
+       there (:func:`training_forces`, :func:`nnls_cubature`); on a large mesh fewer
+       candidates (:func:`candidate_points`). ``cubature = "bricks"`` chooses whole bricks
+       instead (their eight points at one weight: more points, each brick's hourglass shapes
+       held by its own stiffness).
 
     ``states`` (n_dofs, s) are further full-reference displacements at ``state_activations``
     that join the snapshots in 2. and 3.: a full activation ramp's, say, where inertia carries
@@ -300,6 +309,8 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
 
     Raises, naming the activation, where the full reference stops.
     """
+    if cubature not in CUBATURE_KINDS:
+        raise fem.VoxmodalError(f"cubature = {cubature!r}: allowed {list(CUBATURE_KINDS)}")
     states = np.zeros((mesh.n_dofs, 0)) if states is None else np.asarray(states, float)
     if states.ndim != 2 or states.shape[0] != mesh.n_dofs or len(state_activations) != \
             states.shape[1] or not np.isfinite(states).all():
@@ -338,12 +349,17 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     q = nb.vectors.T @ (m[:, None] * snapshots)
     sweep = len(activations) - len(moved)           # the sweep's, in order: and between them
     q = np.column_stack([q, 0.5 * (q[:, 1:sweep] + q[:, :sweep - 1]), 0.5 * q[:, :1]])
-    candidates = candidate_points(8 * mesh.n_elements, 2 * (1 + probes) * nb.size * q.shape[1])
-    G, b = training_forces(mesh, material, full, nb.vectors, bubbles, q, candidates, probes)
+    bricks = cubature == "bricks"
+    candidates = candidate_points(mesh.n_elements * (1 if bricks else 8),
+                                  2 * (1 + probes) * nb.size * q.shape[1])
+    G, b = training_forces(mesh, material, full, nb.vectors, bubbles, q, candidates, probes,
+                           bricks)
     chosen, weights, error = nnls_cubature(G, b, rtol)
+    points = brick_points(candidates[chosen]) if bricks else candidates[chosen]
+    weights = np.repeat(weights, 8) if bricks else weights
     seconds["cubature"] = time.perf_counter() - t0
-    return ReducedActive.from_cubature(mesh, material, full, nb.vectors, candidates[chosen],
-                                       weights, bubbles, fit_error=error, seconds=seconds)
+    return ReducedActive.from_cubature(mesh, material, full, nb.vectors, points, weights,
+                                       bubbles, fit_error=error, seconds=seconds)
 
 
 def _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations):

@@ -90,12 +90,17 @@ def test_the_reduced_active_bar_is_within_5_percent_of_the_full_reference(elemen
         assert np.linalg.norm(u - ref.displacement) < 0.05 * np.linalg.norm(ref.displacement)
 
 
-def test_an_activation_ramp_follows_the_full_dynamics():
+@pytest.mark.parametrize("cubature", ["points", "bricks"])
+def test_an_activation_ramp_follows_the_full_dynamics(cubature):
     mesh, mat, bc, muscle = bar("q1")
     K, M = fem.assemble(mesh, mat)
     modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
     model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
-                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
+                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3,
+                         cubature=cubature)
+    if cubature == "bricks":        # whole bricks: all eight points of each, at one weight
+        assert model.n_points == 8 * model.n_bricks
+        assert np.all(model.weights.reshape(-1, 8) == model.weights[::8, None])
     ramp = lambda t: min(t / 0.05, 1.0)                      # noqa: E731 - 50 ms to a = 1
     dt, n = 2.5e-3, 40
     full = integrate_nonlinear(mesh, mat, bc, lambda t: 0.0, dt, n,
@@ -125,6 +130,10 @@ def test_bad_activations_are_one_line():
             model.with_activation(bad)
     with pytest.raises(fem.VoxmodalError, match="need values in"):
         train_active(mesh, mat, bc, muscle, U, np.ones(3), activations=(0.0, 0.5))
+    with pytest.raises(fem.VoxmodalError, match=r"cubature = 'cells': allowed \['points', "
+                                                 r"'bricks'\]"):
+        train_active(mesh, mat, bc, muscle, U, np.ones(3), activations=(0.5,),
+                     cubature="cells")
     with pytest.raises(fem.VoxmodalError, match="needs the basis's bubble amplitudes"):
         ReducedActive.from_cubature(mesh, fem.Material(), muscle, U, [0], [1.0])
 
