@@ -4,15 +4,14 @@ forces and tangent probes, and what a reduced force costs (#37).
 Run: ``.venv/bin/python benchmarks/bench_cubature.py`` → ``results/cubature.json``.
 
 A cantilevered bar of 6 × 2 × 2 bricks (1 cm, the plain brick, E = 100 kPa, ν = 0.45), its
-fibres tilted in the x–z plane so that activation both shortens and bends it (σ_max =
-20 kPa), trained on static equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives),
-then compared with the full reference along a ramp it was not trained on: a rising to 1 over
-50 ms, 100 ms in 2.5 ms
-steps, α = 20/s. Rows per (``probes``, ``rtol``): the cubature's ``points`` and ``bricks``,
-``ramp_error`` (the largest ‖u − u_ref‖ over the ramp against the reference's largest ‖u_ref‖),
-``static_error`` at a = 0.45 (between the training activations). The row ``model = "all
-points"``: every Gauss point at its own weight, the basis's own error (the floor the cubature
-can reach). ``force_us``: a reduced force evaluation, best of 200, one thread.
+fibres tilted in the x–z plane so that activation both shortens and bends it (σ_max = 20 kPa),
+trained on static equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives), then
+compared with the full reference along a ramp it was not trained on: a rising to 1 over 50 ms,
+100 ms in 2.5 ms steps, α = 20/s. Rows per (``probes``, ``rtol``): the cubature's ``points``
+and ``bricks``, ``ramp_error`` (the largest ‖u − u_ref‖ over the ramp against the reference's
+largest ‖u_ref‖), ``static_error`` at a = 0.45 (between the training activations). The row
+``model = "all points"``: every Gauss point at its own weight, the basis's own error (the floor
+the cubature can reach). ``force_us``: a reduced force evaluation, best of 200, one thread.
 """
 
 from __future__ import annotations
@@ -92,7 +91,7 @@ def main() -> None:
     u_static = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(0.45),
                                steps=2).displacement.ravel()
     rows = []
-    for probes in (0, 1, 2):
+    for probes in (0, 1, 3):
         for rtol in (2e-3, 5e-4):
             model = train_active(mesh, material, bc, muscle, modes.vectors, modes.omega,
                                  activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3,

@@ -51,8 +51,10 @@ from .nnls import CUBATURE_RTOL, nnls_cubature
 
 #: what the cubature chooses: single Gauss points, or whole bricks (all eight at one weight)
 CUBATURE_KINDS = ("points", "bricks")
-#: tangent directions per training state the cubature also matches (:func:`training_forces`)
-TANGENT_PROBES = 1
+#: tangent directions per training state the cubature also matches (:func:`training_forces`):
+#: on the 4× phantom's activation ramp the point cubature fitted with one stopped at 97 ms (its
+#: Newton failed even in 16 µs steps), with two or three it ran through
+TANGENT_PROBES = 3
 #: most entries of the cubature fit's matrix (8 bytes each: 800 MB; the 4× phantom's all
 #: 13,840 points need 4.3e7): beyond, fewer candidate points
 MAX_FIT_ENTRIES = 1e8
