@@ -225,9 +225,9 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
     directions v of the basis (seeded, so a rerun trains the same model), K̃(q) v — a block of
     r rows each, scaled to unit ‖b‖ so that every state and part weighs alike. The forces
     alone leave a sparse set of single points free to be soft in directions no training state
-    took (a point has no stiffness against a brick's hourglass shapes: on the bar of
-    ``tests/modal/nonlinear/test_cubature.py`` 26 points met the forces to 2e-3 and the ramp
-    they were not trained on to 7.7%; with one probe per state, 45 points and 3.2%). ``b`` is
+    took (a point has no stiffness against a brick's hourglass shapes; the bar of
+    ``benchmarks/bench_cubature.py`` measures both fits on a ramp they were not trained on,
+    ``results/cubature.json``). ``b`` is
     the sum over all points, so that a fit over fewer candidates is measured against the
     whole mesh. With ``bricks`` a column is a brick's eight points at one weight, and
     ``points`` index bricks.
@@ -236,7 +236,7 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
     every, w = point_gradients(mesh, material, basis, bubbles)
     points = (np.arange(len(every) // (8 if bricks else 1)) if points is None
               else np.asarray(points, np.int64))
-    props = np.ascontiguousarray(props[np.arange(len(every)) // 8])
+    props = np.repeat(props, 8, axis=0)                 # a brick's law at each of its points
     laws = muscle.with_activation(0.0).params(), muscle.with_activation(1.0).params()
     rng = np.random.default_rng(0)
     rows, sums = [], []

@@ -211,11 +211,10 @@ class Runner(ProblemParts):
             seconds.append(time.perf_counter() - t0)
             out.append(u)
             residuals.append(res)
-        strains = [strain(u) for u in out]
         return {"forces": np.array(forces, float), "residual": np.array(residuals),
                 "dofs": np.array(mesh.n_dofs),
                 "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
-                "max_strain": np.array(strains),
+                "max_strain": np.array([strain(u) for u in out]),
                 "seconds": np.array([0.0, max(seconds), max(seconds)]),
                 "solver": np.array(f"mumps ({self.size} ranks)")}
 
