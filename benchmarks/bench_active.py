@@ -19,7 +19,8 @@ Blemker et al. law of :mod:`fem.muscle`. Models:
 
 Rows (``case = "static"`` per activation a ∈ {0.1, 0.25, 0.5, 1}; ``case = "ramp"``: a rising
 linearly to 1 over 50 ms (to ``--top`` where the reference cannot reach a = 1), 100 ms in 1 ms
-steps, damping α = 20/s; the reduced row adds what limits it, :func:`ramp_floors`):
+steps, damping α = 20/s; the reduced row adds what limits it, :func:`ramp_floors`, and the
+lowest vibration at full activation, :func:`contracted_frequencies`):
 ``rel_error`` ‖u − u_ref‖ / ‖u_ref‖ (the ramp's largest over time against the reference's
 largest), ``volume_change``, ``shortening`` and ``bulging``
 (:func:`fem.fibres.belly_measures`: the attachments' distance, the mid-belly's thickness),
@@ -40,6 +41,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, load, save  # noqa: E402
@@ -131,7 +133,24 @@ def ramp_rows(mesh, material, bc, muscle, reduced, modes, warping, rest, top) ->
     rows[-1]["steps_per_s"] = stepper_rate(reduced, ramp)
     rows[-1]["steps_per_s_live"] = stepper_rate(reduced, ramp, LIVE_RTOL)
     rows[-1].update(ramp_floors(mesh, material, muscle, reduced, u_ref, ramp))
+    rows[-1].update(contracted_frequencies(mesh, material, bc, muscle, reduced, top))
     return rows
+
+
+def contracted_frequencies(mesh, material, bc, muscle, reduced, top) -> dict:
+    """The lowest vibration about the equilibrium at activation ``top``: the full tangent's
+    (``lowest_hz``) and the reduced model's (``reduced_lowest_hz``, its cubature tangent at
+    that shape's coordinates), K_t φ = ω² M φ."""
+    from voxmodal.fem.hyperelastic import tangent
+
+    u = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(top), steps=4)
+    Kt = tangent(mesh, material, u.displacement, muscle.with_activation(top))
+    m = fem.lumped_mass_vector(mesh, material)
+    full = modal.eigenmodes(Kt, sp.diags(m), 1, fixed_dofs=bc.fixed_dofs).omega[0]
+    q = reduced.basis.T @ (m * u.displacement.ravel())
+    lowest = np.linalg.eigvalsh(reduced.with_activation(top).tangent(q))[0]
+    return {"lowest_hz": float(full / (2 * np.pi)),
+            "reduced_lowest_hz": float(np.sqrt(max(lowest, 0.0)) / (2 * np.pi))}
 
 
 def ramp_floors(mesh, material, muscle, reduced, u_ref, ramp) -> dict:

@@ -107,10 +107,55 @@ def mass_pca(V: np.ndarray, m: np.ndarray, size: int | None = None) -> np.ndarra
     return vecs[:, :keep] / np.sqrt(vals[:keep])
 
 
+def exact_pca(V: np.ndarray, m: np.ndarray, exact, size: int | None = None) -> np.ndarray:
+    """The (c, k) combinations C of ``V``'s columns whose span holds the columns ``exact``
+    (indices) exactly and, beyond them, the mass-PCA (:func:`mass_pca`) of what the others
+    add, to ``size`` columns in all; (V C)ᵀ diag(m) V C = I.
+
+    The exact columns are orthonormalized on the vectors themselves (classical Gram–Schmidt,
+    twice): through the Gram matrix their span would only be held to the square root of
+    machine precision, and a nearly incompressible body's force is sensitive to that (a
+    1e-3 miss of an equilibrium left a residual of 18% of the muscle's rest force).
+
+    >>> V = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    >>> C = exact_pca(V, np.ones(3), [1], size=2)
+    >>> U = V @ C
+    >>> bool(np.allclose(U @ U.T @ V[:, 1], V[:, 1])), U.shape
+    (True, (3, 2))
+    """
+    exact = [int(i) for i in exact]
+    c = V.shape[1]
+    Q, coef = [], []                    # orthonormal columns and their combinations of V
+    for i in exact:
+        v, x = V[:, i].copy(), np.eye(c)[:, i]
+        norm0 = np.sqrt(v @ (m * v))
+        for _ in range(2):
+            for q, cq in zip(Q, coef):
+                p = q @ (m * v)
+                v -= p * q
+                x -= p * cq
+        norm = np.sqrt(v @ (m * v))
+        if norm > 1e-8 * norm0:         # else it lies in the span already
+            Q.append(v / norm)
+            coef.append(x / norm)
+    if size is not None and len(Q) > size:
+        raise fem.VoxmodalError(f"size = {size}: the basis must hold {len(Q)} exact columns "
+                                "(equilibria and tangent modes); need size at least that")
+    if not Q:
+        return mass_pca(V, m, size)
+    Ce = np.column_stack(coef)
+    Qm = np.column_stack(Q) * m[:, None]
+    R = np.eye(c) - Ce @ (Qm.T @ V)     # the candidates less their part in the exact span
+    rest = size - len(Q) if size is not None else None
+    Cr = mass_pca(V @ R, m, rest) if rest != 0 else np.zeros((c, 0))
+    return np.column_stack([Ce, R @ Cr])
+
+
 def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
                     modes: np.ndarray, omega: np.ndarray, derivative_modes: int = 4,
                     size: int | None = None, model: str = "stvk",
-                    snapshots: np.ndarray | None = None) -> NonlinearBasis:
+                    snapshots: np.ndarray | None = None, exact_snapshots: int = 0,
+                    tangent_modes: np.ndarray | None = None) -> NonlinearBasis:
     """Linear modes, the static shape of ``bc``'s load, and the modal derivatives of every pair
     among the first ``derivative_modes`` modes and that shape, mass-PCA'd to ``size`` columns.
 
@@ -125,6 +170,11 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
         norm (:func:`static_snapshots`): past a buckling load the modes and derivatives hold
         the solution to a fraction of a percent, yet the reduced energy's minimum is tens of
         percent away; what they miss is small but decides the branch.
+    exact_snapshots : how many of the first ``snapshots`` the basis spans exactly
+        (:func:`exact_pca`): equilibria the reduced model then reproduces, up to its cubature.
+    tangent_modes : (n_dofs, k) further candidates spanned exactly, after the snapshots (the
+        lowest modes of the tangent at a deformed equilibrium, say: its small vibrations,
+        which the rest shape's modes and derivatives mass-PCA'd miss).
 
     Returns
     -------
@@ -162,14 +212,65 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
         seconds = {"factor": time.perf_counter() - t0}
         columns, labels = _candidates(mesh, material, bc, solver, m, modes, omega,
                                       derivative_modes, model, seconds)
+    tangent_modes = np.zeros((mesh.n_dofs, 0)) if tangent_modes is None else tangent_modes
+    if tangent_modes.shape[0] != mesh.n_dofs or not np.isfinite(tangent_modes).all():
+        raise fem.VoxmodalError(f"tangent_modes of shape {tangent_modes.shape}: need finite "
+                                f"({mesh.n_dofs}, k)")
+    if not 0 <= exact_snapshots <= snapshots.shape[1]:
+        raise fem.VoxmodalError(f"exact_snapshots = {exact_snapshots}: allowed 0 … "
+                                f"{snapshots.shape[1]} (the snapshots given)")
+    for i, u in enumerate(tangent_modes.T):
+        columns.append(u / np.sqrt(u @ (m * u)))
+        labels.append(f"tangent mode {i}")
     for i, u in enumerate(snapshots.T):       # at unit mass norm, as the other candidates
         columns.append(u / np.sqrt(u @ (m * u)))
         labels.append(f"snapshot {i}")
     V = np.column_stack(columns)
-    C = mass_pca(V, m, size)
+    V[bc.fixed_dofs] = 0.0
+    first = len(columns) - snapshots.shape[1]
+    exact = list(range(first, first + exact_snapshots)) + list(
+        range(first - tangent_modes.shape[1], first))
+    C = exact_pca(V, m, exact, size) if exact else mass_pca(V, m, size)
     U = V @ C
     U[bc.fixed_dofs] = 0.0
     return NonlinearBasis(U, tuple(labels), seconds, C)
+
+
+def deformed_modes(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,
+                   model, u: np.ndarray, k: int) -> np.ndarray:
+    """The ``k`` lowest modes (n_dofs, k) of the tangent at the equilibrium ``u`` of
+    ``model``, K_t(u) φ = ω² M φ (lumped M, ``bc``'s DOFs held), residual-checked by
+    :func:`modal.eigenmodes`: the small vibrations about a deformed state, for
+    :func:`nonlinear_basis`'s ``tangent_modes``. Raises in one line where that tangent is not
+    positive definite (an equilibrium past a buckling point).
+
+    >>> import numpy as np
+    >>> from voxmodal import fem, modal
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((4, 2, 1), bool), 0.01)
+    >>> mat = fem.Material(E=1e4, nu=0.3, rho=1000.0)
+    >>> bc = fem.BoundaryConditions.empty(mesh).fix(fem.select_nodes(mesh, plane_axis=0, at=0))
+    >>> K, M = fem.assemble(mesh, mat)
+    >>> rest = modal.eigenmodes(K, M, 2, fixed_dofs=bc.fixed_dofs).vectors
+    >>> at_rest = deformed_modes(mesh, mat, bc, "stvk", np.zeros(mesh.n_dofs), 2)  # = K's
+    >>> bool(np.allclose(abs(rest.T @ M @ at_rest), np.eye(2), atol=1e-8))
+    True
+    """
+    import scipy.sparse as sp
+
+    from voxmodal.fem.hyperelastic import tangent
+    from voxmodal.modal.eigen import eigenmodes
+
+    if k == 0:
+        return np.zeros((mesh.n_dofs, 0))
+    Kt = tangent(mesh, material, np.asarray(u, float).reshape(-1, 3), model)
+    M = sp.diags(fem.lumped_mass_vector(mesh, material))
+    try:
+        return eigenmodes(Kt, M, k, fixed_dofs=bc.fixed_dofs).vectors
+    except fem.VoxmodalError as exc:
+        where = f"activation {model.activation:g}" if hasattr(model, "activation") else "u"
+        raise fem.VoxmodalError(f"no modes of the tangent at {where} ("
+                                f"{str(exc).splitlines()[0]}): is it past a buckling "
+                                "point?") from None
 
 
 def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,

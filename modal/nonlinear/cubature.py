@@ -46,7 +46,7 @@ from voxmodal.fem.hyperelastic import (
 from voxmodal.fem.incompatible import bubble_newton
 from voxmodal.fem.muscle import ActiveMuscle
 
-from .basis import nonlinear_basis
+from .basis import deformed_modes, nonlinear_basis
 from .nnls import CUBATURE_RTOL, nnls_cubature
 
 #: what the cubature chooses: single Gauss points, or whole bricks (all eight at one weight)
@@ -58,6 +58,10 @@ TANGENT_PROBES = 3
 #: most entries of the cubature fit's matrix (8 bytes each: 800 MB; the 4× phantom's all
 #: 13,840 points need 4.3e7): beyond, fewer candidate points
 MAX_FIT_ENTRIES = 1e8
+#: lowest modes of the contracted muscle's tangent the basis spans exactly: mass-PCA'd from
+#: the rest shape's modes, derivatives and snapshots alone, the 8× phantom's basis put the
+#: lowest vibration at full activation at 37.8 Hz, where the full model has 17.3 Hz
+TANGENT_MODES = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -284,15 +288,18 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
                  activations=(0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0), size: int = 30,
                  derivative_modes: int = 4, rtol: float = CUBATURE_RTOL,
                  states=None, state_activations=(), reference=None,
-                 probes: int = TANGENT_PROBES, cubature: str = "points") -> ReducedActive:
+                 probes: int = TANGENT_PROBES, cubature: str = "points",
+                 tangent_modes: int = TANGENT_MODES) -> ReducedActive:
     """Train the reduced active model of ``muscle`` on the full reference.
 
     1. The full reference sweeps the activation from 0 to max(``activations``)
        (:func:`fem.hyperelastic.solve_nonlinear`, ``bc``'s load rising with it), stopping at
        each of ``activations``: the snapshots. ``muscle`` gives the fibres and the law.
-    2. The basis: the linear ``modes`` (ω-weighted), the linear response to the activation's
-       rest force, their modal derivatives and the snapshots, mass-PCA'd to ``size`` columns
-       (:func:`nonlinear_basis`); with the incompatible brick each column's bubbles too.
+    2. The basis (:func:`nonlinear_basis`): the static snapshots and the ``tangent_modes``
+       lowest modes of the tangent at the largest activation (:func:`deformed_modes`),
+       spanned exactly; then the linear ``modes`` (ω-weighted), the linear response to the
+       activation's rest force, their modal derivatives and the ``states``, mass-PCA'd to
+       ``size`` columns in all; with the incompatible brick each column's bubbles too.
     3. The cubature: Gauss points and weights matching the reduced passive and active forces
        at the snapshots and halfway between them, and their tangents in ``probes`` directions
        there (:func:`training_forces`, :func:`nnls_cubature`); on a large mesh fewer
@@ -313,6 +320,10 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     """
     if cubature not in CUBATURE_KINDS:
         raise fem.VoxmodalError(f"cubature = {cubature!r}: allowed {list(CUBATURE_KINDS)}")
+    if not (isinstance(tangent_modes, int | np.integer) and 0 <= tangent_modes <= mesh.n_dofs
+            - len(bc.fixed_dofs) - 1):
+        raise fem.VoxmodalError(f"tangent_modes = {tangent_modes!r}: need an integer ≥ 0, "
+                                "fewer than the free DOFs")
     states = np.zeros((mesh.n_dofs, 0)) if states is None else np.asarray(states, float)
     if states.ndim != 2 or states.shape[0] != mesh.n_dofs or len(state_activations) != \
             states.shape[1] or not np.isfinite(states).all():
@@ -335,21 +346,25 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     snapshots = np.column_stack([ref.displacements[int(np.argmin(abs(ref.loads - a / top)))]
                                  .ravel() for a in activations])
     seconds["reference"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    contracted = deformed_modes(mesh, material, bc, full, snapshots[:, -1], tangent_modes)
+    seconds["tangent_modes"] = time.perf_counter() - t0
+    sweep = snapshots.shape[1]
     moved = np.flatnonzero(np.abs(states).max(axis=0) > 0)        # the rest state adds nothing
     snapshots = np.column_stack([snapshots, states[:, moved]])
     activations = activations + [float(state_activations[i]) for i in moved]
     rest = -internal_force(mesh, material, np.zeros((mesh.n_nodes, 3)), full)
     drive = replace(bc, forces=bc.forces + rest)
     nb = nonlinear_basis(mesh, material, drive, modes, omega, derivative_modes, size=size,
-                         model=muscle.with_activation(0.0), snapshots=snapshots)
+                         model=muscle.with_activation(0.0), snapshots=snapshots,
+                         exact_snapshots=sweep, tangent_modes=contracted)
     seconds.update(nb.seconds)
     t0 = time.perf_counter()
     m = fem.lumped_mass_vector(mesh, material)
     bubbles = None
     if has_bubbles(material):
         bubbles = _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations)
-    q = nb.vectors.T @ (m[:, None] * snapshots)
-    sweep = len(activations) - len(moved)           # the sweep's, in order: and between them
+    q = nb.vectors.T @ (m[:, None] * snapshots)     # the sweep's, in order: and between them
     q = np.column_stack([q, 0.5 * (q[:, 1:sweep] + q[:, :sweep - 1]), 0.5 * q[:, :1]])
     bricks = cubature == "bricks"
     candidates = candidate_points(mesh.n_elements * (1 if bricks else 8),

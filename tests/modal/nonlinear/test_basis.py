@@ -93,3 +93,50 @@ def test_snapshots_join_the_basis_and_are_refused_when_unusable(beam):
                        (np.ones((5, 1)), r"snapshots of shape \(5, 1\)")):
         with pytest.raises(fem.VoxmodalError, match=match):
             nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2, snapshots=bad)
+
+
+def test_exact_columns_are_spanned_to_round_off_and_the_pca_fills_the_rest():
+    rng = np.random.default_rng(3)
+    m = rng.uniform(0.5, 2.0, 40)
+    V = rng.normal(size=(40, 12))
+    V[:, 5] = V[:, 0] + 1e-7 * rng.normal(size=40)    # nearly dependent: Gram squares it
+    C = modal.nonlinear.basis.exact_pca(V, m, [5, 7], size=6)
+    U = V @ C
+    assert U.shape == (40, 6)
+    assert np.allclose(U.T @ (m[:, None] * U), np.eye(6), atol=1e-10)
+    for i in (5, 7):
+        v = V[:, i]
+        assert np.linalg.norm(U @ (U.T @ (m * v)) - v) < 1e-12 * np.linalg.norm(v)
+    # the rest is the mass-PCA of what the exact columns leave: its first direction captures
+    # at least as much of the remainder as any single other candidate does
+    Q = U[:, :2]
+    rest = V - Q @ (Q.T @ (m[:, None] * V))
+    captured = np.linalg.norm(U[:, 2:].T @ (m[:, None] * rest))
+    best = max(np.linalg.norm(rest[:, j] @ (m * rest[:, j])) ** 0.5 for j in range(12))
+    assert captured >= best * (1 - 1e-12)
+    with pytest.raises(fem.VoxmodalError, match="size = 1: the basis must hold 2 exact"):
+        modal.nonlinear.basis.exact_pca(V, m, [5, 7], size=1)
+
+
+def test_tangent_modes_and_exact_snapshots_are_spanned_exactly(beam):
+    mesh, mat, bc = beam
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 6, fixed_dofs=bc.fixed_dofs)
+    m = M.diagonal()
+    u = solve_nonlinear(mesh, mat, replace(bc, forces=60 * bc.forces)).displacement.ravel()
+    T = modal.nonlinear.basis.deformed_modes(mesh, mat, bc, "stvk", u, 2)
+    nb = nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2, size=6,
+                         snapshots=u[:, None], exact_snapshots=1, tangent_modes=T)
+    U = nb.vectors
+    assert nb.labels[-3:] == ("tangent mode 0", "tangent mode 1", "snapshot 0")
+    for v in (u, *T.T):
+        assert np.linalg.norm(U @ (U.T @ (m * v)) - v) < 1e-10 * np.linalg.norm(v)
+    # so the tangent's lowest frequencies at u are the reduced tangent's (Rayleigh–Ritz)
+    from voxmodal.fem.hyperelastic import tangent
+    Kt = tangent(mesh, mat, u.reshape(-1, 3), "stvk")
+    full = modal.eigenmodes(Kt, M, 2, fixed_dofs=bc.fixed_dofs).omega
+    reduced = np.sqrt(np.linalg.eigvalsh(U.T @ Kt @ U)[:2])
+    assert np.allclose(reduced, full, rtol=1e-8)
+    with pytest.raises(fem.VoxmodalError, match="exact_snapshots = 2: allowed 0 … 1"):
+        nonlinear_basis(mesh, mat, bc, modes.vectors, modes.omega, 2, snapshots=u[:, None],
+                        exact_snapshots=2)

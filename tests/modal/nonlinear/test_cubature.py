@@ -95,8 +95,9 @@ def test_an_activation_ramp_follows_the_full_dynamics(cubature):
     mesh, mat, bc, muscle = bar("q1")
     K, M = fem.assemble(mesh, mat)
     modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
+    # 20 columns: 7 are the three equilibria and four contracted modes, spanned exactly
     model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
-                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3,
+                         activations=(0.3, 0.6, 1.0), size=20, derivative_modes=3,
                          cubature=cubature)
     if cubature == "bricks":        # whole bricks: all eight points of each, at one weight
         assert model.n_points == 8 * model.n_bricks
@@ -119,6 +120,36 @@ def test_an_activation_ramp_follows_the_full_dynamics(cubature):
     for k in range(1, n + 1):
         stepper.advance([0.0, ramp(k * dt)])
     assert np.linalg.norm(stepper.q - red.q[-1]) < 1e-6 * np.linalg.norm(red.q[-1])
+
+
+def test_the_basis_holds_the_trained_equilibria_and_the_contracted_vibrations():
+    """On every Gauss point (no cubature) the reduced model's equilibria at the training
+    activations are the full ones, and its lowest frequencies at full activation are the full
+    tangent's: both are spanned exactly (``exact_snapshots``, ``tangent_modes``)."""
+    mesh, mat, bc, muscle = bar("q1")
+    K, M = fem.assemble(mesh, mat)
+    modes = modal.eigenmodes(K, M, 8, fixed_dofs=bc.fixed_dofs)
+    model = train_active(mesh, mat, bc, muscle, modes.vectors, modes.omega,
+                         activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3)
+    U = model.basis
+    every = ReducedActive.from_cubature(mesh, mat, muscle.with_activation(1.0), U,
+                                        brick_points(np.arange(mesh.n_elements)),
+                                        np.ones(8 * mesh.n_elements))
+    ref = solve_nonlinear(mesh, mat, bc, model=muscle.with_activation(1.0), steps=2,
+                          stops=[0.3])
+    for a in (0.3, 1.0):
+        u_ref = ref.displacements[int(np.argmin(abs(ref.loads - a)))].ravel()
+        res = modal.nonlinear.solve_reduced_static(every.with_activation(a),
+                                                   np.zeros(every.size))
+        assert np.linalg.norm(U @ res.q - u_ref) < 1e-7 * np.linalg.norm(u_ref)
+    u1 = ref.displacement.ravel()
+    q1 = U.T @ (M.diagonal() * u1)
+    Kt = tangent(mesh, mat, ref.displacement, muscle.with_activation(1.0))
+    full = modal.eigenmodes(Kt, M, 4, fixed_dofs=bc.fixed_dofs).omega
+    reduced = np.sqrt(np.linalg.eigvalsh(every.tangent(q1))[:4])
+    assert np.allclose(reduced, full, rtol=1e-6)
+    rest = modal.eigenmodes(K, M, 1, fixed_dofs=bc.fixed_dofs).omega[0]
+    assert full[0] > 1.3 * rest         # the contracted muscle is stiffer: a real change
 
 
 def test_bad_activations_are_one_line():
