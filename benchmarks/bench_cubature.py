@@ -5,7 +5,8 @@ Run: ``.venv/bin/python benchmarks/bench_cubature.py`` → ``results/cubature.js
 
 A cantilevered bar of 6 × 2 × 2 bricks (1 cm, the plain brick, E = 100 kPa, ν = 0.45), its
 fibres tilted in the x–z plane so that activation both shortens and bends it (σ_max = 20 kPa),
-trained on static equilibria at a ∈ {0.3, 0.6, 1} (16 columns, 3 modal derivatives), then
+trained on static equilibria at a ∈ {0.3, 0.6, 1} (20 columns, 3 modal derivatives; seven are
+the equilibria and the contracted tangent's four lowest modes, spanned exactly), then
 compared with the full reference along a ramp it was not trained on: a rising to 1 over 50 ms,
 100 ms in 2.5 ms steps, α = 20/s. Rows per (``probes``, ``rtol``): the cubature's ``points``
 and ``bricks``, ``ramp_error`` (the largest ‖u − u_ref‖ over the ramp against the reference's
@@ -94,7 +95,7 @@ def main() -> None:
     for probes in (0, 1, 3):
         for rtol in (2e-3, 5e-4):
             model = train_active(mesh, material, bc, muscle, modes.vectors, modes.omega,
-                                 activations=(0.3, 0.6, 1.0), size=16, derivative_modes=3,
+                                 activations=(0.3, 0.6, 1.0), size=20, derivative_modes=3,
                                  rtol=rtol, probes=probes)
             rows.append({"model": "cubature", "probes": probes, "rtol": rtol,
                          "points": model.n_points, "bricks": model.n_bricks,
