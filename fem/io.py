@@ -20,6 +20,7 @@ import numpy as np
 from .atomic import atomic_path
 from .errors import VoxmodalError
 from .volume import Volume
+from .voxelize import check_inside_volume, read_closed_surface, voxel_grid
 
 _UNIT_TO_METRE = {"m": 1.0, "meter": 1.0, "metre": 1.0, "mm": 1e-3, "millimeter": 1e-3,
                   "micron": 1e-6, "um": 1e-6, "cm": 1e-2}
@@ -305,32 +306,23 @@ def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
 
 def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",
                      pad: int = 2) -> Volume:
-    """Voxelize a closed surface mesh into a 0/1 ``uint8`` volume with ``spacing`` metres."""
-    import pyvista as pv
-
+    """Voxelize a closed surface mesh into a 0/1 ``uint8`` volume with ``spacing`` metres, by
+    the inclusion rule of :mod:`fem.voxelize`: a voxel is tissue when its centre lies inside
+    the surface, and voxel faces, never centres, lie on the surface's bounding box."""
     src = str(path)
-    try:
-        surf = pv.read(src)
-    except Exception as exc:  # VTK reader errors
-        raise VoxmodalError(f"{src}: cannot read surface ({exc})") from None
-    if not isinstance(surf, pv.PolyData):
-        surf = surf.extract_surface(algorithm="dataset_surface")
-    surf = surf.triangulate().clean()
-    if surf.n_cells == 0:
-        raise VoxmodalError(f"{src}: the surface has no faces")
-    if surf.n_open_edges:
-        raise VoxmodalError(f"{src}: the surface is not closed ({surf.n_open_edges} open edges)")
+    surf = read_closed_surface(src)
     if not spacing > 0:
         raise VoxmodalError(f"{src}: surface_spacing must be positive, got {spacing}")
     surf.points = surf.points * _unit_scale(length_unit, src)
-    lo = np.asarray(surf.bounds[::2]) - pad * spacing
-    hi = np.asarray(surf.bounds[1::2]) + pad * spacing
-    dims = [int(np.ceil((b - a) / spacing)) + 1 for a, b in zip(lo, hi)]
+    dims, centre = voxel_grid(surf, spacing, pad, src)
     check_declared(f"{src} at surface_spacing {spacing:g} m", dims, 8)
-    ref = pv.ImageData(dimensions=dims, spacing=(spacing,) * 3, origin=lo)
+    import pyvista as pv
+
+    ref = pv.ImageData(dimensions=dims, spacing=(spacing,) * 3, origin=centre)
     mask = surf.voxelize_binary_mask(reference_volume=ref)
     data = np.asarray(mask.active_scalars, dtype=np.uint8).reshape(dims, order="F")
-    return Volume(data, (spacing,) * 3, tuple(lo), source=src)
+    check_inside_volume(surf, data, spacing, src)
+    return Volume(data, (spacing,) * 3, tuple(centre), source=src)
 
 
 def write_volume(volume: Volume, path: str | os.PathLike) -> Path:

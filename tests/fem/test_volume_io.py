@@ -55,6 +55,43 @@ def test_surface_is_voxelized_to_the_right_volume(tmp_path):
     assert measured == pytest.approx(exact, rel=0.03)
 
 
+@pytest.mark.parametrize("spacing", [1e-3, 0.5e-3])
+def test_a_box_on_the_grid_is_voxelized_exactly(tmp_path, spacing):
+    """Voxel centres inside the surface; the box's faces lie on voxel faces, not centres."""
+    import pyvista as pv
+
+    pv.Box(bounds=(0, 10, 0, 6, 0, 4)).save(tmp_path / "box.stl")        # mm
+    vol = read_volume(tmp_path / "box.stl", surface_spacing=spacing)
+    inside = vol.data.astype(bool)
+    assert inside.sum() * spacing**3 == pytest.approx(240e-9, rel=1e-12)
+    # in world coordinates: the first tissue voxel's centre is half a voxel inside the box
+    first = np.argwhere(inside).min(axis=0)
+    assert np.allclose(np.asarray(vol.origin) + first * spacing, 0.5 * spacing)
+
+
+@pytest.mark.parametrize("spacing, match", [
+    (1.5e-3, r"0\.0015 m leaves the body 2\.7 voxels across .*use at most 0\.001 m"),
+    (20e-3, r"leaves the body 0\.2 voxels across"),
+])
+def test_a_spacing_too_coarse_for_the_body_is_refused(tmp_path, spacing, match):
+    import pyvista as pv
+
+    pv.Box(bounds=(0, 10, 0, 6, 0, 4)).save(tmp_path / "box.stl")
+    with pytest.raises(VoxmodalError, match=match):
+        read_volume(tmp_path / "box.stl", surface_spacing=spacing)
+
+
+def test_a_surface_whose_voxels_disagree_with_its_volume_is_refused(tmp_path):
+    """Two nested closed boxes in one file: the inside test reads the inner one as a hole
+    (784 mm³), the enclosed volume counts both shells (1,216 mm³)."""
+    import pyvista as pv
+
+    both = pv.Box(bounds=(0, 10, 0, 10, 0, 10)) + pv.Box(bounds=(2, 8, 2, 8, 2, 8))
+    both.save(tmp_path / "nested.stl")
+    with pytest.raises(VoxmodalError, match="self-intersecting, nested, or its faces"):
+        read_volume(tmp_path / "nested.stl", surface_spacing=0.5e-3)
+
+
 def test_open_surface_is_refused(tmp_path):
     import pyvista as pv
 
