@@ -140,7 +140,7 @@ def ramp_rows(mesh, material, bc, muscle, reduced, modes, warping, rest, top) ->
 def contracted_frequencies(mesh, material, bc, muscle, reduced, top) -> dict:
     """The lowest vibration about the equilibrium at activation ``top``: the full tangent's
     (``lowest_hz``) and the reduced model's (``reduced_lowest_hz``, its cubature tangent at
-    that shape's coordinates), K_t φ = ω² M φ."""
+    that shape's coordinates; negative where it is indefinite), K_t φ = ω² M φ."""
     from voxmodal.fem.hyperelastic import tangent
 
     u = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(top), steps=4)
@@ -150,7 +150,7 @@ def contracted_frequencies(mesh, material, bc, muscle, reduced, top) -> dict:
     q = reduced.basis.T @ (m * u.displacement.ravel())
     lowest = np.linalg.eigvalsh(reduced.with_activation(top).tangent(q))[0]
     return {"lowest_hz": float(full / (2 * np.pi)),
-            "reduced_lowest_hz": float(np.sqrt(max(lowest, 0.0)) / (2 * np.pi))}
+            "reduced_lowest_hz": float(np.sign(lowest) * np.sqrt(abs(lowest)) / (2 * np.pi))}
 
 
 def ramp_floors(mesh, material, muscle, reduced, u_ref, ramp) -> dict:

@@ -17,7 +17,8 @@ reduced model on **every** Gauss point at its own weight (no cubature: the basis
 Fields: ``ramp_error`` (the largest ‖u − u_ref‖ over the 50 ms ramp against the reference's
 largest ‖u_ref‖), ``projection_error`` (the reference's states' distance from the span, same
 scale), ``static_error`` (the largest over a ∈ {0.1, 0.25, 0.5, 1} of ‖u − u_ref‖/‖u_ref‖),
-``lowest_hz`` (the reduced tangent's lowest vibration at the full activation's equilibrium).
+``lowest_hz`` (the reduced tangent's lowest vibration at the full activation's equilibrium;
+negative where that tangent is indefinite: an unstable direction, −√|ω²|/2π).
 ``size = null``: every independent candidate. The row ``case = "reference"``: the full
 reference's own ``lowest_hz`` and ``dt_error``, its ramp at 1 ms against the same ramp at
 0.25 ms steps (same scale): how far the reference itself is from converged in time.
@@ -119,7 +120,16 @@ def evaluate(mesh, material, muscle, U, m, u_ref, tests, contracted_state) -> di
     return {"ramp_error": float(np.linalg.norm(red.q @ U.T - u_ref, axis=1).max() / scale),
             "projection_error": float(np.linalg.norm(u_ref - projected, axis=1).max() / scale),
             "static_error": float(max(static)),
-            "lowest_hz": float(np.sqrt(max(lowest, 0.0)) / (2 * np.pi))}
+            "lowest_hz": signed_hz(lowest)}
+
+
+def signed_hz(eigenvalue: float) -> float:
+    """ω/2π of an eigenvalue ω² of the tangent, negative where ω² < 0 (an unstable direction).
+
+    >>> round(signed_hz(-(2 * np.pi) ** 2), 6)
+    -1.0
+    """
+    return float(np.sign(eigenvalue) * np.sqrt(abs(eigenvalue)) / (2 * np.pi))
 
 
 def main() -> None:
