@@ -37,7 +37,7 @@ from .atomic import atomic_path
 log = logging.getLogger(__name__)
 
 #: part of every key: bump it when a cached result's meaning changes
-CACHE_VERSION = "voxmodal-4"
+CACHE_VERSION = "voxmodal-5"
 _KEY, _SUM = "__key__", "__checksum__"
 
 
