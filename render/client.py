@@ -51,8 +51,9 @@ class PageConnection:
 
     def __init__(self, server: LiveClient, socket):
         self.server, self.socket = server, socket
-        self.session = LiveSession(server.model,
-                                   budget_s=server.budget_s * PAGE_BUDGET_FACTOR)
+        self.session = LiveSession(server.model,           # the page draws all the modes
+                                   budget_s=server.budget_s * PAGE_BUDGET_FACTOR,
+                                   shed_modes=False)
         self.seq, self.sent, self.message = 0, set(), ""
 
     async def run(self) -> None:

@@ -13,8 +13,8 @@ The display-free part of the desktop window (:mod:`render.window`) and of the br
 3. only the shown level's surface points are reconstructed: one float32 (3n × k) product,
    written straight into the drawing's point array.
 
-When a frame misses its budget, :class:`LodPolicy` shows the next coarser surface instead of
-slowing simulated time.
+When a frame misses its budget, :class:`LodPolicy` shows the next coarser surface — and on the
+coarsest, a linear model draws fewer of its modes — instead of slowing simulated time.
 """
 
 from __future__ import annotations
@@ -264,19 +264,25 @@ class FrameTimes:
 class LiveSession:
     """The state of one live view: the controls, the modal state, the clock, the shown level.
 
-    ``clock`` is the wall clock (seconds); tests pass their own.
+    ``clock`` is the wall clock (seconds); tests pass their own. ``shed_modes``: a linear
+    model's frames may draw fewer modes on the coarsest level (:class:`LodPolicy`); off where
+    the frames are drawn elsewhere (a browser's).
     """
 
     model: LiveModel
     controls: Controls = field(default_factory=Controls)
     clock: Callable[[], float] = time.perf_counter
     budget_s: float = FRAME_BUDGET_S
+    shed_modes: bool = True
 
     def __post_init__(self):
         if self.controls.angle_deg is None:
             self.controls.angle_deg = float(np.rad2deg(self.model.muscle.rest_angle))
         self.stepper = self.model.stepper()
-        self.policy = LodPolicy([lvl.n_points for lvl in self.model.levels], self.budget_s)
+        modes = self.model.basis.n_modes if self.shed_modes and self.model.nonlinear is None \
+            else None
+        self.policy = LodPolicy([lvl.n_points for lvl in self.model.levels], self.budget_s,
+                                modes=modes)
         self.times = FrameTimes()
         self.reset()
 
@@ -357,7 +363,7 @@ class LiveSession:
         self.advance()
         t1 = time.perf_counter()
         lvl = self.level
-        lvl.write(self.stepper.q, self.model.scale, points, magnitude)
+        lvl.write(self.stepper.q, self.model.scale, points, magnitude, self.policy.drawn)
         self.times.step, self.times.reconstruct = t1 - t0, time.perf_counter() - t1
         return lvl
 
@@ -372,7 +378,9 @@ class LiveSession:
         t, lvl, m, c = self.times, self.level, self.model, self.controls
         mode = "auto" if self.policy.auto else "fixed"
         return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.description}   "
-                f"shown {lvl.size}x ({lvl.n_points:,} points, {mode})\n"
+                f"shown {lvl.size}x ({lvl.n_points:,} points, {mode}"
+                + (f"; {self.policy.drawn} of {self.policy.modes} modes drawn"
+                   if self.policy.drawn != self.policy.modes else "") + ")\n"
                 f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}"
                 f"{f' ({self.dropped:.1f} s behind the clock)' if self.dropped else ''}   force "
                 f"{newtons(self.force):>6} N ("

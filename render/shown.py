@@ -100,17 +100,19 @@ class ShownLevel:
         return self.codes * self.unit
 
     def write(self, q: np.ndarray, scale: float, points: np.ndarray,
-              magnitude: np.ndarray | None = None) -> None:
+              magnitude: np.ndarray | None = None, modes: int | None = None) -> None:
         """The deformed points for reduced coordinates ``q`` (and |u|, m) into the drawing's
-        own arrays: ``rest + scale·u``, u linear or warped by the level's kind."""
-        q = np.asarray(q, float)
+        own arrays: ``rest + scale·u``, u linear or warped by the level's kind; with ``modes``
+        only the first that many columns (the lowest modes), at that fraction of the cost."""
+        q = np.asarray(q, float)[:modes]
+        k = len(q)
         mag = np.empty(0, np.float32) if magnitude is None else magnitude
         if self.warped:
-            deform_warped(self.codes, (q * self.unit).astype(np.float32), self.rotation_codes,
-                          (q * self.rotation_unit).astype(np.float32), self.rest,
-                          np.float32(scale), points, mag)
+            deform_warped(self.codes, (q * self.unit[:k]).astype(np.float32),
+                          self.rotation_codes, (q * self.rotation_unit[:k]).astype(np.float32),
+                          self.rest, np.float32(scale), points, mag)
         else:
-            deform(self.codes, (q * self.unit).astype(np.float32), self.rest,
+            deform(self.codes, (q * self.unit[:k]).astype(np.float32), self.rest,
                    np.float32(scale), points, mag)
 
 

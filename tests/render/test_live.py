@@ -150,6 +150,37 @@ def test_level_policy_goes_coarser_on_missed_budgets_and_back_when_there_is_room
     assert fixed.observe(1.0) == 0    # a level the person chose stays
 
 
+def test_on_the_coarsest_level_a_slow_drawing_draws_fewer_modes_then_all_again(live_model,
+                                                                               clock):
+    from voxmodal.render.lod import MIN_DRAWN_MODES
+
+    session, n = LiveSession(live_model, clock=clock), live_model.basis.n_modes
+    session.controls.external_n = 30.0
+
+    def frames(count, draw_s):
+        for _ in range(count):
+            points = np.empty((session.level.n_points, 3), np.float32)
+            clock.now += 1 / 60
+            session.frame(points)
+            session.finish(0.0, draw_s)
+        return points
+
+    frames(20, 0.1)           # every frame's drawing misses the budget six-fold
+    assert session.policy.index == len(live_model.levels) - 1     # the coarsest first
+    k = session.policy.drawn
+    assert MIN_DRAWN_MODES <= k < n and f"{k} of {n} modes drawn" in session.readout()
+    lvl, points = session.level, frames(1, 0.1)
+    # the frame is exactly the lowest k modes' displacement, at the display scale
+    u = (lvl.Phi[:, :k].astype(float) @ session.stepper.q[:k]).reshape(-1, 3)
+    assert np.abs(u).max() > 0
+    np.testing.assert_allclose(points, lvl.rest + live_model.scale * u,
+                               atol=1e-4 * live_model.scale * np.abs(u).max() + 1e-7)
+    frames(400, 0.0)          # cheap frames again: the modes come back
+    assert session.policy.drawn == n and "modes drawn" not in session.readout()
+    # a page's session (its frames drawn by the browser) keeps every mode
+    assert LiveSession(live_model, clock=clock, shed_modes=False).policy.modes is None
+
+
 def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
     h, basis, pattern, _, _ = live_parts
     with pytest.raises(VoxmodalError, match=r"shown levels \[4, 16\]: each must be ≤ the "
