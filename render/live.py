@@ -26,9 +26,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from voxmodal import fem, modal
+from voxmodal.fem.post import principal_strain_max, voxel_strains
 from voxmodal.fem.threads import blas_threads
 
 from .lod import FRAME_BUDGET_S, LodPolicy
+from .readout import readout
 from .shown import ShownLevel
 
 #: how fast the joint follows its slider (s): a first-order lag, so α̇ stays finite
@@ -48,6 +50,8 @@ LIVE_RTOL = 1e-4
 #: large reduced StVK on a loaded machine) would owe more time every frame and never catch up;
 #: the rest is dropped and the readout says that simulated time runs slow
 MAX_FRAME_S = 0.4               # frames down to 2.5 per second keep real time
+#: a live tissue's force slider (no muscle) reaches this largest linear strain at its ends
+TISSUE_STRAIN = 1e-3
 #: the display scale makes the largest force's static displacement this fraction of the body
 DISPLAY_FRACTION = 0.15
 #: a nonlinear live model is refused if its extreme forces squash a brick below this volume
@@ -93,13 +97,16 @@ class LiveModel:
     warped : play the linear modes with modal warping (u = R̄(Wq)Φq on the shown points,
         :mod:`modal.nonlinear.warping`): at true scale, refused like ``nonlinear`` when the
         extreme forces' warped static shapes invert a brick
+    tissue : a tissue that is no muscle: one force slider along ``pattern``, no Stern force,
+        activation or joint; unless ``max_external`` is given, its range reaches a largest
+        linear strain of :data:`TISSUE_STRAIN` (the modes' static shape)
     """
 
     def __init__(self, h: fem.Hierarchy, simulated: int, shown: Sequence[int],
                  basis: modal.ModalBasis, pattern: np.ndarray, alpha: float, beta: float,
                  muscle: modal.SternMuscle | None = None, max_external: float | None = None,
                  scale: float | None = None, angle_range_deg=(60.0, 140.0), nonlinear=None,
-                 warped: bool = False):
+                 warped: bool = False, tissue: bool = False):
         if basis.n_rigid:
             raise fem.VoxmodalError("live playback needs a held body (the basis has rigid "
                                     "modes)")
@@ -112,6 +119,10 @@ class LiveModel:
         self.simulated, self.basis, self.hierarchy = simulated, basis, h
         self.nonlinear, self.alpha, self.beta = nonlinear, float(alpha), float(beta)
         self.active = nonlinear is not None and hasattr(nonlinear, "with_activation")
+        if tissue and self.active:
+            raise fem.VoxmodalError("the active muscle is driven by its activation, not as a "
+                                    "tissue by a force")
+        self.tissue = bool(tissue)
         self.step_s = STEP_S                                      # the live step, s
         self.vectors = basis.vectors if nonlinear is None else nonlinear.basis
         self.warping = None
@@ -132,6 +143,11 @@ class LiveModel:
         # static displacement per newton (the modes' share): sets the scale and colour range
         unit = basis.vectors @ (self.model.modal_patterns[:, 0] / basis.eigenvalues)
         self.peak_per_newton = float(np.linalg.norm(unit.reshape(-1, 3), axis=1).max())
+        if self.tissue:              # one force, no muscle: its range fits the body
+            if max_external is None:
+                strain = principal_strain_max(voxel_strains(h[simulated], unit)).max()
+                self.max_external = TISSUE_STRAIN / strain if strain > 0 else 1.0
+            self.max_force = self.max_external
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force
         self.scale = float(scale) if scale else (DISPLAY_FRACTION * size / peak if peak else 1.0)
@@ -236,15 +252,6 @@ def force_range(muscle: modal.SternMuscle, max_external: float | None = None
     return -external, muscle.eccentric_max * muscle.max_isometric_force + external
 
 
-def newtons(force: float) -> str:
-    """A force for the readout: 0.1 N resolution, millinewtons in three digits.
-
-    >>> newtons(30.0), newtons(0.0052), newtons(0.0)
-    ('30.0', '0.0052', '0.0')
-    """
-    return f"{force:.1f}" if abs(force) >= 0.1 or force == 0 else f"{force:.2g}"
-
-
 @dataclass
 class FrameTimes:
     """Seconds of the last frame's parts, and the frame rate (an exponential average)."""
@@ -320,7 +327,7 @@ class LiveSession:
         new = target + (self.angle - target) * np.exp(-dt / ANGLE_TIME_CONSTANT_S)
         self.angle_rate, self.angle = (new - self.angle) / dt, new
         c = self.controls
-        self.muscle_force = 0.0 if self.model.active else float(   # active: its own fibres
+        self.muscle_force = 0.0 if self.model.active or self.model.tissue else float(
             self.model.muscle.force(self.angle, self.angle_rate, c.activation))
         self._owed += dt
         step = self.model.step_s
@@ -374,20 +381,5 @@ class LiveSession:
         return self.policy.observe(self.times.total) != before
 
     def readout(self) -> str:
-        """The on-screen text: rates, levels, time and load."""
-        t, lvl, m, c = self.times, self.level, self.model, self.controls
-        mode = "auto" if self.policy.auto else "fixed"
-        return (f"{t.fps:5.1f} fps   simulated {m.simulated}x, {m.description}   "
-                f"shown {lvl.size}x ({lvl.n_points:,} points, {mode}"
-                + (f"; {self.policy.drawn} of {self.policy.modes} modes drawn"
-                   if self.policy.drawn != self.policy.modes else "") + ")\n"
-                f"t = {self.sim_time:6.2f} s{'  PAUSED' if c.paused else ''}"
-                f"{f' ({self.dropped:.1f} s behind the clock)' if self.dropped else ''}   force "
-                f"{newtons(self.force):>6} N ("
-                + (f"activation {self.activation:.2f}" if m.active else
-                   f"muscle {newtons(self.muscle_force)}")
-                + f" + external {newtons(c.external_n)})"
-                + ("" if m.active else f"   joint {np.rad2deg(self.angle):5.1f} deg") + "\n"
-                f"frame: step {1e3 * t.step:.2f} ms, surface {1e3 * t.reconstruct:.2f} ms, "
-                f"points {1e3 * t.update:.2f} ms, draw {1e3 * t.draw:.1f} ms   "
-                f"scale {m.scale:.3g}" + (f"\n{self.message}" if self.message else ""))
+        """The on-screen text: rates, levels, time and load (:func:`render.readout.readout`)."""
+        return readout(self)

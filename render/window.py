@@ -109,8 +109,11 @@ class LiveWindow:
                  "angle_deg": (angles, c.angle_deg, "joint angle (deg)", 0.36),
                  "external_n": ((-m.max_external, m.max_external), c.external_n,
                                 "external force (N)", 0.70)}
-        if m.active:          # the active muscle has no joint (yet): its slider would lie
+        if m.active or m.tissue:    # the active muscle has no joint (yet), a tissue no muscle
             del specs["angle_deg"]
+        if m.tissue:
+            del specs["activation"]
+            specs["external_n"] = (*specs["external_n"][:2], "force (N)", 0.70)
         sliders = {}
         for name, (rng, value, title, x) in specs.items():
             sliders[name] = self.plotter.add_slider_widget(

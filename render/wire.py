@@ -181,14 +181,14 @@ def model_info(model: LiveModel, view: str, budget_s: float) -> dict:
     colours = (255 * colormaps["viridis"](np.linspace(0, 1, 256))[:, :3]).round()
     return {"type": "model", "simulated": model.simulated, "description": model.description,
             "scale": model.scale, "columns": int(model.vectors.shape[1]),
-            "clim": model.colour_max, "active": model.active,
+            "clim": model.colour_max, "active": model.active, "tissue": model.tissue,
             "levels": [{"size": lvl.size, "n_points": lvl.n_points, "bytes": level_bytes(lvl),
                         "warped": lvl.warped} for lvl in model.levels],
             # [low, high, step, start]: the joint starts at the muscle's rest angle
-            "sliders": {"activation": [0.0, 1.0, 0.01, 0.0],
+            "sliders": {**({} if model.tissue else {"activation": [0.0, 1.0, 0.01, 0.0]}),
                         "external_n": [-model.max_external, model.max_external,
                                        model.max_external / 100, 0.0],
-                        **({} if model.active else {"angle_deg": [
+                        **({} if model.active or model.tissue else {"angle_deg": [
                             *model.angle_range_deg, 0.5,
                             math.degrees(model.muscle.rest_angle)]})},
             "camera": {"center": ((lo + hi) / 2).tolist(),

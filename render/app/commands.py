@@ -100,6 +100,10 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--model", "analysis.playback.model", "model of the live views at true scale: "
                                                "reduced-stvk, warped (large deformation) or "
                                                "active (the muscle contracts by activation)"),
+        ("--drive", "analysis.playback.drive", "sliders of the live views: muscle (activation, "
+                                               "joint) or tissue (one force); auto: muscle for "
+                                               "the muscle phantom, a Stern load or an active "
+                                               "model"),
         *DAMPING, *VIEW]),
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default

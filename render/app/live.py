@@ -25,9 +25,14 @@ ACTIVE_EXTERNAL_FRACTION = 0.02
 
 
 def check_live(playback: dict) -> None:
-    """Refuse, before any work, a live view this machine cannot open."""
+    """Refuse, before any work, a live view this machine cannot open or a model its sliders
+    cannot drive."""
     from voxmodal.render.backend import has_display
 
+    if playback["model"] == "active" and playback["drive"] == "tissue":
+        raise fem.VoxmodalError("analysis.playback.model = 'active' is driven by the muscle's "
+                                "own activation: drive = 'tissue' has none (use 'muscle' or "
+                                "'auto')")
     if playback["live"] == "window" and not has_display():
         raise fem.VoxmodalError("analysis.playback.live = 'window' needs a display; without "
                                 "one, use 'web' (a page on localhost) or a movie ('off')")
@@ -67,8 +72,27 @@ def live_session(runner) -> LiveSession:
                       runner.unit_load(m["simulate"]).forces.ravel(), d["alpha"], d["beta"],
                       muscle, max_external, scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
-                      nonlinear=nonlinear, warped=p["model"] == "warped")
+                      nonlinear=nonlinear, warped=p["model"] == "warped",
+                      tissue=live_drive(spec) == "tissue")
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
+
+
+def live_drive(spec: dict) -> str:
+    """What the live sliders drive: ``analysis.playback.drive``, with ``"auto"`` resolved —
+    ``"muscle"`` for the bundled muscle phantom, a Stern load or the active model (a scene
+    with ``[analysis.active]``), ``"tissue"`` (one force along the load) otherwise.
+
+    >>> from voxmodal.render.app.schema import validate
+    >>> live_drive(validate({"volume": {"source": "inclusion"}})), live_drive(validate({}))
+    ('tissue', 'muscle')
+    """
+    playback = setting(spec, "playback")
+    if playback["drive"] != "auto":
+        return playback["drive"]
+    muscle = (spec["volume"]["source"] == "anconeus" or spec["load"]["type"] == "stern"
+              or playback["model"] == "active"
+              or spec["analysis"].get("active") is not None)
+    return "muscle" if muscle else "tissue"
 
 
 def active_model(runner, basis: modal.ModalBasis):

@@ -188,7 +188,9 @@ SUB_SCHEMAS = {
                                # live only, at true scale: reduced StVK, warped modes or the
                                # reduced active muscle (its activation slider contracts it)
                                "model": (str, ["linear", "warped", "reduced-stvk", "active"],
-                                         "linear")},
+                                         "linear"),
+                               # muscle: activation and joint sliders; tissue: a force only
+                               "drive": (str, ["auto", "muscle", "tissue"], "auto")},
 }
 
 PICTURES = ("wireframe", "static", "volume", "modes", "movie", "fibres", "active")

@@ -642,11 +642,12 @@ function start() {
       `points, ${f.auto ? "auto" : "fixed"}), drawn by this page (u = Φq: ${level.path})\n` +
       `t = ${f.time.toFixed(2).padStart(6)} s${f.paused ? "  PAUSED" : ""}` +
       `${f.dropped > 0 ? ` (${f.dropped.toFixed(1)} s behind the clock)` : ""}   force ` +
-      `${newtons(f.force).padStart(6)} N (` + (model.active ?
+      `${newtons(f.force).padStart(6)} N` + (model.tissue ? "" : " (" + (model.active ?
         `activation ${f.muscle.toFixed(2)}` :
         `muscle ${newtons(f.muscle)}`) + ` + external ` +
-      `${newtons(f.external)})` +
-      (model.active ? "" : `   joint ${f.angle.toFixed(1).padStart(5)} deg`) + "\n" +
+      `${newtons(f.external)})`) +
+      (model.active || model.tissue ? "" : `   joint ${f.angle.toFixed(1).padStart(5)} deg`) +
+      "\n" +
       `frame: server step ${f.stepMs.toFixed(2)} ms, ${Math.round(perFrame)} B per frame   ` +
       `scale ${Number(model.scale.toPrecision(3))}   ${stats.renderer}` +
       (message ? `\n${message}` : "");

@@ -127,3 +127,27 @@ def test_at_the_default_damping_the_live_muscle_contracts_without_pausing():
     held, loaded = bc.fixed.any(axis=1), np.abs(bc.forces).sum(axis=1) > 0
     toward = mesh.nodes[held].mean(axis=0) - mesh.nodes[loaded].mean(axis=0)
     assert (u[loaded] @ (toward / np.linalg.norm(toward))).mean() > 1e-3
+
+
+def test_the_live_sliders_drive_a_muscle_or_a_tissue_as_the_scene_says():
+    from voxmodal.render.app.live import check_live, live_drive
+    from voxmodal.render.app.schema import validate
+
+    organ = {"volume": {"source": "inclusion"}, "boundary": {"fixed": ["base"],
+                                                             "loaded": ["top"]}}
+    assert live_drive(validate(organ)) == "tissue"
+    assert live_drive(validate({**organ, "analysis": {"playback": {"drive": "muscle"}}})) == \
+        "muscle"
+    assert live_drive(validate({})) == "muscle"                 # the muscle phantom
+    p = validate({"analysis": {"playback": {"model": "active", "drive": "tissue",
+                                            "live": "web"}}})
+    with pytest.raises(fem.VoxmodalError, match="model = 'active' is driven by the muscle's "
+                                                "own activation: drive = 'tissue' has none"):
+        check_live(p["analysis"]["playback"])
+    # the scene's organ plays with one force slider, its range fitted to the body
+    data = {**organ, "mesh": {"sizes": [4], "simulate": 4, "show": 4}, "output": {"dir": ""},
+            "analysis": {"playback": {"live": "web", "n_modes": 6}}}
+    runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
+    session = live_session(runner)
+    assert session.model.tissue and session.model.max_external > 0
+    assert "joint" not in session.readout() and "muscle" not in session.readout()

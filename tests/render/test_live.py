@@ -181,6 +181,31 @@ def test_on_the_coarsest_level_a_slow_drawing_draws_fewer_modes_then_all_again(l
     assert LiveSession(live_model, clock=clock, shed_modes=False).policy.modes is None
 
 
+def test_a_tissue_is_driven_by_one_force_whose_range_fits_the_body(live_parts, clock):
+    from voxmodal.fem.post import principal_strain_max, voxel_strains
+    from voxmodal.render.live import TISSUE_STRAIN
+    from voxmodal.render.wire import model_info
+
+    h, basis, pattern, _, direction = live_parts
+    model = LiveModel(h, 8, [8], basis, pattern, 1.0, 1e-4, tissue=True)
+    # the slider's end: the modes' static shape under it strains the body by TISSUE_STRAIN
+    q = model.max_external * model.model.modal_patterns[:, 0] / basis.eigenvalues
+    strain = principal_strain_max(voxel_strains(h[8], basis.vectors @ q)).max()
+    assert strain == pytest.approx(TISSUE_STRAIN, rel=1e-9)
+    assert model.max_external != pytest.approx(LiveModel(h, 8, [8], basis, pattern, 1.0,
+                                                         1e-4).max_external, rel=0.1)
+    session = LiveSession(model, clock=clock)
+    session.controls.activation, session.controls.external_n = 1.0, 0.5 * model.max_external
+    play(session, 2.0, 1 / 30)
+    assert session.muscle_force == 0.0 and session.force == 0.5 * model.max_external
+    text = session.readout()
+    assert "muscle" not in text and "joint" not in text and "activation" not in text
+    assert set(model_info(model, "iso", 1 / 60)["sliders"]) == {"external_n"}
+    loaded = np.abs(pattern.reshape(-1, 3)).sum(axis=1) > 0
+    u = (basis.vectors @ session.stepper.q).reshape(-1, 3)[loaded]
+    assert float((u @ direction).mean()) > 0       # the loaded nodes move along the force
+
+
 def test_live_model_refuses_a_free_body_or_a_finer_simulated_level(live_parts):
     h, basis, pattern, _, _ = live_parts
     with pytest.raises(VoxmodalError, match=r"shown levels \[4, 16\]: each must be ≤ the "
