@@ -227,6 +227,22 @@ def test_a_warped_model_is_drawn_warped_by_both_paths(live_parts, browser):
         page.close()
 
 
+def test_a_tissue_page_has_one_force_slider_and_no_muscle_in_its_readout(live_parts, browser):
+    h, basis, pattern, _, _ = live_parts
+    model = LiveModel(h, 8, [8], basis, pattern, 1.0, 1e-4, tissue=True)
+    client = LiveClient(LiveSession(model), echo=lambda line: None)
+    with serving_here(client) as address:
+        page = open_page(browser, address)
+        page.wait_for_function("document.getElementById('readout').textContent.includes(' N')")
+        shown = page.evaluate("[...document.querySelectorAll('#sliders input')]"
+                              ".filter(i => i.parentElement.style.display !== 'none')"
+                              ".map(i => i.id)")
+        assert shown == ["slider-external_n"]
+        text = page.locator("#readout").text_content()
+        assert "joint" not in text and "muscle" not in text and "activation" not in text
+        page.close()
+
+
 def test_two_pages_play_their_own_sessions(page_server, browser):
     address, _, _ = page_server
     first, second = open_page(browser, address), open_page(browser, address)
