@@ -294,14 +294,38 @@ def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
         img = pv.read(str(p))
     except Exception as exc:  # VTK reader errors
         raise VoxmodalError(f"{src}: cannot read VTK image data ({exc})") from None
-    if not isinstance(img, pv.ImageData) or img.active_scalars is None:
-        raise VoxmodalError(f"{src}: expected VTK ImageData with point scalars")
-    data = np.asarray(img.active_scalars).reshape(img.dimensions, order="F")
+    if not isinstance(img, pv.ImageData):
+        raise VoxmodalError(f"{src}: expected VTK ImageData, found {type(img).__name__}")
+    values, dims, origin = _vti_array(img, src)
     unit = str(img.field_data["length_unit"][0]) if "length_unit" in img.field_data \
         else length_unit
     scale = _unit_scale(unit, src)
-    return Volume(data, np.asarray(img.spacing) * scale, np.asarray(img.origin) * scale,
-                  source=src, direction=np.asarray(img.direction_matrix))
+    return Volume(values.reshape(dims, order="F"), np.asarray(img.spacing) * scale,
+                  origin * scale, source=src, direction=np.asarray(img.direction_matrix))
+
+
+def _vti_array(img, src: str) -> tuple[np.ndarray, tuple, np.ndarray]:
+    """The voxel values of VTK image data (the active scalars, else its only array), their
+    grid shape and the first voxel's centre: point data lie on the points; cell data are the
+    cells', whose centres lie half a spacing inside (in the image's axes)."""
+    arrays = [("point", n) for n in img.point_data.keys()] + \
+        [("cell", n) for n in img.cell_data.keys()]
+    active = img.active_scalars_info
+    where, name = (active.association.name.lower(), active.name) if active.name else \
+        (arrays[0] if len(arrays) == 1 else (None, None))
+    if name is None:
+        raise VoxmodalError(f"{src}: {len(arrays)} data arrays and none active "
+                            f"({', '.join(n for _, n in arrays) or 'none'}): need one scalar "
+                            "array of voxel values")
+    values = np.asarray((img.point_data if where == "point" else img.cell_data)[name])
+    if values.ndim > 1 and values.shape[1] > 1:
+        raise VoxmodalError(f"{src}: array {name!r} has {values.shape[1]} components per "
+                            f"{where}; a volume needs one value per voxel (a density or label)")
+    origin, dims = np.asarray(img.origin, float), tuple(int(d) for d in img.dimensions)
+    if where == "cell":
+        dims = tuple(max(d - 1, 1) for d in dims)
+        origin = origin + np.asarray(img.direction_matrix) @ (0.5 * np.asarray(img.spacing))
+    return values.ravel(), dims, origin
 
 
 def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",

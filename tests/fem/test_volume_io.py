@@ -186,3 +186,30 @@ def test_an_implausible_body_size_is_flagged(caplog):
     with caplog.at_level(logging.WARNING):
         fem.segment(Volume(data, spacing=2e-3), sigma=0)
     assert "across" not in caplog.text
+
+
+def test_vti_cell_data_are_the_voxels_centred_half_a_spacing_inside(tmp_path):
+    import pyvista as pv
+
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])   # 90° about z
+    img = pv.ImageData(dimensions=(5, 4, 3), spacing=(1.0, 2.0, 3.0), origin=(10, 20, 30),
+                       direction_matrix=turn)
+    values = np.arange(4 * 3 * 2, dtype=float).reshape((4, 3, 2), order="F")
+    img.cell_data["density"] = values.ravel(order="F")
+    img.field_data["length_unit"] = ["mm"]
+    img.save(tmp_path / "cells.vti")
+    vol = read_volume(tmp_path / "cells.vti")
+    assert vol.shape == (4, 3, 2) and np.array_equal(vol.data, values)
+    # the first cell's centre in world coordinates: the VTK cell's own centre
+    centre = np.asarray(img.cell_centers().points[0]) * 1e-3
+    assert np.allclose(vol.origin, centre, atol=1e-12)
+
+
+def test_a_vti_vector_array_is_refused_by_name(tmp_path):
+    import pyvista as pv
+
+    img = pv.ImageData(dimensions=(3, 3, 3))
+    img.point_data["velocity"] = np.ones((27, 3))
+    img.save(tmp_path / "vec.vti")
+    with pytest.raises(VoxmodalError, match="array 'velocity' has 3 components per point"):
+        read_volume(tmp_path / "vec.vti")
