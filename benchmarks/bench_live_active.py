@@ -1,6 +1,7 @@
 """The live active muscle's stepping cost → ``results/live_active.json``.
 
-``voxmodal play --model active`` on the phantom simulated at 16× (``--simulate 8``: at 8×; the
+``voxmodal play --model active`` on the phantom simulated at 16× (``--simulate 8``: at 8×,
+``--simulate 4``: at 4×, the default scene's level; the
 default damping): a live
 session (its own clock, one BLAS thread, as the live views step) from rest to full
 activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the
@@ -10,7 +11,7 @@ since its damping has β, and the finer steps it took before — in the same pro
 milliseconds of stepping per 1/60 s frame (under 16.7: real time), and the force and
 tangent evaluations per frame.
 
-    python benchmarks/bench_live_active.py [--simulate 8]
+    python benchmarks/bench_live_active.py [--simulate 8|4]
 """
 
 from __future__ import annotations
@@ -89,10 +90,11 @@ def run(model, name: str, setting) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--simulate", type=int, default=16, choices=(16, 8),
+    parser.add_argument("--simulate", type=int, default=16, choices=(16, 8, 4),
                         help="the level simulated (rows of other levels are kept)")
     simulate = parser.parse_args().simulate
-    scene = {**SCENE, "mesh": {**SCENE["mesh"], "simulate": simulate}}
+    scene = {**SCENE, "mesh": {"sizes": sorted({16, 8, simulate}, reverse=True),
+                               "simulate": simulate, "show": min(8, simulate)}}
     runner = Runner(Scene.from_dict(scene), ArrayCache(None), None, lambda *_: None)
     model = live_session(runner).model
     rows = []
