@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +58,7 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
     length_unit
         Unit of surface coordinates and of NRRD files without ``space units``.
     """
-    p = Path(path)
-    src = str(p)
+    p, src = Path(path), str(Path(path))
     if not p.is_file():
         raise VoxmodalError(f"{src}: no such file")
     ext = _suffix(p)
@@ -71,12 +71,10 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
         return Volume(_read_npy(p), default_spacing, origin, source=src)
     if ext == ".raw":
         return _read_raw(p, shape, dtype, order, default_spacing, origin)
-    if ext in (".nrrd", ".nhdr"):
-        return _read_nrrd(p, length_unit)
+    if ext in (".nrrd", ".nhdr", ".vti"):
+        return (_read_vti if ext == ".vti" else _read_nrrd)(p, length_unit)
     if ext in (".nii", ".nii.gz"):
         return _read_nifti(p)
-    if ext == ".vti":
-        return _read_vti(p, length_unit)
     if ext in SURFACE_EXTS:
         if surface_spacing is None:
             raise VoxmodalError(f"{src}: a surface needs surface_spacing (metres) to voxelize")
@@ -350,9 +348,11 @@ def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: st
 
 
 def write_volume(volume: Volume, path: str | os.PathLike) -> Path:
-    """Write ``volume`` as ``.npy``, ``.vti``, ``.nrrd`` or ``.nii(.gz)`` (atomically)."""
-    p = Path(path)
-    ext = _suffix(p)
+    """Write ``volume`` as ``.npy``, ``.vti``, ``.nrrd`` or ``.nii(.gz)`` (atomically); a
+    boolean mask as 0/1 bytes, which every format holds."""
+    p, ext = Path(path), _suffix(Path(path))
+    if volume.data.dtype == bool:
+        volume = replace(volume, data=volume.data.astype(np.uint8))
     writers = {".npy": _write_npy, ".vti": _write_vti, ".nrrd": _write_nrrd,
                ".nii": _write_nifti, ".nii.gz": _write_nifti}
     if ext not in writers:
@@ -395,6 +395,6 @@ def _write_nifti(volume: Volume, path: Path) -> None:
     mm = 1e3
     affine = volume.affine.copy()
     affine[:3] *= mm
-    img = nibabel.Nifti1Image(volume.data, affine)
+    img = nibabel.Nifti1Image(volume.data, affine, dtype=volume.data.dtype)  # int64: by name
     img.header.set_xyzt_units("mm")
     nibabel.save(img, str(path))

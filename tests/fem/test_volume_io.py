@@ -213,3 +213,16 @@ def test_a_vti_vector_array_is_refused_by_name(tmp_path):
     img.save(tmp_path / "vec.vti")
     with pytest.raises(VoxmodalError, match="array 'velocity' has 3 components per point"):
         read_volume(tmp_path / "vec.vti")
+
+
+@pytest.mark.parametrize("ext", ["nii.gz", "nrrd", "vti", "npy"])
+@pytest.mark.parametrize("dtype", [bool, np.int64, np.uint16, np.float32])
+def test_every_format_writes_and_reads_back_every_voxel_type(tmp_path, ext, dtype):
+    """A boolean mask as 0/1 bytes; 64-bit labels (NIfTI refused them without a name)."""
+    data = np.zeros((6, 5, 4), dtype)
+    data[1:5, 1:4, 1:3] = 1
+    if dtype is np.int64:
+        data[2, 2, 2] = 2**40            # a label beyond 32 bits survives
+    path = fem.write_volume(fem.Volume(data, spacing=1e-3), tmp_path / f"v.{ext}")
+    back = read_volume(path, spacing=1e-3 if ext == "npy" else None)
+    assert np.array_equal(back.data.astype(np.float64), data.astype(np.float64))
