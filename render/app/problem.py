@@ -182,8 +182,9 @@ class ProblemParts:
         from voxmodal.fem.volume import on_grid_of
 
         grid = fem.Volume(seg.mask, seg.spacing, seg.origin, direction=seg.direction)
-        other = fem.read_volume(spec["file"], spacing=seg.spacing)
-        if spec["file"].lower().endswith(".npy"):     # no geometry: on the volume's grid
+        bare = spec["file"].lower().endswith(".npy")    # no geometry: on the volume's grid
+        other = fem.read_volume(spec["file"], spacing=seg.spacing if bare else None)
+        if bare:
             if other.shape != grid.shape:
                 raise fem.VoxmodalError(f"{spec['file']}: a mask of shape {other.shape} for a "
                                         f"volume of shape {grid.shape}: an .npy mask carries no"
