@@ -9,6 +9,7 @@ from pathlib import Path
 from voxmodal.fem import VoxmodalError
 
 from .schema import PICTURES, default
+from .values import LOAD_STRAIN
 
 COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--shape", "volume.shape", "raw file shape"), ("--dtype", "volume.dtype", "raw dtype"),
@@ -38,6 +39,8 @@ LEVELS = [("--simulate", "mesh.simulate", "voxel size simulated"),
 LOD = [("--lod", "mesh.simulate", "voxel size of the level")]
 DIRECTION = ("--direction", None, "force direction, 3 numbers (default: the line of action, "
                                   "from the loaded toward the held region)")
+SCALED = (f"the force whose linear static solve strains the body by {100 * LOAD_STRAIN:g}%%, "
+          "load.strain")                                   # %%: argparse formats help
 COMMANDS = {  # name: (help, output help, flags)
     "mesh": ("segment a volume and build its voxel meshes", "directory for mesh_<size>.vtu", []),
     "static": ("static solve: origin fixed, force at the insertion", None, [
@@ -56,7 +59,8 @@ COMMANDS = {  # name: (help, output help, flags)
     "compare": ("modal superposition against direct integration",
                 "directory for compare.json, compare.png and dynamics.pvd (one VTU file per "
                 "output step: duration/dt files of the simulated level)", [
-                    *LOD, ("--force", "load.magnitude", "sudden force at the insertion, N"),
+                    *LOD, ("--force", "load.magnitude", "sudden force at the insertion, N "
+                                                   "(default: " + SCALED + ")"),
                     DIRECTION,
                     ("--duration", "analysis.dynamics.duration", "simulated time, s"),
                     ("--dt", "analysis.dynamics.dt", "output step and first reference step, s"),
@@ -84,7 +88,8 @@ COMMANDS = {  # name: (help, output help, flags)
         ("--quantity", "output.quantity", "colour of the static panels"), DIRECTION, *VIEW]),
     "play": ("real-time playback from reduced modes", "output directory", [
         *LEVELS, ("--n-modes", "analysis.playback.n_modes", "modes played back"),
-        ("--force", "load.magnitude", "peak force at the insertion, N"), DIRECTION,
+        ("--force", "load.magnitude", "peak force at the insertion, N (default: " + SCALED
+                                      + ")"), DIRECTION,
         ("--freq", "load.freq_hz", "load frequency, Hz"),
         ("--dt", "analysis.playback.dt", "frame step, s"),
         ("--frames", "analysis.playback.frames", "frames"),
@@ -273,8 +278,7 @@ def render_scene(scene: dict, args) -> None:
 def play_scene(scene: dict, args) -> None:
     """voxmodal play: a raised-cosine force played back from the modes."""
     # a raised cosine from 0 to the peak force: force/2 · (1 − cos 2πft)
-    scene["load"].update(type="sinusoid", magnitude=args.force / 2, offset=args.force / 2,
-                         phase_deg=-90.0)
+    scene["load"].update(type="raised_cosine", magnitude=args.force)
     chosen = [flag for flag, on in (("--interactive", args.interactive), ("--web", args.web),
                                     ("--web-server", args.web_server)) if on]
     if len(chosen) > 1:

@@ -7,10 +7,15 @@ modal objects on a level of the hierarchy (its ``get``, ``spec`` and ``memo`` ar
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from voxmodal import fem, modal
+from voxmodal.fem.parallel import allreduce_max, world
 from voxmodal.modal.eigen.parallel import METHODS
+
+from .values import strain_forces
 
 #: the eigen methods a scene may ask for under MPI (``auto``: the first)
 DISTRIBUTED = (*METHODS, "lobpcg-gmg")
@@ -70,9 +75,14 @@ def distributed_modes(parts, size: int, n: int) -> modal.ModalBasis:
     return basis
 
 
-def load_history(load: dict):
-    """The scalar time history of a scene's ``[load]`` (multiplies the unit load pattern)."""
-    t, mag = load["type"], load["magnitude"]
+def load_history(load: dict, magnitude: float | None = None):
+    """The scalar time history of a scene's ``[load]`` (multiplies the unit load pattern), at
+    ``magnitude`` (N) where ``load.magnitude`` is not given (:meth:`ProblemParts.load_force`).
+
+    >>> round(load_history({"type": "raised_cosine", "freq_hz": 2.0}, 3.0)(0.25), 12)
+    3.0
+    """
+    t, mag = load["type"], load.get("magnitude") if magnitude is None else magnitude
     if t == "step":
         return modal.Step(mag, load["t0"])
     if t == "ramp":
@@ -80,6 +90,8 @@ def load_history(load: dict):
     if t == "sinusoid":
         return modal.Sinusoid(mag, load["freq_hz"], np.deg2rad(load["phase_deg"]),
                               load["offset"])
+    if t == "raised_cosine":          # from 0 to the peak and back: mag · ½(1 − cos 2πft)
+        return modal.Sinusoid(mag / 2, load["freq_hz"], -np.pi / 2, mag / 2)
     if t == "sampled":
         return modal.Sampled(tuple(load["times"]), tuple(mag * np.asarray(load["values"])))
     # Stern: the joint angle moves linearly from angle_from to angle_to over [t0, t1]
@@ -314,7 +326,37 @@ class ProblemParts:
     def excitation(self) -> modal.Excitation:
         """The scene's load on the simulated level: unit pattern × history."""
         bc = self.unit_load(self.spec["mesh"]["simulate"])
-        return modal.Excitation(bc.forces.ravel(), (load_history(self.spec["load"]),))
+        return modal.Excitation(bc.forces.ravel(),
+                                (load_history(self.spec["load"], self.load_force()),))
+
+    def load_force(self) -> float:
+        """``load.magnitude`` (N); when not given, the peak force whose linear static solve
+        on the simulated level reaches ``load.strain`` (a sinusoid: its amplitude, a sampled
+        load: its largest value; a Stern load: 1, the muscle's own newtons)."""
+        load = self.spec["load"]
+        if load["magnitude"] is not None or load["type"] == "stern":
+            return 1.0 if load["magnitude"] is None else load["magnitude"]
+        force = strain_forces([load["strain"]], self.unit_strain(self.spec["mesh"]["simulate"]),
+                              "load.strain")[0]
+        return force / max(map(abs, load["values"])) if load["type"] == "sampled" else force
+
+    def unit_strain(self, size: int) -> float:
+        """The largest principal strain of the linear static solve under the unit load (1 N) on
+        level ``size``, residual-checked by the solver (the same on every rank)."""
+        if ("unit_strain", size) not in self.memo:
+            bc, mesh = self.unit_load(size), self.get("hierarchy")[size]
+            if self.parallel:
+                u = fem.distributed_static(mesh, self.material(size), bc)[0]
+                strain = allreduce_max(world(), 0.0 if u is None else float(
+                    fem.principal_strain_max(fem.voxel_strains(mesh, u)).max()))
+            else:
+                with fem.StaticSolver(mesh, self.material(size), bc,
+                                      self.get("matrices", size)[0]) as solver, \
+                        warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)   # a unit load's strain
+                    strain = solver.solve(bc).max_strain
+            self.memo[("unit_strain", size)] = strain
+        return self.memo[("unit_strain", size)]
 
 
 def mapped(runner, u: np.ndarray, to: int) -> np.ndarray:

@@ -35,7 +35,7 @@ from voxmodal.modal.nonlinear import MODELS as NONLINEAR_MODELS
 from voxmodal.render.lod import FRAME_BUDGET_S
 
 from . import values
-from .values import NON_NEGATIVE, NUM, POSITIVE, check_scalar
+from .values import LOAD_STRAIN, NON_NEGATIVE, NUM, POSITIVE, check_scalar
 
 #: the mode count wherever one is not given (dynamics, playback, a modes analysis)
 DEFAULT_N_MODES = 20
@@ -92,10 +92,10 @@ SCHEMA: dict = {
         "beta": (NUM, NON_NEGATIVE, 1e-4),  # s
     },
     "load": {
-        "type": (str, ["step", "ramp", "sinusoid", "sampled", "stern"], "step"),
-        # N: strains < 5% on the phantom, yet the linear model is far off the nonlinear
-        # reference there (docs/guide.md); the default scene pulls 0.2 mN
-        "magnitude": (NUM, None, 0.05),
+        "type": (str, ["step", "ramp", "sinusoid", "raised_cosine", "sampled", "stern"], "step"),
+        # N; not given: the peak force whose linear static solve reaches load.strain (a Stern
+        # load: 1, its own newtons) — a force that fits the body, not the phantom's
+        "magnitude": (NUM, None, None), "strain": (NUM, POSITIVE, LOAD_STRAIN),
         "direction": ((list, str), None, "line_of_action", NUM),
         "t0": (NUM, NON_NEGATIVE, 0.0),
         "t1": (NUM, NON_NEGATIVE, 0.1),

@@ -9,6 +9,9 @@ import math
 
 from voxmodal.fem import VoxmodalError
 
+#: load.strain: the largest linear strain a load reaches when its magnitude is not given
+LOAD_STRAIN = 1e-3
+
 NUM = (int, float)
 POSITIVE = ("> 0", lambda v: v > 0)
 NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
@@ -156,7 +159,8 @@ def check_nonlinear(table: dict | None, models, playback: dict | None = None,
 
 
 def check_load(scene: dict, muscle_class) -> None:
-    """The load's history and direction, and the muscle model's parameters."""
+    """The load's history and direction, its magnitude or the strain it reaches (not both:
+    ``load.strain`` other than :data:`LOAD_STRAIN`), and the muscle model's parameters."""
     load = scene["load"]
     fields = {f.name for f in dataclasses.fields(muscle_class)}
     for key, value in load["muscle"].items():
@@ -164,6 +168,10 @@ def check_load(scene: dict, muscle_class) -> None:
             shown = key if str(key).isprintable() else repr(key)
             raise VoxmodalError(f"unknown key load.muscle.{shown} (allowed: {sorted(fields)})")
         check_scalar(f"load.muscle.{key}", value, NUM, POSITIVE)
+    if load["magnitude"] is not None and load["strain"] != LOAD_STRAIN:
+        raise VoxmodalError(f"load.magnitude = {load['magnitude']} and load.strain = "
+                            f"{load['strain']}: give one (the force, N, or the strain it "
+                            "reaches)")
     if load["type"] == "sampled":
         times, samples = load["times"], load["values"]
         if times is None or samples is None:
@@ -172,6 +180,8 @@ def check_load(scene: dict, muscle_class) -> None:
                 b <= a for a, b in zip(times, times[1:])):
             raise VoxmodalError(f"load.times = {times}, load.values = {samples}: a sampled "
                                 "load needs ≥ 2 strictly increasing times, one value each")
+        if not any(samples):
+            raise VoxmodalError(f"load.values = {samples}: all zero, the load is nothing")
     if load["type"] in ("ramp", "stern") and not load["t1"] > load["t0"]:
         raise VoxmodalError(f"load.t1 = {load['t1']}: a {load['type']} load needs t1 > t0 = "
                             f"{load['t0']}")
@@ -183,14 +193,15 @@ def check_load(scene: dict, muscle_class) -> None:
         raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
 
 
-def strain_forces(strains, unit_strain: float) -> list[float]:
-    """The forces, N, whose linear solves reach the largest principal ``strains``, from the
-    strain of 1 N (``unit_strain``): the linear strain grows with the force.
+def strain_forces(strains, unit_strain: float, key: str = "analysis.static.strains"
+                  ) -> list[float]:
+    """The forces, N, whose linear solves reach the largest principal ``strains`` (the scene's
+    ``key``), from the strain of 1 N (``unit_strain``): the linear strain grows with the force.
 
     >>> strain_forces([1e-3, 2e-3], 4e-4)
     [2.5, 5.0]
     """
     if not unit_strain > 0:
-        raise VoxmodalError("analysis.static.strains: a 1 N load strains nothing here; give "
-                            "analysis.static.forces")
+        given = "analysis.static.forces" if key.startswith("analysis") else "load.magnitude"
+        raise VoxmodalError(f"{key}: a 1 N load strains nothing here; give {given}")
     return [float(s) / unit_strain for s in strains]

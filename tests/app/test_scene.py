@@ -75,6 +75,30 @@ def test_static_loads_default_to_the_strains_they_reach(tmp_path):
         validate({"analysis": {"static": {"strains": [1e-3], "forces": [1.0]}}})
 
 
+def test_a_load_without_magnitude_reaches_the_stated_strain(tmp_path):
+    """Without ``load.magnitude`` the dynamics, reference and playback load is the peak force
+    whose linear static solve reaches ``load.strain``: a static solve at that force (an
+    independent stage) strains the body by exactly that, and a body twice as stiff gets twice
+    the force."""
+    from voxmodal.fem.cache import ArrayCache
+    from voxmodal.render.app.stages import Runner
+
+    forces = {}
+    for E in (1e5, 2e5):
+        data = small({"load": {"type": "raised_cosine", "magnitude": None, "strain": 2e-3},
+                      "material": {"E": E}})
+        runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
+        forces[E] = runner.load_force()
+        history = runner.excitation().histories[0]
+        assert history(0.0) == 0.0 and np.isclose(history(0.25), forces[E], rtol=1e-12)
+    assert np.isclose(forces[2e5], 2 * forces[1e5], rtol=1e-9) and 0 < forces[1e5] < 1.0
+    res = run(small({"analysis": {"static": {"forces": [forces[1e5]], "sizes": [8]}}}), tmp_path)
+    assert np.isclose(res.static[8]["max_strain"][0], 2e-3, rtol=1e-9)
+    with pytest.raises(VoxmodalError, match=r"load.magnitude = 0.01 and load.strain = 0.002: "
+                                            r"give one"):
+        validate(small({"load": {"strain": 2e-3}}))
+
+
 def test_static_only_scene_never_computes_modes(tmp_path):
     res = run(small({"analysis": {"static": {"forces": [1.0, 2.0]}}}), tmp_path)
     assert res.status("static") == "ran"
