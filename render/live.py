@@ -99,14 +99,15 @@ class LiveModel:
         extreme forces' warped static shapes invert a brick
     tissue : a tissue that is no muscle: one force slider along ``pattern``, no Stern force,
         activation or joint; unless ``max_external`` is given, its range reaches a largest
-        linear strain of :data:`TISSUE_STRAIN` (the modes' static shape)
+        linear strain of ``tissue_strain`` (the modes' static shape)
     """
 
     def __init__(self, h: fem.Hierarchy, simulated: int, shown: Sequence[int],
                  basis: modal.ModalBasis, pattern: np.ndarray, alpha: float, beta: float,
                  muscle: modal.SternMuscle | None = None, max_external: float | None = None,
                  scale: float | None = None, angle_range_deg=(60.0, 140.0), nonlinear=None,
-                 warped: bool = False, tissue: bool = False):
+                 warped: bool = False, tissue: bool = False,
+                 tissue_strain: float = TISSUE_STRAIN):
         if basis.n_rigid:
             raise fem.VoxmodalError("live playback needs a held body (the basis has rigid "
                                     "modes)")
@@ -146,7 +147,7 @@ class LiveModel:
         if self.tissue:              # one force, no muscle: its range fits the body
             if max_external is None:
                 strain = principal_strain_max(voxel_strains(h[simulated], unit)).max()
-                self.max_external = TISSUE_STRAIN / strain if strain > 0 else 1.0
+                self.max_external = tissue_strain / strain if strain > 0 else 1.0
             self.max_force = self.max_external
         size = float(np.ptp(h[simulated].nodes, axis=0).max())
         peak = self.peak_per_newton * self.max_force

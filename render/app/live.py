@@ -73,7 +73,7 @@ def live_session(runner) -> LiveSession:
                       muscle, max_external, scale=spec["output"]["scale"],
                       angle_range_deg=sorted((load["angle_from_deg"], load["angle_to_deg"])),
                       nonlinear=nonlinear, warped=p["model"] == "warped",
-                      tissue=live_drive(spec) == "tissue")
+                      tissue=live_drive(spec) == "tissue", tissue_strain=load["strain"])
     return LiveSession(model, budget_s=p["budget_ms"] / 1000)   # the joint at rest angle
 
 
