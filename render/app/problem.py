@@ -340,15 +340,17 @@ class ProblemParts:
                               "load.strain")[0]
         return force / max(map(abs, load["values"])) if load["type"] == "sampled" else force
 
-    def unit_strain(self, size: int) -> float:
+    def unit_strain(self, size: int, solver: fem.StaticSolver | None = None) -> float:
         """The largest principal strain of the linear static solve under the unit load (1 N) on
-        level ``size``, residual-checked by the solver (the same on every rank)."""
+        level ``size``, residual-checked by the solver (``solver``: one already factored; the
+        same value on every rank)."""
         if ("unit_strain", size) not in self.memo:
             bc, mesh = self.unit_load(size), self.get("hierarchy")[size]
-            if self.parallel:
-                u = fem.distributed_static(mesh, self.material(size), bc)[0]
-                strain = allreduce_max(world(), 0.0 if u is None else float(
-                    fem.principal_strain_max(fem.voxel_strains(mesh, u)).max()))
+            if solver is not None:
+                strain = solver.solve(bc).max_strain
+            elif self.parallel:
+                strain = self.largest_strain(size, fem.distributed_static(
+                    mesh, self.material(size), bc)[0])
             else:
                 with fem.StaticSolver(mesh, self.material(size), bc,
                                       self.get("matrices", size)[0]) as solver, \
@@ -357,6 +359,13 @@ class ProblemParts:
                     strain = solver.solve(bc).max_strain
             self.memo[("unit_strain", size)] = strain
         return self.memo[("unit_strain", size)]
+
+    def largest_strain(self, size: int, u: np.ndarray | None) -> float:
+        """The largest principal strain of ``u`` on level ``size``; under MPI, of the solution
+        rank 0 holds (``u`` None elsewhere), on every rank."""
+        local = 0.0 if u is None else float(fem.principal_strain_max(fem.voxel_strains(
+            self.get("hierarchy")[size], u)).max())
+        return allreduce_max(world(), local) if self.parallel else local
 
 
 def mapped(runner, u: np.ndarray, to: int) -> np.ndarray:

@@ -14,7 +14,6 @@ import numpy as np
 from voxmodal import fem, modal
 from voxmodal.fem.atomic import check_writable, remove_stale_temporaries
 from voxmodal.fem.cache import ArrayCache
-from voxmodal.fem.parallel import allreduce_max, world
 from voxmodal.modal.eigen.solvers import describe_solver
 
 from .problem import (
@@ -176,7 +175,7 @@ class Runner(ProblemParts):
             with fem.StaticSolver(mesh, self.material(size), bc, K) as solver, \
                     warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)      # the report states it
-                forces_n = forces or strain_forces(strains, solver.solve(bc).max_strain)
+                forces_n = forces or strain_forces(strains, self.unit_strain(size, solver))
                 for f in forces_n:
                     rows.append(solver.solve(fem.BoundaryConditions(bc.fixed, bc.values,
                                                                     f * bc.forces)))
@@ -196,14 +195,8 @@ class Runner(ProblemParts):
         bc = self.unit_load(size)
         mesh = self.get("hierarchy")[size]
         out, residuals, seconds = [], [], []
-
-        def strain(u):      # on rank 0, which holds the solution; everywhere, with the max
-            return allreduce_max(world(), float(fem.principal_strain_max(
-                fem.voxel_strains(mesh, u)).max()) if u is not None else 0.0)
-
         if not forces:
-            forces = strain_forces(strains, strain(fem.distributed_static(
-                mesh, self.material(size), bc)[0]))
+            forces = strain_forces(strains, self.unit_strain(size))
         for f in forces:
             t0 = time.perf_counter()
             u, res = fem.distributed_static(mesh, self.material(size), fem.BoundaryConditions(
@@ -214,7 +207,7 @@ class Runner(ProblemParts):
         return {"forces": np.array(forces, float), "residual": np.array(residuals),
                 "dofs": np.array(mesh.n_dofs),
                 "displacement": np.array(out) if self.rank == 0 else np.zeros(0),
-                "max_strain": np.array([strain(u) for u in out]),
+                "max_strain": np.array([self.largest_strain(size, u) for u in out]),
                 "seconds": np.array([0.0, max(seconds), max(seconds)]),
                 "solver": np.array(f"mumps ({self.size} ranks)")}
 
@@ -271,7 +264,8 @@ class Runner(ProblemParts):
             res = self.modal_model(basis, d["static_correction"]).simulate(times)
             ms = 1e3 * (res.meta["integrate_seconds"] + res.meta["reconstruct_seconds"])
             return ({"times": times, "displacement": res.displacement},
-                    f"{len(times)} frames, {basis.n_modes} modes, {ms:.1f} ms")
+                    f"{len(times)} frames, {basis.n_modes} modes, {ms:.1f} ms, peak load "
+                    f"{self.load_force():.3g} N")
 
         return self.cached("dynamics", compute, lambda v: v, dict)
 
