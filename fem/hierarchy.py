@@ -23,6 +23,10 @@ from .regions import Region
 from .segment import Segmentation, largest_component, segment
 from .volume import Volume
 
+#: a region's bounds are this fraction of a voxel edge wider than stated: a node layer exactly
+#: on a bound stays in although the header rounded its spacing (NIfTI stores float32)
+ROUND_OFF = 1e-3
+
 log = logging.getLogger(__name__)
 
 DEFAULT_SIZES = (16, 8, 4, 2, 1)
@@ -89,7 +93,7 @@ class Hierarchy:
         if name not in self.regions:
             raise VoxmodalError(f"no region {name!r} (have {sorted(self.regions)})")
         mesh = self[size]
-        region = self.regions[name].grown(max(mesh.h))
+        region = self.regions[name].grown(max(mesh.h)).tolerant(ROUND_OFF * min(mesh.h))
         return np.flatnonzero(region.contains(mesh.nodes))
 
 

@@ -17,6 +17,12 @@ class Region:
         """The region dilated by ``distance`` metres."""
         raise NotImplementedError
 
+    def tolerant(self, distance: float) -> Region:
+        """The region with its bounds ``distance`` metres wider even where :meth:`grown`
+        keeps it exact: round-off, not growth (a bound on a node layer keeps the layer when
+        the header's spacing was rounded to float32)."""
+        return self.grown(distance)
+
 
 @dataclass(frozen=True)
 class Box(Region):
@@ -87,6 +93,9 @@ class Exact(Region):
     def grown(self, distance: float) -> Exact:
         return self
 
+    def tolerant(self, distance: float) -> Exact:
+        return Exact(self.region.tolerant(distance))
+
 
 @dataclass(frozen=True)
 class Extreme(Region):
@@ -112,3 +121,6 @@ class Extreme(Region):
 
     def grown(self, distance: float) -> Extreme:
         return self  # a level's own extreme layer: exact at every level
+
+    def tolerant(self, distance: float) -> Extreme:
+        return Extreme(self.axis, self.side, self.depth + distance)

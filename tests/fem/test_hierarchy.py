@@ -115,3 +115,23 @@ def test_phantom_static_mapping_error_falls_with_the_coarse_level(phantom_hierar
         P, _ = fem.prolongation_matrix(h, coarse, 2)
         errors.append(np.linalg.norm(P @ solve(coarse) - fine) / np.linalg.norm(fine))
     assert errors[1] < 0.5 * errors[0]
+
+
+def test_a_bound_exactly_on_a_node_layer_keeps_it_under_float32_spacing():
+    """NIfTI keeps its spacing in float32: 0.3 mm is 0.30000001 mm, so the layer two voxels up
+    lies 2e-11 m beyond a 0.6 mm depth. Bounds are a thousandth of a voxel wider
+    (:data:`fem.hierarchy.ROUND_OFF`): the layer stays; the next one, a voxel away, does not."""
+    from voxmodal.fem.regions import Box, Exact, Extreme
+
+    dz = float(np.float32(0.3e-3))
+    vol = fem.Volume(np.ones((4, 3, 6), np.uint8), spacing=(1e-3, 1e-3, dz),
+                     origin=(0.0, 0.0, 0.5 * dz),
+                     regions={"deep": Exact(Extreme(2, "min", 0.6e-3)),
+                              "box": Exact(Box((-1.0, -1.0, -1.0), (1.0, 1.0, 0.6e-3)))})
+    h = build_hierarchy(vol, sizes=[1])
+    z = h[1].nodes[:, 2]
+    layers = np.unique(np.round(z / dz).astype(int))
+    assert z[z > 0].min() * 2 > 0.6e-3 + 1e-11       # the third layer lies beyond the bound
+    for name in ("deep", "box"):
+        held = np.unique(np.round(z[h.region_nodes(name, 1)] / dz).astype(int))
+        assert held.tolist() == layers[:3].tolist()
