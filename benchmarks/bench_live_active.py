@@ -85,7 +85,9 @@ def run(model, name: str, setting) -> dict:
             "held_ms_per_frame": float(ms[60:].mean()),
             "forces_per_frame": counted.forces / FRAMES,
             "tangents_per_frame": counted.tangents / FRAMES,
-            "real_time": bool(ms.mean() < 1e3 / 60), "paused": session.message or None}
+            # real time: under the frame's 16.7 ms, and never paused (a paused view steps nothing)
+            "real_time": bool(ms.mean() < 1e3 / 60 and not session.message),
+            "paused": session.message or None}
 
 
 def main() -> None:
