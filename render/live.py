@@ -219,6 +219,16 @@ class LiveModel:
                               beta=self.beta)
 
     @property
+    def sliders(self) -> tuple[str, ...]:
+        """The controls this model plays (:class:`Controls` fields): a muscle's activation,
+        joint angle and external force; the active muscle has no joint (yet), a tissue only
+        its force."""
+        if self.tissue:
+            return ("external_n",)
+        return ("activation", "external_n") if self.active else (
+            "activation", "angle_deg", "external_n")
+
+    @property
     def description(self) -> str:
         if self.active:
             return f"reduced active muscle, {self.nonlinear.size} columns"

@@ -77,8 +77,7 @@ class LiveWeb:
                    ("angle_deg", "joint angle (deg)", *m.angle_range_deg, 0.5),
                    ("external_n", "force (N)" if m.tissue else "external force (N)",
                     -m.max_external, m.max_external, m.max_external / 100)]
-        drop = {"activation", "angle_deg"} if m.tissue else {"angle_deg"} if m.active else set()
-        sliders = [s for s in sliders if s[0] not in drop]
+        sliders = [s for s in sliders if s[0] in m.sliders]
         actions = [("pause", self.window.toggle_pause), ("rest", self.window.reset),
                    ("coarser", self.window.coarser), ("finer", self.window.finer),
                    ("auto level", self.window.auto_level), ("style", self.window.next_style)]

@@ -108,14 +108,11 @@ class LiveWindow:
         specs = {"activation": ((0.0, 1.0), c.activation, "activation", 0.02),
                  "angle_deg": (angles, c.angle_deg, "joint angle (deg)", 0.36),
                  "external_n": ((-m.max_external, m.max_external), c.external_n,
-                                "external force (N)", 0.70)}
-        if m.active or m.tissue:    # the active muscle has no joint (yet), a tissue no muscle
-            del specs["angle_deg"]
-        if m.tissue:
-            del specs["activation"]
-            specs["external_n"] = (*specs["external_n"][:2], "force (N)", 0.70)
+                                "force (N)" if m.tissue else "external force (N)", 0.70)}
         sliders = {}
         for name, (rng, value, title, x) in specs.items():
+            if name not in m.sliders:
+                continue
             sliders[name] = self.plotter.add_slider_widget(
                 lambda v, name=name: setattr(c, name, float(v)), rng, value=value, title=title,
                 pointa=(x, 0.07), pointb=(x + 0.27, 0.07), style="modern", title_height=0.02,

@@ -185,12 +185,13 @@ def model_info(model: LiveModel, view: str, budget_s: float) -> dict:
             "levels": [{"size": lvl.size, "n_points": lvl.n_points, "bytes": level_bytes(lvl),
                         "warped": lvl.warped} for lvl in model.levels],
             # [low, high, step, start]: the joint starts at the muscle's rest angle
-            "sliders": {**({} if model.tissue else {"activation": [0.0, 1.0, 0.01, 0.0]}),
-                        "external_n": [-model.max_external, model.max_external,
-                                       model.max_external / 100, 0.0],
-                        **({} if model.active or model.tissue else {"angle_deg": [
-                            *model.angle_range_deg, 0.5,
-                            math.degrees(model.muscle.rest_angle)]})},
+            "sliders": {name: spec for name, spec in {
+                "activation": [0.0, 1.0, 0.01, 0.0],
+                "external_n": [-model.max_external, model.max_external, model.max_external / 100,
+                               0.0],
+                "angle_deg": [*model.angle_range_deg, 0.5,
+                              math.degrees(model.muscle.rest_angle)]}.items()
+                if name in model.sliders},
             "camera": {"center": ((lo + hi) / 2).tolist(),
                        "radius": float(np.linalg.norm(hi - lo) / 2 + margin),
                        "direction": direction, "up": up},

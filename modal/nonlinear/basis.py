@@ -231,9 +231,7 @@ def nonlinear_basis(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Boundar
     exact = list(range(first, first + exact_snapshots)) + list(
         range(first - tangent_modes.shape[1], first))
     C = exact_pca(V, m, exact, size) if exact else mass_pca(V, m, size)
-    U = V @ C
-    U[bc.fixed_dofs] = 0.0
-    return NonlinearBasis(U, tuple(labels), seconds, C)
+    return NonlinearBasis(V @ C, tuple(labels), seconds, C)   # V, so U, holds fixed DOFs at 0
 
 
 def deformed_modes(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryConditions,

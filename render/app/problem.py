@@ -337,7 +337,7 @@ class ProblemParts:
         if load["magnitude"] is not None or load["type"] == "stern":
             return 1.0 if load["magnitude"] is None else load["magnitude"]
         force = strain_forces([load["strain"]], self.unit_strain(self.spec["mesh"]["simulate"]),
-                              "load.strain")[0]
+                              "load.strain", "load.magnitude")[0]
         return force / max(map(abs, load["values"])) if load["type"] == "sampled" else force
 
     def unit_strain(self, size: int, solver: fem.StaticSolver | None = None) -> float:

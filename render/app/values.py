@@ -193,15 +193,15 @@ def check_load(scene: dict, muscle_class) -> None:
         raise VoxmodalError(f"load.direction = {d!r}: expected 3 numbers, not all zero")
 
 
-def strain_forces(strains, unit_strain: float, key: str = "analysis.static.strains"
-                  ) -> list[float]:
+def strain_forces(strains, unit_strain: float, key: str = "analysis.static.strains",
+                  instead: str = "analysis.static.forces") -> list[float]:
     """The forces, N, whose linear solves reach the largest principal ``strains`` (the scene's
-    ``key``), from the strain of 1 N (``unit_strain``): the linear strain grows with the force.
+    ``key``; ``instead``: the key that gives forces), from the strain of 1 N (``unit_strain``):
+    the linear strain grows with the force.
 
     >>> strain_forces([1e-3, 2e-3], 4e-4)
     [2.5, 5.0]
     """
     if not unit_strain > 0:
-        given = "analysis.static.forces" if key.startswith("analysis") else "load.magnitude"
-        raise VoxmodalError(f"{key}: a 1 N load strains nothing here; give {given}")
+        raise VoxmodalError(f"{key}: a 1 N load strains nothing here; give {instead}")
     return [float(s) / unit_strain for s in strains]
