@@ -38,11 +38,12 @@ RESIDUAL_TOL = 1e-10
 
 @dataclass(frozen=True, eq=False)
 class Fibres:
-    """Per-brick unit fibre ``directions`` (n_e, 3, world axes) and the nodal ``potential``
-    (n_nodes,) they are the gradient of (0 at the origin, 1 at the insertion)."""
+    """Per-brick unit fibre ``directions`` (n_e, 3, world axes; a zero row: no fibres there)
+    and the nodal ``potential`` (n_nodes,) they are the gradient of (0 at the origin, 1 at the
+    insertion) — None for fibres read from a file (:mod:`fem.fibre_field`)."""
 
     directions: np.ndarray
-    potential: np.ndarray
+    potential: np.ndarray | None
     residual: float
 
 

@@ -29,12 +29,12 @@ SURFACE_EXTS = (".stl", ".obj", ".ply", ".vtp")
 log = logging.getLogger(__name__)
 
 
-def _suffix(path: Path) -> str:
+def file_suffix(path: Path) -> str:
     name = path.name.lower()
     return ".nii.gz" if name.endswith(".nii.gz") else path.suffix.lower()
 
 
-def _unit_scale(unit: str, source: str) -> float:
+def unit_scale(unit: str, source: str) -> float:
     try:
         return _UNIT_TO_METRE[unit.strip().lower()]
     except KeyError:
@@ -61,7 +61,7 @@ def read_volume(path: str | os.PathLike, *, spacing=None, origin=(0.0, 0.0, 0.0)
     p, src = Path(path), str(Path(path))
     if not p.is_file():
         raise VoxmodalError(f"{src}: no such file")
-    ext = _suffix(p)
+    ext = file_suffix(p)
     _report_ignored(src, ext, spacing=spacing, shape=shape, dtype=dtype,
                     surface_spacing=surface_spacing, order=None if order == "C" else order)
     if spacing is None and ext in (".npy", ".raw"):
@@ -193,9 +193,9 @@ def _read_nrrd(p: Path, length_unit: str) -> Volume:
         steps = np.asarray(header["space directions"], dtype=float).T
     else:
         steps = np.diag(np.asarray(header.get("spacings", (1.0, 1.0, 1.0)), dtype=float))
-    spacing, direction = _steps(steps, src)
+    spacing, direction = grid_steps(steps, src)
     units = header.get("space units", [length_unit] * 3)
-    scale = _unit_scale(units[0], src)
+    scale = unit_scale(units[0], src)
     origin = np.asarray(header.get("space origin", (0.0, 0.0, 0.0)), dtype=float)
     return Volume(data, spacing * scale, origin * scale, source=src, direction=direction)
 
@@ -205,7 +205,7 @@ def volume_files(path: str | os.PathLike) -> list[Path]:
     name relative to the header; pynrrd reads no ``LIST`` or numbered pattern): a cache key
     must cover them all."""
     p = Path(path)
-    if _suffix(p) not in (".nrrd", ".nhdr"):
+    if file_suffix(p) not in (".nrrd", ".nhdr"):
         return [p]
     import nrrd
 
@@ -231,7 +231,7 @@ def _nrrd_itemsize(kind: str) -> int:
     raise ValueError(f"unsupported NRRD type {kind!r}")
 
 
-def _steps(steps: np.ndarray, src: str) -> tuple[np.ndarray, tuple]:
+def grid_steps(steps: np.ndarray, src: str) -> tuple[np.ndarray, tuple]:
     """(spacing, direction) of a 3 × 3 matrix whose columns are the grid axes' world steps."""
     from .volume import orthonormal_direction
 
@@ -258,7 +258,7 @@ def _read_nifti(p: Path) -> Volume:
     if offset < least:
         raise VoxmodalError(f"{src}: vox_offset {offset} points into the header (a single-file "
                             f"NIfTI's data start at byte {least} or later)")
-    gz = _suffix(p) == ".nii.gz"
+    gz = file_suffix(p) == ".nii.gz"
     check_declared(src, shape, itemsize, None if gz else p.stat().st_size - offset)
     try:
         data = np.asanyarray(img.dataobj)
@@ -268,9 +268,9 @@ def _read_nifti(p: Path) -> Volume:
     if data.ndim == 4 and data.shape[3] == 1:
         data = data[..., 0]
     unit = img.header.get_xyzt_units()[0]
-    scale = _unit_scale("mm" if unit in (None, "unknown") else unit, src)
+    scale = unit_scale("mm" if unit in (None, "unknown") else unit, src)
     affine = np.asarray(img.affine, dtype=float)  # the sform, else the qform (nibabel's choice)
-    spacing, direction = _steps(affine[:3, :3], src)
+    spacing, direction = grid_steps(affine[:3, :3], src)
     return Volume(np.asarray(data), spacing * scale, affine[:3, 3] * scale, source=src,
                   direction=direction)
 
@@ -297,7 +297,7 @@ def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
     values, dims, origin = _vti_array(img, src)
     unit = str(img.field_data["length_unit"][0]) if "length_unit" in img.field_data \
         else length_unit
-    scale = _unit_scale(unit, src)
+    scale = unit_scale(unit, src)
     return Volume(values.reshape(dims, order="F"), np.asarray(img.spacing) * scale,
                   origin * scale, source=src, direction=np.asarray(img.direction_matrix))
 
@@ -335,7 +335,7 @@ def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: st
     surf = read_closed_surface(src)
     if not spacing > 0:
         raise VoxmodalError(f"{src}: surface_spacing must be positive, got {spacing}")
-    surf.points = surf.points * _unit_scale(length_unit, src)
+    surf.points = surf.points * unit_scale(length_unit, src)
     dims, centre = voxel_grid(surf, spacing, pad, src)
     check_declared(f"{src} at surface_spacing {spacing:g} m", dims, 8)
     import pyvista as pv
@@ -350,7 +350,7 @@ def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: st
 def write_volume(volume: Volume, path: str | os.PathLike) -> Path:
     """Write ``volume`` as ``.npy``, ``.vti``, ``.nrrd`` or ``.nii(.gz)`` (atomically); a
     boolean mask as 0/1 bytes, which every format holds."""
-    p, ext = Path(path), _suffix(Path(path))
+    p, ext = Path(path), file_suffix(Path(path))
     if volume.data.dtype == bool:
         volume = replace(volume, data=volume.data.astype(np.uint8))
     writers = {".npy": _write_npy, ".vti": _write_vti, ".nrrd": _write_nrrd,

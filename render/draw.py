@@ -246,16 +246,18 @@ def mode_grid(surface: Surface, vectors: np.ndarray, freqs_hz: np.ndarray, path=
     return img
 
 
-def fibre_arrows(surface: Surface, directions: np.ndarray, potential: np.ndarray, path=None,
-                 window_size=(800, 600), view="xy", max_arrows: int = 600) -> np.ndarray:
+def fibre_arrows(surface: Surface, directions: np.ndarray, potential: np.ndarray | None,
+                 path=None, window_size=(800, 600), view="xy",
+                 max_arrows: int = 600) -> np.ndarray:
     """The muscle's fibres: arrows along each (sampled) brick's fibre over the faint body,
-    coloured by the harmonic potential (0 at the origin, 1 at the insertion).
+    coloured by the harmonic potential (0 at the origin, 1 at the insertion), or, for measured
+    fibres (no potential), by their angle to the muscle's main fibre direction.
 
     Parameters
     ----------
     surface : the level's boundary (its mesh gives the bricks the fibres belong to)
     directions : (n_e, 3) unit fibres per brick
-    potential : (n_nodes,) the potential they are the gradient of
+    potential : (n_nodes,) the potential they are the gradient of, or None
     max_arrows : at most this many bricks, evenly sampled
 
     Returns
@@ -264,15 +266,22 @@ def fibre_arrows(surface: Surface, directions: np.ndarray, potential: np.ndarray
     """
     pv = pyvista()
     mesh = surface.mesh
-    pick = np.arange(0, mesh.n_elements, max(1, int(np.ceil(mesh.n_elements / max_arrows))))
+    has = np.flatnonzero(np.abs(directions).sum(axis=1) > 0)     # bricks with fibres
+    pick = has[::max(1, int(np.ceil(len(has) / max_arrows)))]
     cloud = pv.PolyData(mesh.element_centers()[pick])
     cloud["fibre"] = directions[pick]
-    cloud["potential"] = potential[mesh.elements[pick]].mean(axis=1)
+    if potential is not None:
+        name, clim = "fibre potential", (0.0, 1.0)
+        cloud[name] = potential[mesh.elements[pick]].mean(axis=1)
+    else:       # axial: the angle to the principal direction of all fibres, 0 … 90°
+        main = np.linalg.eigh(directions[has].T @ directions[has])[1][:, -1]
+        name, clim = "angle to the main fibre (deg)", (0.0, 90.0)
+        cloud[name] = np.degrees(np.arccos(np.clip(np.abs(directions[pick] @ main), 0, 1)))
     arrows = cloud.glyph(orient="fibre", scale=False, factor=1.6 * float(max(mesh.h)))
     plotter = make_plotter(window_size=window_size)
     plotter.add_mesh(surface.polydata(), color="lightgrey", opacity=0.25)
-    plotter.add_mesh(arrows, scalars="potential", cmap="viridis", clim=(0, 1),
-                     scalar_bar_args={"title": "fibre potential", "n_labels": 3})
+    plotter.add_mesh(arrows, scalars=name, cmap="viridis", clim=clim,
+                     scalar_bar_args={"title": name, "n_labels": 3})
     frame_camera(plotter, _bounds(mesh.nodes), view)
     img = screenshot(plotter, path)
     plotter.close()

@@ -29,7 +29,11 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
                           "mask:FILE or a region name; default: the volume's origin region"),
           ("--load", None, "loaded region (repeatable), as --fix; default: insertion"),
           ("--tissue", None, "the volume is a label map: NAME=LABEL[,LABEL…][:E[:nu[:rho]]] "
-                             "(repeatable; unlisted labels are background)")]
+                             "(repeatable; unlisted labels are background)"),
+          ("--fibres", "volume.fibres", "muscle fibre directions: a vector field (.nii, "
+                                        ".nii.gz, .nrrd, .npy; 3 world components per voxel) "
+                                        "on the volume's grid; default: the harmonic field "
+                                        "from the held to the loaded region")]
 DAMPING = [("--alpha", "damping.alpha", "Rayleigh mass coefficient, 1/s"),
            ("--beta", "damping.beta", "Rayleigh stiffness coefficient, s")]
 VIEW = [("--view", "output.view", "camera"),
@@ -113,6 +117,7 @@ COMMANDS = {  # name: (help, output help, flags)
 }
 WRITES = {"render", "play"}  # the commands whose output is files: they write by default
 SPECIAL = {"--tissue": dict(action="append", metavar="TISSUE"),
+           "--fibres": dict(type=lambda path: str(Path(path).absolute()), metavar="FILE"),
            "--fix": dict(action="append", metavar="SPEC"), "--threshold": dict(type=str),
            "--load": dict(action="append", metavar="SPEC"),
            "--spacing": dict(type=float, nargs="+"), "--direction": dict(type=float, nargs=3),

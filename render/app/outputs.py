@@ -336,7 +336,8 @@ def fibre_arrays(runner, size: int) -> tuple[dict, dict]:
     if isinstance(fibres, str):
         runner.echo(f"          no fibres in the {size}x files: {fibres}")
         return {}, {}
-    return {"fibre_potential": fibres.potential}, {"fibre_direction": fibres.directions}
+    points = {} if fibres.potential is None else {"fibre_potential": fibres.potential}
+    return points, {"fibre_direction": fibres.directions}
 
 
 def write_series(mesh: fem.VoxelMesh, dyn: dict, out: Path) -> Path:

@@ -15,7 +15,7 @@ from voxmodal import fem, modal
 from voxmodal.fem.parallel import allreduce_max, world
 from voxmodal.modal.eigen.parallel import METHODS
 
-from .values import strain_forces
+from .values import fibre_files, strain_forces
 
 #: the eigen methods a scene may ask for under MPI (``auto``: the first)
 DISTRIBUTED = (*METHODS, "lobpcg-gmg")
@@ -263,8 +263,17 @@ class ProblemParts:
         return (3 * held[:, None] + np.arange(3)).ravel()
 
     def fibres(self, size: int):
-        """The muscle's fibres on level ``size`` (:func:`fem.fibres.harmonic_fibres` between
-        the held and the loaded regions), or the one-line reason there are none."""
+        """The muscle's fibres on level ``size``: those of the scene's fibre files
+        (:func:`render.app.fibre_files.voxel_fibres`), else :func:`fem.fibres.harmonic_fibres`
+        between the held and the loaded regions, or the one-line reason there are none."""
+        if ("fibres", size) not in self.memo and fibre_files(self.spec):
+            from voxmodal.fem.fibre_field import brick_fibres
+
+            from .fibre_files import voxel_fibres
+
+            unit, covered = voxel_fibres(self)
+            self.memo[("fibres", size)] = brick_fibres(self.get("hierarchy")[size], unit,
+                                                       covered, self.get("segmentation").mask)
         if ("fibres", size) not in self.memo:
             from voxmodal.fem.fibres import harmonic_fibres
 

@@ -26,6 +26,7 @@ from voxmodal.fem.io import volume_files
 from .results import STAGES, Results
 from .schema import BUNDLED, CACHE_DIR, PICTURE_MODES, load_scene, setting, validate
 from .stages import Runner
+from .values import fibre_files
 
 
 class Scene:
@@ -143,11 +144,18 @@ class Scene:
         masks = {k: file_digest(r["file"]) for k, r in spec["regions"].items()
                  if k in anywhere and r["type"] == "mask" and Path(r["file"]).is_file()}
 
+        # the fibres enter the active stage's key only, by their files' bytes
+        shape = {k: v for k, v in vol.items() if k != "fibres"}
+        tissues = {n: {k: v for k, v in t.items() if k != "fibres"}
+                   for n, t in spec["tissues"].items()}
+        fibres = {str(k): [file_digest(f) for f in volume_files(p) if f.is_file()]
+                  for k, p in fibre_files(spec).items()}
+
         def geometry(size: int, loaded: bool = True) -> list:
             used = {*b["fixed"], *material_regions, *(b["loaded"] if loaded else ())}
             regions = {k: v for k, v in spec["regions"].items() if k in used}
-            return [vol, content, regions, {k: masks[k] for k in masks if k in used},
-                    spec["tissues"], size, spec["mesh"]["strict"], spec["material"]]
+            return [shape, content, regions, {k: masks[k] for k in masks if k in used},
+                    tissues, size, spec["mesh"]["strict"], spec["material"]]
 
         simulate = spec["mesh"]["simulate"]
         dyn, times = setting(spec, "dynamics"), self.times()
@@ -167,7 +175,8 @@ class Scene:
                                                   load["direction"], spec["analysis"]["nonlinear"])
         active = setting(spec, "active")        # no load: only where the fibres end
         keys["active"] = "active-" + digest(keys["modes"] if active["reduced"] else None,
-                                            geometry(simulate), b, active)
+                                            geometry(simulate), b, active,
+                                            *([fibres] if fibres else []))
         return keys
 
     def run(self, cache_dir: str | Path | None = CACHE_DIR, use_cache: bool = True,

@@ -4,9 +4,10 @@ This module is where every default of voxmodal's application lives — the scene
 command line's flags (``voxmodal --help`` shows these values) and the pipeline read them from
 here. Unknown keys are errors, and every message names the key, the bad value and what is
 allowed. :data:`SCHEMA` is the reference for what a scene may say; ``render/app/scenes/*.toml``
-are examples. Relative paths in a scene file (``volume.source``, ``output.dir``) are resolved
-from the scene file's folder — except ``output.dir`` of the scenes bundled with voxmodal, which
-is resolved from the current directory (the run prints where it writes).
+are examples. Relative paths in a scene file (``volume.source``, ``volume.fibres``, a mask's
+and a tissue's file, ``output.dir``) are resolved from the scene file's folder — except
+``output.dir`` of the scenes bundled with voxmodal, which is resolved from the current
+directory (the run prints where it writes).
 
 >>> scene = validate({"analysis": {"modes": {"n": 6}}})
 >>> scene["analysis"]["modes"]["n"], scene["mesh"]["simulate"], setting(scene, "dynamics")["dt"]
@@ -66,6 +67,7 @@ SCHEMA: dict = {
         "length_unit": (str, ["m", "mm", "cm", "um"], "mm"),  # files that do not say theirs
         "sigma": (NUM, NON_NEGATIVE, 1.0),
         "threshold": ((str, *NUM), None, "auto"),   # a number, "auto" (Otsu), "0.5*max"
+        "fibres": (str, None, None),    # a vector field file; default: the harmonic field
     },
     "regions": "named",   # name → {type = "box"|"sphere"|"plane"|"extreme"|"label", ...}
     "tissues": "tissues",  # name → {labels = [..], E, nu, rho}: the volume is a label map
@@ -389,9 +391,7 @@ def load_scene(path: str | Path, mesh: dict | None = None) -> dict:
     src = scene["volume"]["source"]
     if src not in BUNDLED and not Path(src).is_absolute():
         scene["volume"]["source"] = str((path.parent / src).resolve())
-    for r in scene["regions"].values():
-        if r["type"] == "mask" and not Path(r["file"]).is_absolute():
-            r["file"] = str((path.parent / r["file"]).resolve())
+    values.resolve_files(scene, path.parent)
     out = scene["output"]["dir"]
     bundled = path.resolve().parent == SCENES_DIR.resolve()  # a package folder is no place
     if out and not Path(out).is_absolute() and not bundled:  # for results: the current one

@@ -16,6 +16,7 @@ from voxmodal.fem.atomic import check_writable, remove_stale_temporaries
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.modal.eigen.solvers import describe_solver
 
+from .fibre_files import voxel_fibres
 from .problem import (
     ProblemParts,
     auto_solver,
@@ -36,7 +37,7 @@ from .results import (
 )
 from .schema import setting
 from .table import progress_bar
-from .values import strain_forces
+from .values import fibre_files, strain_forces
 
 
 class Runner(ProblemParts):
@@ -360,6 +361,8 @@ class Runner(ProblemParts):
         need = self.scene.needed_stages()
         if self.parallel and "modes" in need:
             distributed_method(self.spec)   # refused before any work
+        if fibre_files(self.spec):          # a bad fibre file, too
+            voxel_fibres(self)
         if self.rank != 0:  # helper ranks take part in the distributed solves only
             for name in ("static", "modes"):
                 if name in need:

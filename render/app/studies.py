@@ -26,6 +26,7 @@ from voxmodal import fem
 from .problem import mapped
 from .schema import setting
 from .table import format_table, progress_bar
+from .values import fibre_files
 
 #: the activations the reduced active model trains on (besides the requested ones): the
 #: requested ones it is then measured at are predictions wherever they are not among these
@@ -136,6 +137,11 @@ def active_muscle(runner, size: int):
         raise fem.VoxmodalError(f"analysis.active needs the muscle's fibres, and {fibres}")
     directions = fibres.directions
     names = setting(runner.spec, "active")["tissues"]
+    files = fibre_files(runner.spec)
+    bare = [n for n in names if files and None not in files and n not in files]
+    if bare:
+        raise fem.VoxmodalError(f"analysis.active.tissues: {bare} contract but have no "
+                                f"fibres: give tissues.{bare[0]}.fibres or volume.fibres")
     if names:
         wanted = [list(runner.spec["tissues"]).index(n) for n in names]
         directions = np.where(np.isin(runner.brick_tissues(size), wanted)[:, None],

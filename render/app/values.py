@@ -88,13 +88,13 @@ def region_entry(path: str, r) -> dict:
     return dict(r)
 
 
-TISSUE_KEYS = {"labels", "E", "nu", "rho"}
+TISSUE_KEYS = {"labels", "E", "nu", "rho", "fibres"}
 
 
 def tissue_entry(path: str, t) -> dict:
     if not isinstance(t, dict) or "labels" not in t or set(t) - TISSUE_KEYS:
         raise VoxmodalError(f"{path} = {t!r}: a tissue takes labels = [...] and any of E, nu, "
-                            "rho")
+                            "rho, fibres")
     labels = t["labels"]
     if not (isinstance(labels, list) and labels):
         raise VoxmodalError(f"{path}.labels = {labels!r}: expected an array of labels")
@@ -104,7 +104,35 @@ def tissue_entry(path: str, t) -> dict:
         if key in t:
             ranges = {"E": YOUNG, "nu": POISSON, "rho": DENSITY}
             check_scalar(f"{path}.{key}", t[key], NUM, ranges[key])
+    if "fibres" in t and not (isinstance(t["fibres"], str) and t["fibres"]):
+        raise VoxmodalError(f"{path}.fibres = {t['fibres']!r}: expected a fibre file's path")
     return dict(t)
+
+
+def fibre_files(scene: dict) -> dict:
+    """The fibre fields a scene reads: ``{None: volume.fibres, tissue: tissues.<t>.fibres}``
+    (those given)."""
+    files = {None: scene["volume"]["fibres"]} if scene["volume"]["fibres"] else {}
+    return {**files, **{name: t["fibres"] for name, t in scene["tissues"].items()
+                        if "fibres" in t}}
+
+
+def resolve_files(scene: dict, folder) -> None:
+    """The scene's mask and fibre files, relative to ``folder`` (a scene file's) unless
+    absolute."""
+    from pathlib import Path
+
+    def resolved(name: str) -> str:
+        return name if Path(name).is_absolute() else str((Path(folder) / name).resolve())
+
+    for r in scene["regions"].values():
+        if r["type"] == "mask":
+            r["file"] = resolved(r["file"])
+    if scene["volume"]["fibres"]:
+        scene["volume"]["fibres"] = resolved(scene["volume"]["fibres"])
+    for t in scene["tissues"].values():
+        if "fibres" in t:
+            t["fibres"] = resolved(t["fibres"])
 
 
 def check_steps(analysis: dict) -> None:

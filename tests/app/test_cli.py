@@ -362,3 +362,32 @@ def test_every_command_that_loads_takes_a_direction(tmp_path, capsys):
     assert main(["static", "--sizes", "8", "--lods", "8", "--forces", "0.01", "--direction",
                  "0", "0", "1", "--no-cache"]) == 0
     assert "the load along (+0.00, +0.00, +1.00)" in capsys.readouterr().out
+
+
+def test_a_fibre_file_reaches_the_meshes_and_a_bad_one_is_one_line(tmp_path, capsys):
+    """``--fibres``: a uniform field's direction is every brick's in the written VTU (no
+    potential: a measured field has none); a field of the wrong shape is refused in one line,
+    rc 2, before any file is written."""
+    shape = fem.anconeus_phantom().shape
+    d = np.array([2.0, -1.0, 2.0]) / 3.0
+    np.save(tmp_path / "f.npy", np.broadcast_to(7.0 * d, (*shape, 3)))
+    assert main(["mesh", "--sizes", "16", "--fibres", str(tmp_path / "f.npy"),
+                 "--out", str(tmp_path / "out")]) == 0
+    grid = pv.read(str(tmp_path / "out" / "mesh_16.vtu"))
+    assert "fibre_potential" not in grid.point_data
+    assert np.abs(grid.cell_data["fibre_direction"] - d).max() < 1e-12
+    assert main(["render", "--what", "fibres", "--sizes", "16", "--simulate", "16", "--show",
+                 "16", "--fibres", str(tmp_path / "f.npy"), "--out", str(tmp_path / "pic")]) == 0
+    import imageio.v2 as imageio
+
+    image = imageio.imread(tmp_path / "pic" / "fibres.png")[..., :3].astype(int)
+    image = image[:int(0.8 * len(image))]                     # above the colour bar
+    purple = image[..., 2] - image[..., 1] > 25                # viridis at 0°
+    greenish = image[..., 1] - image[..., 2] > 25              # viridis beyond ~50°
+    assert purple.sum() > 100 and greenish.sum() == 0         # all along the main fibre
+    np.save(tmp_path / "g.npy", np.ones((*shape[:2], 3, 3)))
+    assert main(["mesh", "--sizes", "16", "--fibres", str(tmp_path / "g.npy"),
+                 "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "g.npy: a fibre field of shape" in err[0]
+    assert not list((tmp_path / "bad").glob("*.vtu"))

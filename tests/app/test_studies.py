@@ -164,3 +164,91 @@ def test_active_tissues_must_be_the_scenes(tmp_path):
     with pytest.raises(fem.VoxmodalError, match=r"'muscle' is no tissue \(the volume is no "
                                                 r"label map\)"):
         Scene.from_dict(active_scene(tmp_path, tissues=["muscle"]))
+
+
+def harmonic_field(runner, size: int) -> np.ndarray:
+    """The harmonic fibres of level ``size`` as a voxel field: each brick's direction on
+    every voxel of its block, the nearest brick's on body voxels outside the level (flipped
+    on every other voxel layer: fibres are axial)."""
+    from scipy.spatial import cKDTree
+
+    seg, mesh = runner.get("segmentation"), runner.get("hierarchy")[size]
+    voxels = np.argwhere(seg.mask)
+    _, brick = cKDTree((mesh.voxel_index + 0.5) * size).query(voxels + 0.5, p=np.inf)
+    field = np.zeros((*seg.mask.shape, 3))
+    field[tuple(voxels.T)] = runner.fibres(size).directions[brick]
+    field[::2] *= -1.0
+    return field
+
+
+@pytest.mark.slow   # ~10 s: two sweeps at 8x
+def test_a_fibre_file_of_the_harmonic_field_contracts_alike(tmp_path):
+    """``volume.fibres`` holding the 8x level's own harmonic fibres (written flipped in half
+    its voxels, as a NIfTI on the volume's world grid): the bricks get those fibres back, and
+    the sweep's equilibrium is the harmonic one's; the file's bytes key the active stage and
+    nothing else."""
+    import nibabel
+
+    from voxmodal.fem.cache import ArrayCache
+    from voxmodal.render.app.stages import Runner
+
+    def scene(**volume):
+        s = active_scene("", activations=[0.5], reduced=False)
+        return Scene.from_dict({**s, "volume": volume, "output": {"dir": ""}})
+
+    def runner(s):
+        return Runner(s, ArrayCache(None), "", lambda *_: None)
+
+    plain = runner(scene())
+    seg = plain.get("segmentation")
+    affine = fem.Volume(seg.mask, seg.spacing, seg.origin, direction=seg.direction).affine
+    affine[:3] *= 1e3                                               # mm in the file
+    img = nibabel.Nifti1Image(harmonic_field(plain, 8)[:, :, :, None, :], affine)
+    img.header.set_xyzt_units("mm")
+    nibabel.save(img, str(tmp_path / "fibres.nii.gz"))
+    filed = runner(scene(fibres=str(tmp_path / "fibres.nii.gz")))
+    dots = np.einsum("ei,ei->e", filed.fibres(8).directions, plain.fibres(8).directions)
+    assert np.abs(np.abs(dots) - 1.0).max() < 1e-12
+    full = [next(r for r in x.get("active")["rows"] if r["model"] == "full")
+            for x in (plain, filed)]
+    assert full[1]["shortening"] == pytest.approx(full[0]["shortening"], rel=1e-9)
+    assert full[1]["volume_change"] == pytest.approx(full[0]["volume_change"], rel=1e-9)
+    keys = [scene(fibres=str(tmp_path / "fibres.nii.gz")).keys()]
+    nibabel.save(nibabel.Nifti1Image(-img.get_fdata(), affine), str(tmp_path / "fibres.nii.gz"))
+    keys.append(scene(fibres=str(tmp_path / "fibres.nii.gz")).keys())
+    assert keys[0]["active"] != keys[1]["active"]
+    assert keys[0]["modes"] == keys[1]["modes"] == scene().keys()["modes"]
+
+
+def test_a_tissues_own_fibre_file_covers_its_voxels_only(tmp_path):
+    """``tissues.muscle.fibres`` on a label map: the muscle's bricks take its direction, the
+    tendon's keep none; a contracting tissue with no fibre file is refused by name, and so
+    is a muscle voxel the file leaves without a direction."""
+    from voxmodal.fem.cache import ArrayCache
+    from voxmodal.render.app.stages import Runner
+    from voxmodal.render.app.studies import active_muscle
+
+    spec = own_volume_scene(tmp_path)
+    shape = fem.read_volume(spec["volume"]["source"]).shape
+    d = np.array([0.0, 0.6, 0.8])
+    np.save(tmp_path / "muscle.npy", np.broadcast_to(d, (*shape, 3)))
+    spec["tissues"]["muscle"]["fibres"] = str(tmp_path / "muscle.npy")
+
+    def runner(**active):
+        spec["analysis"]["active"].update(active)
+        return Runner(Scene.from_dict(spec), ArrayCache(None), "", lambda *_: None)
+
+    fibres = active_muscle(runner(tissues=["muscle"]), 4).fibres
+    tendon = np.asarray(runner().material(4).E) == 5e6
+    assert 0 < tendon.sum() < len(tendon)
+    assert np.abs(fibres[~tendon] - d).max() < 1e-12 and np.all(fibres[tendon] == 0.0)
+    with pytest.raises(fem.VoxmodalError, match=r"analysis.active.tissues: \['tendon'\] "
+                                                r"contract but have no fibres: give "
+                                                r"tissues.tendon.fibres or volume.fibres"):
+        active_muscle(runner(tissues=["muscle", "tendon"]), 4)
+    holes = np.broadcast_to(d, (*shape, 3)).copy()
+    holes[:] = 0.0
+    np.save(tmp_path / "muscle.npy", holes)
+    with pytest.raises(fem.VoxmodalError, match=r"muscle.npy: \d+ voxel\(s\) inside tissue "
+                                                r"'muscle' have a zero or NaN fibre vector"):
+        runner(tissues=["muscle"]).run()
