@@ -181,6 +181,11 @@ def bad_files(tmp: Path) -> dict[str, Path]:
     out["flat.npy"] = tmp / "flat.npy"
     out["dir.toml"] = tmp / "dir.toml"
     out["dir.toml"].mkdir()
+    shape = fem.anconeus_phantom().shape           # fibre fields of the bundled volume
+    for name, field in {"nan_fibres.npy": np.full((*shape, 3), np.nan),
+                        "two_fibres.npy": np.ones((*shape, 2))}.items():
+        np.save(tmp / name, field)
+        out[name] = tmp / name
     return out
 
 
@@ -195,6 +200,13 @@ CLI_CASES = [
     (["mesh", "{short.raw}"], r"short.raw: a raw file needs shape and dtype"),
     (["mesh", "{x.txt}"], r"x.txt: unknown volume format '.txt'"),
     (["mesh", "{tmp}/missing.nii"], r"missing.nii: no such volume file"),
+    (["mesh", "--fibres", "{tmp}/none.nii"], r"none.nii: no such fibre file"),
+    (["mesh", "--fibres", "{x.txt}"], r"x.txt: a fibre field must be one of .nii, .nii.gz"),
+    (["mesh", "--fibres", "{flat.npy}"], r"flat.npy: a fibre field needs 3 components per "
+                                         r"voxel, shape \(nx, ny, nz, 3\), found shape \(4, 4\)"),
+    (["mesh", "--fibres", "{two_fibres.npy}"], r"found shape \(\d+, \d+, \d+, 2\)"),
+    (["mesh", "--fibres", "{nan_fibres.npy}"], r"nan_fibres.npy: \d+ voxel\(s\) inside the "
+                                               r"body have a zero or NaN fibre vector"),
     (["mesh", "--spacing", "0.001", "0.002"], r"volume.spacing = .*: expected one number or thr"),
     (["mesh", "--spacing", "-1"], r"volume.spacing\[0\] = -1.0: must be > 0"),
     (["mesh", "--sizes", "3"], r"mesh.sizes\[0\] = 3: must be a power of two"),
