@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .budget import check_declared
 from .errors import VoxmodalError
 from .fibres import Fibres
-from .io import check_declared, file_suffix, grid_steps, unit_scale
+from .io import file_suffix, grid_steps, unit_scale
 from .mesh import VoxelMesh
 from .volume import Volume, on_grid_of
 

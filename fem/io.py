@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path
+from .budget import available_memory, check_declared  # noqa: F401 - fem.io's since 0.2
 from .errors import VoxmodalError
 from .volume import Volume
 from .voxelize import check_inside_volume, read_closed_surface, voxel_grid
@@ -92,36 +93,6 @@ def _report_ignored(src: str, ext: str, **given) -> None:
     for name, value in given.items():
         if value is not None and name not in _USES.get(ext, set()):
             log.warning("%s: %s = %s ignored: the %s file decides it", src, name, value, ext)
-
-
-def available_memory() -> int:
-    """Bytes of memory available now (MemAvailable), for refusing impossible volumes early."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-
-
-def check_declared(src: str, shape, itemsize: int, data_bytes: int | None = None) -> None:
-    """Refuse, before anything is allocated, a header whose declared size cannot be right:
-    more data than the file holds (``data_bytes``), or more than memory can work on (the
-    pipeline keeps a float64 copy: 8 bytes per voxel at least)."""
-    dims = [int(d) for d in shape]
-    if len(dims) != 3 or min(dims) <= 0:
-        raise VoxmodalError(f"{src}: declares a shape of {tuple(dims)}; expected 3 positive sizes")
-    n = dims[0] * dims[1] * dims[2]  # Python ints: no overflow for absurd headers
-    if data_bytes is not None and n * itemsize > data_bytes:
-        raise VoxmodalError(f"{src}: declares {tuple(dims)} voxels of {itemsize} byte(s) = "
-                            f"{n * itemsize:,} bytes, but the file holds only {data_bytes:,}")
-    need, avail = n * max(itemsize, 8), available_memory()
-    if need > avail:
-        raise VoxmodalError(f"{src}: declares {tuple(dims)} = {n:,} voxels; working on them "
-                            f"needs about {need / 1e9:.3g} GB, more than the "
-                            f"{avail / 1e9:.3g} GB available")
 
 
 def _read_npy(p: Path) -> np.ndarray:
