@@ -1,10 +1,10 @@
 """The active muscle: each model against the full active reference, and what it costs (#37).
 
-Run: ``.venv/bin/python benchmarks/bench_active.py [--level 8] [--element q1-incompatible]``
-→ rows merged into ``results/active.json`` (one run per level and element; ``--plot`` redraws
-``results/active.png``). The bundled phantom at one level, ν = 0.49, its origin held and its
-insertion free, fibres the harmonic field from origin to insertion (:mod:`fem.fibres`), the
-Blemker et al. law of :mod:`fem.muscle`. Models:
+Run: ``.venv/bin/python benchmarks/bench_active.py [--level 8] [--element q1-incompatible]
+[--nu 0.49]`` → rows merged into ``results/active.json`` (one run per level, element and ν;
+``--plot`` redraws ``results/active.png``). The bundled phantom at one level, its origin
+held and its insertion free, fibres the harmonic field from origin to insertion
+(:mod:`fem.fibres`), the Blemker et al. law of :mod:`fem.muscle`. Models:
 
 * ``full``: the reference (:func:`fem.hyperelastic.solve_nonlinear`, continuation in
   activation; Newmark with Newton per step for the ramp);
@@ -65,20 +65,28 @@ from voxmodal.modal.nonlinear import (  # noqa: E402
     solve_reduced_static,
     train_active,
 )
-from voxmodal.modal.nonlinear.cubature import ReducedActive, brick_points  # noqa: E402
+from voxmodal.modal.nonlinear.cubature import (  # noqa: E402
+    ReducedActive,
+    brick_points,
+    points_per_brick,
+)
 from voxmodal.render.live import LIVE_RTOL  # noqa: E402
 
 ACTIVATIONS = (0.1, 0.25, 0.5, 1.0)
 TRAINING = (0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 1.0)
 RAMP, TRAIN_RAMP, DURATION, DT, ALPHA = 0.05, 0.02, 0.1, 1e-3, 20.0
+#: the Poisson ratio of rows that do not say theirs (the runs before ``--nu``)
+NU = 0.49
 
 
-def problem(level: int, element: str):
+def problem(level: int, element: str, nu: float = NU):
     h = fem.build_hierarchy(fem.anconeus_phantom(), sizes=[level])
     mesh = h[level]
     origin, insertion = h.region_nodes("origin", level), h.region_nodes("insertion", level)
     fibres = harmonic_fibres(mesh, origin, insertion)
-    material = fem.Material(E=100e3, nu=0.49, rho=1060.0, element=element)
+    with warnings.catch_warnings():          # q1 beyond ν = 0.49 warns that it locks: measured
+        warnings.simplefilter("ignore", UserWarning)
+        material = fem.Material(E=100e3, nu=nu, rho=1060.0, element=element)
     bc = fem.BoundaryConditions.empty(mesh).fix(origin)
     return mesh, material, bc, ActiveMuscle(fibres.directions), origin, insertion
 
@@ -165,9 +173,10 @@ def ramp_floors(mesh, material, muscle, reduced, u_ref, ramp) -> dict:
     projected = (u_ref @ (m[:, None] * U)) @ U.T
     out = {"projection_error": float(np.linalg.norm(u_ref - projected, axis=1).max() / scale)}
     if not has_bubbles(material):
+        nq = points_per_brick(material)
         every = ReducedActive.from_cubature(mesh, material, muscle.with_activation(1.0), U,
-                                            brick_points(np.arange(mesh.n_elements)),
-                                            np.ones(8 * mesh.n_elements))
+                                            brick_points(np.arange(mesh.n_elements), nq),
+                                            np.ones(nq * mesh.n_elements))
         red = integrate_reduced(every, np.zeros(every.size), lambda t: 0.0, DT, n,
                                 alpha=ALPHA, activation=ramp)
         out["all_points_rel_error"] = float(np.linalg.norm(red.q @ U.T - u_ref, axis=1).max()
@@ -204,8 +213,8 @@ def stepper_rate(reduced, ramp, rtol: float = 1e-8) -> float:
             numba.set_num_threads(threads)
 
 
-def run(level: int, element: str, size: int, top: float) -> list[dict]:
-    mesh, material, bc, muscle, origin, insertion = problem(level, element)
+def run(level: int, element: str, size: int, top: float, nu: float = NU) -> list[dict]:
+    mesh, material, bc, muscle, origin, insertion = problem(level, element, nu)
     K, M = fem.assemble(mesh, material)
     t0 = time.perf_counter()
     modes = modal.eigenmodes(K, M, 20, fixed_dofs=bc.fixed_dofs)
@@ -213,7 +222,8 @@ def run(level: int, element: str, size: int, top: float) -> list[dict]:
     warping = ModalWarping.of(mesh, modes.vectors)
     rest = -internal_force(mesh, material, np.zeros((mesh.n_nodes, 3)),
                            muscle.with_activation(1.0)).ravel()
-    common = {"level": level, "element": element, "n_bricks": mesh.n_elements, "top": top}
+    common = {"level": level, "element": element, "nu": nu, "n_bricks": mesh.n_elements,
+              "top": top}
     t0 = time.perf_counter()
     try:
         states, state_activations = training_ramp(mesh, material, bc, muscle, top)
@@ -268,14 +278,17 @@ def plot(rows, path):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    runs = sorted({(r["level"], r["element"]) for r in rows if r.get("case") == "static"})
-    for level, element in runs:
+    def run(r):
+        return r["level"], r["element"], r.get("nu", NU)
+
+    for level, element, nu in sorted({run(r) for r in rows if r.get("case") == "static"}):
         for model, marker in (("linear", "s"), ("warped", "^"), ("reduced-active", "o")):
             pts = [(r["activation"], r["rel_error"]) for r in rows
                    if r.get("case") == "static" and r["model"] == model
-                   and (r["level"], r["element"]) == (level, element) and "rel_error" in r]
+                   and run(r) == (level, element, nu) and "rel_error" in r]
             if pts:
-                ax.semilogy(*zip(*pts), marker=marker, label=f"{model}, {level}×, {element}")
+                ax.semilogy(*zip(*pts), marker=marker,
+                            label=f"{model}, {level}×, {element}, ν = {nu:g}")
     ax.axhline(0.05, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("activation a")
     ax.set_ylabel("‖u − u_full‖ / ‖u_full‖")
@@ -293,13 +306,14 @@ def main() -> None:
     parser.add_argument("--top", type=float, default=1.0,
                         help="the largest activation (the incompatible brick's reference "
                              "stops near 0.9 at 8x)")
+    parser.add_argument("--nu", type=float, default=NU, help="Poisson ratio of the matrix")
     parser.add_argument("--plot", action="store_true", help="redraw active.png only")
     args = parser.parse_args()
     if not args.plot:
-        new = run(args.level, args.element, args.size, args.top)
+        new = run(args.level, args.element, args.size, args.top, args.nu)
         try:
-            old = [r for r in load("active")
-                   if (r["level"], r["element"]) != (args.level, args.element)]
+            old = [r for r in load("active") if (r["level"], r["element"], r.get("nu", NU))
+                   != (args.level, args.element, args.nu)]
         except FileNotFoundError:
             old = []
         save("active", old + new, merged=bool(old))

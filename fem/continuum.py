@@ -47,6 +47,47 @@ def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray
              for x in GAUSS_POINTS for y in GAUSS_POINTS for z in GAUSS_POINTS]
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
+
+#: the selectively integrated brick's laws (``"q1-bbar"``): at each of its 8 Gauss points the
+#: law with λ' = −⅔μ (the rest: μ and the fibres), at its centre, with the brick's volume as
+#: weight, the law with λ' = λ + ⅔μ = κ and μ' = 0, no fibres — an exact split of the energy
+#: (λ/2 t² = −μ/3 t² + κ/2 t², t = ln J or tr E), whose second part is integrated at one point
+_DEVIATORIC = np.diag([0.0, 1.0, 1.0, 1.0, 1.0])
+_DEVIATORIC[0, 1] = -2.0 / 3.0
+_VOLUMETRIC = np.zeros((5, 5))
+_VOLUMETRIC[0, :2] = 1.0, 2.0 / 3.0
+
+
+def brick_rule(mesh: VoxelMesh, material) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quadrature of ``material``'s element: (shape gradients (n_q, n, 3) in world axes,
+    weights (n_q,) in m³, each point's linear map (n_q, 5, 5) of a brick's law properties
+    (λ, μ, a₀) to its own).
+
+    ``"q1"`` and ``"q1-incompatible"``: the 8 Gauss points of the whole law (the latter with
+    the bubbles' gradients). ``"q1-bbar"``: the volumetric part κ/2 (ln J)² (StVK: κ/2 (tr E)²)
+    at the brick's centre alone and the rest at the 8 Gauss points (selective reduced
+    integration): at rest exactly Hughes' B-bar brick, free of volumetric locking; with the
+    full rule for both parts it would be the ``"q1"`` brick's law, unchanged.
+
+    >>> import numpy as np
+    >>> from voxmodal import fem
+    >>> mesh = fem.VoxelMesh.from_mask(np.ones((1, 1, 1), bool), 0.01)
+    >>> G, w, mix = brick_rule(mesh, fem.Material(element="q1-bbar"))
+    >>> G.shape, round(float(w[8]) * 1e6, 12), (mix[:, 0] @ [5.0, 3, 0, 0, 0]).tolist()
+    ((9, 8, 3), 1.0, [-2.0, -2.0, -2.0, -2.0, -2.0, -2.0, -2.0, -2.0, 7.0])
+
+    (the centre's weight is the brick's 1 cm³; its λ' is κ = λ + ⅔μ, the Gauss points' −⅔μ)
+    """
+    element = getattr(material, "element", "q1")
+    G, w = gauss_gradients(mesh, element == "q1-incompatible")
+    weights, mix = np.full(8, w), np.repeat(np.eye(5)[None], 8, axis=0)
+    if element == "q1-bbar":
+        centre = shape_gradients(np.full(3, 0.5), mesh.h) @ np.asarray(mesh.direction, float).T
+        G = np.concatenate([G, centre[None]])
+        weights = np.append(weights, 8.0 * w)
+        mix = np.concatenate([np.repeat(_DEVIATORIC[None], 8, axis=0), _VOLUMETRIC[None]])
+    return np.ascontiguousarray(G), weights, np.ascontiguousarray(mix)
+
 @compiled(inline="always")
 def _add_fibres(E, a0, params, S, D, want_tangent):  # pragma: no cover - compiled
     """S += τ_f(λ)/λ² a₀⊗a₀ and ℂ += 2 g'(c) a₀⊗a₀⊗a₀⊗a₀, g(c) = τ_f(√c)/c, c = a₀·C a₀ = λ²
@@ -189,9 +230,10 @@ def _moduli(H, S, D, FD, A):  # pragma: no cover - compiled
 
 
 @compiled(parallel=True)
-def element_terms(elements, u, alpha, G, w, props, params, model,
+def element_terms(elements, u, alpha, G, weights, mix, props, params, model,
                   want_tangent):  # pragma: no cover
-    # G: (8, n, 3) gradients of n = 8 nodes (+ 3 bubbles, whose amplitudes are ``alpha``)
+    # G: (n_q, n, 3) gradients of n = 8 nodes (+ 3 bubbles, whose amplitudes are ``alpha``)
+    # at the rule's points (brick_rule), their ``weights`` and maps ``mix`` of the props
     n_e, n = elements.shape[0], G.shape[1]
     fe = np.zeros((n_e, 3 * n))
     Ke = np.zeros((n_e if want_tangent else 1, 3 * n, 3 * n))
@@ -199,21 +241,27 @@ def element_terms(elements, u, alpha, G, w, props, params, model,
         ue, H, S, P = np.empty((n, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
         work, B = np.empty((3, 3, 3)), np.empty((n, 3, 3, 3))
         D, FD, A = np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3)), np.empty((3, 3, 3, 3))
+        own = np.empty(5)
         for a in range(8):
             for i in range(3):
                 ue[a, i] = u[elements[e, a], i]
         for a in range(8, n):
             for i in range(3):
                 ue[a, i] = alpha[e, a - 8, i]
-        for q in range(8):
-            g = G[q]
+        for q in range(G.shape[0]):
+            g, w = G[q], weights[q]
+            for k in range(5):
+                acc = 0.0
+                for m in range(5):
+                    acc += mix[q, k, m] * props[e, m]
+                own[k] = acc
             for i in range(3):
                 for j in range(3):
                     acc = 0.0
                     for a in range(n):
                         acc += ue[a, i] * g[a, j]
                     H[i, j] = acc
-            _law(H, props[e], params, model, want_tangent, S, D, work)
+            _law(H, own, params, model, want_tangent, S, D, work)
             _first_piola(H, S, P)
             for a in range(n):
                 for i in range(3):

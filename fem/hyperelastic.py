@@ -18,8 +18,9 @@ a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with Wilson's bubbles Pₖ (:mod:`
 nine amplitudes α solve its own equilibrium ∂W/∂α = 0 by Newton's method for the given nodal u
 (:func:`fem.incompatible.bubble_newton`), so the internal force stays a function of u alone;
 the tangent is the condensed Kuu − Kuα Kαα⁻¹ Kαu, at rest exactly the linear element's K.
-``"q1-bbar"`` has no nonlinear counterpart here (its F-bar is not built) and is refused with
-one line.
+With ``"q1-bbar"`` the law's volumetric part is integrated at each brick's centre alone and the
+rest at its Gauss points (:func:`fem.continuum.brick_rule`): at rest exactly the linear B-bar
+brick's K, and free of volumetric locking as ν → 0.5.
 
 >>> import numpy as np
 >>> from voxmodal import fem
@@ -39,7 +40,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bc import BoundaryConditions
-from .continuum import MODELS, displacement_gradients, element_terms, gauss_gradients, law_arrays
+from .continuum import (
+    MODELS,
+    brick_rule,
+    displacement_gradients,
+    element_terms,
+    gauss_gradients,
+    law_arrays,
+)
 from .errors import VoxmodalError
 from .incompatible import condensed_terms, element_gradients, has_bubbles
 from .material import Material
@@ -66,7 +74,8 @@ class BrickKernel:
     elements: np.ndarray
     nodes: np.ndarray
     G: np.ndarray
-    w: float
+    weights: np.ndarray
+    mix: np.ndarray
     props: np.ndarray
     params: np.ndarray
     number: int
@@ -77,15 +86,15 @@ class BrickKernel:
         """The kernel of ``mesh``'s bricks (all, or the indices ``bricks``) under ``model``."""
         props, params, number = law_arrays(material, mesh.n_elements, model)
         enhanced = has_bubbles(material)
-        G, w = gauss_gradients(mesh, enhanced)
+        G, weights, mix = brick_rule(mesh, material)
         elements = np.asarray(mesh.elements, np.int64)
         nodes = np.arange(mesh.n_nodes)
         if bricks is not None:
             bricks = np.asarray(bricks, np.int64)
             nodes, local = np.unique(elements[bricks], return_inverse=True)
             elements, props = local.reshape(-1, 8), props[bricks]
-        return cls(np.ascontiguousarray(elements), nodes, G, w, np.ascontiguousarray(props),
-                   params, number, enhanced)
+        return cls(np.ascontiguousarray(elements), nodes, G, weights, mix,
+                   np.ascontiguousarray(props), params, number, enhanced)
 
     def terms(self, u, tangent: bool, params=None, bubbles=None):
         """Each brick's nodal forces (n_e, 24) and, with ``tangent``, tangents (n_e, 24, 24),
@@ -96,7 +105,7 @@ class BrickKernel:
         parameters there, (n_e, 33) and (n_e, 33, 33)."""
         u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
         params = self.params if params is None else params
-        args = self.elements, u, self.G, self.w, self.props, params, self.number
+        args = self.elements, u, self.G, self.weights, self.mix, self.props, params, self.number
         if self.enhanced and bubbles is None:
             return condensed_terms(*args, tangent)
         if bubbles is None:

@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .continuum import displacement_gradients, element_terms, gauss_gradients, law_arrays
-from .errors import VoxmodalError
+from .continuum import brick_rule, displacement_gradients, element_terms, law_arrays
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -26,12 +25,7 @@ BUBBLE_GROWTH = 10.0
 
 
 def has_bubbles(material: Material) -> bool:
-    """Whether ``material``'s element has bubbles; a one-line error for one with no
-    nonlinear counterpart."""
-    if material.element == "q1-bbar":
-        raise VoxmodalError("element 'q1-bbar' has no nonlinear counterpart (fem.hyperelastic "
-                            "builds 'q1' and 'q1-incompatible'): choose one of those for the "
-                            "nonlinear reference")
+    """Whether ``material``'s element has bubbles (``"q1-incompatible"``)."""
     return material.element == "q1-incompatible"
 
 
@@ -46,7 +40,7 @@ def _descent_steps(Kaa: np.ndarray, r: np.ndarray) -> np.ndarray:
     return steps.reshape(-1, 3, 3), shift > 0
 
 
-def bubble_newton(elements, u, G, w, props, params, model):
+def bubble_newton(elements, u, G, w, mix, props, params, model):
     """Each brick's bubble amplitudes (n_e, 3, 3) at its own equilibrium, and the (force,
     tangent) of the 33 parameters there. Newton's step is halved (up to 8 times) where it
     inverts the brick or raises the bubbles' residual :data:`BUBBLE_GROWTH`-fold. A brick
@@ -57,7 +51,7 @@ def bubble_newton(elements, u, G, w, props, params, model):
     size = float(np.abs(G).max()) ** -1               # ~ the brick's smallest edge
     motion = np.abs(ue - ue.mean(axis=1, keepdims=True)).max(axis=(1, 2)) + 1e-3 * size
     active = np.ones(len(elements), bool)
-    fe, Ke = element_terms(elements, u, alpha, G, w, props, params, model, True)
+    fe, Ke = element_terms(elements, u, alpha, G, w, mix, props, params, model, True)
     for _ in range(BUBBLE_MAX_NEWTON):
         idx = np.flatnonzero(active)
         bad = ~np.isfinite(fe[idx]).all(axis=1)
@@ -78,8 +72,8 @@ def bubble_newton(elements, u, G, w, props, params, model):
         for _cut in range(9):
             at = idx[pending]
             trial = alpha[at] - length * step[pending]
-            f_t, K_t = element_terms(elements[at], u, trial, G, w, props[at], params, model,
-                                     True)
+            f_t, K_t = element_terms(elements[at], u, trial, G, w, mix, props[at], params,
+                                     model, True)
             better = np.linalg.norm(f_t[:, 24:], axis=1) <= BUBBLE_GROWTH * before[pending]
             keep = better | (_cut == 8)
             alpha[at[keep]], fe[at[keep]], Ke[at[keep]] = trial[keep], f_t[keep], K_t[keep]
@@ -93,9 +87,9 @@ def bubble_newton(elements, u, G, w, props, params, model):
     return alpha, fe, Ke
 
 
-def condensed_terms(elements, u, G, w, props, params, model, tangent):
+def condensed_terms(elements, u, G, w, mix, props, params, model, tangent):
     """Nodal forces (n_e, 24) and, with ``tangent``, the condensed tangents (n_e, 24, 24)."""
-    _, fe, Ke = bubble_newton(elements, u, G, w, props, params, model)
+    _, fe, Ke = bubble_newton(elements, u, G, w, mix, props, params, model)
     Kua = Ke[:, :24, 24:]
     with np.errstate(invalid="ignore"):
         bad = ~np.isfinite(fe).all(axis=1)
@@ -116,9 +110,9 @@ def element_gradients(mesh: VoxelMesh, material: Material, u, model="stvk") -> n
     if not has_bubbles(material):
         return displacement_gradients(mesh, u)
     props, params, number = law_arrays(material, mesh.n_elements, model)
-    G, w = gauss_gradients(mesh, True)
+    G, w, mix = brick_rule(mesh, material)
     elements = np.ascontiguousarray(mesh.elements, np.int64)
     u = np.ascontiguousarray(np.asarray(u, float).reshape(-1, 3))
-    alpha, _, _ = bubble_newton(elements, u, G, w, props, params, number)
+    alpha, _, _ = bubble_newton(elements, u, G, w, mix, props, params, number)
     ue = np.concatenate([u[elements], alpha], axis=1)
     return np.einsum("eai,qaj->eqij", ue, G)

@@ -19,11 +19,12 @@ import scipy.sparse as sp
 
 from .assemble import lumped_mass_vector
 from .bc import BoundaryConditions
+from .continuum import brick_rule
 from .errors import VoxmodalError
 from .hyperelastic import (
     element_gradients,
-    gauss_gradients,
     green_strain,
+    has_bubbles,
     internal_force,
     inverted_bricks,
     symmetric_lu,
@@ -39,11 +40,15 @@ BETA, GAMMA = 0.25, 0.5
 
 
 def strain_energy(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -> float:
-    """W(u) = ∫ ψ(E) by the 2×2×2 rule: StVK ψ = λ/2 (tr E)² + μ tr(E²); neo-Hookean
-    ψ = μ/2 (tr C − 3) − μ ln J + λ/2 (ln J)²."""
-    _, w = gauss_gradients(mesh)
-    lam, mu = (x[:, None] for x in material.lame(mesh.n_elements))
-    H = element_gradients(mesh, material, u, model)
+    """W(u) = ∫ ψ(E) by the element's rule (:func:`fem.continuum.brick_rule`): StVK
+    ψ = λ/2 (tr E)² + μ tr(E²); neo-Hookean ψ = μ/2 (tr C − 3) − μ ln J + λ/2 (ln J)²."""
+    G, w, mix = brick_rule(mesh, material)
+    lam, mu = material.lame(mesh.n_elements)
+    lam, mu = (np.einsum("qm,em->eq", mix[:, k, :2], np.c_[lam, mu]) for k in (0, 1))
+    if has_bubbles(material):
+        H = element_gradients(mesh, material, u, model)
+    else:
+        H = np.einsum("eai,qaj->eqij", np.asarray(u, float).reshape(-1, 3)[mesh.elements], G)
     E = green_strain(H)
     trE = np.trace(E, axis1=-2, axis2=-1)
     if model == "stvk":
@@ -51,7 +56,7 @@ def strain_energy(mesh: VoxelMesh, material: Material, u, model: str = "stvk") -
     else:
         lnJ = np.log(np.linalg.det(np.eye(3) + H))
         psi = mu * trE - mu * lnJ + 0.5 * lam * lnJ**2       # tr C − 3 = 2 tr E
-    return float(psi.sum() * w)
+    return float((psi * w).sum())
 
 
 def _kinematics(x, un, vn, an, dt):

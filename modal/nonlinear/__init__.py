@@ -42,8 +42,9 @@ from .basis import (
     quadratic_force,
     static_snapshots,
 )
+from .bubbles import bubble_basis
 from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain, snapshot_loads
-from .cubature import ReducedActive, bubble_basis, train_active
+from .cubature import ReducedActive, train_active
 from .nnls import nnls_cubature
 from .solve import (
     LinearModal,

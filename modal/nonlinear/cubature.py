@@ -31,22 +31,21 @@ import numpy as np
 
 from voxmodal import fem
 from voxmodal.fem.continuum import (
+    brick_rule,
     law_arrays,
     point_derivatives,
     point_stresses,
     point_terms,
 )
 from voxmodal.fem.hyperelastic import (
-    BrickKernel,
-    gauss_gradients,
     has_bubbles,
     internal_force,
     solve_nonlinear,
 )
-from voxmodal.fem.incompatible import bubble_newton
 from voxmodal.fem.muscle import ActiveMuscle
 
 from .basis import deformed_modes, nonlinear_basis
+from .bubbles import basis_bubbles
 from .nnls import CUBATURE_RTOL, nnls_cubature
 
 #: what the cubature chooses: single Gauss points, or whole bricks (all eight at one weight)
@@ -83,13 +82,15 @@ class ReducedActive:
     Attributes
     ----------
     basis : (n_dofs, r)
-    points : (k,) the cubature points, 8 × brick + Gauss point
+    points : (k,) the cubature points, n_q × brick + point of the brick's rule (n_q = 8 Gauss
+        points; 9 with the B-bar brick's centre: :func:`fem.continuum.brick_rule`)
     gradients : (k, 9, r) the basis's displacement gradient at each
-    weights : (k,) their cubature weights (1: the Gauss point's own weight)
-    props : (k, 5) the law's per-point properties (λ, μ, fibre)
+    weights : (k,) their cubature weights (1: the point's own weight)
+    props : (k, 5) the law's per-point properties (λ, μ, fibre; the rule's share of them)
     params : the muscle law's constants; ``params[0]`` the activation
     number : the compiled law (:func:`fem.continuum.law_arrays`)
-    gauss_weight : a Gauss point's own weight (its share of a brick's volume), m³
+    volumes : (k,) each point's own weight in its brick's rule, m³
+    per_brick : n_q, the rule's points per brick
     fit_error : the relative error of the training forces
     seconds : the precomputation by part
     """
@@ -101,7 +102,8 @@ class ReducedActive:
     props: np.ndarray
     params: np.ndarray
     number: int
-    gauss_weight: float
+    volumes: np.ndarray
+    per_brick: int = 8
     fit_error: float = 0.0
     seconds: dict = field(default_factory=dict)
 
@@ -110,20 +112,23 @@ class ReducedActive:
                       basis: np.ndarray, points, weights, bubbles=None,
                       **extra) -> ReducedActive:
         """The model of ``muscle`` on ``basis`` (and its ``bubbles``, (n_e, 9, r), with the
-        incompatible brick) with the cubature ``points`` (8 × brick + Gauss point; all eight
+        incompatible brick) with the cubature ``points`` (n_q × brick + point of its rule; all
         of bricks ``b``: :func:`brick_points`) and ``weights``."""
         points = np.asarray(points, np.int64)
         if has_bubbles(material) and bubbles is None:
             raise fem.VoxmodalError("reduced active model: the incompatible brick needs the "
                                     "basis's bubble amplitudes")
+        nq = points_per_brick(material)
         if points.ndim != 1 or len(points) != len(np.atleast_1d(weights)) or (
-                len(points) and not 0 <= points.min() <= points.max() < 8 * mesh.n_elements):
+                len(points) and not 0 <= points.min() <= points.max() < nq * mesh.n_elements):
             raise fem.VoxmodalError(f"cubature points: need {len(np.atleast_1d(weights))} "
-                                    f"indices in [0, {8 * mesh.n_elements})")
+                                    f"indices in [0, {nq * mesh.n_elements})")
         props, params, number = law_arrays(material, mesh.n_elements, muscle)
         gradients, w = point_gradients(mesh, material, basis, bubbles, points)
+        _, _, mix = brick_rule(mesh, material)
+        own = np.einsum("pkm,pm->pk", mix[points % nq], props[points // nq])
         return cls(basis, points, gradients, np.asarray(weights, float),
-                   np.ascontiguousarray(props[points // 8]), params, number, w, **extra)
+                   np.ascontiguousarray(own), params, number, w[points % nq], nq, **extra)
 
     @property
     def size(self) -> int:
@@ -140,7 +145,7 @@ class ReducedActive:
     @property
     def n_bricks(self) -> int:
         """The bricks the cubature points lie in."""
-        return len(np.unique(self.points // 8))
+        return len(np.unique(self.points // self.per_brick))
 
     def with_activation(self, activation: float) -> ReducedActive:
         """The same model at another activation a ∈ [0, 1]."""
@@ -152,7 +157,7 @@ class ReducedActive:
 
     def _terms(self, q, tangent):
         return point_terms(self.gradients, np.ascontiguousarray(q, float),
-                           self.weights * self.gauss_weight, self.props, self.params,
+                           self.weights * self.volumes, self.props, self.params,
                            self.number, tangent)
 
     def force(self, q: np.ndarray) -> np.ndarray:
@@ -166,56 +171,44 @@ class ReducedActive:
         return self.gradients.reshape(-1, self.size).T @ AG.reshape(-1, self.size)
 
 
-def brick_points(bricks) -> np.ndarray:
-    """The Gauss points 8b + g (g = 0 … 7) of the bricks ``bricks``.
+def points_per_brick(material: fem.Material) -> int:
+    """n_q, the points of ``material``'s brick rule: 8 Gauss points, and with ``"q1-bbar"``
+    its centre too (:func:`fem.continuum.brick_rule`)."""
+    return 9 if material.element == "q1-bbar" else 8
+
+
+def brick_points(bricks, per_brick: int = 8) -> np.ndarray:
+    """The points n_q b + g (g = 0 … n_q − 1) of the bricks ``bricks``.
 
     >>> brick_points([0, 2]).tolist()
     [0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23]
     """
-    return (8 * np.asarray(bricks, np.int64)[:, None] + np.arange(8)).ravel()
+    return (per_brick * np.asarray(bricks, np.int64)[:, None] + np.arange(per_brick)).ravel()
 
 
 def point_gradients(mesh: fem.VoxelMesh, material: fem.Material, basis: np.ndarray,
-                    bubbles=None, points=None) -> tuple[np.ndarray, float]:
-    """(the basis's displacement gradients (k, 9, r) at the Gauss ``points`` (default: all,
-    8 × brick + Gauss point), row 3i + J ∂u_i/∂X_J, the bubbles' share included with the
-    incompatible brick; a Gauss point's weight)."""
+                    bubbles=None, points=None) -> tuple[np.ndarray, np.ndarray]:
+    """(the basis's displacement gradients (k, 9, r) at the ``points`` of the brick rule
+    (default: all, n_q × brick + point), row 3i + J ∂u_i/∂X_J, the bubbles' share included
+    with the incompatible brick; the rule's weights (n_q,))."""
     enhanced = has_bubbles(material)
-    G, w = gauss_gradients(mesh, enhanced)
-    points = np.arange(8 * mesh.n_elements) if points is None else np.asarray(points, np.int64)
+    G, w, _ = brick_rule(mesh, material)
+    nq = len(w)
+    points = np.arange(nq * mesh.n_elements) if points is None else np.asarray(points, np.int64)
     basis = np.asarray(basis, float)
     r = basis.shape[1]
     out = np.empty((len(points), 9, r))
     for start in range(0, len(points), 4096):        # bounded temporaries on a large mesh
         chunk = points[start:start + 4096]
-        bricks = chunk // 8
+        bricks = chunk // nq
         dofs = 3 * np.asarray(mesh.elements)[bricks][:, :, None] + np.arange(3)
         nodal = basis[dofs]                                               # (c, 8, 3, r)
         if enhanced:
             nodal = np.concatenate([nodal, np.asarray(bubbles)[bricks].reshape(-1, 3, 3, r)],
                                    axis=1)
-        out[start:start + len(chunk)] = np.einsum("paj,pair->pijr", G[chunk % 8],
+        out[start:start + len(chunk)] = np.einsum("paj,pair->pijr", G[chunk % nq],
                                                   nodal).reshape(-1, 9, r)
     return out, w
-
-
-def bubble_basis(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
-                 linear: np.ndarray, snapshots=(), activations=()) -> np.ndarray:
-    """(n_e, 9, c) the incompatible brick's bubble amplitudes of each column: of the
-    ``linear`` ones (n_dofs, l) by the bricks' linear condensation α = −Kαα⁻¹ Kαu uₑ at rest,
-    of each of ``snapshots`` (n_dofs, s) at its brick equilibrium under its activation."""
-    kernel = BrickKernel.of(mesh, material, muscle.with_activation(0.0))
-    dofs = (3 * kernel.elements[:, :, None] + np.arange(3)).reshape(-1, 24)
-    zero = np.zeros((mesh.n_elements, 3, 3))
-    _, K = kernel.terms(np.zeros((mesh.n_nodes, 3)), True, bubbles=zero)
-    condense = -np.linalg.solve(K[:, 24:, 24:], K[:, 24:, :24])           # (n_e, 9, 24)
-    out = [np.einsum("eij,ejc->eic", condense, np.asarray(linear)[dofs])]
-    for u, a in zip(np.asarray(snapshots).T, activations):
-        alpha, _, _ = bubble_newton(kernel.elements, u.reshape(-1, 3), kernel.G, kernel.w,
-                                    kernel.props, muscle.with_activation(a).params(),
-                                    kernel.number)
-        out.append(alpha.reshape(-1, 9, 1))
-    return np.concatenate(out, axis=2)
 
 
 def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveMuscle,
@@ -238,9 +231,12 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
     """
     props, _, number = law_arrays(material, mesh.n_elements, muscle)
     every, w = point_gradients(mesh, material, basis, bubbles)
-    points = (np.arange(len(every) // (8 if bricks else 1)) if points is None
+    nq = len(w)
+    points = (np.arange(len(every) // (nq if bricks else 1)) if points is None
               else np.asarray(points, np.int64))
-    props = np.repeat(props, 8, axis=0)                 # a brick's law at each of its points
+    _, _, mix = brick_rule(mesh, material)              # a brick's law at each of its points
+    props = np.ascontiguousarray(np.einsum("qkm,em->eqk", mix, props).reshape(-1, 5))
+    w = np.tile(w, mesh.n_elements)
     laws = muscle.with_activation(0.0).params(), muscle.with_activation(1.0).params()
     rng = np.random.default_rng(0)
     rows, sums = [], []
@@ -253,12 +249,12 @@ def training_forces(mesh: fem.VoxelMesh, material: fem.Material, muscle: ActiveM
             A0 = point_derivatives(H, dH, props, laws[0], number)
             parts += [A0, point_derivatives(H, dH, props, laws[1], number) - A0]
         for P in parts:
-            g = w * np.einsum("pxr,px->rp", every, P.reshape(-1, 9))
+            g = np.einsum("pxr,px->rp", every, P.reshape(-1, 9)) * w
             total = g.sum(axis=1)
             norm = float(np.linalg.norm(total))
             if norm > 0:
                 if bricks:
-                    g = g.reshape(len(g), -1, 8).sum(axis=2)
+                    g = g.reshape(len(g), -1, nq).sum(axis=2)
                 rows.append(g[:, points] / norm)
                 sums.append(total / norm)
     return np.concatenate(rows), np.concatenate(sums)
@@ -363,31 +359,18 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     m = fem.lumped_mass_vector(mesh, material)
     bubbles = None
     if has_bubbles(material):
-        bubbles = _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations)
+        bubbles = basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations)
     q = nb.vectors.T @ (m[:, None] * snapshots)     # the sweep's, in order: and between them
     q = np.column_stack([q, 0.5 * (q[:, 1:sweep] + q[:, :sweep - 1]), 0.5 * q[:, :1]])
     bricks = cubature == "bricks"
-    candidates = candidate_points(mesh.n_elements * (1 if bricks else 8),
+    nq = points_per_brick(material)
+    candidates = candidate_points(mesh.n_elements * (1 if bricks else nq),
                                   2 * (1 + probes) * nb.size * q.shape[1])
     G, b = training_forces(mesh, material, full, nb.vectors, bubbles, q, candidates, probes,
                            bricks)
     chosen, weights, error = nnls_cubature(G, b, rtol)
-    points = brick_points(candidates[chosen]) if bricks else candidates[chosen]
-    weights = np.repeat(weights, 8) if bricks else weights
+    points = brick_points(candidates[chosen], nq) if bricks else candidates[chosen]
+    weights = np.repeat(weights, nq) if bricks else weights
     seconds["cubature"] = time.perf_counter() - t0
     return ReducedActive.from_cubature(mesh, material, full, nb.vectors, points, weights,
                                        bubbles, fit_error=error, seconds=seconds)
-
-
-def _basis_bubbles(mesh, material, muscle, nb, m, snapshots, activations):
-    """The basis columns' bubble amplitudes (n_e, 9, r): each column is Σ C[c, j] v_c over
-    the candidates; the linear ones' bubbles are the condensation of the column itself, the
-    snapshots' (the last s candidates, at unit mass norm) their equilibrium amplitudes."""
-    scale = np.sqrt(np.einsum("ds,d,ds->s", snapshots, m, snapshots))
-    weighted = snapshots / scale
-    C = nb.coefficients[-snapshots.shape[1]:]                             # (s, r)
-    fields = bubble_basis(mesh, material, muscle, np.column_stack([nb.vectors, weighted]),
-                          weighted * scale, activations)
-    r, s = nb.size, snapshots.shape[1]
-    own, lin_snap, snap = fields[..., :r], fields[..., r:r + s], fields[..., r + s:]
-    return own + (snap / scale - lin_snap) @ C

@@ -25,7 +25,7 @@ import numpy as np
 
 from voxmodal import fem
 from voxmodal.fem.assemble import stiffness
-from voxmodal.fem.hyperelastic import gauss_gradients, has_bubbles
+from voxmodal.fem.hyperelastic import gauss_gradients
 from voxmodal.fem.kernels import compiled
 
 from . import polynomial
@@ -103,13 +103,14 @@ class ReducedStVK:
 
         With the paper's brick (``"q1"``) the force is the full model's on u = U q exactly.
         With ``"q1-incompatible"`` the full model's bubbles solve each brick's nonlinear
-        equilibrium, which no polynomial in q holds; the model then takes its cubic and quartic
-        terms from the paper's brick (objective: a rigid rotation still costs nothing at that
-        order) and its quadratic term from the element, Uᵀ K U, so its tangent at rest is the
-        element's. Measured on an 8-brick, one-brick-thick cantilever against the full
-        incompatible reference with a complete basis: 1.3% at a tip deflection of 43% of its
-        length, 0.14% at 13% (bubbles following u linearly instead: 20% and 4.3% — not
-        objective).
+        equilibrium, which no polynomial in q holds (and ``"q1-bbar"``'s centre term has a
+        negative-weighted counterpart the tables' square roots cannot hold); the model then
+        takes its cubic and quartic terms from the paper's brick (objective: a rigid rotation
+        still costs nothing at that order) and its quadratic term from the element, Uᵀ K U,
+        so its tangent at rest is the element's. Measured on an 8-brick, one-brick-thick
+        cantilever against the full incompatible reference with a complete basis: 1.3% at a
+        tip deflection of 43% of its length, 0.14% at 13% (bubbles following u linearly
+        instead: 20% and 4.3% — not objective).
 
         Examples
         --------
@@ -130,7 +131,7 @@ class ReducedStVK:
         r = U.shape[1]
         iu, ju, _ = polynomial.pair_index(r)     # the pair order the tables assume
         half = np.where(iu == ju, 0.5, 1.0)      # z counts each off-diagonal pair once
-        element_K = stiffness(mesh, material) if has_bubbles(material) else None
+        element_K = stiffness(mesh, material) if material.element != "q1" else None
         G, w = gauss_gradients(mesh)
         lam, mu = material.lame(mesh.n_elements)
         Un = U.reshape(mesh.n_nodes, 3, r)

@@ -22,7 +22,8 @@ def rotation(axis, angle):
 
 
 @pytest.mark.parametrize("model", MODELS)
-@pytest.mark.parametrize("element, size", [("q1", 0.002), ("q1-incompatible", 0.0005)])
+@pytest.mark.parametrize("element, size", [("q1", 0.002), ("q1-incompatible", 0.0005),
+                                           ("q1-bbar", 0.002)])
 def test_tangent_is_the_derivative_of_the_force(block, model, element, size):
     mesh, mat = block[0], replace(block[1], element=element)
     rng = np.random.default_rng(0)
@@ -48,8 +49,11 @@ def test_a_rigid_motion_of_any_angle_has_no_internal_force(block, model, angle):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_at_small_strain_both_are_linear_elasticity(block, model):
-    mesh, mat = block
+@pytest.mark.parametrize("element", ["q1-incompatible", "q1-bbar"])
+def test_at_small_strain_both_are_linear_elasticity(block, model, element):
+    """At rest the tangent is the linear element's K — for the B-bar brick, Hughes' (its
+    volumetric part at the centre alone, :func:`fem.continuum.brick_rule`)."""
+    mesh, mat = block[0], replace(block[1], element=element)
     K, _ = fem.assemble(mesh, mat)
     K0 = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), model)
     assert abs(K0 - K).max() < 1e-13 * abs(K).max()
@@ -150,3 +154,28 @@ def test_a_nearly_incompressible_bar_stretches_as_the_closed_form_and_keeps_its_
     kappa = lam + 2 * mu / 3
     mean_stress = P * got / 3                  # Cauchy σ ≈ P λ, uniaxial
     assert abs(fem.hyperelastic.volume_change(mesh, res.displacement)) < 2 * mean_stress / kappa
+
+
+def test_the_bbar_brick_does_not_lock_as_the_body_becomes_incompressible():
+    """A cantilever of ν = 0.499 under a small tip load: the nonlinear B-bar brick deflects as
+    the linear B-bar brick does (to the load's own nonlinearity) and as the same beam of
+    ν = 0.3 (bending is not volumetric: within 5%), where the paper's brick deflects less
+    than half of that (locked)."""
+    def deflection(nu, element, nonlinear):
+        mesh, _, tip, load, _ = cantilever(n=2)
+        mat = fem.Material(E=1e6, nu=nu, element=element)
+        bc = load(1e-4)
+        if nonlinear:
+            u = solve_nonlinear(mesh, mat, bc, model="neo-hookean", steps=1).displacement
+        else:
+            u = fem.solve_static(mesh, mat, bc).displacement
+        return u[tip, 1].mean()
+
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)       # q1 at ν > 0.49 warns it locks
+        bbar = deflection(0.499, "q1-bbar", True)
+        assert bbar == pytest.approx(deflection(0.499, "q1-bbar", False), rel=1e-3)
+        assert bbar == pytest.approx(deflection(0.3, "q1-bbar", False), rel=0.05)
+        assert deflection(0.499, "q1", True) < 0.5 * bbar

@@ -9,10 +9,11 @@ from voxmodal.fem.continuum import law_arrays, point_derivatives, point_stresses
 from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, tangent
 from voxmodal.fem.muscle import ActiveMuscle
 from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
+from voxmodal.modal.nonlinear.bubbles import bubble_basis
 from voxmodal.modal.nonlinear.cubature import (
     ReducedActive,
     brick_points,
-    bubble_basis,
+    points_per_brick,
     train_active,
 )
 
@@ -43,24 +44,25 @@ def test_the_points_tangent_in_a_direction_is_the_stress_derivative():
     assert np.abs(fd - exact).max() < 1e-6 * np.abs(exact).max()
 
 
-@pytest.mark.parametrize("element", ["q1", "q1-incompatible"])
+@pytest.mark.parametrize("element", ["q1", "q1-incompatible", "q1-bbar"])
 def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
     mesh, mat, bc, muscle = bar(element, (3, 2, 1))
     muscle = muscle.with_activation(0.6)
     rng = np.random.default_rng(2)
     U = rng.normal(size=(mesh.n_dofs, 5)) * 1e-3
     U[bc.fixed_dofs] = 0.0
-    bubbles = bubble_basis(mesh, mat, muscle, U) if element != "q1" else None
+    bubbles = bubble_basis(mesh, mat, muscle, U) if element == "q1-incompatible" else None
+    nq = points_per_brick(mat)                  # 9 with the B-bar brick: its centre too
     model = ReducedActive.from_cubature(mesh, mat, muscle, U,
-                                        brick_points(np.arange(mesh.n_elements)),
-                                        np.ones(8 * mesh.n_elements), bubbles)
+                                        brick_points(np.arange(mesh.n_elements), nq),
+                                        np.ones(nq * mesh.n_elements), bubbles)
     K = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), muscle.with_activation(0.0))
     # at rest, with the bubbles condensed linearly: exactly the element's stiffness
     passive = model.with_activation(0.0)
     assert np.allclose(passive.tangent(np.zeros(5)), U.T @ K @ U, rtol=1e-10,
                        atol=1e-12 * np.abs(U.T @ K @ U).max())
     q = rng.normal(size=5) * 2.0
-    if element == "q1":       # the full force of U q, summed over every brick
+    if element != "q1-incompatible":       # the full force of U q, summed over every brick
         full = U.T @ internal_force(mesh, mat, (U @ q).reshape(-1, 3), muscle).ravel()
         assert np.allclose(model.force(q), full, rtol=1e-10, atol=1e-12 * np.abs(full).max())
     # the tangent is the force's derivative (central differences)
