@@ -48,14 +48,12 @@ def gauss_gradients(mesh: VoxelMesh, enhanced: bool = False) -> tuple[np.ndarray
     return np.ascontiguousarray(grads), float(np.prod(mesh.h)) / 8.0
 
 
-#: the selectively integrated brick's laws (``"q1-bbar"``): at each of its 8 Gauss points the
-#: law with λ' = −⅔μ (the rest: μ and the fibres), at its centre, with the brick's volume as
-#: weight, the law with λ' = λ + ⅔μ = κ and μ' = 0, no fibres — an exact split of the energy
-#: (λ/2 t² = −μ/3 t² + κ/2 t², t = ln J or tr E), whose second part is integrated at one point
-_DEVIATORIC = np.diag([0.0, 1.0, 1.0, 1.0, 1.0])
-_DEVIATORIC[0, 1] = -2.0 / 3.0
-_VOLUMETRIC = np.zeros((5, 5))
-_VOLUMETRIC[0, :2] = 1.0, 2.0 / 3.0
+#: the selectively integrated brick's laws (``"q1-sri"``): at each of its 8 Gauss points the
+#: law without its λ term (λ' = 0: μ and the fibres), at its centre, with the brick's volume
+#: as weight, the λ term alone (μ' = 0, no fibres) — an exact split of the law's energy
+_GAUSS_PART = np.diag([0.0, 1.0, 1.0, 1.0, 1.0])
+_CENTRE_PART = np.zeros((5, 5))
+_CENTRE_PART[0, 0] = 1.0
 
 
 def brick_rule(mesh: VoxelMesh, material) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -64,28 +62,34 @@ def brick_rule(mesh: VoxelMesh, material) -> tuple[np.ndarray, np.ndarray, np.nd
     (λ, μ, a₀) to its own).
 
     ``"q1"`` and ``"q1-incompatible"``: the 8 Gauss points of the whole law (the latter with
-    the bubbles' gradients). ``"q1-bbar"``: the volumetric part κ/2 (ln J)² (StVK: κ/2 (tr E)²)
-    at the brick's centre alone and the rest at the 8 Gauss points (selective reduced
-    integration): at rest exactly Hughes' B-bar brick, free of volumetric locking; with the
-    full rule for both parts it would be the ``"q1"`` brick's law, unchanged.
+    the bubbles' gradients). ``"q1-sri"``: the λ term λ/2 (ln J)² (StVK: λ/2 (tr E)²) at the
+    brick's centre alone, the rest — μ/2 (tr C − 3) − μ ln J, the fibres — at its 8 Gauss
+    points (selective reduced integration): at rest exactly the linear ``"q1-sri"`` brick, free
+    of volumetric locking; with the full rule for both parts it would be the ``"q1"`` brick's
+    law, unchanged. Each part is stable on its own: the Gauss points' law stiffens under any
+    volume change ((2μ/3) J^⅔ > 0 along a dilatation). (The exact split behind B-bar,
+    λ/2 t² = −μ/3 t² + κ/2 t², is not: its Gauss points' part softens in compression, and the
+    8× phantom's activation ramp diverged within 9 ms on it, at ν = 0.49 and 0.499 alike;
+    ``"q1-bbar"`` is refused in the nonlinear reference.)
 
     >>> import numpy as np
     >>> from voxmodal import fem
     >>> mesh = fem.VoxelMesh.from_mask(np.ones((1, 1, 1), bool), 0.01)
-    >>> G, w, mix = brick_rule(mesh, fem.Material(element="q1-bbar"))
-    >>> G.shape, round(float(w[8]) * 1e6, 12), (mix[:, 0] @ [5.0, 3, 0, 0, 0]).tolist()
-    ((9, 8, 3), 1.0, [-2.0, -2.0, -2.0, -2.0, -2.0, -2.0, -2.0, -2.0, 7.0])
+    >>> G, w, mix = brick_rule(mesh, fem.Material(element="q1-sri"))
+    >>> G.shape, round(float(w[8]) * 1e6, 12), (mix[:, :2] @ [5.0, 3, 0, 0, 0]).tolist()[7:]
+    ((9, 8, 3), 1.0, [[0.0, 3.0], [5.0, 0.0]])
 
-    (the centre's weight is the brick's 1 cm³; its λ' is κ = λ + ⅔μ, the Gauss points' −⅔μ)
+    (the centre's weight is the brick's 1 cm³; the last Gauss point has (λ', μ') = (0, μ),
+    the centre (λ, 0))
     """
     element = getattr(material, "element", "q1")
     G, w = gauss_gradients(mesh, element == "q1-incompatible")
     weights, mix = np.full(8, w), np.repeat(np.eye(5)[None], 8, axis=0)
-    if element == "q1-bbar":
+    if element == "q1-sri":
         centre = shape_gradients(np.full(3, 0.5), mesh.h) @ np.asarray(mesh.direction, float).T
         G = np.concatenate([G, centre[None]])
         weights = np.append(weights, 8.0 * w)
-        mix = np.concatenate([np.repeat(_DEVIATORIC[None], 8, axis=0), _VOLUMETRIC[None]])
+        mix = np.concatenate([np.repeat(_GAUSS_PART[None], 8, axis=0), _CENTRE_PART[None]])
     return np.ascontiguousarray(G), weights, np.ascontiguousarray(mix)
 
 @compiled(inline="always")

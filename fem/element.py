@@ -23,6 +23,12 @@ Elements (:data:`ELEMENTS`):
 * ``"q1-bbar"`` — Hughes' B-bar (mean dilatation, the Q1–P0 mixed element with its pressure
   condensed): cures volumetric locking only, and is too soft with one brick through a bending
   thickness.
+* ``"q1-sri"`` — selective reduced integration of the λ term (Hughes 1977): λ (div u)² at the
+  brick's centre, the μ terms at its 8 Gauss points. Like B-bar it cures volumetric locking
+  only, but its split of the energy carries over to finite strain unchanged (λ/2 (ln J)² at
+  the centre, the rest of the neo-Hookean or StVK law at the Gauss points, each part stable:
+  :func:`fem.continuum.brick_rule`), which makes it the nearly incompressible active muscle's
+  brick.
 
 Every technology is a sum of a few fixed 24×24 matrices weighted per brick,
 ``Ke = Σₜ cₑₜ Mₜ`` (:func:`brick_terms`): for ``"q1"`` and ``"q1-bbar"`` the weights are
@@ -45,7 +51,7 @@ GAUSS_POINTS = 0.5 + np.array([-1.0, 1.0]) / (2.0 * np.sqrt(3.0))
 _GAUSS = GAUSS_POINTS
 
 #: the element technologies; the first is the paper's
-ELEMENTS = ("q1", "q1-incompatible", "q1-bbar")
+ELEMENTS = ("q1", "q1-incompatible", "q1-bbar", "q1-sri")
 #: the default: the only one within 1% in bending at two bricks through the thickness and
 #: unlocked at ν = 0.499 (``benchmarks/bench_element.py``)
 DEFAULT_ELEMENT = "q1-incompatible"
@@ -150,6 +156,15 @@ def _bbar_matrices(h: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarra
     return _frozen(A_mean.copy()), _frozen(B - 2.0 / 3.0 * A + 2.0 / 3.0 * A_mean)
 
 
+@lru_cache(maxsize=32)
+def _sri_matrices(h: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    # the λ part at the centre alone, V b̄ b̄ᵀ (bilinear divergence: the centre's is the mean);
+    # the μ part fully integrated
+    _, B = lame_matrices(h)
+    divergence = strain_matrix(np.full(3, 0.5), h)[:3].sum(axis=0)
+    return _frozen(np.prod(h) * np.outer(divergence, divergence)), B
+
+
 @lru_cache(maxsize=64)
 def _condensed(h: tuple[float, float, float], ratio: float) -> np.ndarray:
     """K̂ = Kuu − Kuα Kαα⁻¹ Kαu of the incompatible element at λ = ``ratio``, μ = 1."""
@@ -172,7 +187,8 @@ def brick_terms(h, element: str, lam, mu) -> tuple[np.ndarray, np.ndarray]:
                                   np.atleast_1d(np.asarray(mu, float)))
     box = _box(h)
     if element != "q1-incompatible":
-        A, B = lame_matrices(box) if element == "q1" else _bbar_matrices(box)
+        parts = {"q1": lame_matrices, "q1-bbar": _bbar_matrices, "q1-sri": _sri_matrices}
+        A, B = parts[element](box)
         return np.stack([lam, mu], axis=1), np.stack([A, B])
     # one matrix per Poisson ratio: λ/μ = 2ν/(1 − 2ν), grouped past the round-off of λ and μ
     ratios, which = np.unique(np.round(lam / mu, 12), return_inverse=True)

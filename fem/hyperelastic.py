@@ -18,9 +18,10 @@ a brick is Σₐ Nₐ uₐ + Σₖ Pₖ αₖ with Wilson's bubbles Pₖ (:mod:`
 nine amplitudes α solve its own equilibrium ∂W/∂α = 0 by Newton's method for the given nodal u
 (:func:`fem.incompatible.bubble_newton`), so the internal force stays a function of u alone;
 the tangent is the condensed Kuu − Kuα Kαα⁻¹ Kαu, at rest exactly the linear element's K.
-With ``"q1-bbar"`` the law's volumetric part is integrated at each brick's centre alone and the
-rest at its Gauss points (:func:`fem.continuum.brick_rule`): at rest exactly the linear B-bar
-brick's K, and free of volumetric locking as ν → 0.5.
+With ``"q1-sri"`` the law's λ term is integrated at each brick's centre alone and the rest at
+its Gauss points (:func:`fem.continuum.brick_rule`): at rest exactly the linear brick's K, and
+free of volumetric locking as ν → 0.5. ``"q1-bbar"`` has no nonlinear counterpart here and is
+refused with one line.
 
 >>> import numpy as np
 >>> from voxmodal import fem

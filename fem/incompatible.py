@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .continuum import brick_rule, displacement_gradients, element_terms, law_arrays
+from .errors import VoxmodalError
 from .material import Material
 from .mesh import VoxelMesh
 
@@ -25,7 +26,13 @@ BUBBLE_GROWTH = 10.0
 
 
 def has_bubbles(material: Material) -> bool:
-    """Whether ``material``'s element has bubbles (``"q1-incompatible"``)."""
+    """Whether ``material``'s element has bubbles (``"q1-incompatible"``); a one-line error for
+    ``"q1-bbar"``, which has no nonlinear counterpart (:func:`fem.continuum.brick_rule` says
+    why)."""
+    if material.element == "q1-bbar":
+        raise VoxmodalError("element 'q1-bbar' has no nonlinear counterpart (its exact split "
+                            "softens in compression): use 'q1-sri', its stable relative, or "
+                            "'q1' or 'q1-incompatible'")
     return material.element == "q1-incompatible"
 
 

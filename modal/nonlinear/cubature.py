@@ -83,7 +83,7 @@ class ReducedActive:
     ----------
     basis : (n_dofs, r)
     points : (k,) the cubature points, n_q × brick + point of the brick's rule (n_q = 8 Gauss
-        points; 9 with the B-bar brick's centre: :func:`fem.continuum.brick_rule`)
+        points; 9 with the ``"q1-sri"`` brick's centre: :func:`fem.continuum.brick_rule`)
     gradients : (k, 9, r) the basis's displacement gradient at each
     weights : (k,) their cubature weights (1: the point's own weight)
     props : (k, 5) the law's per-point properties (λ, μ, fibre; the rule's share of them)
@@ -172,9 +172,9 @@ class ReducedActive:
 
 
 def points_per_brick(material: fem.Material) -> int:
-    """n_q, the points of ``material``'s brick rule: 8 Gauss points, and with ``"q1-bbar"``
+    """n_q, the points of ``material``'s brick rule: 8 Gauss points, and with ``"q1-sri"``
     its centre too (:func:`fem.continuum.brick_rule`)."""
-    return 9 if material.element == "q1-bbar" else 8
+    return 9 if material.element == "q1-sri" else 8
 
 
 def brick_points(bricks, per_brick: int = 8) -> np.ndarray:

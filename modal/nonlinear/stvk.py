@@ -103,8 +103,8 @@ class ReducedStVK:
 
         With the paper's brick (``"q1"``) the force is the full model's on u = U q exactly.
         With ``"q1-incompatible"`` the full model's bubbles solve each brick's nonlinear
-        equilibrium, which no polynomial in q holds (and ``"q1-bbar"``'s centre term has a
-        negative-weighted counterpart the tables' square roots cannot hold); the model then
+        equilibrium, which no polynomial in q holds (and ``"q1-sri"``'s λ term is the paper's
+        brick's only at rest); the model then
         takes its cubic and quartic terms from the paper's brick (objective: a rigid rotation
         still costs nothing at that order) and its quadratic term from the element, Uᵀ K U,
         so its tangent at rest is the element's. Measured on an 8-brick, one-brick-thick

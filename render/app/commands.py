@@ -23,7 +23,7 @@ COMMON = [("--spacing", "volume.spacing", "voxel spacing, m (.npy/.raw)"),
           ("--E", "material.E", "Young's modulus, Pa"), ("--nu", "material.nu", "Poisson ratio"),
           ("--rho", "material.rho", "density, kg/m3"),
           ("--element", "material.element", "brick technology: q1-incompatible (default, "
-                                            "locking-free), q1 (the paper's), q1-bbar"),
+                                            "locking-free), q1 (the paper's), q1-bbar, q1-sri"),
           ("--fix", None, "held region (repeatable): xmin … zmax[:DEPTH], box:x0,y0,z0,x1,y1,z1,"
                           " sphere:x,y,z,r (coordinates with a unit, e.g. 2mm), label:N, "
                           "mask:FILE or a region name; default: the volume's origin region"),

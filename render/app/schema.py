@@ -175,7 +175,7 @@ SUB_SCHEMAS = {
                              "reduced": (bool, None, True),   # train the reduced model too
                              "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                              # the active muscle's brick (live too): see ACTIVE_ELEMENT
-                             "element": (str, list(ELEMENTS), ACTIVE_ELEMENT),
+                             "element": (str, ["q1", "q1-incompatible", "q1-sri"], ACTIVE_ELEMENT),
                              # the [tissues] that contract; [] (default): every brick
                              "tissues": (list, None, [], str)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
@@ -360,7 +360,8 @@ def _check_analyses(scene: dict, data: dict) -> None:
     if isinstance(given_modes, dict) and {"n", "max_freq_hz"} <= set(given_modes):
         raise VoxmodalError("analysis.modes: give exactly one of n or max_freq_hz")
     values.check_steps(analysis)
-    values.check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"])
+    values.check_nonlinear(analysis["nonlinear"], NONLINEAR_MODELS, analysis["playback"],
+                    scene["material"]["element"])
     values.check_active(analysis["active"], scene["tissues"])
     for key, value in scene["solver"]["options"].items():
         if not re.fullmatch(r"[a-z][a-z0-9_]*", key):

@@ -160,13 +160,20 @@ def check_active(table: dict | None, tissues: dict) -> None:
         raise VoxmodalError(f"analysis.active.tissues: {unknown[0]!r} is no tissue ({known})")
 
 
-def check_nonlinear(table: dict | None, models, playback: dict | None = None) -> None:
+def check_nonlinear(table: dict | None, models, playback: dict | None = None,
+                    element: str = "q1") -> None:
     """The ``[analysis.nonlinear]`` table (filled), if present: forces nonzero, some models,
-    derivative_modes ≤ n_modes; a nonlinear playback model plays only live."""
+    derivative_modes ≤ n_modes; a nonlinear playback model plays only live; the element has
+    a nonlinear counterpart wherever one is used."""
     nonlinear_playback = bool(playback) and playback["model"] != "linear"
     if nonlinear_playback and playback["live"] == "off":
         raise VoxmodalError(f"analysis.playback.model = {playback['model']!r} plays only in a "
                             "live view (live = 'window' or 'web'); movies play the linear modes")
+    if element == "q1-bbar" and (table is not None or nonlinear_playback):
+        used = "analysis.nonlinear" if table is not None else "analysis.playback.model"
+        raise VoxmodalError(f"material.element = 'q1-bbar' has no nonlinear counterpart, which "
+                            f"{used} needs: use 'q1-sri' (its stable relative), "
+                            "'q1-incompatible' or 'q1'")
     if table is None:
         return
     if not table["forces"] or 0.0 in table["forces"]:

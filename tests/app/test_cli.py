@@ -334,6 +334,9 @@ def test_the_element_flag_is_a_scene_key_validated_before_work(tmp_path, capsys)
         main(["static", "--sizes", "16", "--lods", "16", "--element", "q2", "--no-cache"])
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert stop.value.code == 2 and "--element: invalid choice: 'q2'" in err and "q1-bbar" in err
+    assert main(["compare", "--nonlinear", "--lod", "8", "--sizes", "8",
+                 "--element", "q1-bbar"]) == 2
+    assert "'q1-bbar' has no nonlinear counterpart" in capsys.readouterr().err
     deflection = {}
     for element in ("q1", "q1-incompatible"):
         assert main(["static", "--sizes", "16", "8", "--lods", "8", "--forces", "0.01",

@@ -82,7 +82,7 @@ def test_a_rerun_reads_the_sweep_from_the_cache(swept):
     ({"activations": []}, r"analysis.active.activations = \[\]"),
     ({"activations": [0.0, 0.5]}, r"analysis.active.activations\[0\] = 0.0"),
     ({"activations": [1.5]}, r"analysis.active.activations\[0\] = 1.5"),
-    ({"element": "q2"}, "analysis.active.element = 'q2'"),
+    ({"element": "q1-bbar"}, "analysis.active.element = 'q1-bbar'"),
 ])
 def test_bad_active_tables_are_refused_by_key(tmp_path, active, message):
     with pytest.raises(fem.VoxmodalError, match=message):

@@ -204,7 +204,7 @@ def test_lame_cylinder_near_incompressible():
         u = fem.solve_static(mesh, mat, bc).displacement
         ur = np.sum(u[between, :2] * radial[between], axis=1)
         error[element] = np.abs(ur - (A * r + B / r)[between]).max() / 0.01
-    assert error["q1-incompatible"] < 0.01 and error["q1-bbar"] < 0.01
+    assert error["q1-incompatible"] < 0.01 and error["q1-bbar"] < 0.01 and error["q1-sri"] < 0.01
     assert error["q1"] > 0.025
 
 

@@ -23,7 +23,7 @@ def rotation(axis, angle):
 
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("element, size", [("q1", 0.002), ("q1-incompatible", 0.0005),
-                                           ("q1-bbar", 0.002)])
+                                           ("q1-sri", 0.002)])
 def test_tangent_is_the_derivative_of_the_force(block, model, element, size):
     mesh, mat = block[0], replace(block[1], element=element)
     rng = np.random.default_rng(0)
@@ -49,10 +49,10 @@ def test_a_rigid_motion_of_any_angle_has_no_internal_force(block, model, angle):
 
 
 @pytest.mark.parametrize("model", MODELS)
-@pytest.mark.parametrize("element", ["q1-incompatible", "q1-bbar"])
+@pytest.mark.parametrize("element", ["q1-incompatible", "q1-sri"])
 def test_at_small_strain_both_are_linear_elasticity(block, model, element):
-    """At rest the tangent is the linear element's K — for the B-bar brick, Hughes' (its
-    volumetric part at the centre alone, :func:`fem.continuum.brick_rule`)."""
+    """At rest the tangent is the linear element's K — for the selectively integrated brick,
+    its λ term at the centre alone (:func:`fem.continuum.brick_rule`)."""
     mesh, mat = block[0], replace(block[1], element=element)
     K, _ = fem.assemble(mesh, mat)
     K0 = tangent(mesh, mat, np.zeros((mesh.n_nodes, 3)), model)
@@ -156,9 +156,9 @@ def test_a_nearly_incompressible_bar_stretches_as_the_closed_form_and_keeps_its_
     assert abs(fem.hyperelastic.volume_change(mesh, res.displacement)) < 2 * mean_stress / kappa
 
 
-def test_the_bbar_brick_does_not_lock_as_the_body_becomes_incompressible():
-    """A cantilever of ν = 0.499 under a small tip load: the nonlinear B-bar brick deflects as
-    the linear B-bar brick does (to the load's own nonlinearity) and as the same beam of
+def test_the_sri_brick_does_not_lock_as_the_body_becomes_incompressible():
+    """A cantilever of ν = 0.499 under a small tip load: the nonlinear q1-sri brick deflects as
+    the linear one does (to the load's own nonlinearity) and as the same beam of
     ν = 0.3 (bending is not volumetric: within 5%), where the paper's brick deflects less
     than half of that (locked)."""
     def deflection(nu, element, nonlinear):
@@ -175,7 +175,7 @@ def test_the_bbar_brick_does_not_lock_as_the_body_becomes_incompressible():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)       # q1 at ν > 0.49 warns it locks
-        bbar = deflection(0.499, "q1-bbar", True)
-        assert bbar == pytest.approx(deflection(0.499, "q1-bbar", False), rel=1e-3)
-        assert bbar == pytest.approx(deflection(0.3, "q1-bbar", False), rel=0.05)
-        assert deflection(0.499, "q1", True) < 0.5 * bbar
+        sri = deflection(0.499, "q1-sri", True)
+        assert sri == pytest.approx(deflection(0.499, "q1-sri", False), rel=1e-3)
+        assert sri == pytest.approx(deflection(0.3, "q1-sri", False), rel=0.05)
+        assert deflection(0.499, "q1", True) < 0.5 * sri

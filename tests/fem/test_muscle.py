@@ -13,7 +13,7 @@ from voxmodal.fem.hyperelastic import internal_force, inverted_bricks, solve_non
 from voxmodal.fem.muscle import ActiveMuscle, force_velocity, length_tension
 from voxmodal.modal.dynamics import SternMuscle
 
-ELEMENTS = ("q1", "q1-incompatible", "q1-bbar")
+ELEMENTS = ("q1", "q1-incompatible", "q1-sri")
 
 
 def block(n=4):
@@ -87,7 +87,7 @@ def closed_form_contraction(activation, lam, mu):
 
 
 @pytest.mark.parametrize("element, nu", [("q1", 0.499), ("q1-incompatible", 0.49),
-                                         ("q1-bbar", 0.499)])
+                                         ("q1-sri", 0.499)])
 @pytest.mark.parametrize("activation", [0.05, 1.0])
 def test_a_free_block_contracts_to_where_passive_and_active_balance(element, nu, activation):
     mesh, fibres = block()

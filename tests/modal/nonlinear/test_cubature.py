@@ -44,7 +44,7 @@ def test_the_points_tangent_in_a_direction_is_the_stress_derivative():
     assert np.abs(fd - exact).max() < 1e-6 * np.abs(exact).max()
 
 
-@pytest.mark.parametrize("element", ["q1", "q1-incompatible", "q1-bbar"])
+@pytest.mark.parametrize("element", ["q1", "q1-incompatible", "q1-sri"])
 def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
     mesh, mat, bc, muscle = bar(element, (3, 2, 1))
     muscle = muscle.with_activation(0.6)
@@ -52,7 +52,7 @@ def test_all_bricks_at_unit_weight_are_the_full_model_on_the_basis(element):
     U = rng.normal(size=(mesh.n_dofs, 5)) * 1e-3
     U[bc.fixed_dofs] = 0.0
     bubbles = bubble_basis(mesh, mat, muscle, U) if element == "q1-incompatible" else None
-    nq = points_per_brick(mat)                  # 9 with the B-bar brick: its centre too
+    nq = points_per_brick(mat)                  # 9 with q1-sri: its centre too
     model = ReducedActive.from_cubature(mesh, mat, muscle, U,
                                         brick_points(np.arange(mesh.n_elements), nq),
                                         np.ones(nq * mesh.n_elements), bubbles)
