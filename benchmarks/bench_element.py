@@ -1,7 +1,8 @@
 """What the element technology buys where real time plays: coarse levels (#36).
 
 Run: ``.venv/bin/python benchmarks/bench_element.py`` → ``results/element.json`` and
-``results/element.png`` (``--plot`` redraws the figure from the saved file). Rows:
+``results/element.png`` (``--plot`` redraws the figure from the saved file; ``--cantilever``
+reruns the beam's rows only, keeping the others). Rows:
 
 * ``case = "cantilever"``: the FEniCS modal demo's beam (L = 20, B = 0.5, H = 1, E = 1e5,
   ρ = 1e-3, clamped) with ``n`` bricks through the bending thickness, each ``element`` and
@@ -147,7 +148,7 @@ def plot(rows, path):
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    styles = {"q1": "o-", "q1-incompatible": "s-", "q1-bbar": "^--"}
+    styles = {"q1": "o-", "q1-incompatible": "s-", "q1-bbar": "^--", "q1-sri": "v:"}
     for element, style in styles.items():
         for nu, colour in ((0.0, "C0"), (0.45, "C1"), (0.499, "C3")):
             pts = sorted((r["n"], abs(r["rel_error_beam"])) for r in rows
@@ -156,7 +157,8 @@ def plot(rows, path):
             left.loglog(*zip(*pts), style, color=colour, label=f"{element}, ν = {nu}")
         pts = sorted((r["level"], r["mean_freq_error"]) for r in rows
                      if r["case"] == "phantom" and r["element"] == element)
-        right.loglog(*zip(*pts), style, label=element)
+        if pts:                  # an element added since the phantom's rows were measured
+            right.loglog(*zip(*pts), style, label=element)
     left.set(xlabel="bricks through the bending thickness", title="cantilever, 1st frequency",
              ylabel="|error| vs Euler–Bernoulli")
     right.set(xlabel="voxel size (level)", ylabel="mean error of the lowest 10 frequencies",
@@ -168,7 +170,10 @@ def plot(rows, path):
 
 
 def main():
-    if "--plot" not in sys.argv[1:]:
+    if "--cantilever" in sys.argv[1:]:      # the beam's rows only, the others kept
+        kept = [r for r in load("element") if r["case"] != "cantilever"]
+        save("element", cantilever_rows() + kept, merged=True)
+    elif "--plot" not in sys.argv[1:]:
         save("element", cantilever_rows() + phantom_rows() + geometry_rows() + cost_rows())
     plot(load("element"), RESULTS / "element.png")
 
