@@ -16,6 +16,7 @@ from voxmodal.fem.atomic import check_writable, remove_stale_temporaries
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.modal.eigen.solvers import describe_solver
 
+from .disk import check_free_space, written_bytes
 from .fibre_files import voxel_fibres
 from .problem import (
     ProblemParts,
@@ -363,6 +364,9 @@ class Runner(ProblemParts):
             distributed_method(self.spec)   # refused before any work
         if fibre_files(self.spec):          # a bad fibre file, too
             voxel_fibres(self)
+        o = self.spec["output"]
+        if self.out is not None and self.rank == 0 and (o["vtu"] or o["npz"]):
+            check_free_space(self.out, written_bytes(self), "output.dir")
         if self.rank != 0:  # helper ranks take part in the distributed solves only
             for name in ("static", "modes"):
                 if name in need:
