@@ -27,8 +27,11 @@ from .volume import Volume
 log = logging.getLogger(__name__)
 
 
-def segment_labels(volume: Volume, tissue_of_label: dict[int, int]) -> Segmentation:
-    """The body of a label map: voxels whose label is a key of ``tissue_of_label``."""
+def segment_labels(volume: Volume, tissue_of_label: dict[int, int],
+                   names: list[str] | None = None) -> Segmentation:
+    """The body of a label map: voxels whose label is a key of ``tissue_of_label``; its parts
+    not face-connected to the largest are dropped, and each tissue (``names[i]`` for index i)
+    that loses voxels so is reported — one that loses all of them, too."""
     data = np.asarray(volume.data)
     if data.dtype.kind not in "iub":
         raise VoxmodalError(f"{volume.source}: a label map needs integer voxels, found "
@@ -46,11 +49,29 @@ def segment_labels(volume: Volume, tissue_of_label: dict[int, int]) -> Segmentat
             f"label map? it has {len(present)} distinct values)")
         log.warning("%s: labels %s are not in any tissue: treated as background",
                     volume.source, shown)
-    mask, dropped = largest_component(np.isin(data, wanted))
+    body = np.isin(data, wanted)
+    mask, dropped = largest_component(body)
+    if dropped:
+        report_dropped_tissues(volume.source, data, body, mask, tissue_of_label, names)
     warn_implausible_size(volume, mask)
     return Segmentation(mask, mask.astype(np.float32), 0.5, volume.spacing, volume.origin,
                         dropped, volume.regions, volume.direction,
                         f"labels {sorted(tissue_of_label)}", np.where(mask, data, 0))
+
+
+def report_dropped_tissues(source: str, data: np.ndarray, body: np.ndarray, kept: np.ndarray,
+                           tissue_of_label: dict[int, int], names=None) -> None:
+    """One warning per tissue whose voxels lie, some or all, apart from the kept body."""
+    lost = body & ~kept
+    for t in sorted(set(tissue_of_label.values())):
+        labels = [label for label, i in tissue_of_label.items() if i == t]
+        mine = np.isin(data, labels)
+        gone, total = int(np.count_nonzero(mine & lost)), int(np.count_nonzero(mine))
+        if gone:
+            name = f"tissue {names[t]!r}" if names else f"labels {labels}"
+            log.warning("%s: %s: %s of its %d voxels lie apart from the body's largest "
+                        "connected part and are dropped", source, name,
+                        "all" if gone == total else gone, total)
 
 
 def _blocks(a: np.ndarray, size: int) -> np.ndarray:

@@ -128,7 +128,8 @@ class Runner(ProblemParts):
         if self.spec["tissues"]:
             from voxmodal.fem.labels import segment_labels
 
-            seg = segment_labels(self.get("volume"), self.tissue_of_label())
+            seg = segment_labels(self.get("volume"), self.tissue_of_label(),
+                                 list(self.spec["tissues"]))
         else:
             seg = fem.segment(self.get("volume"), sigma=v["sigma"], threshold=v["threshold"])
         return seg, "ran", (f"threshold {seg.threshold:.4g} ({seg.threshold_rule}): "

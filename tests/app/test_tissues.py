@@ -139,8 +139,25 @@ def test_an_intensity_image_given_as_a_label_map_is_warned_in_a_screenful(tmp_pa
     data = np.arange(4000, dtype=np.int32).reshape(10, 20, 20) % 3000   # 3000 "labels"
     with caplog.at_level(logging.WARNING):
         segment_labels(fem.Volume(data, spacing=1e-3), {1: 0})
-    line = caplog.text.splitlines()[-1]
+    line = next(x for x in caplog.text.splitlines() if "is it a label map?" in x)
     assert len(line) < 300 and "… and 2988 more] (is it a label map? it has 3000 distinct" in line
+
+
+def test_a_tissue_apart_from_the_body_is_reported_not_dropped_silently(caplog):
+    """A muscle block with a stray muscle voxel, and a tendon that touches neither: the body is
+    the muscle's block; the tendon's loss (all of it) and the stray voxel are each one line."""
+    from voxmodal.fem.labels import segment_labels
+
+    lab = np.zeros((12, 4, 4), np.int32)
+    lab[:6] = 1                    # the muscle: 96 voxels
+    lab[9, 0, 0] = 1               # a stray muscle voxel
+    lab[10:, 2:, 2:] = 2           # the tendon, apart
+    with caplog.at_level(logging.WARNING):
+        seg = segment_labels(fem.Volume(lab, spacing=1e-3), {1: 0, 2: 1}, ["muscle", "tendon"])
+    assert seg.n_voxels == 96
+    lines = caplog.text.splitlines()
+    assert any("tissue 'tendon': all of its 8 voxels lie apart" in x for x in lines)
+    assert any("tissue 'muscle': 1 of its 97 voxels lie apart" in x for x in lines)
 
 
 def test_a_missing_load_region_advises_load_not_fix(capsys):
