@@ -15,13 +15,14 @@ _TEMPORARY = re.compile(rf"^\..*\.{TAG}(\d+)-")
 
 
 def remove_stale_temporaries(directory: str | os.PathLike) -> list[Path]:
-    """Delete temporaries of :func:`atomic_path` in ``directory`` whose writer is gone (a
-    process killed mid-write leaves one behind); returns what was removed."""
+    """Delete temporaries of :func:`atomic_path` in ``directory`` and its sub-folders (a
+    series' frames, say) whose writer is gone (a process killed mid-write leaves one behind);
+    returns what was removed."""
     removed = []
     folder = Path(directory)
     if not folder.is_dir():
         return removed
-    for path in folder.iterdir():
+    for path in folder.rglob(".*"):
         match = _TEMPORARY.match(path.name)
         if match and path.is_file() and not _alive(int(match.group(1))):
             path.unlink(missing_ok=True)

@@ -312,9 +312,12 @@ def test_a_killed_runs_temporary_file_is_removed_on_the_next_run(tmp_path):
     dead.write_bytes(b"")
     mine = out / f".movie.partial-{os.getpid()}-abc.gif"  # a live writer's: kept
     mine.write_bytes(b"")
+    (out / "dynamics").mkdir()                          # a series' folder, too
+    frame = out / "dynamics" / ".frame_00003.vtu.partial-999999999-abc.vtu"
+    frame.write_bytes(b"")
     Scene.from_dict({**SMALL, "output": {"dir": str(out), "npz": False}}).run(
         cache_dir=None, echo=lambda *_: None)
-    assert not dead.exists() and mine.exists()
+    assert not dead.exists() and not frame.exists() and mine.exists()
     mine.unlink()
 
 
