@@ -172,8 +172,23 @@ def _read_nrrd_field(p: Path) -> tuple[np.ndarray, Volume]:
 
 
 def field_on_grid(field: VectorField, grid: Volume) -> np.ndarray:
-    """``field``'s vectors on ``grid``'s voxels (grid.shape + (3,)), matched by world position;
-    an ``.npy`` field must have ``grid``'s shape. Voxels the field does not cover are zero."""
+    """``field``'s vectors on ``grid``'s voxels, matched by world position.
+
+    Parameters
+    ----------
+    field : read by :func:`read_vector_field`; an ``.npy`` one must have ``grid``'s shape
+    grid : the volume (its affine; its data are not used)
+
+    Returns
+    -------
+    (nx, ny, nz, 3) array
+        world components; zero on voxels the field does not cover
+
+    Raises
+    ------
+    VoxmodalError
+        an ``.npy`` of another shape, a grid that does not lie on the volume's
+    """
     if field.grid is None:
         if field.vectors.shape[:3] != grid.shape:
             raise VoxmodalError(f"{field.source}: a fibre field of shape "
@@ -189,8 +204,25 @@ def field_on_grid(field: VectorField, grid: Volume) -> np.ndarray:
 
 def check_covered(vectors: np.ndarray, needed: np.ndarray, grid: Volume | None,
                   source: str, what: str = "the muscle") -> np.ndarray:
-    """The unit fibres of ``vectors`` (…, 3); refused in one line when a voxel of ``needed``
-    (bool, the voxels that need one) has a zero or a non-finite vector."""
+    """The unit fibres of ``vectors``, checked where they are needed.
+
+    Parameters
+    ----------
+    vectors : (…, 3) world components per voxel
+    needed : bool (…), the voxels that need a direction
+    grid : the volume, to say where a bad voxel lies in the world (None: by index only)
+    source, what : the file and the part of the body, for the message
+
+    Returns
+    -------
+    (…, 3) array
+        unit vectors on ``needed``, zero elsewhere
+
+    Raises
+    ------
+    VoxmodalError
+        a zero or non-finite vector on a needed voxel: their count and the first's place
+    """
     norm = np.linalg.norm(vectors, axis=-1)
     bad = needed & ~(np.isfinite(norm) & (norm > 0))
     if bad.any():
@@ -214,6 +246,13 @@ def brick_fibres(mesh: VoxelMesh, unit: np.ndarray, covered: np.ndarray,
     passive matrix: a tendon, say) — except one with no voxel of the ``body`` (default: the
     covered voxels) at all, a coarse level's blocky outline, which takes its nearest fibred
     brick's.
+
+    Parameters
+    ----------
+    mesh : the level (its bricks' voxel blocks: ``voxel_index`` × ``voxel_size``)
+    unit : (nx, ny, nz, 3) unit fibres of the finest grid (:func:`check_covered`)
+    covered : bool (nx, ny, nz), the voxels a fibre file covers
+    body : bool (nx, ny, nz), the body's voxels (default ``covered``)
 
     Returns
     -------

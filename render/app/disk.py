@@ -32,7 +32,17 @@ def vtu_bytes(mesh: fem.VoxelMesh, point_values: int = 0, cell_values: int = 0) 
 
 
 def written_bytes(runner) -> int:
-    """About how many bytes ``runner``'s outputs will take (module docstring)."""
+    """About how many bytes ``runner``'s outputs will take (module docstring).
+
+    Parameters
+    ----------
+    runner : a :class:`render.app.stages.Runner` (its hierarchy is built if it is not yet)
+
+    Returns
+    -------
+    int
+        bytes, an estimate from above (:data:`MARGIN`)
+    """
     spec, scene = runner.spec, runner.scene
     out, h = spec["output"], runner.get("hierarchy")
     need, size = scene.needed_stages(), spec["mesh"]["simulate"]
@@ -57,7 +67,17 @@ def written_bytes(runner) -> int:
 
 def check_free_space(folder: Path, need: int, what: str) -> None:
     """Refuse in one line when ``need`` bytes exceed the free space where ``folder`` (or its
-    nearest existing parent) lies."""
+    nearest existing parent) lies.
+
+    Parameters
+    ----------
+    folder : the output folder (it need not exist yet)
+    need : bytes the run writes there
+    what : the key the folder comes from, for the message (``"output.dir"``)
+
+    >>> import tempfile
+    >>> check_free_space(Path(tempfile.gettempdir()) / "not-yet", 1, "output.dir")
+    """
     place = Path(folder).absolute()
     while not place.exists() and place != place.parent:
         place = place.parent
