@@ -64,21 +64,25 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def start(mode: str, simulated: int, shown: int, modes: int, cwd: Path):
+def launch(args: list[str], log: Path, cwd: Path, wait_s: float = 600):
+    """``voxmodal play ARGS --port P`` without a display, once its page is up: (process, url)."""
     port = free_port()
-    log = cwd / f"{mode}-{shown}.log"
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    proc = subprocess.Popen([str(VOXMODAL), "play", "--web" if mode == "client" else
-                             "--web-server", "--port", str(port), "--sizes", str(simulated),
-                             str(shown), "--simulate", str(simulated), "--show", str(shown),
-                             "--n-modes", str(modes), "--budget-ms", "1000"],
+    proc = subprocess.Popen([str(VOXMODAL), "play", *args, "--port", str(port)],
                             stdout=open(log, "w"), stderr=subprocess.STDOUT, cwd=cwd, env=env)
-    deadline = time.time() + 600
+    deadline = time.time() + wait_s
     while "live page: http://localhost" not in log.read_text():
         if proc.poll() is not None or time.time() > deadline:
-            raise SystemExit(f"{mode} page did not start:\n{log.read_text()}")
+            raise SystemExit(f"the page did not start:\n{log.read_text()}")
         time.sleep(0.5)
     return proc, f"http://127.0.0.1:{port}/"
+
+
+def start(mode: str, simulated: int, shown: int, modes: int, cwd: Path):
+    return launch(["--web" if mode == "client" else "--web-server", "--sizes", str(simulated),
+                   str(shown), "--simulate", str(simulated), "--show", str(shown),
+                   "--n-modes", str(modes), "--budget-ms", "1000"],
+                  cwd / f"{mode}-{shown}.log", cwd)
 
 
 def shown_count(page, mode: str) -> int:

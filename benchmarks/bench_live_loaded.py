@@ -20,7 +20,6 @@ readout is read every half second:
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import subprocess
 import sys
@@ -30,7 +29,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from bench_live_client import CHROMIUM, VOXMODAL, free_port
+from bench_live_client import CHROMIUM, launch
 from common import save
 
 SIMULATED, SHOWN, MODES = 2, 1, 50
@@ -38,19 +37,9 @@ HOG = "while True: pass"
 
 
 def start(cwd: Path):
-    port = free_port()
-    log = cwd / "server.log"
-    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    proc = subprocess.Popen([str(VOXMODAL), "play", "--web-server", "--port", str(port),
-                             "--sizes", "4", str(SIMULATED), str(SHOWN), "--simulate",
-                             str(SIMULATED), "--show", str(SHOWN), "--n-modes", str(MODES)],
-                            stdout=open(log, "w"), stderr=subprocess.STDOUT, cwd=cwd, env=env)
-    deadline = time.time() + 900
-    while "live page: http://localhost" not in log.read_text():
-        if proc.poll() is not None or time.time() > deadline:
-            raise SystemExit(f"the page did not start:\n{log.read_text()}")
-        time.sleep(0.5)
-    return proc, f"http://127.0.0.1:{port}/"
+    return launch(["--web-server", "--sizes", "4", str(SIMULATED), str(SHOWN), "--simulate",
+                   str(SIMULATED), "--show", str(SHOWN), "--n-modes", str(MODES)],
+                  cwd / "server.log", cwd, wait_s=900)
 
 
 def reading(text: str) -> dict:
