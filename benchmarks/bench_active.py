@@ -47,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import RESULTS, load, save  # noqa: E402
 
 from voxmodal import fem, modal  # noqa: E402
+from voxmodal.fem.continuum import points_per_brick  # noqa: E402
 from voxmodal.fem.fibres import belly_measures, harmonic_fibres  # noqa: E402
 from voxmodal.fem.hyperelastic import (  # noqa: E402
     has_bubbles,
@@ -68,7 +69,6 @@ from voxmodal.modal.nonlinear import (  # noqa: E402
 from voxmodal.modal.nonlinear.cubature import (  # noqa: E402
     ReducedActive,
     brick_points,
-    points_per_brick,
 )
 from voxmodal.render.live import LIVE_RTOL  # noqa: E402
 

@@ -56,6 +56,12 @@ _CENTRE_PART = np.zeros((5, 5))
 _CENTRE_PART[0, 0] = 1.0
 
 
+def points_per_brick(material) -> int:
+    """n_q, the points of ``material``'s brick rule (:func:`brick_rule`): 8 Gauss points, and
+    with ``"q1-sri"`` the brick's centre too."""
+    return 9 if getattr(material, "element", "q1") == "q1-sri" else 8
+
+
 def brick_rule(mesh: VoxelMesh, material) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The quadrature of ``material``'s element: (shape gradients (n_q, n, 3) in world axes,
     weights (n_q,) in m³, each point's linear map (n_q, 5, 5) of a brick's law properties
@@ -85,7 +91,7 @@ def brick_rule(mesh: VoxelMesh, material) -> tuple[np.ndarray, np.ndarray, np.nd
     element = getattr(material, "element", "q1")
     G, w = gauss_gradients(mesh, element == "q1-incompatible")
     weights, mix = np.full(8, w), np.repeat(np.eye(5)[None], 8, axis=0)
-    if element == "q1-sri":
+    if points_per_brick(material) == 9:
         centre = shape_gradients(np.full(3, 0.5), mesh.h) @ np.asarray(mesh.direction, float).T
         G = np.concatenate([G, centre[None]])
         weights = np.append(weights, 8.0 * w)

@@ -36,6 +36,7 @@ from voxmodal.fem.continuum import (
     point_derivatives,
     point_stresses,
     point_terms,
+    points_per_brick,
 )
 from voxmodal.fem.hyperelastic import (
     has_bubbles,
@@ -169,12 +170,6 @@ class ReducedActive:
         """∂f̃/∂q = Σ_p w_p G_pᵀ A_p G_p, (r, r)."""
         _, AG = self._terms(q, True)
         return self.gradients.reshape(-1, self.size).T @ AG.reshape(-1, self.size)
-
-
-def points_per_brick(material: fem.Material) -> int:
-    """n_q, the points of ``material``'s brick rule: 8 Gauss points, and with ``"q1-sri"``
-    its centre too (:func:`fem.continuum.brick_rule`)."""
-    return 9 if material.element == "q1-sri" else 8
 
 
 def brick_points(bricks, per_brick: int = 8) -> np.ndarray:

@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 
 from voxmodal import fem, modal
-from voxmodal.fem.continuum import law_arrays, point_derivatives, point_stresses
+from voxmodal.fem.continuum import (
+    law_arrays,
+    point_derivatives,
+    point_stresses,
+    points_per_brick,
+)
 from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, tangent
 from voxmodal.fem.muscle import ActiveMuscle
 from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear
@@ -13,7 +18,6 @@ from voxmodal.modal.nonlinear.bubbles import bubble_basis
 from voxmodal.modal.nonlinear.cubature import (
     ReducedActive,
     brick_points,
-    points_per_brick,
     train_active,
 )
 
