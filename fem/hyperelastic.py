@@ -216,7 +216,8 @@ def line_search(residual, u, du, free, r, tries: int = 8, growth: float = 1e3):
 def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
                     model: str | ActiveMuscle = "stvk", steps: int = 10, rtol: float = 1e-9,
                     max_newton: int = 25, max_cuts: int = 12,
-                    stops=(), progress=None) -> NonlinearResult:
+                    stops=(), progress=None, prescribed=None, activation=None,
+                    start=None) -> NonlinearResult:
     """Static equilibrium f_int(u) = s·f_ext up to s = 1 (dead loads) by Newton's method, in
     ``steps`` equal load increments to start with; the steps also land on each load factor in
     ``stops`` (0 < s < 1), whose equilibria are then among ``displacements`` at ``loads``.
@@ -235,36 +236,59 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     the equilibria of an activation sweep), and the residual is measured against the larger of
     ‖f_ext‖ and the full activation's internal force at rest.
 
+    The held DOFs move with the load factor to ``prescribed(s)`` ((n_nodes, 3) values; by
+    default s × ``bc.values``, e.g. a joint turning, :meth:`fem.joint.Joint.prescribed`): each
+    step starts from the last equilibrium with the held DOFs moved and the free ones following
+    by the tangent's linear response, and the residual is also measured against the supports'
+    reactions to the linear response of the whole motion.
+
+    ``activation`` (a function of s; an ActiveMuscle only) replaces a(s) = s · activation,
+    and ``start`` (n_nodes, 3), an equilibrium at s = 0 with the held DOFs at
+    ``prescribed(0)``, the rest shape: a joint turned at a constant activation, say, from the
+    activated muscle's equilibrium (a = 1 throughout, ``prescribed`` turning it).
+
     ``progress``, if given, is called with the load factor reached after every equilibrium.
     """
+    if activation is not None and not isinstance(model, ActiveMuscle):
+        raise VoxmodalError("solve_nonlinear: an activation path needs an "
+                            "fem.muscle.ActiveMuscle model")
+    level = (lambda x: x * model.activation) if activation is None else activation
+    at = (lambda x: model.with_activation(float(level(x)))) if isinstance(
+        model, ActiveMuscle) else (lambda x: model)
     stops = sorted(float(x) for x in stops)
     if any(not 0 < x < 1 for x in stops):
         raise VoxmodalError(f"solve_nonlinear: stops {stops}: need load factors in (0, 1)")
     t0 = time.perf_counter()
     f_ext = np.asarray(bc.forces, float).ravel()
-    free = np.setdiff1d(np.arange(mesh.n_dofs), bc.fixed_dofs)
-    scale = np.linalg.norm(f_ext[free])
-    if isinstance(model, ActiveMuscle):
-        scale = max(scale, float(np.linalg.norm(internal_force(mesh, material,
-                                                               np.zeros((mesh.n_nodes, 3)),
-                                                               model))))
-    if scale == 0:
-        raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs (and no "
-                            "muscle is active)")
-    u, s, increment, cuts = np.zeros(mesh.n_dofs), 0.0, 1.0 / steps, 0
+    free, held = bc.free_dofs, bc.fixed_dofs
+    moved = (lambda x: x * np.asarray(bc.values, float).ravel()) if prescribed is None else (
+        lambda x: np.asarray(prescribed(x), float).ravel())
+    scale = _reference_scale(mesh, material, model, f_ext, moved(1.0), free, held)
+    u = np.zeros(mesh.n_dofs) if start is None else np.asarray(start, float).ravel().copy()
+    if u.shape != (mesh.n_dofs,) or np.any(u[held] != moved(0.0)[held]):
+        raise VoxmodalError(f"solve_nonlinear: start must be ({mesh.n_nodes}, 3) with the held "
+                            "DOFs at prescribed(0)")
+    s, increment, cuts = 0.0, 1.0 / steps, 0
     result = NonlinearResult(np.empty(0))
     loads = []
     while s < 1.0 - 1e-12:
         target = min([1.0, s + increment] + [x for x in stops if x > s + 1e-12][:1])
         step_rtol = rtol * target if target in stops else rtol
-        converged, trial, history, steps_taken = _newton(mesh, material, model, f_ext, free,
-                                                         scale, u, target, step_rtol,
-                                                         max_newton)
+        first = u
+        if np.any(moved(target)[held] != u[held]):
+            try:
+                first = _lift(mesh, material, at(target), u, moved(target), free, held)
+            except RuntimeError:           # a singular tangent: cut the increment
+                first = None
+        converged, trial, history, steps_taken = (False, u, [np.inf], []) if first is None \
+            else _newton(mesh, material, at(target), f_ext, free, scale, first, target,
+                         step_rtol, max_newton)
         if not converged:
             cuts += 1
             if cuts > max_cuts:
-                what = (f"activation {s * model.activation:.3g}"
-                        if isinstance(model, ActiveMuscle) else f"load factor {s:.3g}")
+                what = (f"activation {level(s):.3g}" if isinstance(model, ActiveMuscle)
+                        and activation is None and prescribed is None else
+                        f"load factor {s:.3g}")
                 raise VoxmodalError(f"Newton did not converge beyond {what} (relative "
                                     f"residual {history[-1]:.1e} with increment "
                                     f"{increment:.1e}): the reference stops here")
@@ -284,11 +308,37 @@ def solve_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditions,
     return result
 
 
+def _reference_scale(mesh, material, model, f_ext, values, free, held) -> float:
+    """What the residual is measured against: the load on the free DOFs, an active muscle's
+    full internal force at rest, and the supports' reactions to the held DOFs' ``values`` in
+    linear response. Raises when all are zero."""
+    scale = float(np.linalg.norm(f_ext[free]))
+    rest = np.zeros((mesh.n_nodes, 3))
+    if isinstance(model, ActiveMuscle):
+        scale = max(scale, float(np.linalg.norm(internal_force(mesh, material, rest, model))))
+    if np.any(values[held]):
+        lifted = _lift(mesh, material, "stvk", rest.ravel(), values, free, held)
+        K = tangent(mesh, material, rest, "stvk")
+        scale = max(scale, float(np.linalg.norm((K @ lifted)[held])))
+    if scale == 0:
+        raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs (and no "
+                            "muscle is active, no held DOF moves)")
+    return scale
+
+
+def _lift(mesh, material, model, u, values, free, held) -> np.ndarray:
+    """``u`` with its held DOFs moved to ``values`` and the free ones following by the
+    tangent's linear response, K_ff Δu_f = −K_fh Δu_h."""
+    Kt = tangent(mesh, material, u.reshape(-1, 3), model).tocsr()
+    du = np.zeros(mesh.n_dofs)
+    du[held] = values[held] - u[held]
+    du[free] = symmetric_lu(Kt[free][:, free].tocsc()).solve(-(Kt[free][:, held] @ du[held]))
+    return u + du
+
+
 def _newton(mesh, material, model, f_ext, free, scale, u, s, rtol, max_newton):
     """Newton iterations at load factor ``s`` from ``u``: (converged, u, relative residuals,
-    relative increments)."""
-    if isinstance(model, ActiveMuscle):
-        model = model.with_activation(s * model.activation)
+    relative increments); ``model`` at that load factor's activation."""
 
     def residual(v):
         return (s * f_ext - internal_force(mesh, material, v, model).ravel())[free]

@@ -65,17 +65,25 @@ def _kinematics(x, un, vn, an, dt):
     return acc, vn + dt * ((1 - GAMMA) * an + GAMMA * acc)
 
 
-def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_newton, k):
-    """One Newmark step by Newton from the predictor: (u, iterations)."""
+def _step(mesh, material, model, free, m, f, un, vn, an, dt, alpha, rtol, max_newton, k,
+          held=None):
+    """One Newmark step by Newton from the predictor, the held DOFs at ``held`` (indices,
+    values) if given: (u, iterations)."""
     c = (1.0 + alpha * GAMMA * dt) / (BETA * dt**2)     # d(M a + α M v)/du, per unit mass
     x = un + dt * vn + dt**2 * (0.5 - BETA) * an        # the predictor
-    for it in range(1, max_newton + 1):
-        acc, vel = _kinematics(x, un, vn, an, dt)
+    if held is not None:
+        x[held[0]] = held[1][held[0]]
+
+    def residual(y):
+        acc, vel = _kinematics(y, un, vn, an, dt)
         inertia = m * (acc + alpha * vel)
-        f_int = internal_force(mesh, material, x.reshape(-1, 3), model).ravel()
-        r = (f - f_int - inertia)[free]
+        f_int = internal_force(mesh, material, y.reshape(-1, 3), model).ravel()
+        return (f - f_int - inertia)[free], inertia, f_int
+
+    for it in range(1, max_newton + 1):
+        r, inertia, f_int = residual(x)
         scale = max(np.linalg.norm(f[free]), np.linalg.norm(inertia[free]), 1e-300)
-        if isinstance(model, ActiveMuscle):    # the force the fibres pass to the supports
+        if isinstance(model, ActiveMuscle) or held is not None:   # the supports' reactions
             scale = max(scale, np.linalg.norm(np.delete(f_int, free)))
         if not np.all(np.isfinite(r)):
             break                                  # an inverted brick: the step is cut
@@ -97,11 +105,13 @@ class StepFailed(VoxmodalError):
 def _advance(args, history, state, t, dt, depth, max_cuts, k):
     """Advance ``state`` (u, v, a) from ``t`` by ``dt``, halving the step where Newton fails,
     at most ``max_cuts`` times: (state, Newton iterations, substeps)."""
-    mesh, material, models, free, m, f_unit, alpha, rtol, max_newton = args
+    mesh, material, models, free, m, f_unit, alpha, rtol, max_newton, moved = args
     u, v, a = state
+    held = None if moved is None else (np.setdiff1d(np.arange(len(u)), free),
+                                       np.asarray(moved(t + dt), float).ravel())
     try:
         u_new, it = _step(mesh, material, models(t + dt), free, m, history(t + dt) * f_unit,
-                          u, v, a, dt, alpha, rtol, max_newton, k)
+                          u, v, a, dt, alpha, rtol, max_newton, k, held)
     except (StepFailed, RuntimeError) as failed:
         if depth >= max_cuts:
             raise VoxmodalError(f"Newmark step {k} (t = {t + dt:.4g} s): {failed} even at "
@@ -131,7 +141,7 @@ def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditi
                         history, dt: float, n_steps: int, model: str = "stvk",
                         alpha: float = 0.0, rtol: float = 1e-9,
                         max_newton: int = 30, max_cuts: int = 6,
-                        activation=None) -> NonlinearResponse:
+                        activation=None, prescribed=None) -> NonlinearResponse:
     """March ``n_steps`` of ``dt`` from rest under the load ``history(t) × bc.forces``; with
     ``activation`` (a function of t) the :class:`~fem.muscle.ActiveMuscle` ``model`` is at
     activation(t) at each step's end.
@@ -140,6 +150,12 @@ def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditi
     and the inertia force), or ends with an inverted brick, is cut in two halves and retried,
     down to ``dt / 2**max_cuts``; ``substeps`` says how many each step took. Raises, naming
     the step and the time, when even the smallest step fails.
+
+    ``prescribed``, a function of t → (n_nodes, 3) values, moves the held DOFs (a joint
+    turning, :meth:`fem.joint.Joint.prescribed`); without it they stay at rest (``bc.values``
+    are not applied: a sudden step of a support is no motion a body can follow). Each step then
+    starts from the predictor with the held DOFs at their new place, and the residual is
+    measured against the supports' reactions too.
     """
     if not (dt > 0 and n_steps >= 1):
         raise VoxmodalError(f"dt = {dt!r}, n_steps = {n_steps!r}: need dt > 0, n_steps ≥ 1")
@@ -158,7 +174,11 @@ def integrate_nonlinear(mesh: VoxelMesh, material: Material, bc: BoundaryConditi
     rest = internal_force(mesh, material, np.zeros((mesh.n_nodes, 3)), models(0.0)).ravel()
     a[free] = (history(0.0) * f_unit[free] - rest[free]) / m[free]
     out_u, out_v, its, subs = [u.reshape(-1, 3).copy()], [v.reshape(-1, 3).copy()], [0], [1]
-    args = mesh, material, models, free, m, f_unit, alpha, rtol, max_newton
+    args = mesh, material, models, free, m, f_unit, alpha, rtol, max_newton, prescribed
+    if prescribed is not None and np.any(np.asarray(prescribed(0.0), float).ravel()[
+            bc.fixed_dofs]):
+        raise VoxmodalError("integrate_nonlinear: the prescribed motion must start at rest "
+                            "(zero at t = 0)")
     for k in range(1, n_steps + 1):
         (u, v, a), it, substeps = _advance(args, history, (u, v, a), (k - 1) * dt, dt, 0,
                                            max_cuts, k)

@@ -1,0 +1,181 @@
+"""The active muscle on a turning joint: the full reference over the activation and the joint
+range (#37, item 3).
+
+Run: ``.venv/bin/python benchmarks/bench_joint.py [--level 8] [--element q1-sri] [--nu 0.499]
+[--dynamics]`` → rows merged into ``results/joint.json`` (one run per level, element and ν).
+The bundled phantom at one level, its origin held on its bone, its insertion riding on the
+forearm segment, which turns about the elbow axis (:func:`fem.joint.elbow_joint`: 2 cm from
+the origin and 5 cm from the insertion, the Stern model's B and C, in the muscle's plane; the
+rest shape's joint angle 110.3°), fibres the harmonic field from origin to insertion.
+
+Rows:
+
+* ``case = "isometric"``: the joint at its rest angle, the activation swept to 1
+  (continuation and Newton, :func:`fem.hyperelastic.solve_nonlinear`), a row per
+  a ∈ {0.25, 0.5, 1};
+* ``case = "joint"``: at a ∈ {0, 1}, from that equilibrium, the joint turned to each angle of
+  the default scene's range (60° … 140°, every 10°) at constant activation (two sweeps, closing
+  and opening; a sweep that stops says at which angle);
+* ``case = "elbow"`` (``--dynamics``): the full dynamics (implicit Newmark, Newton per step,
+  1 ms steps, α = 20/s) of the activation rising to 1 in 50 ms at the rest angle, then the
+  joint opening to 140° by 150 ms and closing to 60° by 300 ms (smooth profiles).
+
+Fields: ``activation``, ``angle_deg``, ``moment`` (N·m, the muscle's on the forearm about the
+axis, positive opening: :meth:`fem.joint.Joint.moment`), ``stern_moment`` (the Stern model's
+isometric force at that angle times its moment arm, B C sin α / A, for comparison: a
+one-dimensional muscle of 60 N), ``volume_change``, ``converged``, ``seconds``; the elbow row
+``seconds_per_step``, ``steps_cut`` and the moment's range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_active import NU, problem  # noqa: E402
+from common import load, save  # noqa: E402
+
+from voxmodal import fem  # noqa: E402
+from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, volume_change  # noqa: E402
+from voxmodal.fem.joint import elbow_joint  # noqa: E402
+from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
+from voxmodal.modal.dynamics.stern import SternMuscle  # noqa: E402
+
+ACTIVATIONS = (0.25, 0.5, 1.0)
+ANGLES_DEG = tuple(range(60, 141, 10))
+DT, ALPHA, RAMP, OPEN, CLOSE = 1e-3, 20.0, 0.05, 0.15, 0.30
+
+
+def stern_moment(stern: SternMuscle, alpha: float, activation: float) -> float:
+    arm = stern.B * stern.C * np.sin(alpha) / np.sqrt(stern.B**2 + stern.C**2
+                                                      - 2 * stern.B * stern.C * np.cos(alpha))
+    return float(-stern.isometric_force(alpha, activation) * arm)
+
+
+def state_row(mesh, material, muscle, joint, stern, u, activation, delta) -> dict:
+    model = muscle.with_activation(activation)
+    moment = joint.moment(mesh, u, internal_force(mesh, material, u, model))
+    alpha = joint.rest_angle + delta
+    return {"activation": activation, "angle_deg": float(np.degrees(alpha)), "moment": moment,
+            "stern_moment": stern_moment(stern, alpha, activation),
+            "volume_change": volume_change(mesh, u), "converged": True}
+
+
+def isometric(mesh, material, bc, muscle, joint, stern):
+    t0 = time.perf_counter()
+    res = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(1.0), steps=4,
+                          stops=list(ACTIVATIONS[:-1]))
+    seconds = time.perf_counter() - t0
+    rows, shapes = [], {}
+    for a in ACTIVATIONS:
+        u = res.displacements[int(np.argmin(abs(res.loads - a)))]
+        shapes[a] = u
+        rows.append({"case": "isometric", **state_row(mesh, material, muscle, joint, stern, u,
+                                                      a, 0.0), "seconds": seconds})
+    return rows, shapes
+
+
+def turned(mesh, material, bc, muscle, joint, stern, activation, start, angles_deg):
+    """The joint turned from the rest angle through ``angles_deg`` (one direction) at a
+    constant activation, from the equilibrium ``start``."""
+    deltas = np.radians(np.asarray(angles_deg, float)) - joint.rest_angle
+    last = float(deltas[-1])
+    stops = [float(d / last) for d in deltas[:-1]]
+    t0 = time.perf_counter()
+    try:
+        res = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(1.0), steps=4,
+                              stops=stops, prescribed=joint.prescribed(mesh, bc, last),
+                              activation=lambda s: activation, start=start)
+    except fem.VoxmodalError as exc:
+        reached = str(exc).split("beyond load factor ")[-1].split(" ")[0]
+        try:
+            angle = float(np.degrees(joint.rest_angle + float(reached) * last))
+        except ValueError:
+            angle = None
+        return [{"case": "joint", "activation": activation, "converged": False,
+                 "note": str(exc), "stopped_at_deg": angle,
+                 "toward_deg": float(angles_deg[-1]), "seconds": time.perf_counter() - t0}]
+    seconds = time.perf_counter() - t0
+    rows = []
+    for d, s in zip(deltas, stops + [1.0]):
+        u = res.displacements[int(np.argmin(abs(res.loads - s)))]
+        rows.append({"case": "joint", **state_row(mesh, material, muscle, joint, stern, u,
+                                                  activation, float(d)), "seconds": seconds})
+    return rows
+
+
+def smooth(t, t0, t1):
+    """0 before t0, 1 after t1, a smooth step (zero rate at both ends) between."""
+    x = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+    return x - np.sin(2 * np.pi * x) / (2 * np.pi)
+
+
+def elbow(mesh, material, bc, muscle, joint, stern) -> dict:
+    open_by = np.radians(max(ANGLES_DEG)) - joint.rest_angle
+    close_by = np.radians(min(ANGLES_DEG)) - joint.rest_angle
+    turn = lambda t: open_by * smooth(t, RAMP, OPEN) + (close_by - open_by) * smooth(  # noqa: E731
+        t, OPEN, CLOSE)
+    n = int(round(CLOSE / DT))
+    try:
+        res = integrate_nonlinear(mesh, material, bc, lambda t: 0.0, DT, n,
+                                  model=muscle.with_activation(1.0), alpha=ALPHA,
+                                  activation=lambda t: min(t / RAMP, 1.0),
+                                  prescribed=joint.prescribed(mesh, bc, turn))
+    except fem.VoxmodalError as exc:
+        return {"case": "elbow", "converged": False, "note": str(exc)}
+    moments = [joint.moment(mesh, u, internal_force(mesh, material, u, muscle.with_activation(
+        min(t / RAMP, 1.0)))) for t, u in zip(res.times, res.displacement)]
+    return {"case": "elbow", "activation": 1.0, "converged": True,
+            "seconds_per_step": res.seconds / n, "steps": n,
+            "steps_cut": int((res.substeps > 1).sum()), "most_substeps": int(res.substeps.max()),
+            "moment_min": float(min(moments)), "moment_max": float(max(moments)),
+            "moment_end": float(moments[-1]),
+            "volume_change_max": float(max(abs(volume_change(mesh, u))
+                                           for u in res.displacement))}
+
+
+def run(level: int, element: str, nu: float, dynamics: bool) -> list[dict]:
+    mesh, material, bc, muscle, origin, insertion = problem(level, element, nu)
+    stern = SternMuscle()
+    joint = elbow_joint(mesh, origin, insertion, stern.B, stern.C)
+    held = bc.fix(joint.nodes)
+    rows, shapes = isometric(mesh, material, held, muscle, joint, stern)
+    rest = np.degrees(joint.rest_angle)
+    for a in (0.0, 1.0):
+        start = shapes.get(a, np.zeros((mesh.n_nodes, 3)))
+        for side in ([x for x in ANGLES_DEG if x < rest][::-1],
+                     [x for x in ANGLES_DEG if x > rest]):
+            rows += turned(mesh, material, held, muscle, joint, stern, a, start, side)
+    if dynamics:
+        rows.append(elbow(mesh, material, held, muscle, joint, stern))
+    common = {"level": level, "element": element, "nu": nu, "n_bricks": mesh.n_elements,
+              "n_dofs": mesh.n_dofs, "rest_angle_deg": float(rest)}
+    return [{**common, **r} for r in rows]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--level", type=int, default=8, choices=(16, 8, 4, 2))
+    parser.add_argument("--element", default="q1-sri", choices=fem.element.ELEMENTS)
+    parser.add_argument("--nu", type=float, default=0.499, help="Poisson ratio of the matrix")
+    parser.add_argument("--dynamics", action="store_true", help="add the elbow dynamics row")
+    args = parser.parse_args()
+    new = run(args.level, args.element, args.nu, args.dynamics)
+    try:
+        old = [r for r in load("joint") if (r["level"], r["element"], r.get("nu", NU))
+               != (args.level, args.element, args.nu)]
+    except FileNotFoundError:
+        old = []
+    save("joint", old + new, merged=bool(old))
+    for r in new:
+        print({k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()
+               if k != "note"} | ({"note": r["note"][:120]} if "note" in r else {}))
+
+
+if __name__ == "__main__":
+    main()
