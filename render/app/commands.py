@@ -85,7 +85,10 @@ COMMANDS = {  # name: (help, output help, flags)
                                        "(origin held, insertion free): the full active "
                                        "reference, the reduced active muscle, the linear model"),
                     ("--activations", "analysis.active.activations", "activations of --active, "
-                                                                     "in (0, 1]")]),
+                                                                     "in (0, 1]"),
+                    ("--joint-angles", "analysis.active.joint_angles_deg",
+                     "elbow angles (deg) of --active: the insertion turned about the joint "
+                     "at the largest activation")]),
     "render": ("pictures: LOD wireframes, static forces, volume, modes", "output directory", [
         *LEVELS, ("--what", None, "pictures"),
         ("--forces", "analysis.static.forces", "total forces, N"),

@@ -176,8 +176,9 @@ SUB_SCHEMAS = {
                              "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                              # the active muscle's brick (live too): see ACTIVE_ELEMENT
                              "element": (str, ["q1", "q1-incompatible", "q1-sri"], ACTIVE_ELEMENT),
-                             # the [tissues] that contract; [] (default): every brick
-                             "tissues": (list, None, [], str)},
+                             "tissues": (list, None, [], str),  # []: every brick contracts
+                             # the insertion on the forearm turned to these (fem.joint)
+                             "joint_angles_deg": (list, values.JOINT_ANGLE, [], NUM)},
     ("analysis", "playback"): {"frames": (int, ("≥ 2", lambda v: v >= 2), 90),
                                "n_modes": (int, values.AT_LEAST_ONE, DEFAULT_N_MODES),
                                "dt": (NUM, POSITIVE, 1 / 30),

@@ -23,6 +23,7 @@ import numpy as np
 
 from voxmodal import fem
 
+from .joint_study import joint_study, joint_table
 from .problem import mapped
 from .schema import setting
 from .table import format_table, progress_bar
@@ -188,6 +189,9 @@ def sweep(runner, size: int, table: dict) -> tuple[dict, np.ndarray]:
     if table["reduced"]:
         models["reduced-active"] = reduced_model(runner, mesh, material, free, muscle, ref,
                                                  training, table["n_modes"], seconds, value)
+    if table["joint_angles_deg"]:
+        value["joint"] = joint_study(runner, mesh, material, free, muscle, origin, insertion,
+                                     asked, table["joint_angles_deg"])
     rows = []
     for i, a in enumerate(asked):
         scale = float(np.linalg.norm(full[i]))
@@ -246,7 +250,8 @@ def active_table(value: dict) -> str:
     return (f"active muscle at {value['size']}x, held at its origin, contracting by itself "
             f"(reference: full active neo-Hookean, {value['element']})\n"
             + format_table(["activation", "model", "shortening", "bulging", "volume change",
-                            "rel. L2 error"], rows))
+                            "rel. L2 error"], rows)
+            + ("\n" + joint_table(value["joint"]) if "joint" in value else ""))
 
 
 def active_picture(runner, path: Path, view: str) -> Path:

@@ -18,6 +18,7 @@ NON_NEGATIVE = ("≥ 0", lambda v: v >= 0)
 AT_LEAST_ONE = ("≥ 1", lambda v: v >= 1)
 FRACTION = ("in [0, 1]", lambda v: 0 <= v <= 1)
 ACTIVATION = ("in (0, 1]", lambda v: 0 < v <= 1)
+JOINT_ANGLE = ("in (0, 180) degrees", lambda v: 0 < v < 180)
 POISSON = ("in (-1, 0.5)", lambda v: -1 < v < 0.5)
 #: a tissue's Young's modulus and density: far outside, a solve only fails later, unnamed
 YOUNG = ("in [1, 1e12] Pa", lambda v: 1 <= v <= 1e12)
