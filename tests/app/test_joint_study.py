@@ -13,10 +13,10 @@ from voxmodal.render.app.scene import Scene
 
 
 def joint_scene(out, muscle=None, **active) -> dict:
-    return {"mesh": {"sizes": [8], "simulate": 8, "show": 8},
+    return {"mesh": {"sizes": [16], "simulate": 16, "show": 16},
             "load": {"muscle": muscle or {}},
             "analysis": {"active": {"activations": [0.5, 1.0], "reduced": False,
-                                    "joint_angles_deg": [95, 125], **active}},
+                                    "joint_angles_deg": [70, 110], **active}},
             "output": {"dir": str(out), "pictures": []}}
 
 
@@ -33,19 +33,19 @@ def test_a_turned_equilibrium_is_the_same_along_another_path(turned):
     activation and the turn rise together from rest, and the moment comes out the same."""
     res, lines = turned
     h = res.hierarchy
-    mesh = h[8]
-    origin, insertion = h.region_nodes("origin", 8), h.region_nodes("insertion", 8)
+    mesh = h[16]
+    origin, insertion = h.region_nodes("origin", 16), h.region_nodes("insertion", 16)
     muscle = ActiveMuscle(harmonic_fibres(mesh, origin, insertion).directions, activation=1.0)
     material = fem.Material(element="q1")                     # the scene's active brick
     stern = modal.SternMuscle()
     joint = elbow_joint(mesh, origin, insertion, stern.B, stern.C)
     bc = fem.BoundaryConditions.empty(mesh).fix(origin).fix(joint.nodes)
-    delta = np.radians(125) - joint.rest_angle
+    delta = np.radians(110) - joint.rest_angle
     u = solve_nonlinear(mesh, material, bc, model=muscle, steps=4,
                         prescribed=joint.prescribed(mesh, bc, delta)).displacement
     moment = joint.moment(mesh, u, internal_force(mesh, material, u, muscle))
     rows = {(r["case"], r["angle_deg"]): r for r in res.active["joint"]["rows"]}
-    assert rows["joint", 125.0]["moment"] == pytest.approx(moment, rel=1e-6)
+    assert rows["joint", 110.0]["moment"] == pytest.approx(moment, rel=1e-6)
     assert res.active["joint"]["rest_angle_deg"] == pytest.approx(np.degrees(joint.rest_angle))
     assert any("\nthe joint: the insertion turning" in line for line in lines)
 
@@ -57,8 +57,9 @@ def test_the_activated_muscle_pulls_the_joint_closed_and_shortens_as_it_closes(t
     assert sorted(iso) == [0.5, 1.0]
     assert iso[1.0]["moment"] < iso[0.5]["moment"] < 0          # more activation, more pull
     joint = {r["angle_deg"]: r for r in rows if r["case"] == "joint"}
-    assert sorted(joint) == [95.0, 125.0] and all(r["converged"] for r in joint.values())
-    assert joint[95.0]["shortening"] > 0 > joint[125.0]["shortening"]
+    assert sorted(joint) == [70.0, 110.0] and all(r["converged"] for r in joint.values())
+    assert 70 < res.active["joint"]["rest_angle_deg"] < 110    # 89.8° at 16x: both sides
+    assert joint[70.0]["shortening"] > 0 > joint[110.0]["shortening"]
     assert all(r["moment"] < 0 and r["stern_moment"] < 0 for r in joint.values())
 
 
