@@ -27,6 +27,8 @@ of each), which, unlike a plain mean, does not cancel opposite signs of one axia
 
 from __future__ import annotations
 
+import logging
+
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -197,9 +199,18 @@ def field_on_grid(field: VectorField, grid: Volume) -> np.ndarray:
                                 "volume's shape")
         return field.vectors
     g = field.grid
-    return np.stack([on_grid_of(Volume(field.vectors[..., c], g.spacing, g.origin,
-                                       source=field.source, direction=g.direction), grid)
-                     for c in range(3)], axis=-1)
+
+    def component(c):
+        return on_grid_of(Volume(field.vectors[..., c], g.spacing, g.origin,
+                                 source=field.source, direction=g.direction), grid)
+
+    first = component(0)
+    said = logging.getLogger(on_grid_of.__module__)
+    quiet, said.disabled = said.disabled, True      # what the first one said holds for all
+    try:
+        return np.stack([first, component(1), component(2)], axis=-1)
+    finally:
+        said.disabled = quiet
 
 
 def check_covered(vectors: np.ndarray, needed: np.ndarray, grid: Volume | None,

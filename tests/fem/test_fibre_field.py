@@ -158,3 +158,18 @@ def test_a_muscle_voxel_without_a_direction_is_named_with_its_place():
                 r"first at voxel \[2, 1, 3\] \(" + ", ".join(f"{x:.4g}" for x in where) +
                 " mm in the world\\)")):
             check_covered(broken, inside, vol, "f.nii")
+
+
+def test_a_field_reaching_beyond_the_volume_is_reported_once(tmp_path, caplog):
+    """A file one voxel layer larger than the volume: its vectors on the volume's grid, and
+    the voxels outside reported in one line (not once per component)."""
+    vol = grid_volume()
+    field = varying_field(vol)
+    larger = np.concatenate([field[:1], field], axis=0)            # a layer before x index 0
+    shift = np.eye(4)
+    shift[0, 3] = -1.0
+    path = write_nifti(tmp_path / "big.nii.gz", larger, vol.affine @ shift)
+    with caplog.at_level("WARNING"):
+        on_grid = field_on_grid(read_vector_field(path), vol)
+    assert np.abs(on_grid - field).max() < 1e-6
+    assert sum("lie outside" in r.getMessage() for r in caplog.records) == 1
