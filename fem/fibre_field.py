@@ -3,7 +3,9 @@
 Where the fascicles were measured (diffusion MRI tractography, a dissection, an atlas), their
 directions come as a vector field on the volume's grid: a 4-D NIfTI (x, y, z, 3) or
 (x, y, z, 1, 3) — the NIfTI vector layout —, an NRRD with one vector axis of size 3 (any
-position; its ``space directions`` entry ``none``), or a NumPy array (x, y, z, 3). Its
+position; its ``space directions`` entry ``none``), VTK image data (``.vti``) with one array of
+3 components (the active vectors, else the only such array; on its points or its cells), or a
+NumPy array (x, y, z, 3). Its
 components are in **world axes** (the volume's physical frame, whatever the voxel axes'
 orientation); only their direction matters, so neither their length nor their sign does.
 
@@ -28,7 +30,6 @@ of each), which, unlike a plain mean, does not cancel opposite signs of one axia
 from __future__ import annotations
 
 import logging
-
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,12 +39,12 @@ import numpy as np
 from .budget import check_declared
 from .errors import VoxmodalError
 from .fibres import Fibres
-from .io import file_suffix, grid_steps, unit_scale
+from .io import file_suffix, grid_steps, read_vti_image, unit_scale, vti_grid
 from .mesh import VoxelMesh
 from .volume import Volume, on_grid_of
 
 #: the formats a fibre field may come in
-FIELD_FORMATS = (".nii", ".nii.gz", ".nrrd", ".nhdr", ".npy")
+FIELD_FORMATS = (".nii", ".nii.gz", ".nrrd", ".nhdr", ".vti", ".npy")
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +63,7 @@ def read_vector_field(path: str | os.PathLike) -> VectorField:
 
     Parameters
     ----------
-    path : a ``.nii``, ``.nii.gz``, ``.nrrd``, ``.nhdr`` or ``.npy`` file
+    path : a ``.nii``, ``.nii.gz``, ``.nrrd``, ``.nhdr``, ``.vti`` or ``.npy`` file
 
     Returns
     -------
@@ -93,6 +94,8 @@ def read_vector_field(path: str | os.PathLike) -> VectorField:
         vectors, grid = _read_npy_field(p), None
     elif ext in (".nii", ".nii.gz"):
         vectors, grid = _read_nifti_field(p)
+    elif ext == ".vti":
+        vectors, grid = _read_vti_field(p)
     else:
         vectors, grid = _read_nrrd_field(p)
     return VectorField(vectors, grid, src)
@@ -144,6 +147,32 @@ def _read_nifti_field(p: Path) -> tuple[np.ndarray, Volume]:
     grid = Volume(np.zeros(shape[:3], np.uint8), spacing * scale, affine[:3, 3] * scale,
                   source=src, direction=direction)
     return data, grid
+
+
+def _read_vti_field(p: Path) -> tuple[np.ndarray, Volume]:
+    src = str(p)
+    img = read_vti_image(p, 24)
+    found = [(where, name, np.asarray(data[name])) for where, data in
+             (("point", img.point_data), ("cell", img.cell_data)) for name in data.keys()]
+    vectors = [f for f in found if f[2].ndim == 2 and f[2].shape[1] == 3]
+    active = img.active_vectors_info
+    chosen = [f for f in vectors if active.name and f[1] == active.name
+              and f[0] == active.association.name.lower()] or (vectors if len(vectors) == 1
+                                                                else [])
+    if not chosen:
+        names = ", ".join(f"{n} ({w}, {a.shape[1] if a.ndim == 2 else 1} components)"
+                          for w, n, a in found) or "none"
+        raise VoxmodalError(f"{src}: a fibre field needs one array of 3 components per voxel "
+                            f"(the active vectors, or the only such array); found {names}")
+    where, _, values = chosen[0]
+    if values.dtype.kind not in "fiu":
+        raise VoxmodalError(f"{src}: a fibre field needs numbers, found {values.dtype}")
+    dims, origin = vti_grid(img, where)
+    unit = str(img.field_data["length_unit"][0]) if "length_unit" in img.field_data else "mm"
+    scale = unit_scale(unit, src)
+    data = np.asarray(values, float).reshape((*dims, 3), order="F")
+    return data, Volume(np.zeros(dims, np.uint8), np.asarray(img.spacing) * scale,
+                        origin * scale, source=src, direction=np.asarray(img.direction_matrix))
 
 
 def _read_nrrd_field(p: Path) -> tuple[np.ndarray, Volume]:

@@ -246,7 +246,9 @@ def _read_nifti(p: Path) -> Volume:
                   direction=direction)
 
 
-def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
+def read_vti_image(p: Path, itemsize: int = 8):
+    """The VTK XML image data of ``p`` (a pyvista ImageData), its header's size checked
+    against memory (:func:`check_declared`, ``itemsize`` bytes per point) before it is read."""
     import pyvista as pv
 
     src = str(p)
@@ -258,13 +260,19 @@ def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
     e = [int(v) for v in extent.group(1).split()]
     if len(e) != 6:
         raise VoxmodalError(f"{src}: WholeExtent {extent.group(1)!r} is not six integers")
-    check_declared(src, (e[1] - e[0] + 1, e[3] - e[2] + 1, e[5] - e[4] + 1), 8)
+    check_declared(src, (e[1] - e[0] + 1, e[3] - e[2] + 1, e[5] - e[4] + 1), itemsize)
     try:
         img = pv.read(str(p))
     except Exception as exc:  # VTK reader errors
         raise VoxmodalError(f"{src}: cannot read VTK image data ({exc})") from None
     if not isinstance(img, pv.ImageData):
         raise VoxmodalError(f"{src}: expected VTK ImageData, found {type(img).__name__}")
+    return img
+
+
+def _read_vti(p: Path, length_unit: str = "mm") -> Volume:
+    src = str(p)
+    img = read_vti_image(p)
     values, dims, origin = _vti_array(img, src)
     unit = str(img.field_data["length_unit"][0]) if "length_unit" in img.field_data \
         else length_unit
@@ -290,11 +298,18 @@ def _vti_array(img, src: str) -> tuple[np.ndarray, tuple, np.ndarray]:
     if values.ndim > 1 and values.shape[1] > 1:
         raise VoxmodalError(f"{src}: array {name!r} has {values.shape[1]} components per "
                             f"{where}; a volume needs one value per voxel (a density or label)")
+    dims, origin = vti_grid(img, where)
+    return values.ravel(), dims, origin
+
+
+def vti_grid(img, where: str) -> tuple[tuple, np.ndarray]:
+    """The grid shape and first voxel's centre of VTK image data's ``where`` ("point" or
+    "cell") data: cell centres lie half a spacing inside, in the image's axes."""
     origin, dims = np.asarray(img.origin, float), tuple(int(d) for d in img.dimensions)
     if where == "cell":
         dims = tuple(max(d - 1, 1) for d in dims)
         origin = origin + np.asarray(img.direction_matrix) @ (0.5 * np.asarray(img.spacing))
-    return values.ravel(), dims, origin
+    return dims, origin
 
 
 def voxelize_surface(path: str | os.PathLike, spacing: float, *, length_unit: str = "mm",

@@ -119,7 +119,8 @@ def test_what_cannot_be_a_fibre_field_is_one_line(tmp_path):
     vol = grid_volume()
     field = varying_field(vol)
     cases = {"none.nii": (None, "no such fibre file"),
-             "f.vti": (b"<VTKFile/>", "must be one of .nii, .nii.gz, .nrrd, .nhdr, .npy"),
+             "f.vtk": (b"<VTKFile/>", "must be one of .nii, .nii.gz, .nrrd, .nhdr, .vti, .npy"),
+             "f.vti": (b"<VTKFile/>", r"f.vti: not VTK XML image data"),
              "two.npy": (field[..., :2], r"3 components per voxel, shape \(nx, ny, nz, 3\), "
                                          r"found shape \(6, 4, 4, 2\)"),
              "scalar.npy": (field[..., 0], r"found shape \(6, 4, 4\)"),
@@ -173,3 +174,38 @@ def test_a_field_reaching_beyond_the_volume_is_reported_once(tmp_path, caplog):
         on_grid = field_on_grid(read_vector_field(path), vol)
     assert np.abs(on_grid - field).max() < 1e-6
     assert sum("lie outside" in r.getMessage() for r in caplog.records) == 1
+
+
+def write_vti(path, vectors, volume, cells=False, extra=None):
+    """VTK image data in mm on ``volume``'s world grid: the field on its points, or on its
+    cells (points half a voxel outside the centres)."""
+    import pyvista as pv
+
+    d = np.asarray(volume.direction)
+    spacing = np.asarray(volume.spacing) * 1e3
+    origin = np.asarray(volume.origin) * 1e3 - (d @ (0.5 * spacing) if cells else 0.0)
+    img = pv.ImageData(dimensions=np.array(volume.shape) + (1 if cells else 0),
+                       spacing=spacing, origin=origin, direction_matrix=d)
+    data = img.cell_data if cells else img.point_data
+    data["fibres"] = vectors.reshape(-1, 3, order="F")
+    if extra is not None:
+        data["other"] = extra.reshape(-1, 3, order="F")
+    img.save(str(path))
+    return path
+
+
+def test_vti_fields_on_points_or_cells_read_the_same_field(tmp_path):
+    vol = grid_volume()
+    field = varying_field(vol)
+    for name, cells in (("p.vti", False), ("c.vti", True)):
+        path = write_vti(tmp_path / name, field, vol, cells)
+        assert np.abs(field_on_grid(read_vector_field(path), vol) - field).max() < 1e-12, name
+
+
+def test_a_vti_with_two_vector_arrays_and_none_active_is_refused_naming_them(tmp_path):
+    vol = grid_volume()
+    field = varying_field(vol)
+    path = write_vti(tmp_path / "two.vti", field, vol, extra=-field)
+    with pytest.raises(fem.VoxmodalError, match=r"two.vti: a fibre field needs one array of 3 "
+                                                r"components .* fibres \(point, 3 components\)"):
+        read_vector_field(path)
