@@ -13,9 +13,9 @@ Rows:
 * ``case = "isometric"``: the joint at its rest angle, the activation swept to 1
   (continuation and Newton, :func:`fem.hyperelastic.solve_nonlinear`), a row per
   a ∈ {0.25, 0.5, 1};
-* ``case = "joint"``: at a ∈ {0, 1}, from that equilibrium, the joint turned to each angle of
-  the default scene's range (60° … 140°, every 10°) at constant activation (two sweeps, closing
-  and opening; a sweep that stops says at which angle);
+* ``case = "joint"``: at a ∈ {0, 1} (``--turned-at``), from that equilibrium, the joint
+  turned to each angle of the default scene's range (60° … 140°, every 10°) at constant
+  activation (two sweeps, closing and opening; a sweep that stops says at which angle);
 * ``case = "elbow"`` (``--dynamics``): the full dynamics (implicit Newmark, Newton per step,
   1 ms steps, α = 20/s) of the activation rising to 1 in 50 ms at the rest angle, then the
   joint opening to 140° by 150 ms and closing to 60° by 300 ms (smooth profiles).
@@ -57,11 +57,11 @@ def stern_moment(stern: SternMuscle, alpha: float, activation: float) -> float:
     return float(-stern.isometric_force(alpha, activation) * arm)
 
 
-def state_row(mesh, material, muscle, joint, stern, u, activation, delta) -> dict:
+def state_row(mesh, material, muscle, joint, stern, u, activation, angle_deg) -> dict:
     model = muscle.with_activation(activation)
     moment = joint.moment(mesh, u, internal_force(mesh, material, u, model))
-    alpha = joint.rest_angle + delta
-    return {"activation": activation, "angle_deg": float(np.degrees(alpha)), "moment": moment,
+    alpha = np.radians(angle_deg)
+    return {"activation": activation, "angle_deg": float(angle_deg), "moment": moment,
             "stern_moment": stern_moment(stern, alpha, activation),
             "volume_change": volume_change(mesh, u), "converged": True}
 
@@ -76,7 +76,8 @@ def isometric(mesh, material, bc, muscle, joint, stern):
         u = res.displacements[int(np.argmin(abs(res.loads - a)))]
         shapes[a] = u
         rows.append({"case": "isometric", **state_row(mesh, material, muscle, joint, stern, u,
-                                                      a, 0.0), "seconds": seconds})
+                                                      a, np.degrees(joint.rest_angle)),
+                     "seconds": seconds})
     return rows, shapes
 
 
@@ -102,10 +103,10 @@ def turned(mesh, material, bc, muscle, joint, stern, activation, start, angles_d
                  "toward_deg": float(angles_deg[-1]), "seconds": time.perf_counter() - t0}]
     seconds = time.perf_counter() - t0
     rows = []
-    for d, s in zip(deltas, stops + [1.0]):
+    for angle, s in zip(angles_deg, stops + [1.0]):
         u = res.displacements[int(np.argmin(abs(res.loads - s)))]
         rows.append({"case": "joint", **state_row(mesh, material, muscle, joint, stern, u,
-                                                  activation, float(d)), "seconds": seconds})
+                                                  activation, angle), "seconds": seconds})
     return rows
 
 
@@ -139,14 +140,15 @@ def elbow(mesh, material, bc, muscle, joint, stern) -> dict:
                                            for u in res.displacement))}
 
 
-def run(level: int, element: str, nu: float, dynamics: bool) -> list[dict]:
+def run(level: int, element: str, nu: float, dynamics: bool,
+        turned_at=(0.0, 1.0)) -> list[dict]:
     mesh, material, bc, muscle, origin, insertion = problem(level, element, nu)
     stern = SternMuscle()
     joint = elbow_joint(mesh, origin, insertion, stern.B, stern.C)
     held = bc.fix(joint.nodes)
     rows, shapes = isometric(mesh, material, held, muscle, joint, stern)
     rest = np.degrees(joint.rest_angle)
-    for a in (0.0, 1.0):
+    for a in turned_at:
         start = shapes.get(a, np.zeros((mesh.n_nodes, 3)))
         for side in ([x for x in ANGLES_DEG if x < rest][::-1],
                      [x for x in ANGLES_DEG if x > rest]):
@@ -164,8 +166,10 @@ def main() -> None:
     parser.add_argument("--element", default="q1-sri", choices=fem.element.ELEMENTS)
     parser.add_argument("--nu", type=float, default=0.499, help="Poisson ratio of the matrix")
     parser.add_argument("--dynamics", action="store_true", help="add the elbow dynamics row")
+    parser.add_argument("--turned-at", type=float, nargs="+", default=[0.0, 1.0],
+                        choices=[0.0, 1.0], help="activations the joint is turned at")
     args = parser.parse_args()
-    new = run(args.level, args.element, args.nu, args.dynamics)
+    new = run(args.level, args.element, args.nu, args.dynamics, args.turned_at)
     try:
         old = [r for r in load("joint") if (r["level"], r["element"], r.get("nu", NU))
                != (args.level, args.element, args.nu)]
