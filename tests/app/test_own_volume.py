@@ -65,7 +65,8 @@ def test_the_live_view_plays_your_own_volume_in_world_coordinates(tmp_path):
     data = tomllib.loads(scene_file.read_text())
     data["volume"]["source"] = str(scene_file.parent / data["volume"]["source"])
     data["mesh"] = {"sizes": [4, 2], "simulate": 4, "show": 2}
-    data["analysis"] = {"playback": {"n_modes": 6}}
+    # a frame budget no loaded machine misses: shedding detail is not what this checks
+    data["analysis"] = {"playback": {"n_modes": 6, "budget_ms": 1e6}}
     data["output"] = {"dir": ""}
     runner = Runner(Scene.from_dict(data), ArrayCache(None), None, lambda *_: None)
     clock = [0.0]
