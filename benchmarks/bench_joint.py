@@ -25,6 +25,13 @@ axis, positive opening: :meth:`fem.joint.Joint.moment`), ``stern_moment`` (the S
 isometric force at that angle times its moment arm, B C sin α / A, for comparison: a
 one-dimensional muscle of 60 N), ``volume_change``, ``converged``, ``seconds``; the elbow row
 ``seconds_per_step``, ``steps_cut`` and the moment's range.
+
+``--reduced`` adds ``case = "reduced-joint"`` rows: the reduced active muscle on the joint
+(:func:`modal.nonlinear.joint.train_joint`, trained at a ∈ {0.25, 0.5, 1} × 60°, 80°, 100°,
+120°, 140°) at untrained states (a ∈ {0.75, 1} at the rest angle, 70°, 90°, 130°):
+``rel_error`` against the full equilibrium (‖·‖ over ‖u‖, and ``rel_error_beyond_lift`` over
+the deformation beyond the lift), ``moment`` against ``full_moment``, ``seconds`` of the
+reduced static solve; and a ``reduced-joint cost`` row.
 """
 
 from __future__ import annotations
@@ -49,6 +56,9 @@ from voxmodal.modal.dynamics.stern import SternMuscle  # noqa: E402
 ACTIVATIONS = (0.25, 0.5, 1.0)
 ANGLES_DEG = tuple(range(60, 141, 10))
 DT, ALPHA, RAMP, OPEN, CLOSE = 1e-3, 20.0, 0.05, 0.15, 0.30
+#: the reduced joint model's training states and the untrained ones it is measured at
+TRAIN_ACTIVATIONS, TRAIN_ANGLES_DEG = (0.25, 0.5, 1.0), (60, 80, 100, 120, 140)
+TEST_ACTIVATIONS, TEST_ANGLES_DEG = (0.75, 1.0), (70, 90, 130)
 
 
 def stern_moment(stern: SternMuscle, alpha: float, activation: float) -> float:
@@ -140,8 +150,47 @@ def elbow(mesh, material, bc, muscle, joint, stern) -> dict:
                                            for u in res.displacement))}
 
 
+def reduced_rows(mesh, material, bc, muscle, joint, origin, insertion) -> list[dict]:
+    """The reduced active muscle on the joint (:func:`modal.nonlinear.joint.train_joint`),
+    trained at a ∈ TRAIN_ACTIVATIONS × TRAIN_ANGLES_DEG, against the full reference at
+    untrained activations and angles."""
+    from voxmodal import modal
+    from voxmodal.fem.fibres import harmonic_fibres
+    from voxmodal.modal.nonlinear.joint import joint_equilibria, lift_fields, train_joint
+
+    K, M = fem.assemble(mesh, material)
+    modes = modal.eigenmodes(K, M, 20, fixed_dofs=bc.fixed_dofs).vectors
+    chi = harmonic_fibres(mesh, origin, insertion).potential
+    t0 = time.perf_counter()
+    reduced = train_joint(mesh, material, bc, muscle, joint, chi, modes,
+                          activations=TRAIN_ACTIVATIONS, angles_deg=TRAIN_ANGLES_DEG)
+    rows = [{"case": "reduced-joint cost", "seconds": time.perf_counter() - t0,
+             "columns": reduced.size, "cubature_points": reduced.model.n_points,
+             "fit_error": reduced.model.fit_error, **{f"{k}_seconds": v for k, v in
+                                                      reduced.model.seconds.items()}}]
+    V = lift_fields(mesh, joint, chi)
+    for a, delta, u in joint_equilibria(mesh, material, bc, muscle, joint, TEST_ACTIVATIONS,
+                                        TEST_ANGLES_DEG):
+        res = reduced.solve(a, delta)
+        at = reduced.with_activation(a).with_turn(delta)
+        moved = at.displacement(res.q)
+        beyond = u - (V @ at.coordinates(np.zeros(at.size))[at.size:]).reshape(-1, 3)
+        full = joint.moment(mesh, u, internal_force(mesh, material, u,
+                                                    muscle.with_activation(a)))
+        rows.append({"case": "reduced-joint", "activation": a,
+                     "angle_deg": float(np.degrees(joint.rest_angle + delta)),
+                     "rel_error": float(np.linalg.norm(moved - u) / np.linalg.norm(u)),
+                     "rel_error_beyond_lift": float(np.linalg.norm(moved - u)
+                                                    / np.linalg.norm(beyond)),
+                     "moment": at.moment(res.q), "full_moment": full,
+                     "moment_error": abs(at.moment(res.q) - full) / abs(full),
+                     "seconds": res.seconds, "newton_iterations": res.iterations,
+                     "converged": True})
+    return rows
+
+
 def run(level: int, element: str, nu: float, dynamics: bool,
-        turned_at=(0.0, 1.0)) -> list[dict]:
+        turned_at=(0.0, 1.0), reduced: bool = False) -> list[dict]:
     mesh, material, bc, muscle, origin, insertion = problem(level, element, nu)
     stern = SternMuscle()
     joint = elbow_joint(mesh, origin, insertion, stern.B, stern.C)
@@ -155,6 +204,8 @@ def run(level: int, element: str, nu: float, dynamics: bool,
             rows += turned(mesh, material, held, muscle, joint, stern, a, start, side)
     if dynamics:
         rows.append(elbow(mesh, material, held, muscle, joint, stern))
+    if reduced:
+        rows += reduced_rows(mesh, material, held, muscle, joint, origin, insertion)
     common = {"level": level, "element": element, "nu": nu, "n_bricks": mesh.n_elements,
               "n_dofs": mesh.n_dofs, "rest_angle_deg": float(rest)}
     return [{**common, **r} for r in rows]
@@ -168,8 +219,10 @@ def main() -> None:
     parser.add_argument("--dynamics", action="store_true", help="add the elbow dynamics row")
     parser.add_argument("--turned-at", type=float, nargs="+", default=[0.0, 1.0],
                         choices=[0.0, 1.0], help="activations the joint is turned at")
+    parser.add_argument("--reduced", action="store_true",
+                        help="add the reduced active muscle on the joint")
     args = parser.parse_args()
-    new = run(args.level, args.element, args.nu, args.dynamics, args.turned_at)
+    new = run(args.level, args.element, args.nu, args.dynamics, args.turned_at, args.reduced)
     try:
         old = [r for r in load("joint") if (r["level"], r["element"], r.get("nu", NU))
                != (args.level, args.element, args.nu)]

@@ -45,6 +45,7 @@ from .basis import (
 from .bubbles import bubble_basis
 from .compare import MODELS, ReducedModels, compare_nonlinear, max_green_strain, snapshot_loads
 from .cubature import ReducedActive, train_active
+from .joint import ReducedJoint, train_joint
 from .nnls import nnls_cubature
 from .solve import (
     LinearModal,
@@ -58,9 +59,10 @@ from .stvk import ReducedStVK
 from .warping import ModalWarping, rotation_basis, warp
 
 __all__ = [
-    "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedActive", "ReducedModels",
+    "MODELS", "LinearModal", "ModalWarping", "NonlinearBasis", "ReducedActive", "ReducedJoint",
+    "ReducedModels",
     "ReducedResponse", "ReducedStVK", "ReducedStatic", "ReducedStepper", "bubble_basis",
-    "compare_nonlinear", "nnls_cubature", "train_active",
+    "compare_nonlinear", "nnls_cubature", "train_active", "train_joint",
     "integrate_reduced", "mass_orthonormal", "mass_pca", "max_green_strain", "nonlinear_basis",
     "quadratic_force", "rotation_basis", "snapshot_loads", "solve_reduced_static",
     "static_snapshots", "warp",
