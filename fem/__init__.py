@@ -23,7 +23,7 @@ True
 """
 
 #: the package version (the one place it is set: pyproject.toml reads it from here)
-__version__ = "0.7.0"
+__version__ = "0.8.0"
 
 from . import hyperelastic  # noqa: F401 - fem.hyperelastic.internal_force(...) etc.
 from .assemble import assemble, lumped_mass_vector, rayleigh_damping
