@@ -49,7 +49,7 @@ from common import load, save  # noqa: E402
 
 from voxmodal import fem  # noqa: E402
 from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, volume_change  # noqa: E402
-from voxmodal.fem.joint import elbow_joint  # noqa: E402
+from voxmodal.fem.joint import JointStopped, elbow_joint, joint_sides, turn_joint  # noqa: E402
 from voxmodal.fem.nonlinear_dynamics import integrate_nonlinear  # noqa: E402
 from voxmodal.modal.dynamics.stern import SternMuscle  # noqa: E402
 
@@ -92,32 +92,19 @@ def isometric(mesh, material, bc, muscle, joint, stern):
 
 
 def turned(mesh, material, bc, muscle, joint, stern, activation, start, angles_deg):
-    """The joint turned from the rest angle through ``angles_deg`` (one direction) at a
-    constant activation, from the equilibrium ``start``."""
-    deltas = np.radians(np.asarray(angles_deg, float)) - joint.rest_angle
-    last = float(deltas[-1])
-    stops = [float(d / last) for d in deltas[:-1]]
+    """The joint turned from the rest angle through ``angles_deg`` (one side) at a constant
+    activation, from the equilibrium ``start`` (:func:`fem.joint.turn_joint`)."""
     t0 = time.perf_counter()
     try:
-        res = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(1.0), steps=4,
-                              stops=stops, prescribed=joint.prescribed(mesh, bc, last),
-                              activation=lambda s: activation, start=start)
-    except fem.VoxmodalError as exc:
-        reached = str(exc).split("beyond load factor ")[-1].split(" ")[0]
-        try:
-            angle = float(np.degrees(joint.rest_angle + float(reached) * last))
-        except ValueError:
-            angle = None
+        shapes = turn_joint(mesh, material, bc, muscle, joint, activation, angles_deg, start)
+    except JointStopped as exc:
         return [{"case": "joint", "activation": activation, "converged": False,
-                 "note": str(exc), "stopped_at_deg": angle,
+                 "note": str(exc), "stopped_at_deg": exc.angle_deg,
                  "toward_deg": float(angles_deg[-1]), "seconds": time.perf_counter() - t0}]
     seconds = time.perf_counter() - t0
-    rows = []
-    for angle, s in zip(angles_deg, stops + [1.0]):
-        u = res.displacements[int(np.argmin(abs(res.loads - s)))]
-        rows.append({"case": "joint", **state_row(mesh, material, muscle, joint, stern, u,
-                                                  activation, angle), "seconds": seconds})
-    return rows
+    return [{"case": "joint", **state_row(mesh, material, muscle, joint, stern, u, activation,
+                                          angle), "seconds": seconds}
+            for angle, u in zip(angles_deg, shapes)]
 
 
 def smooth(t, t0, t1):
@@ -199,8 +186,7 @@ def run(level: int, element: str, nu: float, dynamics: bool,
     rest = np.degrees(joint.rest_angle)
     for a in turned_at:
         start = shapes.get(a, np.zeros((mesh.n_nodes, 3)))
-        for side in ([x for x in ANGLES_DEG if x < rest][::-1],
-                     [x for x in ANGLES_DEG if x > rest]):
+        for side in joint_sides(joint, ANGLES_DEG):
             rows += turned(mesh, material, held, muscle, joint, stern, a, start, side)
     if dynamics:
         rows.append(elbow(mesh, material, held, muscle, joint, stern))

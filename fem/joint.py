@@ -31,6 +31,8 @@ import numpy as np
 
 from .bc import BoundaryConditions
 from .errors import VoxmodalError
+from .hyperelastic import solve_nonlinear
+from .material import Material
 from .mesh import VoxelMesh
 
 
@@ -141,3 +143,51 @@ def elbow_joint(mesh: VoxelMesh, origin, insertion, to_origin: float, to_inserti
     turn = np.cross(*arms)               # the axis along which turning the insertion opens α
     rest = np.arctan2(np.linalg.norm(turn), arms[0] @ arms[1])
     return Joint(centre, turn / np.linalg.norm(turn), insertion, float(rest))
+
+
+class JointStopped(VoxmodalError):
+    """A turn of the joint the reference cannot follow: ``angle_deg``, the angle it reached."""
+
+    def __init__(self, message: str, angle_deg: float):
+        super().__init__(message)
+        self.angle_deg = angle_deg
+
+
+def joint_sides(joint: Joint, angles_deg) -> tuple[list[float], list[float]]:
+    """``angles_deg`` split into the closing ones (below the rest angle, nearest first) and
+    the opening ones (above it, nearest first); the rest angle itself is in neither.
+
+    >>> joint_sides(Joint(np.zeros(3), np.array([0.0, 0, 1]), [0], np.radians(100)),
+    ...             [60, 140, 90, 100])
+    ([90.0, 60.0], [140.0])
+    """
+    rest = float(np.degrees(joint.rest_angle))
+    closing = sorted((float(x) for x in angles_deg if x < rest - 1e-9), reverse=True)
+    return closing, sorted(float(x) for x in angles_deg if x > rest + 1e-9)
+
+
+def turn_joint(mesh: VoxelMesh, material: Material, bc: BoundaryConditions, muscle,
+               joint: Joint, activation: float, angles_deg, start) -> list[np.ndarray]:
+    """The equilibria (n_nodes, 3) with the joint turned from its rest angle to each of
+    ``angles_deg`` (one side of it, nearest first: :func:`joint_sides`) at the constant
+    ``activation`` of the :class:`~fem.muscle.ActiveMuscle` ``muscle``, by continuation
+    (:func:`fem.hyperelastic.solve_nonlinear`) from ``start``, an equilibrium at the rest
+    angle (``bc`` holding the joint's nodes). Raises :class:`JointStopped`, naming the angle
+    reached, where the reference stops (a weakly active muscle pushed shorter buckles)."""
+    if not len(angles_deg):
+        return []
+    deltas = np.radians(np.asarray(angles_deg, float)) - joint.rest_angle
+    last = float(deltas[-1])
+    reached = [0.0]
+    try:
+        res = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(1.0), steps=4,
+                              stops=[float(d / last) for d in deltas[:-1]],
+                              prescribed=joint.prescribed(mesh, bc, last),
+                              activation=lambda s: activation, start=start,
+                              progress=lambda s: reached.__setitem__(0, s))
+    except VoxmodalError as exc:
+        angle = float(np.degrees(joint.rest_angle + reached[0] * last))
+        raise JointStopped(f"the joint turned at activation {activation:g} toward "
+                           f"{float(angles_deg[-1]):g}° stops at {angle:.1f}° ({exc})",
+                           angle) from None
+    return [res.displacements[int(np.argmin(abs(res.loads - d / last)))] for d in deltas]

@@ -25,7 +25,7 @@ import numpy as np
 from voxmodal import fem
 from voxmodal.fem.continuum import points_per_brick
 from voxmodal.fem.hyperelastic import has_bubbles, solve_nonlinear
-from voxmodal.fem.joint import Joint, rotation
+from voxmodal.fem.joint import Joint, JointStopped, joint_sides, rotation, turn_joint
 from voxmodal.fem.muscle import ActiveMuscle
 
 from .basis import exact_pca
@@ -148,23 +148,13 @@ def joint_equilibria(mesh, material, bc, muscle, joint, activations, angles_deg)
     for a in activations:
         start = iso.displacements[int(np.argmin(abs(iso.loads - a / top)))]
         found.append((a, 0.0, start))
-        rest = np.degrees(joint.rest_angle)
-        for side in (sorted([x for x in angles_deg if x < rest], reverse=True),
-                     sorted(x for x in angles_deg if x > rest)):
-            if not side:
-                continue
-            deltas = np.radians(side) - joint.rest_angle
+        for side in joint_sides(joint, angles_deg):
             try:
-                res = solve_nonlinear(mesh, material, bc, model=muscle.with_activation(top),
-                                      steps=4, stops=[d / deltas[-1] for d in deltas[:-1]],
-                                      prescribed=joint.prescribed(mesh, bc, deltas[-1]),
-                                      activation=lambda s, a=a: a, start=start)
-            except fem.VoxmodalError as exc:
-                raise fem.VoxmodalError(f"train_joint: at activation {a:g} the joint does "
-                                        f"not turn to {side[-1]:g}°: {exc}") from None
-            found += [(a, float(d), res.displacements[int(np.argmin(abs(res.loads - d /
-                                                                          deltas[-1])))])
-                      for d in deltas]
+                shapes = turn_joint(mesh, material, bc, muscle, joint, a, side, start)
+            except JointStopped as exc:
+                raise fem.VoxmodalError(f"train_joint: {exc}") from None
+            found += [(a, float(np.radians(x) - joint.rest_angle), u)
+                      for x, u in zip(side, shapes)]
     return found
 
 

@@ -37,7 +37,7 @@ def joint_study(runner, mesh, material, free, muscle, origin, insertion, asked,
     joint: ``{"rest_angle_deg", "centre_m", "axis", "rows", "seconds"}``."""
     from voxmodal.fem.fibres import belly_measures
     from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, volume_change
-    from voxmodal.fem.joint import elbow_joint
+    from voxmodal.fem.joint import JointStopped, elbow_joint, joint_sides, turn_joint
 
     stern = modal.SternMuscle(**runner.spec["load"]["muscle"])
     try:
@@ -63,22 +63,15 @@ def joint_study(runner, mesh, material, free, muscle, origin, insertion, asked,
     rest = np.degrees(joint.rest_angle)
     rows = [row(iso.displacements[int(np.argmin(abs(iso.loads - a / top)))], a, rest,
                 case="isometric") for a in asked]
-    for side in (sorted([x for x in angles_deg if x < rest], reverse=True),
-                 sorted(x for x in angles_deg if x > rest)):
-        if not side:
-            continue
-        deltas = np.radians(side) - joint.rest_angle
+    for side in joint_sides(joint, angles_deg):
         try:
-            res = solve_nonlinear(mesh, material, held, model=muscle.with_activation(top),
-                                  steps=4, stops=[d / deltas[-1] for d in deltas[:-1]],
-                                  prescribed=joint.prescribed(mesh, held, deltas[-1]),
-                                  activation=lambda s: top, start=iso.displacement)
-        except fem.VoxmodalError as exc:
-            rows.append({"case": "joint", "activation": top, "angle_deg": float(side[-1]),
-                         "converged": False, "note": str(exc)})
+            shapes = turn_joint(mesh, material, held, muscle, joint, top, side, iso.displacement)
+        except JointStopped as exc:
+            rows.append({"case": "joint", "activation": top, "angle_deg": side[-1],
+                         "converged": False, "stopped_at_deg": exc.angle_deg,
+                         "note": str(exc)})
             continue
-        rows += [row(res.displacements[int(np.argmin(abs(res.loads - d / deltas[-1])))],
-                     top, x, case="joint") for x, d in zip(side, deltas)]
+        rows += [row(u, top, x, case="joint") for x, u in zip(side, shapes)]
     return {"rest_angle_deg": float(rest), "centre_m": joint.centre.tolist(),
             "axis": joint.axis.tolist(), "rows": rows, "seconds": time.perf_counter() - t0}
 
@@ -88,7 +81,7 @@ def joint_table(value: dict) -> str:
     rows = [[r["case"], f"{r['activation']:g}", f"{r['angle_deg']:.1f}",
              *((f"{r['moment']:+.4f}", f"{r['stern_moment']:+.4f}", f"{r['shortening']:.2%}",
                 f"{r['volume_change']:+.2%}") if r["converged"] else
-               ("stopped: " + r["note"].split(":")[0], "", "", ""))]
+               (f"stopped at {r['stopped_at_deg']:.1f}", "", "", ""))]
             for r in value["rows"]]
     return (f"the joint: the insertion turning about the elbow axis (rest angle "
             f"{value['rest_angle_deg']:.1f} deg), moments on the forearm, positive opening\n"

@@ -72,3 +72,23 @@ def test_the_activated_muscle_pulls_the_joint_closed_and_shortens_as_it_closes(t
 def test_bad_joints_are_refused_by_key(tmp_path, active, muscle, message):
     with pytest.raises(fem.VoxmodalError, match=message):
         Scene.from_dict(joint_scene(tmp_path / "out", muscle, **active)).run(cache_dir=None)
+
+
+def test_a_turn_the_reference_cannot_follow_is_a_row_saying_where(tmp_path, monkeypatch):
+    import voxmodal.fem.joint as joint_module
+
+    real = joint_module.turn_joint
+
+    def stops_closing(mesh, material, bc, muscle, joint, activation, angles_deg, start):
+        if angles_deg and angles_deg[0] < np.degrees(joint.rest_angle):
+            raise joint_module.JointStopped("the joint stops at 80.0°", 80.0)
+        return real(mesh, material, bc, muscle, joint, activation, angles_deg, start)
+
+    monkeypatch.setattr(joint_module, "turn_joint", stops_closing)
+    lines = []
+    res = Scene.from_dict(joint_scene(tmp_path / "out")).run(cache_dir=None, echo=lines.append)
+    rows = res.active["joint"]["rows"]
+    stopped = [r for r in rows if not r["converged"]]
+    assert [(r["angle_deg"], r["stopped_at_deg"]) for r in stopped] == [(70.0, 80.0)]
+    assert [r["angle_deg"] for r in rows if r["case"] == "joint" and r["converged"]] == [110.0]
+    assert any("stopped at 80.0" in line for line in lines)

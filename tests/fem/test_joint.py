@@ -139,3 +139,21 @@ def test_a_motion_that_does_not_start_at_rest_is_refused():
     with pytest.raises(fem.VoxmodalError, match="start at rest"):
         integrate_nonlinear(mesh, MAT, bc, lambda t: 0.0, 1e-3, 2, model="neo-hookean",
                             prescribed=joint.prescribed(mesh, bc, lambda t: 0.1 + t))
+
+
+def test_a_turn_that_stops_names_the_angle_it_reached(monkeypatch):
+    import voxmodal.fem.joint as joint_module
+
+    mesh, base, tip = block()
+    joint = Joint(np.zeros(3), np.array([0.0, 0.0, 1.0]), tip, np.radians(100))
+    bc = fem.BoundaryConditions.empty(mesh).fix(base).fix(tip)
+
+    def half_way(*args, progress=None, **kwargs):
+        progress(0.5)
+        raise fem.VoxmodalError("Newton did not converge")
+
+    monkeypatch.setattr(joint_module, "solve_nonlinear", half_way)
+    muscle = ActiveMuscle(np.tile([1.0, 0.0, 0.0], (mesh.n_elements, 1)))
+    with pytest.raises(joint_module.JointStopped, match=r"toward 60° stops at 80.0°") as info:
+        joint_module.turn_joint(mesh, MAT, bc, muscle, joint, 0.0, [90, 60], None)
+    assert info.value.angle_deg == pytest.approx(80.0)
