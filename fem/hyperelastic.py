@@ -317,8 +317,8 @@ def _reference_scale(mesh, material, model, f_ext, values, free, held) -> float:
     if isinstance(model, ActiveMuscle):
         scale = max(scale, float(np.linalg.norm(internal_force(mesh, material, rest, model))))
     if np.any(values[held]):
-        lifted = _lift(mesh, material, "stvk", rest.ravel(), values, free, held)
-        K = tangent(mesh, material, rest, "stvk")
+        K = tangent(mesh, material, rest, "stvk").tocsr()
+        lifted = _lift(mesh, material, "stvk", rest.ravel(), values, free, held, K)
         scale = max(scale, float(np.linalg.norm((K @ lifted)[held])))
     if scale == 0:
         raise VoxmodalError("solve_nonlinear: the load is zero on the free DOFs (and no "
@@ -326,10 +326,11 @@ def _reference_scale(mesh, material, model, f_ext, values, free, held) -> float:
     return scale
 
 
-def _lift(mesh, material, model, u, values, free, held) -> np.ndarray:
+def _lift(mesh, material, model, u, values, free, held, Kt=None) -> np.ndarray:
     """``u`` with its held DOFs moved to ``values`` and the free ones following by the
-    tangent's linear response, K_ff Δu_f = −K_fh Δu_h."""
-    Kt = tangent(mesh, material, u.reshape(-1, 3), model).tocsr()
+    tangent's linear response, K_ff Δu_f = −K_fh Δu_h (``Kt``: that tangent, CSR, if known)."""
+    if Kt is None:
+        Kt = tangent(mesh, material, u.reshape(-1, 3), model).tocsr()
     du = np.zeros(mesh.n_dofs)
     du[held] = values[held] - u[held]
     du[free] = symmetric_lu(Kt[free][:, free].tocsc()).solve(-(Kt[free][:, held] @ du[held]))
