@@ -178,6 +178,16 @@ def train_joint(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCon
     if has_bubbles(material):
         raise fem.VoxmodalError("train_joint: the incompatible brick's bubbles are not lifted "
                                 "yet: use 'q1' or 'q1-sri'")
+    chi = np.asarray(potential, float)
+    others = np.setdiff1d(np.flatnonzero(bc.fixed.any(axis=1)), joint.nodes)
+    if chi.shape != (mesh.n_nodes,) or not np.isfinite(chi).all() or not (
+            np.allclose(chi[joint.nodes], 1.0) and np.allclose(chi[others], 0.0)):
+        raise fem.VoxmodalError(f"train_joint: the potential must be {mesh.n_nodes} finite "
+                                "values, 1 on the joint's nodes and 0 on the other held ones "
+                                "(the lift must meet both attachments)")
+    if modes.ndim != 2 or modes.shape[0] != mesh.n_dofs:
+        raise fem.VoxmodalError(f"train_joint: modes of shape {modes.shape}: need "
+                                f"({mesh.n_dofs}, k)")
     seconds = {}
     t0 = time.perf_counter()
     states = joint_equilibria(mesh, material, bc, muscle, joint, activations, angles_deg)

@@ -82,3 +82,10 @@ def test_the_incompatible_brick_is_refused(bar):
     with pytest.raises(fem.VoxmodalError, match="incompatible brick's bubbles"):
         train_joint(mesh, fem.Material(element="q1-incompatible"), bc, muscle, joint,
                     fibres.potential, np.zeros((mesh.n_dofs, 1)))
+
+
+def test_a_potential_that_misses_an_attachment_is_refused(bar):
+    mesh, origin, fibres, joint, bc, muscle = bar
+    for wrong in (1.0 - fibres.potential, fibres.potential[:-1]):
+        with pytest.raises(fem.VoxmodalError, match="1 on the joint's nodes and 0 on the other"):
+            train_joint(mesh, MAT, bc, muscle, joint, wrong, np.zeros((mesh.n_dofs, 1)))
