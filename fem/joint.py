@@ -173,7 +173,7 @@ def turn_joint(mesh: VoxelMesh, material: Material, bc: BoundaryConditions, musc
     ``activation`` of the :class:`~fem.muscle.ActiveMuscle` ``muscle``, by continuation
     (:func:`fem.hyperelastic.solve_nonlinear`) from ``start``, an equilibrium at the rest
     angle (``bc`` holding the joint's nodes). Raises :class:`JointStopped`, naming the angle
-    reached, where the reference stops (a weakly active muscle pushed shorter buckles)."""
+    reached, where the reference stops (a passive muscle pushed shorter, say)."""
     if not len(angles_deg):
         return []
     deltas = np.radians(np.asarray(angles_deg, float)) - joint.rest_angle

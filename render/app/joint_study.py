@@ -8,7 +8,8 @@ largest activation, turns the joint from there to each asked angle, closing and 
 continuations at constant activation). Each row carries the moment about the axis, the Stern
 model's (its isometric force times its moment arm: the paper's one-dimensional muscle, for
 comparison), the belly's shortening and bulging and the volume change. A sweep that stops is a
-row that says where and why: a passive or weakly active muscle pushed shorter buckles.
+row that says where and why (a passive muscle pushed shorter: its Newton fails, presumably
+as the sheet buckles).
 """
 
 from __future__ import annotations
