@@ -44,7 +44,7 @@ import numpy as np
 import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import RESULTS, load, save  # noqa: E402
+from common import RESULTS, load, save_run  # noqa: E402
 
 from voxmodal import fem, modal  # noqa: E402
 from voxmodal.fem.continuum import points_per_brick  # noqa: E402
@@ -311,12 +311,8 @@ def main() -> None:
     args = parser.parse_args()
     if not args.plot:
         new = run(args.level, args.element, args.size, args.top, args.nu)
-        try:
-            old = [r for r in load("active") if (r["level"], r["element"], r.get("nu", NU))
-                   != (args.level, args.element, args.nu)]
-        except FileNotFoundError:
-            old = []
-        save("active", old + new, merged=bool(old))
+        save_run("active", new, lambda r: (r["level"], r["element"], r.get("nu", NU))
+                 == (args.level, args.element, args.nu))
         for r in new:
             print({k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()})
     plot(load("active"), RESULTS / "active.png")

@@ -45,7 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_active import NU, problem  # noqa: E402
-from common import load, save  # noqa: E402
+from common import save_run  # noqa: E402
 
 from voxmodal import fem  # noqa: E402
 from voxmodal.fem.hyperelastic import internal_force, solve_nonlinear, volume_change  # noqa: E402
@@ -209,12 +209,8 @@ def main() -> None:
                         help="add the reduced active muscle on the joint")
     args = parser.parse_args()
     new = run(args.level, args.element, args.nu, args.dynamics, args.turned_at, args.reduced)
-    try:
-        old = [r for r in load("joint") if (r["level"], r["element"], r.get("nu", NU))
-               != (args.level, args.element, args.nu)]
-    except FileNotFoundError:
-        old = []
-    save("joint", old + new, merged=bool(old))
+    save_run("joint", new, lambda r: (r["level"], r["element"], r.get("nu", NU))
+             == (args.level, args.element, args.nu))
     for r in new:
         print({k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()
                if k != "note"} | ({"note": r["note"][:120]} if "note" in r else {}))

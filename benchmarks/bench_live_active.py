@@ -20,7 +20,7 @@ import argparse
 import time
 
 import numpy as np
-from common import load, save
+from common import save_run
 
 from voxmodal.fem.cache import ArrayCache
 from voxmodal.modal.nonlinear import ReducedStepper
@@ -107,11 +107,7 @@ def main() -> None:
             print(f"{name:8s}: {r['ms_per_frame']:5.1f} ms of stepping per 1/60 s frame, "
                   f"{r['forces_per_frame']:.0f} forces + {r['tangents_per_frame']:.1f} "
                   f"tangents", flush=True)
-    try:
-        old = [r for r in load("live_active") if r.get("simulate", 16) != simulate]
-    except FileNotFoundError:
-        old = []
-    save("live_active", old + rows, merged=bool(old))
+    save_run("live_active", rows, lambda r: r.get("simulate", 16) == simulate)
 
 
 if __name__ == "__main__":

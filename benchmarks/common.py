@@ -144,6 +144,16 @@ def save(name: str, results, merged: bool = False) -> Path:
     return path
 
 
+def save_run(name: str, rows: list, replaces) -> Path:
+    """Merge one run's ``rows`` into ``results/<name>.json``: the file's earlier rows stay but
+    those ``replaces(row)`` says this run measures again (:func:`save`, ``merged``)."""
+    try:
+        old = [r for r in load(name) if not replaces(r)]
+    except FileNotFoundError:
+        old = []
+    return save(name, old + list(rows), merged=bool(old))
+
+
 def load(name: str):
     """The results part of ``results/<name>.json``."""
     return json.loads((RESULTS / f"{name}.json").read_text())["results"]
