@@ -16,6 +16,7 @@ from voxmodal.fem import __version__
 from .commands import BUILDERS, COMMANDS, COMMON, SPECIAL, WRITES, base_scene
 from .scene import Scene
 from .schema import CACHE_DIR, DEFAULT_SCENE, default, load_scene, spec_of
+from .signals import forward_sigterm, restart_with_sigterm_blocked
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -143,10 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     rest, petsc = split_petsc_options(sys.argv[1:] if argv is None else list(argv))
     args = parser.parse_args(rest)
+    if argv is None:     # the console command: safe from METIS's SIGTERM trap (see .signals)
+        restart_with_sigterm_blocked()
     args.petsc = petsc
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     previous = signal.signal(signal.SIGTERM, _terminate)
+    forward_sigterm()
     try:
         scene = scene_of(args)
         if args.to_scene is None:
