@@ -25,7 +25,9 @@ HELD = {signal.SIGTERM}
 
 
 def sigterm_blocked() -> bool:
-    """True when SIGTERM is blocked in the calling thread."""
+    """True when SIGTERM is blocked in the calling thread (never where signals have no masks)."""
+    if not hasattr(signal, "pthread_sigmask"):      # Windows: Python's handler as before
+        return False
     return signal.SIGTERM in signal.pthread_sigmask(signal.SIG_BLOCK, set())
 
 
@@ -33,7 +35,8 @@ def restart_with_sigterm_blocked() -> None:
     """Start this command again (same pid, same arguments) with SIGTERM blocked, unless it is
     already blocked or PETSc is already loaded (MPI must start in the new image only). Returns
     only when it does nothing."""
-    if sigterm_blocked() or "petsc4py.PETSc" in sys.modules or not sys.orig_argv:
+    if (not hasattr(signal, "pthread_sigmask") or sigterm_blocked()
+            or "petsc4py.PETSc" in sys.modules or not sys.orig_argv or not sys.executable):
         return
     sys.stdout.flush()
     sys.stderr.flush()
