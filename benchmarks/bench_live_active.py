@@ -31,8 +31,10 @@ from voxmodal.render.app.stages import Runner
 
 SCENE = {"mesh": {"sizes": [16, 8], "simulate": 16, "show": 8}, "output": {"dir": ""},
          "analysis": {"playback": {"model": "active", "live": "web", "n_modes": 20}}}
-SETTINGS = {"live": (live.STEP_S, live.LIVE_RTOL, 0.25),      # what every live model plays
-            "fine steps": (1 / 720, 1e-3, 0.5)}   # the active muscle's own, before damping β
+SETTINGS = {"live": (live.STEP_S, live.LIVE_RTOL, 0.25, live.LIVE_GAMMA),   # what it plays
+            # the same with the reference's average acceleration (γ = ½), as before 0.8.0
+            "live, gamma 1/2": (live.STEP_S, live.LIVE_RTOL, 0.25, 0.5),
+            "fine steps": (1 / 720, 1e-3, 0.5, 0.5)}   # the active muscle's own, before β
 FRAMES = 180
 
 
@@ -65,11 +67,12 @@ class Clock:
 
 
 def run(model, name: str, setting) -> dict:
-    step, rtol, ratio = setting
+    step, rtol, ratio, gamma = setting
     counted = Counted(model.nonlinear)
     model.step_s = step
     model.stepper = lambda: ReducedStepper(counted, model.reduced_load, step, model.alpha,
-                                           rtol=rtol, refactor_ratio=ratio, beta=model.beta)
+                                           rtol=rtol, refactor_ratio=ratio, beta=model.beta,
+                                           gamma=gamma)
     clock = Clock()
     session = live.LiveSession(model, clock=clock)
     session.controls.activation = 1.0
@@ -81,6 +84,7 @@ def run(model, name: str, setting) -> dict:
         costs.append(time.perf_counter() - t0)
     ms = 1e3 * np.array(costs)
     return {"setting": name, "step_s": step, "rtol": rtol, "refactor_ratio": ratio,
+            "gamma": gamma,
             "ms_per_frame": float(ms.mean()), "contraction_ms_per_frame": float(ms[:30].mean()),
             "held_ms_per_frame": float(ms[60:].mean()),
             "forces_per_frame": counted.forces / FRAMES,

@@ -46,6 +46,9 @@ STEP_S = 1 / 240
 #: a live nonlinear step stops at this relative residual: 1e-4 of the forces is far below what
 #: a picture shows, and each iteration less is a force evaluation less per frame
 LIVE_RTOL = 1e-4
+#: Newmark's γ of live nonlinear steps: damps the columns a step does not resolve (with γ = ½
+#: the 4x active muscle stopped converging 0.5 s into a contraction; bench_live_active.py)
+LIVE_GAMMA = 0.55
 #: at most this much simulated time per frame: a model that steps slower than real time (a
 #: large reduced StVK on a loaded machine) would owe more time every frame and never catch up;
 #: the rest is dropped and the readout says that simulated time runs slow
@@ -216,7 +219,7 @@ class LiveModel:
         # with a laxer tolerance (benchmarks/bench_live_active.py)
         model = self.nonlinear if self.active else self.nonlinear.single()
         return ReducedStepper(model, self.reduced_load, self.step_s, self.alpha, rtol=LIVE_RTOL,
-                              beta=self.beta)
+                              beta=self.beta, gamma=LIVE_GAMMA)
 
     @property
     def sliders(self) -> tuple[str, ...]:

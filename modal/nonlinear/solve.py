@@ -226,6 +226,11 @@ class ReducedStepper:
     as the linear modes have it — β is what damps the stiff columns the average-acceleration
     scheme keeps ringing.
 
+    ``gamma`` > ½ takes Newmark's dissipative member (β_N = (γ + ½)²/4, unconditionally
+    stable): it damps the columns whose period the step does not resolve and hardly the slow
+    ones (algorithmic damping ≈ (γ − ½) ωΔt / 2 for ωΔt ≪ 1). The live views play γ = 0.55
+    (:data:`render.live.LIVE_GAMMA`); the default ½ is the reference's average acceleration.
+
     The interface of :class:`modal.ModalStepper`: ``advance(amplitudes)`` (the load
     ``amplitudes[0]`` × ``load`` at the step's end; for a model with an activation,
     :class:`ReducedActive`, ``amplitudes[1]`` the activation there), ``q``, ``amp_prev``,
@@ -244,13 +249,22 @@ class ReducedStepper:
     >>> for _ in range(6000): s.advance([1.0])     # ζ = βω/2 = 0.31: it settles on 1
     >>> round(float(s.q[0]), 4)
     1.0
+    >>> s = ReducedStepper(Spring(), np.zeros(1), 1.0, gamma=0.6)    # ωΔt = 2π: unresolved
+    >>> s.q[:], s.a[:] = 1.0, -4 * np.pi**2
+    >>> for _ in range(20): s.advance([0.0])
+    >>> bool(abs(s.q[0]) < 0.05)                  # damped out; γ = ½ keeps it ringing at 1
+    True
     """
 
     def __init__(self, model, load: np.ndarray, dt: float, alpha: float = 0.0,
                  rtol: float = 1e-8, max_iterations: int = 30, refactor_ratio: float = 0.25,
-                 beta: float = 0.0):
+                 beta: float = 0.0, gamma: float = GAMMA):
         if not dt > 0:
             raise fem.VoxmodalError(f"dt = {dt!r}: need dt > 0")
+        if not 0.5 <= gamma <= 1.0:
+            raise fem.VoxmodalError(f"gamma = {gamma!r}: Newmark's γ must lie in [0.5, 1]")
+        # γ = ½ is the reference's average acceleration (β_N = ¼) exactly
+        self.gamma, self.newmark_beta = float(gamma), (float(gamma) + 0.5) ** 2 / 4
         self.model, self.load, self.dt, self.alpha = model, np.asarray(load, float), dt, alpha
         self.rtol, self.max_iterations = rtol, max_iterations
         self.refactor_ratio = refactor_ratio
@@ -258,6 +272,11 @@ class ReducedStepper:
         if self.beta:   # Rayleigh's β on the rest tangent (the passive one, for a muscle)
             rest = model.with_activation(0.0) if hasattr(model, "with_activation") else model
             self.rest_stiffness = np.asarray(rest.tangent(np.zeros(model.size)), float)
+        # a muscle's residual scale: its own force at rest, a × that of full activation — at
+        # its contracted equilibrium every other force vanishes, and a tolerance relative to
+        # them fell below round-off (the 16x live muscle "failed" once it had settled)
+        self.active_scale = float(np.linalg.norm(model.with_activation(1.0).force(
+            np.zeros(model.size)))) if hasattr(model, "with_activation") else 0.0
         self.factorizations = 0
         self._set_dt(dt)
         self.reset()
@@ -275,7 +294,8 @@ class ReducedStepper:
         # ends the iteration
         matrix = model.tangent(q) + self.c * np.eye(self.model.size)
         if self.beta:
-            matrix = matrix + (GAMMA / (BETA * self.dt)) * self.beta * self.rest_stiffness
+            matrix = matrix + (self.gamma / (self.newmark_beta * self.dt)) * (
+                self.beta * self.rest_stiffness)
         lu, piv, _ = dgetrf(matrix)
         self._lu = lu, piv
         self.factorizations += 1
@@ -298,7 +318,7 @@ class ReducedStepper:
 
     def _set_dt(self, dt: float) -> None:
         self.dt, self._lu = dt, None
-        self.c = (1.0 + self.alpha * GAMMA * dt) / (BETA * dt**2)
+        self.c = (1.0 + self.alpha * self.gamma * dt) / (self.newmark_beta * dt**2)
 
     def _halves(self, start, end, dt, depth) -> None:
         self._set_dt(dt / 2)
@@ -315,6 +335,7 @@ class ReducedStepper:
     def _step(self, amps) -> bool:
         """One Newmark step of the stepper's dt to ``amps``: whether it converged."""
         dt, q, v, a = self.dt, self.q, self.v, self.a
+        gamma, beta_n = self.gamma, self.newmark_beta
         f = amps[0] * self.load
         model = self.model
         if len(amps) > 1 and hasattr(model, "with_activation"):   # the muscle's activation
@@ -323,13 +344,14 @@ class ReducedStepper:
         # modes' oscillation into trial states where a cubature brick inverts (the active
         # muscle's Newton then halved steps even at rest)
         x = q.copy()
-        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)), 1e-300)
+        scale = max(float(np.linalg.norm(f)), float(np.linalg.norm(self._force_q)),
+                    amps[1] * self.active_scale if len(amps) > 1 else 0.0, 1e-300)
         if self._lu is None:
             self._factor(model, x)
         previous = np.inf
         for it in range(self.max_iterations):
-            acc = (x - q - dt * v) / (BETA * dt**2) - (0.5 / BETA - 1.0) * a
-            vel = v + dt * ((1 - GAMMA) * a + GAMMA * acc)
+            acc = (x - q - dt * v) / (beta_n * dt**2) - (0.5 / beta_n - 1.0) * a
+            vel = v + dt * ((1 - gamma) * a + gamma * acc)
             force = model.force(x)
             if it == 0:     # an active muscle at rest: its own force sets the scale
                 scale = max(scale, math.sqrt(float(force @ force)))

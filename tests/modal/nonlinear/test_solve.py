@@ -97,3 +97,79 @@ def test_the_live_stepper_follows_the_newmark_integration(complete):
     assert stepper.factorizations < 20                 # the factor is reused
     with pytest.raises(fem.VoxmodalError, match="dt = 0"):
         ReducedStepper(model, load, 0.0)
+
+
+class Spring:
+    """q'' + ω² q = 0 with ω = 2π (period 1 s)."""
+
+    size = 1
+
+    def force(self, q):
+        return 4 * np.pi**2 * q
+
+    def tangent(self, q):
+        return np.array([[4 * np.pi**2]])
+
+
+def ring(gamma: float, dt: float, periods: float) -> float:
+    """The largest |q| over the last period of a free spring started at q = 1."""
+    from voxmodal.modal.nonlinear import ReducedStepper
+
+    stepper = ReducedStepper(Spring(), np.zeros(1), dt, gamma=gamma)
+    stepper.q[:], stepper.a[:] = 1.0, -4 * np.pi**2
+    n = int(round(periods / dt))
+    out = []
+    for _ in range(n):
+        stepper.advance([0.0])
+        out.append(abs(stepper.q[0]))
+    return max(out[-int(round(1 / dt)):])
+
+
+@pytest.mark.parametrize("gamma", [0.55, 0.6])
+def test_newmarks_dissipative_member_damps_as_its_closed_form(gamma):
+    """γ > ½, β_N = (γ + ½)²/4: a resolved period decays by exp(−ζ ω t) with the algorithmic
+    ζ ≈ (γ − ½) ωΔt / 2; an unresolved one (ωΔt = 2π) is gone in 20 steps; γ = ½ keeps both."""
+    dt, periods, omega = 1e-3, 10, 2 * np.pi
+    zeta = (gamma - 0.5) * omega * dt / 2
+    expected = np.exp(-zeta * omega * (periods - 0.5))     # mid of the last period's peaks
+    assert ring(gamma, dt, periods) == pytest.approx(expected, rel=2e-3)
+    assert ring(0.5, dt, periods) == pytest.approx(1.0, abs=1e-6)
+    assert ring(gamma, 1.0, 20) < 0.2 < 0.9 < ring(0.5, 1.0, 20)
+
+
+def test_newmarks_gamma_outside_its_stable_range_is_refused():
+    from voxmodal.modal.nonlinear import ReducedStepper
+
+    with pytest.raises(fem.VoxmodalError, match="gamma = 0.4"):
+        ReducedStepper(Spring(), np.zeros(1), 0.01, gamma=0.4)
+
+
+class Contracting:
+    """A one-column muscle: its own force k q − a g vanishes at its contracted rest a g / k."""
+
+    size, k, g = 1, 4 * np.pi**2, 3.0
+
+    def __init__(self, activation=0.0):
+        self.activation = activation
+
+    def with_activation(self, a):
+        return Contracting(a)
+
+    def force(self, q):
+        return self.k * q - self.activation * self.g
+
+    def tangent(self, q):
+        return np.array([[self.k]])
+
+
+def test_a_settled_muscle_keeps_converging_at_its_own_force_scale():
+    """At the contracted equilibrium every force of the step vanishes; the residual is judged
+    against the activation's own force at rest, so the settled steps still converge (judged
+    against the vanishing forces, the tolerance fell below round-off and the step "failed")."""
+    from voxmodal.modal.nonlinear import ReducedStepper
+
+    stepper = ReducedStepper(Contracting(), np.zeros(1), 1e-2, alpha=20.0, rtol=1e-10)
+    assert stepper.active_scale == pytest.approx(Contracting.g)
+    for _ in range(3000):               # 30 s at ζ ≈ 1.6: settled to round-off
+        stepper.advance([0.0, 1.0])
+    assert stepper.q[0] == pytest.approx(Contracting.g / Contracting.k, rel=1e-12)
