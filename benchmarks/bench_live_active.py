@@ -5,9 +5,10 @@
 default damping): a live
 session (its own clock, one BLAS thread, as the live views step) from rest to full
 activation and held, 3 s of simulated time in 1/60 s frames. For each setting of the
-stepper (step, relative residual, refactor ratio) — the live views' own
-(:data:`render.live.STEP_S`, :data:`render.live.LIVE_RTOL`), which the active muscle plays
-since its damping has β, and the finer steps it took before — in the same process, twice:
+stepper (step, relative residual, refactor ratio, Newmark's γ) — the live views' own
+(:data:`render.live.STEP_S`, :data:`render.live.LIVE_RTOL`, :data:`render.live.LIVE_GAMMA`),
+the same with the reference's γ = ½, and the finer steps the muscle took before its damping
+had β — in the same process, twice:
 milliseconds of stepping per 1/60 s frame (under 16.7: real time), and the force and
 tangent evaluations per frame.
 
