@@ -179,6 +179,11 @@ class NonlinearResult:
     def displacement(self) -> np.ndarray:
         return self.displacements[-1]
 
+    def displacement_at(self, load: float) -> np.ndarray:
+        """The equilibrium whose load factor is nearest ``load`` (a stop asked of the solve
+        lands on it exactly)."""
+        return self.displacements[int(np.argmin(abs(self.loads - load)))]
+
 
 def _floor(mesh, material, u, model, free) -> float:
     _, magnitude = internal_force(mesh, material, u.reshape(-1, 3), model, magnitude=True)

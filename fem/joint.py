@@ -190,4 +190,4 @@ def turn_joint(mesh: VoxelMesh, material: Material, bc: BoundaryConditions, musc
         raise JointStopped(f"the joint turned at activation {activation:g} toward "
                            f"{float(angles_deg[-1]):g}° stops at {angle:.1f}° ({exc})",
                            angle) from None
-    return [res.displacements[int(np.argmin(abs(res.loads - d / last)))] for d in deltas]
+    return [res.displacement_at(d / last) for d in deltas]

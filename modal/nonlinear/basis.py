@@ -304,7 +304,7 @@ def static_snapshots(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.Bounda
         except fem.VoxmodalError as exc:
             raise fem.VoxmodalError(f"snapshot at {largest:.4g} × the load: {exc}") from None
         for x in path:                     # the path's steps land on each stop exactly
-            found[x] = res.displacements[int(np.argmin(abs(res.loads - x / largest)))].ravel()
+            found[x] = res.displacement_at(x / largest).ravel()
     columns = [found[x] for x in loads]
     return np.column_stack(columns) if columns else np.zeros((mesh.n_dofs, 0))
 

@@ -334,8 +334,7 @@ def train_active(mesh: fem.VoxelMesh, material: fem.Material, bc: fem.BoundaryCo
     if missing:
         raise fem.VoxmodalError(f"train_active: the reference sweep holds no equilibrium at "
                                 f"activation {missing[0]:g}")
-    snapshots = np.column_stack([ref.displacements[int(np.argmin(abs(ref.loads - a / top)))]
-                                 .ravel() for a in activations])
+    snapshots = np.column_stack([ref.displacement_at(a / top).ravel() for a in activations])
     seconds["reference"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     contracted = deformed_modes(mesh, material, bc, full, snapshots[:, -1], tangent_modes)

@@ -146,7 +146,7 @@ def joint_equilibria(mesh, material, bc, muscle, joint, activations, angles_deg)
                           stops=[a / top for a in activations if a < top])
     found = []
     for a in activations:
-        start = iso.displacements[int(np.argmin(abs(iso.loads - a / top)))]
+        start = iso.displacement_at(a / top)
         found.append((a, 0.0, start))
         for side in joint_sides(joint, angles_deg):
             try:

@@ -62,7 +62,7 @@ def joint_study(runner, mesh, material, free, muscle, origin, insertion, asked,
     iso = solve_nonlinear(mesh, material, held, model=muscle.with_activation(top), steps=4,
                           stops=[a / top for a in asked if a < top])
     rest = np.degrees(joint.rest_angle)
-    rows = [row(iso.displacements[int(np.argmin(abs(iso.loads - a / top)))], a, rest,
+    rows = [row(iso.displacement_at(a / top), a, rest,
                 case="isometric") for a in asked]
     for side in joint_sides(joint, angles_deg):
         try:

@@ -177,8 +177,7 @@ def sweep(runner, size: int, table: dict) -> tuple[dict, np.ndarray]:
     except fem.VoxmodalError as exc:
         raise fem.VoxmodalError(f"analysis.active.activations = {asked}: {exc}") from None
     seconds = {"reference": time.perf_counter() - t0}
-    full = np.array([ref.displacements[int(np.argmin(abs(ref.loads - a / top)))]
-                     for a in asked])
+    full = np.array([ref.displacement_at(a / top) for a in asked])
     models = {"full": lambda i, a: full[i]}
     rest = -internal_force(mesh, material, np.zeros((mesh.n_nodes, 3)),
                            muscle.with_activation(1.0))

@@ -116,7 +116,7 @@ def test_the_load_path_lands_on_its_stops_at_the_equilibria_there():
     res = solve_nonlinear(mesh, mat, bc, steps=2, stops=[0.3, 0.7])
     assert {0.3, 0.7} <= set(np.round(res.loads, 15)) and res.loads[-1] == 1.0
     for stop in (0.3, 0.7):
-        on_path = res.displacements[int(np.argmin(abs(res.loads - stop)))]
+        on_path = res.displacement_at(stop)
         alone = solve_nonlinear(mesh, mat, replace(bc, forces=stop * bc.forces)).displacement
         assert np.abs(on_path - alone).max() < 1e-6 * np.abs(alone).max()
         # held to rtol of its own load (the residuals are relative to the full load)
